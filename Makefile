@@ -42,10 +42,12 @@ $(STAMP): requirements.txt
 	touch $@
 
 # Always re-run colcon (a rebuild takes a few seconds): the install tree is a
-# copy of the sources, so it must follow every edit.
+# copy of the sources, so it must follow every edit. PYTHONDONTWRITEBYTECODE
+# is dropped for the build only, so setuptools byte-compiles the install
+# tree instead of warning that it can't.
 build: $(STAMP)
 	PATH="$(VENV)/bin:$$PATH" VIRTUAL_ENV="$(VENV)" \
-	  $(VENV)/bin/colcon --log-base log build \
+	  env -u PYTHONDONTWRITEBYTECODE $(VENV)/bin/colcon --log-base log build \
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
 
