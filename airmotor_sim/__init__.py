@@ -1,0 +1,11 @@
+"""Simulation of an N-vane air motor (Luo, Wang et al., WCE 2008) for ROS 2 Jazzy.
+
+The physics core (``params``, ``geometry``, ``flow``, ``friction``, ``model``,
+``integrators``, ``simulate``) imports no ROS module; the nodes translate between ROS
+topics and this core.
+"""
+
+from airmotor_sim.model import AirMotorModel, MotorState, ValveCommand
+from airmotor_sim.params import MotorParams, ParameterError
+
+__all__ = ['AirMotorModel', 'MotorParams', 'MotorState', 'ParameterError', 'ValveCommand']

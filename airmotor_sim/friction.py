@@ -1,0 +1,64 @@
+"""Stick/slip friction of the rotor, replacing the paper's (3.19).
+
+(3.19) taken literally sets S = 1 at zero speed, so a rotor at rest would be pushed
+backwards by M_c. The physical reading implemented here: while omega = 0 the rotor
+stays stuck as long as the applied torque (drive plus load) is within the stiction
+level, |M + M_load| <= M_c; once it slides, friction is
+coulomb_ratio * M_c * sign(omega) + M_f * omega, the sliding branch of (3.18)/(3.19).
+"""
+
+from __future__ import annotations
+
+import math
+
+from airmotor_sim.params import MotorParams
+
+
+class StickSlipFriction:
+    """Friction torque with stiction, Coulomb and viscous parts.
+
+    Parameters
+    ----------
+    params : MotorParams
+        ``stiction_torque`` (M_c, N m), ``coulomb_ratio`` (the paper's partial_c) and
+        ``viscous_friction`` (M_f, N m s/rad).
+    """
+
+    def __init__(self, params: MotorParams) -> None:
+        self.stiction = params.stiction_torque
+        self.coulomb = params.coulomb_ratio * params.stiction_torque
+        self.viscous = params.viscous_friction
+
+    def holds(self, applied_torque: float) -> bool:
+        """Return True if a resting rotor stays stuck under this applied torque.
+
+        Parameters
+        ----------
+        applied_torque : float
+            Drive plus load torque in N m.
+
+        Returns
+        -------
+        bool
+            True when |applied_torque| <= M_c.
+        """
+        return abs(applied_torque) <= self.stiction
+
+    def sliding_torque(self, omega: float, applied_torque: float) -> float:
+        """Return the friction torque of a sliding rotor, opposing the motion.
+
+        Parameters
+        ----------
+        omega : float
+            Rotor speed in rad/s. At exactly 0 (the instant of breakaway) the motion
+            starts in the direction of the applied torque.
+        applied_torque : float
+            Drive plus load torque in N m.
+
+        Returns
+        -------
+        float
+            Friction torque in N m, to be subtracted from the applied torque.
+        """
+        direction = omega if omega != 0.0 else applied_torque
+        return math.copysign(self.coulomb, direction) + self.viscous * omega

@@ -1,0 +1,166 @@
+"""Chamber volumes of an N-vane motor, paper equations (3.1)-(3.11).
+
+With K = B^2 - r^2 and the primitive
+
+    F(theta) = 1/2 L K theta + 1/4 L e^2 sin(2 theta) + L B e sin(theta),
+
+equation (3.5) is V_a = F(psi) - F(-pi) + V_n and (3.6) is V_b = pi L K - V_a, where
+psi = phi - j 2pi/N is the sector-local angle. (3.7) is F'(psi). V_n (3.3) is half the
+volume of the isolated cells, V_m = F(2pi/N) - F(0) being one cell ("roundoff" is the
+integer part), and is zero when 2pi/N > pi/2 - alpha, as the paper says below (3.2).
+
+Drive direction. With chamber A driving (valve A on supply), the sector boundaries are
+phi = -alpha + j 2pi/N and psi is in [-alpha, -alpha + 2pi/N). With chamber B driving,
+the paper's (3.9)/(3.10) keep the forward boundaries, which makes the motor 22-38 %
+weaker backwards although it is symmetric about the line of centres. This module uses
+the mirror image instead: boundaries at phi = alpha + j 2pi/N, psi in
+(alpha - 2pi/N, alpha], V_b = F(-psi) - F(-pi) + V_n and V_a = pi L K - V_b, so that a
+reverse run is the forward run reflected (phi -> -phi, A <-> B).
+
+The sector index j is carried in the model state rather than recomputed from phi, so
+that the volumes stay smooth up to the instant the integrator applies a vane passage.
+"""
+
+from __future__ import annotations
+
+import math
+
+from airmotor_sim.params import MotorParams
+
+
+class ChamberGeometry:
+    """Volumes V_a, V_b and dV_a/dphi of the two chambers for one parameter set.
+
+    Parameters
+    ----------
+    params : MotorParams
+        Geometry is taken from ``vanes``, ``body_radius``, ``eccentricity``,
+        ``rotor_radius``, ``vane_length`` and ``sealing_angle``.
+    """
+
+    def __init__(self, params: MotorParams) -> None:
+        self.vanes = params.vanes
+        self.sector_angle = 2.0 * math.pi / params.vanes
+        self.alpha = params.sealing_angle
+        length, radius_b, ecc = params.vane_length, params.body_radius, params.eccentricity
+        k_area = radius_b**2 - params.rotor_radius**2
+        self._half_lk = 0.5 * length * k_area
+        self._quarter_le2 = 0.25 * length * ecc**2
+        self._lbe = length * radius_b * ecc
+        # Coefficients of (3.7): dF/dtheta = c0 + c2 cos(2 theta) + c1 cos(theta).
+        self._d0 = 0.5 * length * k_area
+        self._d2 = 0.5 * length * ecc**2
+        self._d1 = length * radius_b * ecc
+        #: Total volume pi L K of both chambers; V_a + V_b equals it at every angle.
+        self.total_volume = math.pi * length * k_area
+        #: Volume V_m of one cell between two vanes at the balance position (3.3).
+        self.cell_volume = self.primitive(self.sector_angle) - self.primitive(0.0)
+        self.isolated_cells = math.floor((math.pi - 2.0 * self.alpha) / self.sector_angle)
+        if self.sector_angle > math.pi / 2 - self.alpha:
+            self.isolated_volume = 0.0
+        else:
+            self.isolated_volume = 0.5 * self.cell_volume * self.isolated_cells
+        self._offset = self.isolated_volume - self.primitive(-math.pi)
+
+    def primitive(self, theta: float) -> float:
+        """Return F(theta), the swept volume primitive behind (3.5).
+
+        Parameters
+        ----------
+        theta : float
+            Angle in rad.
+
+        Returns
+        -------
+        float
+            F(theta) in m^3.
+        """
+        return (self._half_lk * theta + self._quarter_le2 * math.sin(2.0 * theta)
+                + self._lbe * math.sin(theta))
+
+    def sector_of(self, phi: float, a_drives: bool) -> int:
+        """Return the sector index j that contains the angle phi.
+
+        Parameters
+        ----------
+        phi : float
+            Rotor angle in rad.
+        a_drives : bool
+            True when chamber A is the driving chamber.
+
+        Returns
+        -------
+        int
+            j with psi = phi - j 2pi/N in [-alpha, -alpha + 2pi/N) (A drives) or in
+            (alpha - 2pi/N, alpha] (B drives).
+        """
+        if a_drives:
+            return math.floor((phi + self.alpha) / self.sector_angle)
+        return math.ceil((phi - self.alpha) / self.sector_angle)
+
+    def sector_bounds(self, sector: int, a_drives: bool) -> tuple[float, float]:
+        """Return the angles (lower, upper) in rad where sector ``sector`` ends.
+
+        Parameters
+        ----------
+        sector : int
+            Sector index j.
+        a_drives : bool
+            True when chamber A is the driving chamber.
+
+        Returns
+        -------
+        tuple[float, float]
+            The global angles of the two vane passages that bound the sector.
+        """
+        start = -self.alpha if a_drives else self.alpha - self.sector_angle
+        low = start + sector * self.sector_angle
+        return low, low + self.sector_angle
+
+    def volumes(self, phi: float, sector: int, a_drives: bool) -> tuple[float, float, float]:
+        """Return V_a, V_b and dV_a/dphi, equations (3.5)-(3.8) and their mirror image.
+
+        Parameters
+        ----------
+        phi : float
+            Rotor angle in rad.
+        sector : int
+            Sector index j the volumes belong to (see :meth:`sector_of`).
+        a_drives : bool
+            True when chamber A is the driving chamber.
+
+        Returns
+        -------
+        tuple[float, float, float]
+            V_a and V_b in m^3, dV_a/dphi in m^3/rad (dV_b/dphi = -dV_a/dphi, (3.8)).
+        """
+        psi = phi - sector * self.sector_angle
+        if not a_drives:
+            psi = -psi
+        driving = (self._half_lk * psi + self._quarter_le2 * math.sin(2.0 * psi)
+                   + self._lbe * math.sin(psi) + self._offset)
+        slope = self._d0 + self._d2 * math.cos(2.0 * psi) + self._d1 * math.cos(psi)
+        if a_drives:
+            return driving, self.total_volume - driving, slope
+        return self.total_volume - driving, driving, slope
+
+    def minimum_volume(self, samples: int = 512) -> float:
+        """Return the smallest chamber volume over one sector (either chamber).
+
+        Parameters
+        ----------
+        samples : int
+            Number of angles sampled across the sector.
+
+        Returns
+        -------
+        float
+            min(V_a, V_b) in m^3; by symmetry the same for both drive directions.
+        """
+        low, _ = self.sector_bounds(0, True)
+        smallest = math.inf
+        for i in range(samples + 1):
+            phi = low + self.sector_angle * i / samples
+            v_a, v_b, _ = self.volumes(phi, 0, True)
+            smallest = min(smallest, v_a, v_b)
+        return smallest
