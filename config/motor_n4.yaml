@@ -1,0 +1,31 @@
+# The 4-vane case of Section IV (Figure 5), otherwise as motor.yaml.
+# Parameters of the air motor model (airmotor_sim). SI units, absolute pressures.
+# Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE
+#      python -m airmotor_sim simulate --params THIS_FILE ...
+# initial_pressure_a / initial_pressure_b default to exhaust_pressure when absent.
+/**:
+  ros__parameters:
+    vanes: 4  # number of vanes N
+    body_radius: 0.0365  # radius B of the motor body (stator bore) [m]
+    eccentricity: 0.004  # eccentricity e between rotor and body centres [m]
+    rotor_radius: 0.0325  # rotor radius r [m]
+    vane_length: 0.0445  # active vane length L along the axis [m]
+    sealing_angle: 0.5235987755982988  # sealing angle alpha of the isolating region [rad]
+    inertia: 0.000877  # rotor and load inertia J [kg m^2]
+    stiction_torque: 0.5  # stiction torque M_c (breakaway level) [N m]
+    coulomb_ratio: 0.8  # sliding (Coulomb) friction as a fraction of M_c, the paper's partial_c
+    viscous_friction: 0.09  # viscous friction coefficient M_f [N m s/rad]
+    supply_pressure: 600000.0  # absolute supply pressure P_s [Pa]
+    exhaust_pressure: 101325.0  # absolute exhaust pressure P_e [Pa]
+    supply_temperature: 293.0  # supply temperature T_s [K]
+    heat_capacity_ratio: 1.4  # ratio of specific heats k
+    gas_constant: 287.0  # specific gas constant R [J/(kg K)]
+    discharge_coefficient: 0.8  # valve discharge coefficient C_d
+    flow_constant: 0.0404  # orifice flow constant C_0 [s K^0.5/m]
+    critical_pressure_ratio: 0.528  # critical pressure ratio C_r
+    port_width_a: 0.003  # effective port width A_a of valve A [m]
+    port_width_b: 0.003  # effective port width A_b of valve B [m]
+    max_spool_displacement: 0.005  # largest |X| of a valve spool; commands beyond it are clamped [m]
+    vane_transition: "paper"  # pressures at a vane passage: 'paper' keeps both continuous (the paper), 'conservative' moves the passing cell's gas and conserves mass and energy
+    initial_angle: 0.0  # rotor angle phi at start and after reset [rad]
+    initial_velocity: 0.0  # rotor speed at start and after reset [rad/s]
