@@ -1,0 +1,220 @@
+"""The hybrid model: conservation laws, vane transitions, stiction, ripple, symmetry."""
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from airmotor_sim.integrators import FixedStepIntegrator
+from airmotor_sim.model import (M_A, M_B, M_EXHAUSTED, M_SUPPLIED, OMEGA, P_A, P_B, PHI,
+                                AirMotorModel, Mode, MotorState, ValveCommand)
+from airmotor_sim.params import MotorParams
+from airmotor_sim.simulate import SolverConfig, simulate, summarize
+
+FRICTIONLESS = dict(stiction_torque=0.0, viscous_friction=0.0)
+FORWARD = ValveCommand(0.002, -0.002)
+
+
+def model_with(**changes) -> AirMotorModel:
+    return AirMotorModel(MotorParams(**changes).validated())
+
+
+def run(model: AirMotorModel, command: ValveCommand, duration: float,
+        state: MotorState | None = None, step: float = 1e-3) -> list[MotorState]:
+    integrator = FixedStepIntegrator(model)
+    states = [state or model.initial_state()]
+    for _ in range(int(round(duration / step))):
+        states.append(integrator.advance(states[-1], command, step))
+    return states
+
+
+def energy(model: AirMotorModel, state: MotorState) -> float:
+    """Internal energy of both chambers plus kinetic energy of the rotor, J."""
+    out = model.outputs(state, ValveCommand())
+    k = model.params.heat_capacity_ratio
+    return ((state.p_a * out.v_a + state.p_b * out.v_b) / (k - 1)
+            + 0.5 * model.params.inertia * state.omega ** 2)
+
+
+def test_rhs_is_energy_consistent() -> None:
+    """d/dt of internal energy = enthalpy in at T_s minus shaft power M omega."""
+    model = model_with()
+    k, rt = 1.4, 287.0 * 293.0
+    rng = random.Random(1)
+    for _ in range(200):
+        phi = rng.uniform(-10, 10)
+        a_drives = rng.random() < 0.5
+        mode = Mode(model.geometry.sector_of(phi, a_drives), a_drives, False)
+        x = (phi, rng.uniform(-80, 80), rng.uniform(1.1e5, 6e5), rng.uniform(1.1e5, 6e5),
+             1e-4, 1e-4, 0.0, 0.0)
+        u = ValveCommand(rng.uniform(-0.005, 0.005), rng.uniform(-0.005, 0.005),
+                         rng.uniform(-1, 1))
+        dx = model.derivatives(x, mode, u)
+        v_a, v_b, slope = model.geometry.volumes(phi, mode.sector, a_drives)
+        du_dt = (dx[P_A] * v_a + x[P_A] * slope * dx[PHI]
+                 + dx[P_B] * v_b - x[P_B] * slope * dx[PHI]) / (k - 1)
+        enthalpy_in = k * rt / (k - 1) * (dx[M_A] + dx[M_B])
+        shaft_power = (x[P_A] - x[P_B]) * slope * x[OMEGA]
+        assert du_dt == pytest.approx(enthalpy_in - shaft_power, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize('vanes', [4, 8, 16])
+def test_p_v_k_is_conserved_with_closed_valves_between_switches(vanes: int) -> None:
+    model = model_with(vanes=vanes, initial_velocity=20.0, initial_pressure_a=3e5,
+                       initial_pressure_b=2e5, **FRICTIONLESS)
+    start = model.initial_state()
+    low, high = model.geometry.sector_bounds(start.mode.sector, True)
+    duration = 0.8 * (high - start.phi) / 20.0   # stay inside the sector
+    end = FixedStepIntegrator(model).advance(start, ValveCommand(), duration)
+    assert end.mode.sector == start.mode.sector
+    assert end.phi > start.phi + 0.1
+    out0, out1 = model.outputs(start, ValveCommand()), model.outputs(end, ValveCommand())
+    assert end.p_a * out1.v_a ** 1.4 == pytest.approx(start.p_a * out0.v_a ** 1.4, rel=1e-9)
+    assert end.p_b * out1.v_b ** 1.4 == pytest.approx(start.p_b * out0.v_b ** 1.4, rel=1e-9)
+    assert end.p_a != pytest.approx(start.p_a, rel=1e-3)   # the volumes did change
+
+
+@pytest.mark.parametrize('vanes', [4, 8, 16])
+def test_conservative_transition_conserves_mass_and_energy(vanes: int) -> None:
+    model = model_with(vanes=vanes, vane_transition="conservative", initial_velocity=150.0,
+                       initial_pressure_a=3e5, initial_pressure_b=1.5e5, **FRICTIONLESS)
+    states = run(model, ValveCommand(), 0.3)
+    passages = sum(abs(b.mode.sector - a.mode.sector) for a, b in zip(states, states[1:]))
+    assert passages >= 5
+    e0 = energy(model, states[0])
+    for state in states[::20]:
+        assert energy(model, state) == pytest.approx(e0, rel=1e-7)
+        assert state.x[M_A] + state.x[M_B] == pytest.approx(
+            states[0].x[M_A] + states[0].x[M_B], rel=1e-12)
+
+
+def test_paper_transition_does_not_conserve_energy() -> None:
+    model = model_with(vane_transition='paper', initial_velocity=30.0,
+                       initial_pressure_a=3e5, initial_pressure_b=1.5e5, **FRICTIONLESS)
+    states = run(model, ValveCommand(), 0.3)
+    assert energy(model, states[-1]) != pytest.approx(energy(model, states[0]), rel=1e-2)
+
+
+def mass_balance_error(transition: str) -> float:
+    model = model_with(vane_transition=transition)
+    states = run(model, FORWARD, 0.3)
+    x0, x1 = states[0].x, states[-1].x
+    stored = (x1[M_A] + x1[M_B]) - (x0[M_A] + x0[M_B])
+    through_ports = x1[M_SUPPLIED] - x1[M_EXHAUSTED]
+    return abs(stored - through_ports) / x1[M_SUPPLIED]
+
+
+def test_mass_balance_closes_with_conservative_transition() -> None:
+    assert mass_balance_error('conservative') < 1e-9
+
+
+def test_mass_balance_does_not_close_with_paper_transition() -> None:
+    assert mass_balance_error('paper') > 1e-3
+
+
+def test_conservative_transition_runs_slower_than_paper() -> None:
+    speeds = {}
+    for transition in ('paper', 'conservative'):
+        result = simulate(MotorParams(vane_transition=transition).validated(), FORWARD, 0.4)
+        speeds[transition] = summarize(result)['mean_speed']
+    assert speeds['conservative'] < 0.98 * speeds['paper']
+
+
+@pytest.mark.parametrize('vanes', [5, 8, 16])
+def test_pressure_ripple_at_n_times_rotation_frequency(vanes: int) -> None:
+    result = simulate(MotorParams(vanes=vanes).validated(), FORWARD, 1.0,
+                      SolverConfig(sample_interval=5e-4))
+    t, p_a, omega = result['t'], result['p_a'], result['omega']
+    steady = t >= 0.3
+    spectrum = np.abs(np.fft.rfft(p_a[steady] - p_a[steady].mean()))
+    freqs = np.fft.rfftfreq(int(steady.sum()), d=5e-4)
+    peak = freqs[np.argmax(spectrum[1:]) + 1]
+    rotation = np.mean(omega[steady]) / (2 * math.pi)
+    assert peak == pytest.approx(vanes * rotation, abs=freqs[1] * 1.01)
+
+
+def test_stiction_holds_the_rotor_below_m_c() -> None:
+    model = model_with()
+    states = run(model, ValveCommand(load_torque=0.45), 0.2)
+    assert all(s.mode.stuck and s.phi == 0.0 and s.omega == 0.0 for s in states)
+
+
+def test_stiction_breaks_away_above_m_c() -> None:
+    model = model_with()
+    states = run(model, ValveCommand(load_torque=0.55), 0.2)
+    assert not states[-1].mode.stuck
+    assert states[-1].omega > 0 and states[-1].phi > 0
+    states = run(model, ValveCommand(load_torque=-0.55), 0.2)
+    assert states[-1].omega < 0 and states[-1].phi < 0
+
+
+def test_resting_rotor_is_not_pushed_backwards() -> None:
+    """The literal (3.19) (S = 1 at rest) would drive a resting rotor by -M_c."""
+    model = model_with()
+    states = run(model, ValveCommand(), 0.1)
+    assert states[-1].phi == 0.0 and states[-1].mode.stuck
+
+
+def test_breakaway_happens_when_drive_torque_reaches_m_c() -> None:
+    model = model_with()
+    command = ValveCommand(0.0002, -0.002)
+    states = run(model, command, 0.1, step=1e-4)
+    moving = next(i for i, s in enumerate(states) if s.phi != 0.0)
+    torque_before = model.applied_torque(states[moving - 1].x, states[moving - 1].mode, command)
+    torque_at = model.applied_torque(states[moving].x, states[moving].mode, command)
+    assert torque_before <= 0.5 < torque_at + 1e-9
+    assert torque_at == pytest.approx(0.5, rel=0.02)
+
+
+def test_decelerating_rotor_comes_to_rest_and_sticks() -> None:
+    model = model_with(initial_velocity=20.0)
+    states = run(model, ValveCommand(), 0.5)
+    assert states[-1].mode.stuck and states[-1].omega == 0.0
+    stop_angle = states[-1].phi
+    assert all(s.phi == stop_angle for s in states[-50:])
+
+
+@pytest.mark.parametrize('transition', ['paper', 'conservative'])
+@pytest.mark.parametrize('vanes', [4, 8])
+def test_reverse_run_is_the_forward_run_reflected(transition: str, vanes: int) -> None:
+    model = model_with(vanes=vanes, vane_transition=transition)
+    forward = run(model, ValveCommand(0.002, -0.002, 0.1), 0.2)
+    reverse = run(model, ValveCommand(-0.002, 0.002, -0.1), 0.2)
+    assert forward[-1].omega > 30
+    for f, r in zip(forward[::10], reverse[::10]):
+        assert r.phi == pytest.approx(-f.phi, rel=1e-9, abs=1e-12)
+        assert r.omega == pytest.approx(-f.omega, rel=1e-9, abs=1e-9)
+        assert r.p_a == pytest.approx(f.p_b, rel=1e-9)
+        assert r.p_b == pytest.approx(f.p_a, rel=1e-9)
+
+
+def test_reversing_the_valves_brakes_and_reverses_the_rotor() -> None:
+    model = model_with(vane_transition='conservative')
+    states = run(model, FORWARD, 0.2)
+    assert states[-1].omega > 30 and states[-1].mode.a_drives
+    m_before = states[-1].x[M_A] + states[-1].x[M_B] - states[-1].x[M_SUPPLIED] \
+        + states[-1].x[M_EXHAUSTED]
+    states = run(model, ValveCommand(-0.002, 0.002), 0.3, states[-1])
+    assert states[-1].omega < -30 and not states[-1].mode.a_drives
+    m_after = states[-1].x[M_A] + states[-1].x[M_B] - states[-1].x[M_SUPPLIED] \
+        + states[-1].x[M_EXHAUSTED]
+    assert m_after == pytest.approx(m_before, rel=1e-9)
+    assert all(s.is_finite() for s in states)
+
+
+def test_driving_chamber_stays_when_neither_valve_is_on_supply() -> None:
+    model = model_with()
+    states = run(model, ValveCommand(-0.002, 0.002), 0.05)
+    assert not states[-1].mode.a_drives
+    states = run(model, ValveCommand(-0.002, -0.002), 0.05, states[-1])
+    assert not states[-1].mode.a_drives
+    states = run(model, ValveCommand(0.002, 0.002), 0.05, states[-1])
+    assert not states[-1].mode.a_drives
+
+
+def test_initial_state_uses_exhaust_pressure_by_default() -> None:
+    model = model_with(exhaust_pressure=1.2e5)
+    state = model.initial_state()
+    assert state.p_a == state.p_b == 1.2e5
+    assert state.mode.a_drives and state.mode.stuck
