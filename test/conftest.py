@@ -1,0 +1,42 @@
+"""Shared fixtures: DDS isolation for tests that start ROS 2 participants."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from typing import Iterator
+
+import pytest
+
+_counter = itertools.count()
+# Domain ids 1..200 leave room for Fast DDS port arithmetic (max 232); the PID spreads
+# concurrent pytest runs over the range, the counter separates tests within one run.
+_DOMAIN_SPAN = 200
+
+
+@pytest.fixture
+def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
+    """Give the test its own ROS_DOMAIN_ID, localhost-only discovery, in os.environ.
+
+    Subprocesses started by the test inherit both variables.
+    """
+    domain = 1 + (os.getpid() * 37 + next(_counter)) % _DOMAIN_SPAN
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
+    return domain
+
+
+@pytest.fixture
+def ros_context(ros_domain_id: int) -> Iterator[object]:
+    """An initialised rclpy Context of its own on the test's domain, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        yield context
+    finally:
+        if context.ok():
+            rclpy.shutdown(context=context)
