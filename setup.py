@@ -27,9 +27,9 @@ setup(
         # Add each script here once its module exists; planned:
         #   'motor_node = airmotor_sim.motor_node:main',
         #   'speed_controller = airmotor_sim.speed_controller:main',
-        #   'record = airmotor_sim.recorder:main',
         'console_scripts': [
             'airmotor_sim = airmotor_sim.cli:main',
+            'record = airmotor_sim.recorder:main',
         ],
     },
 )

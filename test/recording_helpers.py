@@ -1,0 +1,112 @@
+"""Helpers of the recording tests: the installed ``record`` executable, reading bags back."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator
+
+import yaml
+
+
+def installed_executable(name: str) -> Path:
+    """Return the console script ``name`` of the installed package (where ros2 run looks)."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / name
+    assert path.is_file() and os.access(path, os.X_OK), f'{path} is not an installed executable'
+    return path
+
+
+def start_recorder(*args: str, cwd: Path) -> subprocess.Popen:
+    """Start the installed ``record`` in its own process group."""
+    return subprocess.Popen([str(installed_executable('record')), *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def stop_process(proc: subprocess.Popen, signum: int = signal.SIGINT,
+                 timeout: float = 20.0) -> tuple[int, str, str]:
+    """Send ``signum`` to the process group, wait; kill it after ``timeout``.
+
+    Returns
+    -------
+    tuple
+        Exit code, stdout, stderr. A process that had to be killed gives -SIGKILL.
+    """
+    if proc.poll() is None:
+        os.killpg(proc.pid, signum)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    return proc.returncode, out, err
+
+
+@dataclass
+class Stopped:
+    """How a process ended: exit code and output (filled in when it has stopped)."""
+
+    code: int | None = None
+    out: str = ''
+    err: str = ''
+
+
+@contextmanager
+def recorder_running(*args: str, cwd: Path,
+                     stop_signal: int = signal.SIGINT) -> Iterator[Stopped]:
+    """Run the installed ``record`` for the ``with`` block, then stop it with ``stop_signal``.
+
+    The yielded :class:`Stopped` holds the exit code and output after the block. If the
+    block fails, the recorder's stderr is added to the error.
+    """
+    proc = start_recorder(*args, cwd=cwd)
+    stopped = Stopped()
+    try:
+        yield stopped
+    except Exception as exc:
+        _, _, err = stop_process(proc, signal.SIGINT)
+        raise AssertionError(f'{exc}\n--- recorder stderr ---\n{err}') from exc
+    stopped.code, stopped.out, stopped.err = stop_process(proc, stop_signal)
+
+
+def wait_until(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``condition`` until it holds; fail the test naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+        time.sleep(0.02)
+
+
+def read_bag(path: Path) -> dict[str, dict]:
+    """Read every message of a bag: topic -> {'type', 'stamps' (ns), 'messages'}."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    topics: dict[str, dict] = {}
+    with Reader(path) as reader:
+        for connection in reader.connections:
+            topics[connection.topic] = {'type': connection.msgtype, 'stamps': [],
+                                        'messages': []}
+        for connection, stamp, raw in reader.messages():
+            entry = topics[connection.topic]
+            entry['stamps'].append(stamp)
+            entry['messages'].append(typestore.deserialize_cdr(raw, connection.msgtype))
+    return topics
+
+
+def read_metadata(path: Path) -> dict:
+    """Return ``rosbag2_bagfile_information`` of ``path/metadata.yaml``, QoS strings parsed."""
+    info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    for topic in info['topics_with_message_count']:
+        meta = topic['topic_metadata']
+        meta['offered_qos_profiles'] = yaml.safe_load(meta['offered_qos_profiles']) or []
+    return info
