@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from airmotor_sim.model import ValveCommand
 from airmotor_sim.params import MotorParams, ParameterError, parse_value, read_params_file
 from airmotor_sim.simulate import SolverConfig, format_summary, simulate, summarize, write_csv
+
+if TYPE_CHECKING:
+    from airmotor_sim.runs import Run
 
 #: Parameters of motor_node that may share a params file with the model parameters.
 NODE_PARAMETER_NAMES = frozenset({
@@ -98,6 +101,32 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_window(args: argparse.Namespace) -> Run:
+    from airmotor_sim.runs import load_run
+    return load_run(args.run_path).window(args.start, args.end)
+
+
+def _run_plot(args: argparse.Namespace) -> int:
+    from airmotor_sim.runs import plot_overview
+    plot_overview(_load_window(args), args.output)
+    print(f'wrote {args.output}')
+    return 0
+
+
+def _run_summary(args: argparse.Namespace) -> int:
+    from airmotor_sim.runs import format_run_summary
+    print(format_run_summary(_load_window(args)))
+    return 0
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('run_path', metavar='RUN', help='bag directory or CSV from simulate')
+    parser.add_argument('--start', type=_finite, metavar='S',
+                        help='from this time in s after the start of the run')
+    parser.add_argument('--end', type=_finite, metavar='S',
+                        help='up to this time in s after the start of the run')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -111,6 +140,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--output', metavar='run.csv', help='write the samples as CSV')
     sim.add_argument('--plot', metavar='run.png', help='write pressures, volumes and speed')
     sim.set_defaults(run=_run_simulate)
+    plot = commands.add_parser('plot', help='plot a recorded or simulated run',
+                               description='Plot speed and setpoint, chamber pressures and '
+                                           'valve commands of a run against time.')
+    _add_run_arguments(plot)
+    plot.add_argument('--output', required=True, metavar='FIG.png', help='PNG to write')
+    plot.set_defaults(run=_run_plot)
+    summary = commands.add_parser('summary', help='summarise a recorded or simulated run',
+                                  description='Print topic counts and rates, speed '
+                                              'statistics and air consumption of a run.')
+    _add_run_arguments(summary)
+    summary.set_defaults(run=_run_summary)
     return parser
 
 
