@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -322,12 +322,39 @@ class AdaptiveIntegrator:
         MotorState
             The state at ``state.t + duration``.
         """
+        return self.trajectory(state, command, [state.t + duration])[-1]
+
+    def trajectory(self, state: MotorState, command: ValveCommand,
+                   times: Sequence[float]) -> list[MotorState]:
+        """Integrate once over the whole horizon and return the states at ``times``.
+
+        Parameters
+        ----------
+        state : MotorState
+            Start state.
+        command : ValveCommand
+            Inputs, constant over the horizon.
+        times : sequence of float
+            Increasing sample times in s, each > ``state.t``; the last ends the run.
+
+        Returns
+        -------
+        list of MotorState
+            One state per sample time (the discrete state in force at that time).
+
+        Raises
+        ------
+        NonFiniteStateError
+            If solve_ivp fails.
+        """
         model = self.model
         state = apply_command(model, state, command)
         t, x, mode = state.t, state.x, state.mode
-        t_end = state.t + duration
+        times = np.asarray(times, dtype=float)
+        t_end = float(times[-1])
         atol = self._atol()
-        while t < t_end:
+        samples: list[MotorState] = []
+        while True:
             guards = event_functions(model, x, mode, command)
             kinds = list(guards)
             events = []
@@ -337,19 +364,19 @@ class AdaptiveIntegrator:
                 event.terminal = True
                 event.direction = 1.0
                 events.append(event)
+            pending = times[times > t]
             sol = solve_ivp(lambda _t, y: model.derivatives(tuple(y), mode, command),
                             (t, t_end), np.array(x), method=self.method, rtol=self.rtol,
-                            atol=atol, events=events)
+                            atol=atol, events=events, t_eval=pending)
             if sol.status == -1:
                 raise NonFiniteStateError(f'solve_ivp failed at t = {sol.t[-1]:.6f} s: '
                                           f'{sol.message}')
+            samples.extend(MotorState(float(ts), tuple(float(v) for v in sol.y[:, i]), mode)
+                           for i, ts in enumerate(sol.t))
             if sol.status == 0:
-                t, x = t_end, tuple(float(v) for v in sol.y[:, -1])
-                break
-            t_event, index = min((float(times[0]), i) for i, times in enumerate(sol.t_events)
-                                 if len(times))
+                return samples
+            t_event, index = min((float(hits[0]), i) for i, hits in enumerate(sol.t_events)
+                                 if len(hits))
             x = tuple(float(v) for v in sol.y_events[index][0])
             x, mode = apply_event(model, kinds[index], x, mode, command)
             t = t_event
-        return MotorState(t_end, x, mode)
-
