@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shutil
 import signal
 import sys
 import time
@@ -18,6 +19,7 @@ from typing import Sequence
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -101,7 +103,7 @@ class Recorder(Node):
                  **kwargs: object) -> None:
         super().__init__('airmotor_recorder', **kwargs)
         self._bag = bag
-        self._plan = plan_topics(topics, self.resolve_topic_name)
+        self._plan = plan_topics(topics, self._resolve)
         self._subscriptions_by_topic: dict[str, tuple[Subscription, Qos]] = {}
         self._types: dict[str, str] = {}
         self._warned: set[str] = set()
@@ -113,10 +115,12 @@ class Recorder(Node):
             f'recording {len(self._plan)} topics to {bag.path}: '
             + ', '.join(t.name for t in self._plan))
 
-    @property
-    def recorded_topics(self) -> dict[str, str]:
-        """Topics subscribed so far, with their types."""
-        return dict(self._types)
+    def _resolve(self, name: str) -> str:
+        try:
+            return self.resolve_topic_name(name)
+        except _rclpy.RCLError as exc:
+            reason = str(exc).split(', at ')[0].removeprefix('failed to resolve name: ')
+            raise ValueError(f'invalid topic name {name!r}: {reason}') from None
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -249,7 +253,13 @@ def main(args: Sequence[str] | None = None) -> int:
     node = None
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = Recorder(bag, options.topics)
+        try:
+            node = Recorder(bag, options.topics)
+        except ValueError as exc:
+            print(f'record: error: {exc}', file=sys.stderr)
+            bag.close()
+            shutil.rmtree(bag.path)   # created above, still empty
+            return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop_signal and rclpy.ok():

@@ -209,3 +209,14 @@ def test_refuses_to_overwrite(tmp_path: Path) -> None:
         assert "'old'" in lines[0]
         assert ('--overwrite' in lines[0]) if not extra else ('not a rosbag2 bag' in lines[0])
         assert (existing / 'notes.txt').read_text() == 'keep me'
+
+
+def test_invalid_topic_name_is_one_error_line(tmp_path: Path, ros_domain_id: int) -> None:
+    proc = subprocess.run([str(installed_executable('record')), '-o', 'bag', '--topics',
+                           'joint_states', 'bad name'], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("record: error: invalid topic name 'bad name': topic name must")
+    assert not (tmp_path / 'bag').exists()
