@@ -181,6 +181,46 @@ def _pick_topic(topics: dict[str, str], relative: str, msgtype: str,
     return candidates[0] if candidates else None
 
 
+def _bag_roles(topics: dict[str, str]) -> dict[str, str]:
+    """Map bag topics to the default topic (relative name) each one is."""
+    joint_topic = _pick_topic(topics, 'joint_states', TOPIC_TYPES['joint_states'], '/')
+    namespace = joint_topic.rpartition('/')[0] if joint_topic else '/'
+    roles = {}
+    for relative, msgtype in TOPIC_TYPES.items():
+        topic = _pick_topic(topics, relative.lstrip('/'), msgtype, namespace)
+        if topic is not None:
+            roles[topic] = relative
+    return roles
+
+
+def _values(role: str, msg) -> list[tuple[str, float]]:
+    """Return (series name, value) pairs of a message of a default topic but /diagnostics."""
+    if role == 'joint_states':  # the first joint: motor_node publishes one
+        return [(name, float(values[0])) for name, values in
+                (('position', msg.position), ('speed', msg.velocity), ('effort', msg.effort))
+                if len(values)]
+    if role in _PRESSURE_TOPICS:
+        return [(_PRESSURE_TOPICS[role], float(msg.fluid_pressure))]
+    return [(_FLOAT_TOPICS[role], float(msg.data))]
+
+
+def _air_supplied(msg, status_name: str) -> tuple[str, float] | None:
+    """Return (status name, kg) of the status reporting ``air supplied [kg]``, if any.
+
+    Once a status has been found (``status_name``), only that one is read.
+    """
+    for status in msg.status:
+        if status_name and status.name != status_name:
+            continue
+        for item in status.values:
+            if _AIR_SUPPLIED_KEY.match(item.key.strip()):
+                try:
+                    return status.name, float(item.value)
+                except ValueError:
+                    break
+    return None
+
+
 def _load_bag(path: Path) -> Run:
     from rosbags.rosbag2 import Reader
     from rosbags.rosbag2.errors import ReaderError
@@ -192,53 +232,29 @@ def _load_bag(path: Path) -> Run:
         reader.open()
     except (ReaderError, FileNotFoundError) as exc:
         raise ValueError(f"'{path}' is not a readable rosbag2 bag: {exc}") from None
+    samples: dict[str, tuple[list[float], list[float]]] = {}
+    air_status = ''
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
-        t0 = reader.start_time
-        joint_topic = _pick_topic(topics, 'joint_states', TOPIC_TYPES['joint_states'], '/')
-        namespace = joint_topic.rpartition('/')[0] if joint_topic else '/'
-        roles: dict[str, str] = {}
-        for relative, msgtype in TOPIC_TYPES.items():
-            topic = _pick_topic(topics, relative.lstrip('/'), msgtype, namespace)
-            if topic is not None:
-                roles[topic] = relative
-        samples: dict[str, tuple[list[float], list[float]]] = {}
+        roles = _bag_roles(topics)
         times: dict[str, list[float]] = {topic: [] for topic in topics}
-        air_status = ''
-
-        def add(name: str, t: float, value: float) -> None:
-            ts, vs = samples.setdefault(name, ([], []))
-            ts.append(t)
-            vs.append(value)
-
         for connection, stamp, raw in reader.messages():
-            t = (stamp - t0) * 1e-9
+            t = (stamp - reader.start_time) * 1e-9
             times[connection.topic].append(t)
             role = roles.get(connection.topic)
             if role is None:
                 continue
             msg = typestore.deserialize_cdr(raw, connection.msgtype)
-            if role == 'joint_states':
-                for name, values in (('position', msg.position), ('speed', msg.velocity),
-                                     ('effort', msg.effort)):
-                    if len(values):  # the first joint: motor_node publishes one
-                        add(name, t, float(values[0]))
-            elif role in _PRESSURE_TOPICS:
-                add(_PRESSURE_TOPICS[role], t, float(msg.fluid_pressure))
-            elif role in _FLOAT_TOPICS:
-                add(_FLOAT_TOPICS[role], t, float(msg.data))
-            else:  # /diagnostics
-                for status in msg.status:
-                    if air_status and status.name != air_status:
-                        continue
-                    for item in status.values:
-                        if _AIR_SUPPLIED_KEY.match(item.key.strip()):
-                            try:
-                                value = float(item.value)
-                            except ValueError:
-                                continue
-                            air_status = status.name
-                            add('air_supplied', t, value)
+            if role == '/diagnostics':
+                found = _air_supplied(msg, air_status)
+                values = [] if found is None else [('air_supplied', found[1])]
+                air_status = air_status or (found[0] if found else '')
+            else:
+                values = _values(role, msg)
+            for name, value in values:
+                ts, vs = samples.setdefault(name, ([], []))
+                ts.append(t)
+                vs.append(value)
     finally:
         reader.close()
     series = {name: Series(np.asarray(ts), np.asarray(vs)) for name, (ts, vs) in samples.items()}
