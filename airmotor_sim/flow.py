@@ -21,10 +21,58 @@ from __future__ import annotations
 
 import math
 
+from airmotor_sim.jit import kernel
 from airmotor_sim.params import MotorParams
 
 #: Pressure ratio above which f is linearised to reach zero at p_r = 1.
 LAMINAR_PRESSURE_RATIO = 0.999
+
+#: Layout of the flow constants: those of f (3.14), then those of one valve.
+(F_CRITICAL, F_SUBSONIC, F_EXP_LOW, F_EXP_HIGH, F_LINEAR_RATIO, F_LINEAR_SLOPE,
+ V_CONDUCTANCE, V_MAX_SPOOL, V_SUPPLY, V_EXHAUST) = range(10)
+
+Constants = tuple[float, ...]
+
+
+@kernel
+def _subsonic(c: Constants, ratio: float) -> float:
+    # The subsonic branch peaks at (2/(k+1))^(k/(k-1)) = 0.5283 for air, just above the
+    # rounded C_r = 0.528; capping at 1 keeps f monotonic.
+    return min(1.0, c[F_SUBSONIC] * math.sqrt(
+        max(ratio ** c[F_EXP_LOW] - ratio ** c[F_EXP_HIGH], 0.0)))
+
+
+@kernel
+def flow_function(c: Constants, ratio: float) -> float:
+    """Return f(p_r) of (3.14), regularised on the laminar band; c from FlowFunction."""
+    if ratio <= c[F_CRITICAL]:
+        return 1.0
+    if ratio > c[F_LINEAR_RATIO]:
+        return c[F_LINEAR_SLOPE] * (1.0 - ratio)
+    return _subsonic(c, ratio)
+
+
+@kernel
+def mass_flow(c: Constants, spool: float, chamber_pressure: float) -> float:
+    """Return the mass flow in kg/s into a chamber through a valve, (3.13) both ways."""
+    if spool > 0.0:
+        port_pressure = c[V_SUPPLY]
+    elif spool < 0.0:
+        port_pressure = c[V_EXHAUST]
+    else:
+        return 0.0
+    conductance = c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL])
+    if port_pressure >= chamber_pressure:
+        return conductance * port_pressure * flow_function(c, chamber_pressure / port_pressure)
+    return -conductance * chamber_pressure * flow_function(c, port_pressure / chamber_pressure)
+
+
+@kernel
+def max_flow_slope(c: Constants, spool: float) -> float:
+    """Return a bound on |d(mass_flow)/d(chamber_pressure)| in kg/(s Pa), 0 when closed."""
+    if spool == 0.0:
+        return 0.0
+    return c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL]) * (c[F_LINEAR_SLOPE] + 1.0)
 
 
 class FlowFunction:
@@ -39,22 +87,16 @@ class FlowFunction:
     """
 
     def __init__(self, heat_capacity_ratio: float, critical_pressure_ratio: float) -> None:
-        self.k = heat_capacity_ratio
-        self.critical_ratio = critical_pressure_ratio
-        self._exp_low = 2.0 / heat_capacity_ratio
-        self._exp_high = (heat_capacity_ratio + 1.0) / heat_capacity_ratio
-        cr = critical_pressure_ratio
-        self.subsonic_coefficient = 1.0 / math.sqrt(cr**self._exp_low - cr**self._exp_high)
-        self._linear_ratio = max(LAMINAR_PRESSURE_RATIO, cr)
-        self._linear_slope = self._subsonic(self._linear_ratio) / (1.0 - self._linear_ratio)
+        k, cr = heat_capacity_ratio, critical_pressure_ratio
+        exp_low, exp_high = 2.0 / k, (k + 1.0) / k
+        self.subsonic_coefficient = 1.0 / math.sqrt(cr**exp_low - cr**exp_high)
+        linear_ratio = max(LAMINAR_PRESSURE_RATIO, cr)
+        partial = (cr, self.subsonic_coefficient, exp_low, exp_high, linear_ratio, 0.0)
+        slope = _subsonic(partial, linear_ratio) / (1.0 - linear_ratio)
+        #: The constants tuple the kernel functions take.
+        self.constants: Constants = partial[:F_LINEAR_SLOPE] + (slope,)
         #: The largest |df/dp_r|, reached on the laminar band; bounds the ODE stiffness.
-        self.max_slope = self._linear_slope
-
-    def _subsonic(self, ratio: float) -> float:
-        # The subsonic branch peaks at (2/(k+1))^(k/(k-1)) = 0.5283 for air, just above
-        # the rounded C_r = 0.528; capping at 1 keeps f monotonic.
-        return min(1.0, self.subsonic_coefficient * math.sqrt(
-            max(ratio**self._exp_low - ratio**self._exp_high, 0.0)))
+        self.max_slope = slope
 
     def __call__(self, ratio: float) -> float:
         """Return f(p_r).
@@ -69,11 +111,7 @@ class FlowFunction:
         float
             f in [0, 1]: 1 when choked, 0 at p_r = 1.
         """
-        if ratio <= self.critical_ratio:
-            return 1.0
-        if ratio > self._linear_ratio:
-            return self._linear_slope * (1.0 - ratio)
-        return self._subsonic(ratio)
+        return flow_function(self.constants, ratio)
 
 
 class Valve:
@@ -96,11 +134,13 @@ class Valve:
                                           params.critical_pressure_ratio)
         self.port_width = port_width
         self.max_spool = params.max_spool_displacement
-        self.supply_pressure = params.supply_pressure
-        self.exhaust_pressure = params.exhaust_pressure
-        #: C_d C_0 / sqrt(T_s) of (3.13), in kg/(s Pa m^2).
-        self.coefficient = (params.discharge_coefficient * params.flow_constant
-                            / math.sqrt(params.supply_temperature))
+        # C_d C_0 / sqrt(T_s) of (3.13) times the port width A, in kg/(s Pa m).
+        conductance = (params.discharge_coefficient * params.flow_constant
+                       / math.sqrt(params.supply_temperature)) * port_width
+        #: The constants tuple the kernel functions take.
+        self.constants: Constants = self.flow_function.constants + (
+            conductance, params.max_spool_displacement, params.supply_pressure,
+            params.exhaust_pressure)
 
     def opening_area(self, spool: float) -> float:
         """Return the opening area A |X| in m^2 for a spool displacement in m."""
@@ -121,31 +161,4 @@ class Valve:
         float
             Mass flow in kg/s, positive into the chamber.
         """
-        if spool > 0.0:
-            port_pressure = self.supply_pressure
-        elif spool < 0.0:
-            port_pressure = self.exhaust_pressure
-        else:
-            return 0.0
-        conductance = self.coefficient * self.port_width * min(abs(spool), self.max_spool)
-        if port_pressure >= chamber_pressure:
-            return conductance * port_pressure * self.flow_function(
-                chamber_pressure / port_pressure)
-        return -conductance * chamber_pressure * self.flow_function(
-            port_pressure / chamber_pressure)
-
-    def max_flow_slope(self, spool: float) -> float:
-        """Return a bound on |d(mass_flow)/d(chamber_pressure)| in kg/(s Pa).
-
-        Parameters
-        ----------
-        spool : float
-            Signed spool displacement X in m.
-
-        Returns
-        -------
-        float
-            The bound, reached on the laminar band of f; 0 when the valve is closed.
-        """
-        return self.coefficient * self.opening_area(spool) * (
-            self.flow_function.max_slope + 1.0)
+        return mass_flow(self.constants, spool, chamber_pressure)

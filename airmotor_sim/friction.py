@@ -11,7 +11,30 @@ from __future__ import annotations
 
 import math
 
+from airmotor_sim.jit import kernel
 from airmotor_sim.params import MotorParams
+
+#: Layout of the friction constants tuple.
+FR_STICTION, FR_COULOMB, FR_VISCOUS = range(3)
+
+Constants = tuple[float, ...]
+
+
+@kernel
+def holds(c: Constants, applied_torque: float) -> bool:
+    """Return True if a resting rotor stays stuck: |drive + load torque| <= M_c."""
+    return abs(applied_torque) <= c[FR_STICTION]
+
+
+@kernel
+def sliding_torque(c: Constants, omega: float, applied_torque: float) -> float:
+    """Return the friction torque of a sliding rotor in N m, opposing the motion.
+
+    At exactly omega = 0 (the instant of breakaway) the motion starts in the direction
+    of the applied torque.
+    """
+    direction = omega if omega != 0.0 else applied_torque
+    return math.copysign(c[FR_COULOMB], direction) + c[FR_VISCOUS] * omega
 
 
 class StickSlipFriction:
@@ -26,8 +49,10 @@ class StickSlipFriction:
 
     def __init__(self, params: MotorParams) -> None:
         self.stiction = params.stiction_torque
-        self.coulomb = params.coulomb_ratio * params.stiction_torque
-        self.viscous = params.viscous_friction
+        #: The constants tuple the kernel functions take.
+        self.constants: Constants = (params.stiction_torque,
+                                     params.coulomb_ratio * params.stiction_torque,
+                                     params.viscous_friction)
 
     def holds(self, applied_torque: float) -> bool:
         """Return True if a resting rotor stays stuck under this applied torque.
@@ -42,7 +67,7 @@ class StickSlipFriction:
         bool
             True when |applied_torque| <= M_c.
         """
-        return abs(applied_torque) <= self.stiction
+        return holds(self.constants, applied_torque)
 
     def sliding_torque(self, omega: float, applied_torque: float) -> float:
         """Return the friction torque of a sliding rotor, opposing the motion.
@@ -50,8 +75,7 @@ class StickSlipFriction:
         Parameters
         ----------
         omega : float
-            Rotor speed in rad/s. At exactly 0 (the instant of breakaway) the motion
-            starts in the direction of the applied torque.
+            Rotor speed in rad/s.
         applied_torque : float
             Drive plus load torque in N m.
 
@@ -60,5 +84,4 @@ class StickSlipFriction:
         float
             Friction torque in N m, to be subtracted from the applied torque.
         """
-        direction = omega if omega != 0.0 else applied_torque
-        return math.copysign(self.coulomb, direction) + self.viscous * omega
+        return sliding_torque(self.constants, omega, applied_torque)

@@ -25,7 +25,53 @@ from __future__ import annotations
 
 import math
 
+from airmotor_sim.jit import kernel
 from airmotor_sim.params import MotorParams
+
+#: Layout of the geometry constants tuple used by the kernel functions.
+(G_SECTOR_ANGLE, G_ALPHA, G_HALF_LK, G_QUARTER_LE2, G_LBE, G_D0, G_D2, G_D1,
+ G_TOTAL_VOLUME, G_OFFSET) = range(10)
+
+Constants = tuple[float, ...]
+
+
+@kernel
+def primitive(g: Constants, theta: float) -> float:
+    """Return F(theta) = 1/2 L K theta + 1/4 L e^2 sin 2theta + L B e sin theta, in m^3."""
+    return (g[G_HALF_LK] * theta + g[G_QUARTER_LE2] * math.sin(2.0 * theta)
+            + g[G_LBE] * math.sin(theta))
+
+
+@kernel
+def sector_of(g: Constants, phi: float, a_drives: bool) -> int:
+    """Return the sector index j containing phi (see :meth:`ChamberGeometry.sector_of`)."""
+    if a_drives:
+        return int(math.floor((phi + g[G_ALPHA]) / g[G_SECTOR_ANGLE]))
+    return int(math.ceil((phi - g[G_ALPHA]) / g[G_SECTOR_ANGLE]))
+
+
+@kernel
+def sector_bounds(g: Constants, sector: int, a_drives: bool) -> tuple[float, float]:
+    """Return the global angles (lower, upper) of the vane passages bounding a sector."""
+    width = g[G_SECTOR_ANGLE]
+    start = -g[G_ALPHA] if a_drives else g[G_ALPHA] - width
+    low = start + sector * width
+    return low, low + width
+
+
+@kernel
+def volumes(g: Constants, phi: float, sector: int,
+            a_drives: bool) -> tuple[float, float, float]:
+    """Return V_a, V_b (m^3) and dV_a/dphi (m^3/rad), (3.5)-(3.8) and their mirror image."""
+    psi = phi - sector * g[G_SECTOR_ANGLE]
+    if not a_drives:
+        psi = -psi
+    driving = (g[G_HALF_LK] * psi + g[G_QUARTER_LE2] * math.sin(2.0 * psi)
+               + g[G_LBE] * math.sin(psi) + g[G_OFFSET])
+    slope = g[G_D0] + g[G_D2] * math.cos(2.0 * psi) + g[G_D1] * math.cos(psi)   # (3.7)
+    if a_drives:
+        return driving, g[G_TOTAL_VOLUME] - driving, slope
+    return g[G_TOTAL_VOLUME] - driving, driving, slope
 
 
 class ChamberGeometry:
@@ -44,23 +90,22 @@ class ChamberGeometry:
         self.alpha = params.sealing_angle
         length, radius_b, ecc = params.vane_length, params.body_radius, params.eccentricity
         k_area = radius_b**2 - params.rotor_radius**2
-        self._half_lk = 0.5 * length * k_area
-        self._quarter_le2 = 0.25 * length * ecc**2
-        self._lbe = length * radius_b * ecc
-        # Coefficients of (3.7): dF/dtheta = c0 + c2 cos(2 theta) + c1 cos(theta).
-        self._d0 = 0.5 * length * k_area
-        self._d2 = 0.5 * length * ecc**2
-        self._d1 = length * radius_b * ecc
         #: Total volume pi L K of both chambers; V_a + V_b equals it at every angle.
         self.total_volume = math.pi * length * k_area
+        # Coefficients of F (3.5) and of dF/dtheta = d0 + d2 cos 2theta + d1 cos theta (3.7).
+        shape = (self.sector_angle, self.alpha, 0.5 * length * k_area, 0.25 * length * ecc**2,
+                 length * radius_b * ecc, 0.5 * length * k_area, 0.5 * length * ecc**2,
+                 length * radius_b * ecc, self.total_volume, 0.0)
         #: Volume V_m of one cell between two vanes at the balance position (3.3).
-        self.cell_volume = self.primitive(self.sector_angle) - self.primitive(0.0)
+        self.cell_volume = primitive(shape, self.sector_angle) - primitive(shape, 0.0)
         self.isolated_cells = math.floor((math.pi - 2.0 * self.alpha) / self.sector_angle)
         if self.sector_angle > math.pi / 2 - self.alpha:
             self.isolated_volume = 0.0
         else:
             self.isolated_volume = 0.5 * self.cell_volume * self.isolated_cells
-        self._offset = self.isolated_volume - self.primitive(-math.pi)
+        #: The constants tuple the kernel functions take.
+        self.constants: Constants = shape[:G_OFFSET] + (
+            self.isolated_volume - primitive(shape, -math.pi),)
 
     def primitive(self, theta: float) -> float:
         """Return F(theta), the swept volume primitive behind (3.5).
@@ -75,8 +120,7 @@ class ChamberGeometry:
         float
             F(theta) in m^3.
         """
-        return (self._half_lk * theta + self._quarter_le2 * math.sin(2.0 * theta)
-                + self._lbe * math.sin(theta))
+        return primitive(self.constants, theta)
 
     def sector_of(self, phi: float, a_drives: bool) -> int:
         """Return the sector index j that contains the angle phi.
@@ -94,9 +138,7 @@ class ChamberGeometry:
             j with psi = phi - j 2pi/N in [-alpha, -alpha + 2pi/N) (A drives) or in
             (alpha - 2pi/N, alpha] (B drives).
         """
-        if a_drives:
-            return math.floor((phi + self.alpha) / self.sector_angle)
-        return math.ceil((phi - self.alpha) / self.sector_angle)
+        return sector_of(self.constants, phi, a_drives)
 
     def sector_bounds(self, sector: int, a_drives: bool) -> tuple[float, float]:
         """Return the angles (lower, upper) in rad where sector ``sector`` ends.
@@ -113,9 +155,7 @@ class ChamberGeometry:
         tuple[float, float]
             The global angles of the two vane passages that bound the sector.
         """
-        start = -self.alpha if a_drives else self.alpha - self.sector_angle
-        low = start + sector * self.sector_angle
-        return low, low + self.sector_angle
+        return sector_bounds(self.constants, sector, a_drives)
 
     def volumes(self, phi: float, sector: int, a_drives: bool) -> tuple[float, float, float]:
         """Return V_a, V_b and dV_a/dphi, equations (3.5)-(3.8) and their mirror image.
@@ -134,15 +174,7 @@ class ChamberGeometry:
         tuple[float, float, float]
             V_a and V_b in m^3, dV_a/dphi in m^3/rad (dV_b/dphi = -dV_a/dphi, (3.8)).
         """
-        psi = phi - sector * self.sector_angle
-        if not a_drives:
-            psi = -psi
-        driving = (self._half_lk * psi + self._quarter_le2 * math.sin(2.0 * psi)
-                   + self._lbe * math.sin(psi) + self._offset)
-        slope = self._d0 + self._d2 * math.cos(2.0 * psi) + self._d1 * math.cos(psi)
-        if a_drives:
-            return driving, self.total_volume - driving, slope
-        return self.total_volume - driving, driving, slope
+        return volumes(self.constants, phi, sector, a_drives)
 
     def minimum_volume(self, samples: int = 512) -> float:
         """Return the smallest chamber volume over one sector (either chamber).

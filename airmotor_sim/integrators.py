@@ -29,118 +29,252 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, AirMotorModel, Mode, MotorState,
-                                ValveCommand, Vector, driving_chamber)
+from airmotor_sim import flow, friction, geometry
+from airmotor_sim.jit import kernel
+from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, AirMotorModel, Constants, Mode,
+                                MotorState, ValveCommand, Vector, applied_torque_k,
+                                derivatives_k, driving_chamber_k, pressure_stiffness_k,
+                                stuck_k, volume_jump_k)
 
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
 RK4_STABLE_STEP = 2.0
 
-PASSAGE_UP = 'passage_up'
-PASSAGE_DOWN = 'passage_down'
-ZERO_SPEED = 'zero_speed'
-BREAKAWAY = 'breakaway'
+#: Event kinds.
+PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY = range(4)
+#: The kinds armed while the rotor slides, and while it is stuck.
+SLIDING_EVENTS = (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED)
+STUCK_EVENTS = (BREAKAWAY,)
 
 
 class NonFiniteStateError(FloatingPointError):
     """The integration produced a non-finite or non-positive-pressure state."""
 
 
-def _rk4_step(model: AirMotorModel, x: Vector, mode: Mode, command: ValveCommand,
-              h: float) -> Vector:
-    f = model.derivatives
-    k1 = f(x, mode, command)
-    half = 0.5 * h
-    k2 = f(tuple(a + half * b for a, b in zip(x, k1)), mode, command)
-    k3 = f(tuple(a + half * b for a, b in zip(x, k2)), mode, command)
-    k4 = f(tuple(a + h * b for a, b in zip(x, k3)), mode, command)
-    sixth = h / 6.0
-    return tuple(a + sixth * (b1 + 2.0 * (b2 + b3) + b4)
-                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+@kernel
+def _axpy(x: Vector, h: float, k: Vector) -> Vector:
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
+            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7])
 
 
-def motion_direction(model: AirMotorModel, x: Vector, mode: Mode,
-                     command: ValveCommand) -> float:
+@kernel
+def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+             valve_a: float, valve_b: float, load: float, h: float) -> Vector:
+    """Return the classical fourth-order Runge-Kutta step of size h from x."""
+    k1 = derivatives_k(c, x, sector, a_drives, stuck, valve_a, valve_b, load)
+    k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, valve_a, valve_b,
+                       load)
+    k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, valve_a, valve_b,
+                       load)
+    k4 = derivatives_k(c, _axpy(x, h, k3), sector, a_drives, stuck, valve_a, valve_b, load)
+    s = h / 6.0
+    return (x[0] + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            x[1] + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            x[2] + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+            x[3] + s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+            x[4] + s * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+            x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+            x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]))
+
+
+@kernel
+def motion_direction(c: Constants, x: Vector, sector: int, a_drives: bool,
+                     load: float) -> float:
     """Return +1 or -1, the direction the rotor moves (or starts to move) in."""
-    omega = x[OMEGA]
-    if omega != 0.0:
-        return math.copysign(1.0, omega)
-    return math.copysign(1.0, model.applied_torque(x, mode, command))
+    if x[OMEGA] != 0.0:
+        return math.copysign(1.0, x[OMEGA])
+    return math.copysign(1.0, applied_torque_k(c, x, sector, a_drives, load))
 
 
-def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
-                    command: ValveCommand) -> dict[str, Callable[[Vector], float]]:
-    """Return the guard functions that are armed in ``mode``, by event kind.
-
-    Each guard is negative before its event and crosses zero upwards at it.
+@kernel
+def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direction: float,
+          load: float) -> float:
+    """Return the guard of an event: negative before it, crossing zero upwards at it.
 
     Parameters
     ----------
-    model : AirMotorModel
-        The model.
-    x0 : tuple of float
-        State at the start of the interval (sets the direction of motion).
-    mode : Mode
-        Discrete state over the interval.
-    command : ValveCommand
-        Inputs over the interval.
+    c : tuple
+        Model constants.
+    kind : int
+        PASSAGE_UP or PASSAGE_DOWN (phi leaves the sector), ZERO_SPEED (a sliding rotor
+        reaches omega = 0 moving in ``direction``), BREAKAWAY (a stuck rotor's applied
+        torque exceeds M_c).
+    x : tuple of float
+        Continuous state.
+    sector, a_drives : int, bool
+        Discrete state.
+    direction : float
+        Direction of motion at the start of the interval (+1 or -1).
+    load : float
+        Load torque in N m.
 
     Returns
     -------
-    dict
-        ``{kind: g(x)}`` for the kinds PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED (sliding)
-        or BREAKAWAY (stuck).
+    float
+        The guard value.
     """
-    if mode.stuck:
-        stiction = model.friction.stiction
-        return {BREAKAWAY: lambda x: abs(model.applied_torque(x, mode, command)) - stiction}
-    low, high = model.geometry.sector_bounds(mode.sector, mode.a_drives)
-    direction = motion_direction(model, x0, mode, command)
-    return {
-        PASSAGE_UP: lambda x: x[PHI] - high,
-        PASSAGE_DOWN: lambda x: low - x[PHI],
-        ZERO_SPEED: lambda x: -direction * x[OMEGA],
-    }
+    if kind == PASSAGE_UP:
+        return x[PHI] - geometry.sector_bounds(c[0], sector, a_drives)[1]
+    if kind == PASSAGE_DOWN:
+        return geometry.sector_bounds(c[0], sector, a_drives)[0] - x[PHI]
+    if kind == ZERO_SPEED:
+        return -direction * x[OMEGA]
+    return abs(applied_torque_k(c, x, sector, a_drives, load)) - c[3][friction.FR_STICTION]
 
 
-def apply_event(model: AirMotorModel, kind: str, x: Vector, mode: Mode,
-                command: ValveCommand) -> tuple[Vector, Mode]:
-    """Apply the transition of one event at the state where it occurs.
+@kernel
+def apply_event_k(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool,
+                  load: float) -> tuple[Vector, int, bool]:
+    """Return (x, sector, stuck) after the transition of an event at state x."""
+    if kind == PASSAGE_UP or kind == PASSAGE_DOWN:
+        new_sector = sector + 1 if kind == PASSAGE_UP else sector - 1
+        return volume_jump_k(c, x, sector, a_drives, new_sector, a_drives), new_sector, False
+    if kind == ZERO_SPEED:
+        x = (x[0], 0.0, x[2], x[3], x[4], x[5], x[6], x[7])
+        return x, sector, stuck_k(c, x, sector, a_drives, load)
+    return x, sector, False
 
-    Parameters
-    ----------
-    model : AirMotorModel
-        The model.
-    kind : str
-        PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED or BREAKAWAY.
-    x : tuple of float
-        Continuous state at the event.
-    mode : Mode
-        Discrete state before the event.
-    command : ValveCommand
-        Current inputs.
+
+@kernel
+def apply_command_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+                    valve_a: float, valve_b: float,
+                    load: float) -> tuple[Vector, int, bool, bool]:
+    """Return (x, sector, a_drives, stuck) brought in line with new inputs.
+
+    A change of driving chamber changes the volume functions at fixed phi (the isolated
+    cells change owner); it is applied as a volume jump. Stiction is re-evaluated for
+    the new drive and load torque.
+    """
+    new_a_drives = driving_chamber_k(valve_a, valve_b, a_drives)
+    if new_a_drives != a_drives:
+        new_sector = geometry.sector_of(c[0], x[PHI], new_a_drives)
+        x = volume_jump_k(c, x, sector, a_drives, new_sector, new_a_drives)
+        sector, a_drives = new_sector, new_a_drives
+    return x, sector, a_drives, stuck_k(c, x, sector, a_drives, load)
+
+
+@kernel
+def _finite(x: Vector) -> bool:
+    return (math.isfinite(x[PHI] + x[OMEGA] + x[P_A] + x[P_B] + x[4] + x[5] + x[6] + x[7])
+            and x[P_A] > 0.0 and x[P_B] > 0.0)
+
+
+@kernel
+def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int,
+          a_drives: bool, stuck: bool, valve_a: float, valve_b: float, load: float,
+          direction: float, tolerance: float) -> tuple[float, Vector]:
+    """Illinois regula falsi on tau -> guard(RK4 step of size tau from x0), in (0, h]."""
+    lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
+    hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
+    if g_lo >= 0.0:
+        return 0.0, x0
+    side = 0
+    while hi - lo > tolerance:
+        tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        if not lo < tau < hi:
+            tau = 0.5 * (lo + hi)
+        x_tau = rk4_step(c, x0, sector, a_drives, stuck, valve_a, valve_b, load, tau)
+        g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
+        if g_tau > 0.0:
+            hi, g_hi, x_hi = tau, g_tau, x_tau
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = tau, g_tau
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+            if g_tau == 0.0:
+                return tau, x_tau
+    return hi, x_hi
+
+
+@kernel
+def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+              valve_a: float, valve_b: float, load: float, duration: float, max_step: float,
+              tolerance: float) -> tuple[bool, Vector, int, bool, bool, float]:
+    """Integrate over ``duration`` with RK4, split at events; see FixedStepIntegrator.
 
     Returns
     -------
     tuple
-        The continuous state and the discrete state after the event.
+        (ok, x, sector, a_drives, stuck, elapsed): ``ok`` is False if a step gave a
+        non-finite state or a non-positive pressure, then x is that state and elapsed
+        the time at which it happened.
     """
-    if kind in (PASSAGE_UP, PASSAGE_DOWN):
-        step = 1 if kind == PASSAGE_UP else -1
-        new = Mode(mode.sector + step, mode.a_drives, mode.stuck)
-        return model.volume_jump(x, mode, new), new
-    if kind == ZERO_SPEED:
-        x = x[:OMEGA] + (0.0,) + x[OMEGA + 1:]
-        return x, model.settle_mode(x, mode, command)
-    return x, Mode(mode.sector, mode.a_drives, stuck=False)
+    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
+                                                 valve_b, load)
+    done = 0.0
+    while done < duration:
+        v_a, v_b, _ = geometry.volumes(c[0], x[PHI], sector, a_drives)
+        stiffness = pressure_stiffness_k(c, v_a, v_b, valve_a, valve_b)
+        h = min(max_step, duration - done)
+        if stiffness * h > RK4_STABLE_STEP:
+            h = RK4_STABLE_STEP / stiffness
+        x1 = rk4_step(c, x, sector, a_drives, stuck, valve_a, valve_b, load, h)
+        if not _finite(x1):
+            return False, x1, sector, a_drives, stuck, done
+        direction = motion_direction(c, x, sector, a_drives, load)
+        first_kind, first_tau, first_x = -1, h, x1
+        for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
+            if (kind == BREAKAWAY) != stuck:
+                continue
+            if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
+                tau, x_tau = _root(c, kind, x, x1, h, sector, a_drives, stuck, valve_a,
+                                   valve_b, load, direction, tolerance)
+                if first_kind < 0 or tau < first_tau:
+                    first_kind, first_tau, first_x = kind, tau, x_tau
+        if first_kind < 0:
+            x = x1
+            done += h
+        else:
+            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
+            done += first_tau
+    return True, x, sector, a_drives, stuck, duration
+
+
+#: Columns of the sample rows written by :meth:`FixedStepIntegrator.sample`.
+SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a',
+                  'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted')
+
+
+@kernel
+def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: int,
+                  a_drives: bool, valve_a: float, valve_b: float) -> None:
+    v_a, v_b, slope = geometry.volumes(c[0], x[PHI], sector, a_drives)
+    row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
+    row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
+    row[8] = flow.mass_flow(c[1], valve_a, x[P_A])
+    row[9] = flow.mass_flow(c[2], valve_b, x[P_B])
+    row[10], row[11], row[12], row[13] = x[4], x[5], x[6], x[7]
+
+
+@kernel
+def sample_k(c: Constants, t: float, x: Vector, sector: int, a_drives: bool, stuck: bool,
+             valve_a: float, valve_b: float, load: float, interval: float, rows: np.ndarray,
+             max_step: float, tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
+    """Advance ``len(rows) - 1`` intervals, writing a SAMPLE_COLUMNS row at each end.
+
+    Returns (ok, x, sector, a_drives, stuck, rows written); on a non-finite state ``ok``
+    is False and x is the offending state.
+    """
+    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
+                                                 valve_b, load)
+    _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+    for i in range(1, rows.shape[0]):
+        ok, x, sector, a_drives, stuck, _ = advance_k(
+            c, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, max_step,
+            tolerance)
+        if not ok:
+            return False, x, sector, a_drives, stuck, i
+        _write_sample(c, rows[i], t + i * interval, x, sector, a_drives, valve_a, valve_b)
+    return True, x, sector, a_drives, stuck, rows.shape[0]
 
 
 def apply_command(model: AirMotorModel, state: MotorState,
                   command: ValveCommand) -> MotorState:
-    """Bring a state's discrete part in line with new inputs.
-
-    A change of driving chamber changes the volume functions at fixed phi (the
-    isolated cells change owner), which is applied as a volume jump; the stiction mode
-    is re-evaluated for the new load and drive torque.
+    """Bring a state's discrete part in line with new inputs (see apply_command_k).
 
     Parameters
     ----------
@@ -156,15 +290,68 @@ def apply_command(model: AirMotorModel, state: MotorState,
     MotorState
         The state the integration continues from.
     """
-    x, mode = state.x, state.mode
-    a_drives = driving_chamber(command, mode.a_drives)
-    if a_drives != mode.a_drives:
-        new = Mode(model.geometry.sector_of(x[PHI], a_drives), a_drives, mode.stuck)
-        x, mode = model.volume_jump(x, mode, new), new
-    mode = model.settle_mode(x, mode, command)
-    if x is state.x and mode is state.mode:
-        return state
-    return MotorState(state.t, x, mode)
+    mode = state.mode
+    x, sector, a_drives, stuck = apply_command_k(
+        model.constants, state.x, mode.sector, mode.a_drives, mode.stuck, command.valve_a,
+        command.valve_b, command.load_torque)
+    if (sector, a_drives, stuck) == (mode.sector, mode.a_drives, mode.stuck):
+        return MotorState(state.t, x, mode)
+    return MotorState(state.t, x, Mode(sector, a_drives, stuck))
+
+
+def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
+                    command: ValveCommand) -> dict[int, Callable[[Vector], float]]:
+    """Return the guard functions armed in ``mode``, by event kind (for solve_ivp).
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model.
+    x0 : tuple of float
+        State at the start of the interval (sets the direction of motion).
+    mode : Mode
+        Discrete state over the interval.
+    command : ValveCommand
+        Inputs over the interval.
+
+    Returns
+    -------
+    dict
+        ``{kind: g(x)}``; each g is negative before its event and crosses zero upwards.
+    """
+    c, load = model.constants, command.load_torque
+    direction = motion_direction(c, x0, mode.sector, mode.a_drives, load)
+    kinds = STUCK_EVENTS if mode.stuck else SLIDING_EVENTS
+    return {kind: (lambda x, kind=kind: guard(c, kind, x, mode.sector, mode.a_drives,
+                                              direction, load))
+            for kind in kinds}
+
+
+def apply_event(model: AirMotorModel, kind: int, x: Vector, mode: Mode,
+                command: ValveCommand) -> tuple[Vector, Mode]:
+    """Apply the transition of one event at the state where it occurs.
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model.
+    kind : int
+        PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED or BREAKAWAY.
+    x : tuple of float
+        Continuous state at the event.
+    mode : Mode
+        Discrete state before the event.
+    command : ValveCommand
+        Current inputs.
+
+    Returns
+    -------
+    tuple
+        The continuous state and the discrete state after the event.
+    """
+    x, sector, stuck = apply_event_k(model.constants, kind, x, mode.sector, mode.a_drives,
+                                     command.load_torque)
+    return x, Mode(sector, mode.a_drives, stuck)
 
 
 @dataclass(frozen=True)
@@ -209,73 +396,62 @@ class FixedStepIntegrator:
             If a step produced a non-finite value or a non-positive pressure; the
             caller decides how to recover (the input state is never modified).
         """
-        model = self.model
-        state = apply_command(model, state, command)
-        x, mode = state.x, state.mode
-        remaining = duration
-        while remaining > 0.0:
-            v_a, v_b, _ = model.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
-            stiffness = model.pressure_stiffness((v_a, v_b), command)
-            h = min(self.max_step, remaining)
-            if stiffness * h > RK4_STABLE_STEP:
-                h = RK4_STABLE_STEP / stiffness
-            x1 = _rk4_step(model, x, mode, command, h)
-            if not (math.isfinite(x1[P_A] + x1[P_B] + x1[OMEGA] + x1[PHI])
-                    and x1[P_A] > 0.0 and x1[P_B] > 0.0):
-                raise NonFiniteStateError(
-                    f'non-finite or non-positive state at t = {state.t + duration - remaining:.6f} s:'
-                    f' phi={x1[PHI]!r}, omega={x1[OMEGA]!r}, p_a={x1[P_A]!r}, p_b={x1[P_B]!r}')
-            guards = event_functions(model, x, mode, command)
-            fired = [(kind, g) for kind, g in guards.items() if g(x1) > 0.0]
-            if not fired:
-                x = x1
-                remaining -= h
-                continue
-            tau, x, kind = self._locate(x, mode, command, h, x1, fired)
-            x, mode = apply_event(model, kind, x, mode, command)
-            remaining -= tau
-        if remaining < 0.0:
-            remaining = 0.0
-        return MotorState(state.t + duration, x, mode)
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, elapsed = advance_k(
+            self.model.constants, state.x, mode.sector, mode.a_drives, mode.stuck,
+            command.valve_a, command.valve_b, command.load_torque, duration, self.max_step,
+            self.event_tolerance)
+        return _result(ok, state, state.t + duration, state.t + elapsed, x,
+                       (sector, a_drives, stuck))
 
-    def _locate(self, x0: Vector, mode: Mode, command: ValveCommand, h: float, x1: Vector,
-                fired: list[tuple[str, Callable[[Vector], float]]]
-                ) -> tuple[float, Vector, str]:
-        """Find the earliest event in (0, h]: its time, the state there and its kind."""
-        best = None
-        for kind, g in fired:
-            tau, x_tau = self._root(x0, mode, command, h, x1, g)
-            if best is None or tau < best[0]:
-                best = (tau, x_tau, kind)
-        return best
+    def sample(self, state: MotorState, command: ValveCommand, interval: float,
+               count: int) -> tuple[np.ndarray, MotorState]:
+        """Advance ``count`` intervals in one call, recording a row after each.
 
-    def _root(self, x0: Vector, mode: Mode, command: ValveCommand, h: float, x1: Vector,
-              g: Callable[[Vector], float]) -> tuple[float, Vector]:
-        """Illinois regula falsi on tau -> g(RK4 step of size tau from x0)."""
-        lo, g_lo = 0.0, g(x0)
-        hi, g_hi, x_hi = h, g(x1), x1
-        if g_lo >= 0.0:
-            return 0.0, x0
-        side = 0
-        while hi - lo > self.event_tolerance:
-            tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
-            if not lo < tau < hi:
-                tau = 0.5 * (lo + hi)
-            x_tau = _rk4_step(self.model, x0, mode, command, tau)
-            g_tau = g(x_tau)
-            if g_tau > 0.0:
-                hi, g_hi, x_hi = tau, g_tau, x_tau
-                if side == 1:
-                    g_lo *= 0.5
-                side = 1
-            else:
-                lo, g_lo = tau, g_tau
-                if side == -1:
-                    g_hi *= 0.5
-                side = -1
-                if g_tau == 0.0:
-                    return tau, x_tau
-        return hi, x_hi
+        Parameters
+        ----------
+        state : MotorState
+            Start state.
+        command : ValveCommand
+            Inputs, constant over the run.
+        interval : float
+            Sample interval in s.
+        count : int
+            Number of intervals.
+
+        Returns
+        -------
+        rows : numpy.ndarray
+            Shape (count + 1, len(SAMPLE_COLUMNS)); row 0 is the start state.
+        final : MotorState
+            The state at ``state.t + count * interval``.
+
+        Raises
+        ------
+        NonFiniteStateError
+            As :meth:`advance`.
+        """
+        rows = np.empty((count + 1, len(SAMPLE_COLUMNS)))
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, written = sample_k(
+            self.model.constants, state.t, state.x, mode.sector, mode.a_drives, mode.stuck,
+            command.valve_a, command.valve_b, command.load_torque, interval, rows,
+            self.max_step, self.event_tolerance)
+        t_end = state.t + count * interval
+        return rows, _result(ok, state, t_end, state.t + written * interval, x,
+                             (sector, a_drives, stuck))
+
+
+def _result(ok: bool, start: MotorState, t: float, t_failed: float, x: Vector,
+            mode: tuple[int, bool, bool]) -> MotorState:
+    """Wrap a kernel's result as a MotorState, or raise NonFiniteStateError."""
+    if not ok:
+        raise NonFiniteStateError(
+            f'non-finite or non-positive state at t = {t_failed:.6f} s: '
+            f'phi={x[PHI]!r}, omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
+    old = start.mode
+    new = old if mode == (old.sector, old.a_drives, old.stuck) else Mode(*mode)
+    return MotorState(t, x, new)
 
 
 @dataclass(frozen=True)

@@ -36,15 +36,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from airmotor_sim import flow, friction, geometry
 from airmotor_sim.flow import Valve
 from airmotor_sim.friction import StickSlipFriction
 from airmotor_sim.geometry import ChamberGeometry
+from airmotor_sim.jit import kernel
 from airmotor_sim.params import MotorParams
 
 PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
 STATE_SIZE = 8
 
 Vector = tuple[float, ...]
+
+#: Layout of the thermodynamic and inertial constants tuple.
+TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE = range(4)
+#: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples.
+Constants = tuple[tuple[float, ...], ...]
 
 
 @dataclass(frozen=True)
@@ -152,6 +159,15 @@ class MotorOutputs:
     mdot_b: float
 
 
+@kernel
+def driving_chamber_k(valve_a: float, valve_b: float, a_drives: bool) -> bool:
+    """Return True if A drives: the chamber on supply drives; if neither or both, no change."""
+    a_on_supply = valve_a > 0.0
+    if a_on_supply != (valve_b > 0.0):
+        return a_on_supply
+    return a_drives
+
+
 def driving_chamber(command: ValveCommand, a_drives: bool) -> bool:
     """Return True if chamber A drives under ``command``.
 
@@ -170,11 +186,86 @@ def driving_chamber(command: ValveCommand, a_drives: bool) -> bool:
     bool
         True if A drives, False if B drives.
     """
-    a_on_supply = command.valve_a > 0.0
-    b_on_supply = command.valve_b > 0.0
-    if a_on_supply != b_on_supply:
-        return a_on_supply
-    return a_drives
+    return driving_chamber_k(command.valve_a, command.valve_b, a_drives)
+
+
+@kernel
+def applied_torque_k(c: Constants, x: Vector, sector: int, a_drives: bool,
+                     load_torque: float) -> float:
+    """Return drive torque M = (P_a - P_b) dV_a/dphi plus the load torque, in N m."""
+    slope = geometry.volumes(c[0], x[PHI], sector, a_drives)[2]
+    return (x[P_A] - x[P_B]) * slope + load_torque
+
+
+@kernel
+def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: float) -> bool:
+    """Return True if the rotor is at rest and stiction holds it."""
+    return x[OMEGA] == 0.0 and friction.holds(
+        c[3], applied_torque_k(c, x, sector, a_drives, load_torque))
+
+
+@kernel
+def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+                  valve_a: float, valve_b: float, load_torque: float) -> Vector:
+    """Return dx/dt; see :meth:`AirMotorModel.derivatives`."""
+    th = c[4]
+    phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
+    v_a, v_b, slope = geometry.volumes(c[0], phi, sector, a_drives)
+    w_a = flow.mass_flow(c[1], valve_a, p_a)
+    w_b = flow.mass_flow(c[2], valve_b, p_b)
+    if stuck:
+        dphi = 0.0
+        domega = 0.0
+    else:
+        applied = (p_a - p_b) * slope + load_torque
+        dphi = omega
+        domega = (applied - friction.sliding_torque(c[3], omega, applied)) * th[TH_INV_INERTIA]
+    dva_dt = slope * dphi
+    k, krt = th[TH_K], th[TH_KRT]
+    dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
+    dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
+    supplied = 0.0
+    exhausted = 0.0
+    if valve_a > 0.0:
+        supplied += w_a
+    elif valve_a < 0.0:
+        exhausted -= w_a
+    if valve_b > 0.0:
+        supplied += w_b
+    elif valve_b < 0.0:
+        exhausted -= w_b
+    return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+
+
+@kernel
+def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
+                  new_sector: int, new_a_drives: bool) -> Vector:
+    """Return the state after the volumes jump; see :meth:`AirMotorModel.volume_jump`."""
+    phi = x[PHI]
+    v_a0, v_b0, _ = geometry.volumes(c[0], phi, old_sector, old_a_drives)
+    v_a1, v_b1, _ = geometry.volumes(c[0], phi, new_sector, new_a_drives)
+    p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
+    if c[4][TH_CONSERVATIVE] == 0.0:
+        m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
+    elif v_a1 < v_a0:
+        cell = v_a0 - v_a1
+        moved = m_a * cell / v_a0
+        m_a, m_b = m_a - moved, m_b + moved
+        p_b = (p_b * v_b0 + p_a * cell) / v_b1
+    else:
+        cell = v_b0 - v_b1
+        moved = m_b * cell / v_b0
+        m_a, m_b = m_a + moved, m_b - moved
+        p_a = (p_a * v_a0 + p_b * cell) / v_a1
+    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+
+
+@kernel
+def pressure_stiffness_k(c: Constants, v_a: float, v_b: float, valve_a: float,
+                         valve_b: float) -> float:
+    """Return the bound k R T_s |dw/dP| / V on the pressure eigenvalues, in 1/s."""
+    return c[4][TH_KRT] * max(flow.max_flow_slope(c[1], valve_a) / v_a,
+                              flow.max_flow_slope(c[2], valve_b) / v_b)
 
 
 class AirMotorModel:
@@ -193,10 +284,12 @@ class AirMotorModel:
         self.valve_b = Valve(params, params.port_width_b)
         self.friction = StickSlipFriction(params)
         self.conservative = params.vane_transition == 'conservative'
-        self._k = params.heat_capacity_ratio
-        self._krt = params.heat_capacity_ratio * params.gas_constant * params.supply_temperature
         self._rt = params.gas_constant * params.supply_temperature
-        self._inv_inertia = 1.0 / params.inertia
+        thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
+                  1.0 / params.inertia, 1.0 if self.conservative else 0.0)
+        #: The constants tuple the kernel functions take.
+        self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
+                                     self.valve_b.constants, self.friction.constants, thermo)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -224,8 +317,8 @@ class AirMotorModel:
 
     def applied_torque(self, x: Vector, mode: Mode, command: ValveCommand) -> float:
         """Return drive torque plus load torque in N m (friction not included)."""
-        _, _, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
-        return (x[P_A] - x[P_B]) * slope + command.load_torque
+        return applied_torque_k(self.constants, x, mode.sector, mode.a_drives,
+                                command.load_torque)
 
     def settle_mode(self, x: Vector, mode: Mode, command: ValveCommand) -> Mode:
         """Return the stiction mode a state at ``omega = 0`` is in.
@@ -245,7 +338,7 @@ class AirMotorModel:
             ``mode`` with ``stuck`` set: a rotor at rest sticks when friction holds it;
             a moving rotor never sticks.
         """
-        stuck = x[OMEGA] == 0.0 and self.friction.holds(self.applied_torque(x, mode, command))
+        stuck = stuck_k(self.constants, x, mode.sector, mode.a_drives, command.load_torque)
         if stuck == mode.stuck:
             return mode
         return Mode(mode.sector, mode.a_drives, stuck)
@@ -267,24 +360,8 @@ class AirMotorModel:
         tuple of float
             Time derivatives of the eight continuous states.
         """
-        phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
-        v_a, v_b, slope = self.geometry.volumes(phi, mode.sector, mode.a_drives)
-        x_a, x_b = command.valve_a, command.valve_b
-        w_a = self.valve_a.mass_flow(x_a, p_a)
-        w_b = self.valve_b.mass_flow(x_b, p_b)
-        if mode.stuck:
-            dphi = domega = 0.0
-        else:
-            applied = (p_a - p_b) * slope + command.load_torque
-            dphi = omega
-            domega = (applied - self.friction.sliding_torque(omega, applied)) * self._inv_inertia
-        dva_dt = slope * dphi
-        k, krt = self._k, self._krt
-        dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
-        dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
-        supplied = (w_a if x_a > 0.0 else 0.0) + (w_b if x_b > 0.0 else 0.0)
-        exhausted = (-w_a if x_a < 0.0 else 0.0) + (-w_b if x_b < 0.0 else 0.0)
-        return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+        return derivatives_k(self.constants, x, mode.sector, mode.a_drives, mode.stuck,
+                             command.valve_a, command.valve_b, command.load_torque)
 
     def outputs(self, state: MotorState, command: ValveCommand) -> MotorOutputs:
         """Return volumes, torque and mass flows of a state under ``command``.
@@ -329,23 +406,8 @@ class AirMotorModel:
             the cell's gas moves with the cell at the donor's pressure, which conserves
             m_a + m_b and P_a V_a + P_b V_b (internal energy) exactly.
         """
-        phi = x[PHI]
-        v_a0, v_b0, _ = self.geometry.volumes(phi, old.sector, old.a_drives)
-        v_a1, v_b1, _ = self.geometry.volumes(phi, new.sector, new.a_drives)
-        p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
-        if not self.conservative:
-            m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
-        elif v_a1 < v_a0:
-            cell = v_a0 - v_a1
-            moved = m_a * cell / v_a0
-            m_a, m_b = m_a - moved, m_b + moved
-            p_b = (p_b * v_b0 + p_a * cell) / v_b1
-        else:
-            cell = v_b0 - v_b1
-            moved = m_b * cell / v_b0
-            m_a, m_b = m_a + moved, m_b - moved
-            p_a = (p_a * v_a0 + p_b * cell) / v_a1
-        return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+        return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
+                             new.a_drives)
 
     def pressure_stiffness(self, state_volumes: tuple[float, float],
                            command: ValveCommand) -> float:
@@ -365,5 +427,4 @@ class AirMotorModel:
             limit their step to keep the product with the step size small.
         """
         v_a, v_b = state_volumes
-        return self._krt * max(self.valve_a.max_flow_slope(command.valve_a) / v_a,
-                               self.valve_b.max_flow_slope(command.valve_b) / v_b)
+        return pressure_stiffness_k(self.constants, v_a, v_b, command.valve_a, command.valve_b)

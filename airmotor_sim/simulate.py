@@ -9,13 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from airmotor_sim.integrators import FixedStepIntegrator
-from airmotor_sim.model import M_A, M_B, M_EXHAUSTED, M_SUPPLIED, AirMotorModel, ValveCommand
+from airmotor_sim.integrators import SAMPLE_COLUMNS, FixedStepIntegrator
+from airmotor_sim.model import AirMotorModel, ValveCommand
 from airmotor_sim.params import MotorParams
 
 #: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
-CSV_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a', 'mdot_b')
-_EXTRA_COLUMNS = ('m_a', 'm_b', 'm_supplied', 'm_exhausted')
+CSV_COLUMNS = SAMPLE_COLUMNS[:10]
 
 
 @dataclass(frozen=True)
@@ -96,18 +95,9 @@ def simulate(params: MotorParams, command: ValveCommand, duration: float,
     model = AirMotorModel(params)
     integrator = FixedStepIntegrator(model, max_step=solver.max_step)
     samples = int(round(duration / solver.sample_interval))
-    rows = np.empty((samples + 1, len(CSV_COLUMNS) + len(_EXTRA_COLUMNS)))
-    state = model.initial_state()
-    for i in range(samples + 1):
-        if i:
-            state = integrator.advance(state, command, solver.sample_interval)
-        out = model.outputs(state, command)
-        x = state.x
-        rows[i] = (i * solver.sample_interval, state.phi, state.omega, state.p_a, state.p_b,
-                   out.v_a, out.v_b, out.torque, out.mdot_a, out.mdot_b,
-                   x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED])
-    names = CSV_COLUMNS + _EXTRA_COLUMNS
-    return SimulationResult({n: rows[:, i] for i, n in enumerate(names)}, params, command)
+    rows, _ = integrator.sample(model.initial_state(), command, solver.sample_interval, samples)
+    return SimulationResult({n: rows[:, i] for i, n in enumerate(SAMPLE_COLUMNS)}, params,
+                            command)
 
 
 def summarize(result: SimulationResult) -> dict[str, float]:
