@@ -75,7 +75,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--load-torque', type=_finite, default=0.0, metavar='M',
                         help='external load torque in N m (positive in +phi direction)')
     parser.add_argument('--max-step', type=_positive, default=1e-4, metavar='S',
-                        help='largest integration step in s (default 1e-4)')
+                        help='largest integration step in s (default 1e-4; sweep: 1e-3)')
     parser.add_argument('--sample-interval', type=_positive, default=1e-3, metavar='S',
                         help='output sample interval in s (default 1e-3)')
 
@@ -98,6 +98,40 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_axis(item: str) -> tuple[str, list]:
+    name, sep, text = item.partition('=')
+    values = [parse_value(v) for v in text.split(',') if v.strip()]
+    if not sep or not name or not values:
+        raise ParameterError('--vary', item, 'must have the form NAME=V1,V2,...')
+    return name.strip(), values
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    import csv
+    import time
+    from pathlib import Path
+
+    from airmotor_sim.batch import SUMMARY_COLUMNS, grid, run_batch
+
+    base = load_params(args.params, args.overrides)
+    axes = dict(_parse_axis(item) for item in args.vary)
+    points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
+    start = time.perf_counter()
+    summaries = run_batch(cases, args.duration, SolverConfig(args.max_step, args.sample_interval),
+                          args.workers)
+    wall = time.perf_counter() - start
+    path = Path(args.output)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(list(axes) + list(SUMMARY_COLUMNS))
+        for point, summary in zip(points, summaries):
+            writer.writerow([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS])
+    print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
+          f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -111,6 +145,23 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--output', metavar='run.csv', help='write the samples as CSV')
     sim.add_argument('--plot', metavar='run.png', help='write pressures, volumes and speed')
     sim.set_defaults(run=_run_simulate)
+    sweep = commands.add_parser(
+        'sweep', help='simulate a grid of motors and summarise each',
+        description='Simulate every combination of the --vary values from rest and write '
+                    'one CSV row per motor: mean speed, mean torque, air consumption, mean '
+                    'pressures and ripple over the second half of the run.')
+    add_model_arguments(sweep)
+    sweep.add_argument('--vary', action='append', default=[], metavar='NAME=V1,V2,...',
+                       help='values of a parameter or of valve_a, valve_b, load_torque '
+                            '(repeatable; the grid is their product)')
+    sweep.add_argument('--output', default='sweep.csv', metavar='sweep.csv',
+                       help='CSV file to write (default sweep.csv)')
+    sweep.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='worker threads (default: number of CPUs)')
+    # Larger steps than the node's: the mean-speed error stays below 1e-5 and the
+    # pressure error below 300 Pa (test_batch.py), at a tenth of the cost.
+    sweep.set_defaults(max_step=1e-3)
+    sweep.set_defaults(run=_run_sweep)
     return parser
 
 

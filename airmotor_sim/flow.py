@@ -68,11 +68,38 @@ def mass_flow(c: Constants, spool: float, chamber_pressure: float) -> float:
 
 
 @kernel
-def max_flow_slope(c: Constants, spool: float) -> float:
-    """Return a bound on |d(mass_flow)/d(chamber_pressure)| in kg/(s Pa), 0 when closed."""
-    if spool == 0.0:
+def _flow_function_slope(c: Constants, ratio: float) -> float:
+    """Return df/dp_r (<= 0)."""
+    if ratio <= c[F_CRITICAL]:
         return 0.0
-    return c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL]) * (c[F_LINEAR_SLOPE] + 1.0)
+    if ratio > c[F_LINEAR_RATIO]:
+        return -c[F_LINEAR_SLOPE]
+    inner = ratio ** c[F_EXP_LOW] - ratio ** c[F_EXP_HIGH]
+    if inner <= 0.0 or c[F_SUBSONIC] * math.sqrt(inner) >= 1.0:
+        return 0.0
+    d_inner = (c[F_EXP_LOW] * ratio ** (c[F_EXP_LOW] - 1.0)
+               - c[F_EXP_HIGH] * ratio ** (c[F_EXP_HIGH] - 1.0))
+    return c[F_SUBSONIC] * d_inner / (2.0 * math.sqrt(inner))
+
+
+@kernel
+def flow_slope(c: Constants, spool: float, chamber_pressure: float) -> float:
+    """Return |d(mass_flow)/d(chamber_pressure)| in kg/(s Pa) at this pressure.
+
+    Explicit integrators use it to keep the step within their stability region: the
+    pressure equation's eigenvalue is about k R T_s |dw/dP| / V.
+    """
+    if spool > 0.0:
+        port_pressure = c[V_SUPPLY]
+    elif spool < 0.0:
+        port_pressure = c[V_EXHAUST]
+    else:
+        return 0.0
+    conductance = c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL])
+    if port_pressure >= chamber_pressure:
+        return conductance * abs(_flow_function_slope(c, chamber_pressure / port_pressure))
+    ratio = port_pressure / chamber_pressure
+    return conductance * abs(flow_function(c, ratio) - ratio * _flow_function_slope(c, ratio))
 
 
 class FlowFunction:
@@ -95,8 +122,6 @@ class FlowFunction:
         slope = _subsonic(partial, linear_ratio) / (1.0 - linear_ratio)
         #: The constants tuple the kernel functions take.
         self.constants: Constants = partial[:F_LINEAR_SLOPE] + (slope,)
-        #: The largest |df/dp_r|, reached on the laminar band; bounds the ODE stiffness.
-        self.max_slope = slope
 
     def __call__(self, ratio: float) -> float:
         """Return f(p_r).

@@ -74,6 +74,17 @@ def volumes(g: Constants, phi: float, sector: int,
     return g[G_TOTAL_VOLUME] - driving, driving, slope
 
 
+@kernel
+def minimum_volume(g: Constants, samples: int) -> float:
+    """Return min(V_a, V_b) over ``samples + 1`` angles across sector 0 (A driving)."""
+    low = sector_bounds(g, 0, True)[0]
+    smallest = math.inf
+    for i in range(samples + 1):
+        v_a, v_b, _ = volumes(g, low + g[G_SECTOR_ANGLE] * i / samples, 0, True)
+        smallest = min(smallest, v_a, v_b)
+    return smallest
+
+
 class ChamberGeometry:
     """Volumes V_a, V_b and dV_a/dphi of the two chambers for one parameter set.
 
@@ -189,10 +200,4 @@ class ChamberGeometry:
         float
             min(V_a, V_b) in m^3; by symmetry the same for both drive directions.
         """
-        low, _ = self.sector_bounds(0, True)
-        smallest = math.inf
-        for i in range(samples + 1):
-            phi = low + self.sector_angle * i / samples
-            v_a, v_b, _ = self.volumes(phi, 0, True)
-            smallest = min(smallest, v_a, v_b)
-        return smallest
+        return minimum_volume(self.constants, samples)

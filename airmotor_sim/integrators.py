@@ -208,7 +208,7 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
     done = 0.0
     while done < duration:
         v_a, v_b, _ = geometry.volumes(c[0], x[PHI], sector, a_drives)
-        stiffness = pressure_stiffness_k(c, v_a, v_b, valve_a, valve_b)
+        stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
         h = min(max_step, duration - done)
         if stiffness * h > RK4_STABLE_STEP:
             h = RK4_STABLE_STEP / stiffness

@@ -261,11 +261,11 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
 
 
 @kernel
-def pressure_stiffness_k(c: Constants, v_a: float, v_b: float, valve_a: float,
+def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
                          valve_b: float) -> float:
-    """Return the bound k R T_s |dw/dP| / V on the pressure eigenvalues, in 1/s."""
-    return c[4][TH_KRT] * max(flow.max_flow_slope(c[1], valve_a) / v_a,
-                              flow.max_flow_slope(c[2], valve_b) / v_b)
+    """Return k R T_s |dw/dP| / V, the larger pressure eigenvalue magnitude, in 1/s."""
+    return c[4][TH_KRT] * max(flow.flow_slope(c[1], valve_a, x[P_A]) / v_a,
+                              flow.flow_slope(c[2], valve_b, x[P_B]) / v_b)
 
 
 class AirMotorModel:
@@ -409,22 +409,23 @@ class AirMotorModel:
         return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
                              new.a_drives)
 
-    def pressure_stiffness(self, state_volumes: tuple[float, float],
-                           command: ValveCommand) -> float:
-        """Return a bound on the pressure eigenvalues |d(dP/dt)/dP| in 1/s.
+    def pressure_stiffness(self, state: MotorState, command: ValveCommand) -> float:
+        """Return the pressure eigenvalue magnitude k R T_s |dw/dP| / V in 1/s.
 
         Parameters
         ----------
-        state_volumes : tuple of float
-            Current (V_a, V_b) in m^3.
+        state : MotorState
+            The state.
         command : ValveCommand
             The valve inputs.
 
         Returns
         -------
         float
-            k R T_s |dw/dP| / V, maximised over both chambers; explicit integrators
-            limit their step to keep the product with the step size small.
+            The larger of the two chambers' values; explicit integrators keep its
+            product with the step size inside their stability region.
         """
-        v_a, v_b = state_volumes
-        return pressure_stiffness_k(self.constants, v_a, v_b, command.valve_a, command.valve_b)
+        x, mode = state.x, state.mode
+        v_a, v_b, _ = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        return pressure_stiffness_k(self.constants, x, v_a, v_b, command.valve_a,
+                                    command.valve_b)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from airmotor_sim.flow import LAMINAR_PRESSURE_RATIO, FlowFunction, Valve
+from airmotor_sim.flow import LAMINAR_PRESSURE_RATIO, FlowFunction, Valve, flow_slope
 from airmotor_sim.params import MotorParams
 
 PARAMS = MotorParams().validated()
@@ -84,3 +84,16 @@ def test_spool_displacement_is_clamped() -> None:
     assert valve.mass_flow(10 * limit, 2e5) == valve.mass_flow(limit, 2e5)
     assert valve.mass_flow(-10 * limit, 3e5) == valve.mass_flow(-limit, 3e5)
     assert valve.opening_area(-1.0) == pytest.approx(0.003 * limit)
+
+
+@pytest.mark.parametrize('spool', [0.002, -0.002, 0.005])
+def test_flow_slope_is_the_derivative_of_the_mass_flow(spool: float) -> None:
+    """The integrators' step control uses |dw/dP|; check it against finite differences."""
+    valve = Valve(PARAMS, 0.003)
+    for pressure in [0.95e5, 1.05e5, 1.5e5, 2.9e5, 3.3e5, 5.0e5, 5.9e5, 5.9999e5, 6.5e5]:
+        h = pressure * 1e-7
+        numeric = (valve.mass_flow(spool, pressure + h) - valve.mass_flow(spool, pressure - h)) \
+            / (2 * h)
+        assert flow_slope(valve.constants, spool, pressure) == pytest.approx(
+            abs(numeric), rel=1e-4, abs=1e-14)
+    assert flow_slope(valve.constants, 0.0, 2e5) == 0.0
