@@ -12,9 +12,9 @@ same transitions at them:
 :class:`FixedStepIntegrator` is what the real-time node calls every tick. It splits a
 step at the first event inside it (located by regula falsi on RK4 sub-steps) and
 carries on from there, so it stays fourth-order accurate across vane passages instead of
-first-order. Its step is also limited by the stiffness bound of the valve flow
-(:meth:`AirMotorModel.pressure_stiffness`) so that explicit RK4 stays stable when a
-chamber sits near the port pressure with a wide opening.
+first-order. Its step is also limited by the local stiffness of the valve flow
+(:func:`airmotor_sim.model.pressure_stiffness_k`) so that explicit RK4 stays stable when
+a chamber sits near the port pressure with a wide opening.
 
 :class:`AdaptiveIntegrator` wraps :func:`scipy.integrate.solve_ivp` with terminal
 events at the same instants; at a tight tolerance it is the accuracy reference.
