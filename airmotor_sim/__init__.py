@@ -1,8 +1,8 @@
 """Simulation of an N-vane air motor (Luo, Wang et al., WCE 2008) for ROS 2 Jazzy.
 
-The physics core (``params``, ``geometry``, ``flow``, ``friction``, ``model``,
-``integrators``, ``simulate``) imports no ROS module; the nodes translate between ROS
-topics and this core.
+The physics core (``params``, ``geometry``, ``fourier``, ``flow``, ``friction``,
+``model``, ``integrators``, ``simulate``, ``compare``) imports no ROS module; the nodes
+translate between ROS topics and this core.
 """
 
 from airmotor_sim.model import AirMotorModel, MotorState, ValveCommand

@@ -98,6 +98,37 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _harmonics_list(text: str) -> list[int]:
+    try:
+        values = [int(item) for item in text.split(',')]
+    except ValueError:
+        values = []
+    if not values or any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(
+            f'{text!r} must be a comma-separated list of integers >= 1, e.g. 1,3,10,30')
+    return values
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from airmotor_sim.compare import compare_models, format_comparison, write_comparison_csv
+    params = load_params(args.params, args.overrides)
+    command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
+    comparison = compare_models(params, command, args.duration, args.harmonics,
+                                SolverConfig(args.max_step, args.sample_interval))
+    if args.output:
+        write_comparison_csv(comparison, args.output)
+        print(f'wrote {args.output}')
+    if args.plot:
+        from airmotor_sim.plotting import plot_comparison
+        plot_comparison(comparison, args.plot)
+        print(f'wrote {args.plot}')
+    print(f'N = {params.vanes}, exact model with {params.vane_transition} vane transition '
+          f'against the Fourier series (5.1)-(5.4), {args.duration:g} s; '
+          f'exact mean speed {comparison.rows[0].mean_speed_exact:.3f} rad/s')
+    print(format_comparison(comparison))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -111,6 +142,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--output', metavar='run.csv', help='write the samples as CSV')
     sim.add_argument('--plot', metavar='run.png', help='write pressures, volumes and speed')
     sim.set_defaults(run=_run_simulate)
+    cmp = commands.add_parser(
+        'compare', help='compare the Fourier volume model with the exact one',
+        description='Static error of the Fourier series of V_a and dV_a/dphi and dynamic '
+                    'error of a simulation with volume_model=fourier against the exact '
+                    'model, for each number of harmonics (paper Section V).')
+    add_model_arguments(cmp)
+    cmp.add_argument('--harmonics', type=_harmonics_list, default=[1, 3, 10, 30],
+                     metavar='H,H,...', help='numbers of harmonics (default 1,3,10,30)')
+    cmp.add_argument('--output', metavar='compare.csv', help='write the table as CSV')
+    cmp.add_argument('--plot', metavar='compare.png',
+                     help='write exact and approximate volumes, pressures and speed')
+    cmp.set_defaults(run=_run_compare)
     return parser
 
 

@@ -38,6 +38,9 @@ class ChamberGeometry:
         ``rotor_radius``, ``vane_length`` and ``sealing_angle``.
     """
 
+    #: Vane passages exist: the volumes jump at the sector boundaries.
+    has_sectors = True
+
     def __init__(self, params: MotorParams) -> None:
         self.vanes = params.vanes
         self.sector_angle = 2.0 * math.pi / params.vanes

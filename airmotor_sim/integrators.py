@@ -4,7 +4,8 @@ Both integrate the same :meth:`AirMotorModel.derivatives` between events and app
 same transitions at them:
 
 - a vane passage: phi leaves the current sector; the sector index steps and
-  :meth:`AirMotorModel.volume_jump` is applied at the crossing;
+  :meth:`AirMotorModel.volume_jump` is applied at the crossing (exact volume model
+  only: the Fourier model of Section V has no passages, its sector index stays 0);
 - the rotor speed reaching zero while sliding: omega is set to 0 and stiction decides
   whether the rotor sticks;
 - breakaway of a stuck rotor: |drive + load torque| exceeds M_c.
@@ -88,18 +89,20 @@ def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
     -------
     dict
         ``{kind: g(x)}`` for the kinds PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED (sliding)
-        or BREAKAWAY (stuck).
+        or BREAKAWAY (stuck). The continuous volume model (``volume_model =
+        'fourier'``) has no vane passages, so no passage guards are armed.
     """
     if mode.stuck:
         stiction = model.friction.stiction
         return {BREAKAWAY: lambda x: abs(model.applied_torque(x, mode, command)) - stiction}
-    low, high = model.geometry.sector_bounds(mode.sector, mode.a_drives)
     direction = motion_direction(model, x0, mode, command)
-    return {
-        PASSAGE_UP: lambda x: x[PHI] - high,
-        PASSAGE_DOWN: lambda x: low - x[PHI],
-        ZERO_SPEED: lambda x: -direction * x[OMEGA],
-    }
+    guards = {}
+    if model.chambers.has_sectors:
+        low, high = model.geometry.sector_bounds(mode.sector, mode.a_drives)
+        guards[PASSAGE_UP] = lambda x: x[PHI] - high
+        guards[PASSAGE_DOWN] = lambda x: low - x[PHI]
+    guards[ZERO_SPEED] = lambda x: -direction * x[OMEGA]
+    return guards
 
 
 def apply_event(model: AirMotorModel, kind: str, x: Vector, mode: Mode,
@@ -159,7 +162,7 @@ def apply_command(model: AirMotorModel, state: MotorState,
     x, mode = state.x, state.mode
     a_drives = driving_chamber(command, mode.a_drives)
     if a_drives != mode.a_drives:
-        new = Mode(model.geometry.sector_of(x[PHI], a_drives), a_drives, mode.stuck)
+        new = Mode(model.chambers.sector_of(x[PHI], a_drives), a_drives, mode.stuck)
         x, mode = model.volume_jump(x, mode, new), new
     mode = model.settle_mode(x, mode, command)
     if x is state.x and mode is state.mode:
@@ -214,7 +217,7 @@ class FixedStepIntegrator:
         x, mode = state.x, state.mode
         remaining = duration
         while remaining > 0.0:
-            v_a, v_b, _ = model.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+            v_a, v_b, _ = model.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
             stiffness = model.pressure_stiffness((v_a, v_b), command)
             h = min(self.max_step, remaining)
             if stiffness * h > RK4_STABLE_STEP:

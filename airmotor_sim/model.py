@@ -29,6 +29,9 @@ The equations, with the differences from the printed paper:
   does, which destroys (P_a - P_b) dV of internal energy and some gas at each passage;
   ``'conservative'`` moves the cell's gas with it: the donor keeps its pressure and the
   receiver's pressure becomes the volume-weighted mix, conserving mass and energy.
+- ``volume_model = 'fourier'`` replaces V_a, V_b and dV_a/dphi by the series
+  (5.1)-(5.4) of Section V (:mod:`airmotor_sim.fourier`), as the paper does: no
+  sectors, so no vane passages and no volume jumps; dV_a/dt is (5.3) times omega.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 from airmotor_sim.flow import Valve
+from airmotor_sim.fourier import FourierChambers
 from airmotor_sim.friction import StickSlipFriction
 from airmotor_sim.geometry import ChamberGeometry
 from airmotor_sim.params import MotorParams
@@ -189,6 +193,12 @@ class AirMotorModel:
     def __init__(self, params: MotorParams) -> None:
         self.params = params
         self.geometry = ChamberGeometry(params)
+        #: The volume model selected by ``params.volume_model``: the exact piecewise
+        #: volumes (the geometry itself) or the continuous series of Section V. Both
+        #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
+        #: ``has_sectors`` says whether vane passages exist.
+        self.chambers = (self.geometry if params.volume_model == 'exact'
+                         else FourierChambers(params))
         self.valve_a = Valve(params, params.port_width_a)
         self.valve_b = Valve(params, params.port_width_b)
         self.friction = StickSlipFriction(params)
@@ -214,8 +224,8 @@ class AirMotorModel:
         """
         p = self.params
         a_drives = True
-        sector = self.geometry.sector_of(p.initial_angle, a_drives)
-        v_a, v_b, _ = self.geometry.volumes(p.initial_angle, sector, a_drives)
+        sector = self.chambers.sector_of(p.initial_angle, a_drives)
+        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
              p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
@@ -224,7 +234,7 @@ class AirMotorModel:
 
     def applied_torque(self, x: Vector, mode: Mode, command: ValveCommand) -> float:
         """Return drive torque plus load torque in N m (friction not included)."""
-        _, _, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        _, _, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
         return (x[P_A] - x[P_B]) * slope + command.load_torque
 
     def settle_mode(self, x: Vector, mode: Mode, command: ValveCommand) -> Mode:
@@ -268,7 +278,7 @@ class AirMotorModel:
             Time derivatives of the eight continuous states.
         """
         phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
-        v_a, v_b, slope = self.geometry.volumes(phi, mode.sector, mode.a_drives)
+        v_a, v_b, slope = self.chambers.volumes(phi, mode.sector, mode.a_drives)
         x_a, x_b = command.valve_a, command.valve_b
         w_a = self.valve_a.mass_flow(x_a, p_a)
         w_b = self.valve_b.mass_flow(x_b, p_b)
@@ -302,7 +312,7 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
         return MotorOutputs(
             v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
             mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
@@ -330,8 +340,8 @@ class AirMotorModel:
             m_a + m_b and P_a V_a + P_b V_b (internal energy) exactly.
         """
         phi = x[PHI]
-        v_a0, v_b0, _ = self.geometry.volumes(phi, old.sector, old.a_drives)
-        v_a1, v_b1, _ = self.geometry.volumes(phi, new.sector, new.a_drives)
+        v_a0, v_b0, _ = self.chambers.volumes(phi, old.sector, old.a_drives)
+        v_a1, v_b1, _ = self.chambers.volumes(phi, new.sector, new.a_drives)
         p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
         if not self.conservative:
             m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0

@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping
 import yaml
 
 VANE_TRANSITIONS = ('paper', 'conservative')
+VOLUME_MODELS = ('exact', 'fourier')
 
 
 class ParameterError(ValueError):
@@ -160,6 +161,13 @@ _SPECS = (
               "pressures at a vane passage: 'paper' keeps both continuous (the paper), "
               "'conservative' moves the passing cell's gas and conserves mass and energy",
               choices=VANE_TRANSITIONS),
+    ParamSpec('volume_model', str, '',
+              "chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, "
+              "'fourier' the continuous series (5.1)-(5.4) of Section V",
+              choices=VOLUME_MODELS, read_only=True),
+    ParamSpec('fourier_harmonics', int, '1',
+              "number of harmonics kept in the series when volume_model is 'fourier'",
+              low=1, high=1000),
     ParamSpec('initial_angle', float, 'rad', 'rotor angle phi at start and after reset'),
     ParamSpec('initial_velocity', float, 'rad/s', 'rotor speed at start and after reset'),
     ParamSpec('initial_pressure_a', float, 'Pa',
@@ -204,6 +212,8 @@ class MotorParams:
     port_width_b: float = 0.003
     max_spool_displacement: float = 0.005
     vane_transition: str = 'paper'
+    volume_model: str = 'exact'
+    fourier_harmonics: int = 10
     initial_angle: float = 0.0
     initial_velocity: float = 0.0
     initial_pressure_a: float | None = None
@@ -261,6 +271,15 @@ class MotorParams:
                 'sealing_angle', self.sealing_angle,
                 f'with vanes = {self.vanes} this geometry gives a chamber volume of '
                 f'{v_min:.3e} m^3 (must stay > 0)')
+        if self.volume_model == 'fourier':
+            from airmotor_sim.fourier import FourierChambers
+            v_min = FourierChambers(self).minimum_volume()
+            if v_min <= 0.0:
+                raise ParameterError(
+                    'fourier_harmonics', self.fourier_harmonics,
+                    f'with this geometry the truncated series (5.1)/(5.2) dip to a chamber '
+                    f'volume of {v_min:.3e} m^3 (Gibbs undershoot at the vane passages; '
+                    f'must stay > 0): use fewer harmonics or volume_model = \'exact\'')
 
     def replace(self, **changes: Any) -> MotorParams:
         """Return a validated copy with some values changed.
