@@ -228,7 +228,7 @@ class FourierChambers:
     params : MotorParams
         Validated parameters (``fourier_harmonics`` sets the truncation).
     harmonics : int, optional
-        Overrides ``params.fourier_harmonics`` (used by validation).
+        Overrides ``params.fourier_harmonics`` (to look at other truncations).
     """
 
     #: No vane passages: the integrators arm no passage events.
