@@ -31,10 +31,11 @@ from scipy.integrate import solve_ivp
 
 from airmotor_sim import flow, friction, geometry
 from airmotor_sim.jit import kernel
-from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, AirMotorModel, Constants, Mode,
-                                MotorState, ValveCommand, Vector, applied_torque_k,
-                                derivatives_k, driving_chamber_k, pressure_stiffness_k,
-                                stuck_k, volume_jump_k)
+from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, TH_FOURIER, AirMotorModel, Constants,
+                                Mode, MotorState, ValveCommand, Vector, applied_torque_k,
+                                chamber_sector_k, chamber_volumes_k, derivatives_k,
+                                driving_chamber_k, pressure_stiffness_k, stuck_k,
+                                volume_jump_k)
 
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
 RK4_STABLE_STEP = 2.0
@@ -113,10 +114,11 @@ def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direc
     float
         The guard value.
     """
-    if kind == PASSAGE_UP:
-        return x[PHI] - geometry.sector_bounds(c[0], sector, a_drives)[1]
-    if kind == PASSAGE_DOWN:
-        return geometry.sector_bounds(c[0], sector, a_drives)[0] - x[PHI]
+    if kind == PASSAGE_UP or kind == PASSAGE_DOWN:
+        if c[4][TH_FOURIER] != 0.0:
+            return -1.0                      # the Fourier model has no vane passages
+        low, high = geometry.sector_bounds(c[0], sector, a_drives)
+        return x[PHI] - high if kind == PASSAGE_UP else low - x[PHI]
     if kind == ZERO_SPEED:
         return -direction * x[OMEGA]
     return abs(applied_torque_k(c, x, sector, a_drives, load)) - c[3][friction.FR_STICTION]
@@ -147,7 +149,7 @@ def apply_command_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck:
     """
     new_a_drives = driving_chamber_k(valve_a, valve_b, a_drives)
     if new_a_drives != a_drives:
-        new_sector = geometry.sector_of(c[0], x[PHI], new_a_drives)
+        new_sector = chamber_sector_k(c, x[PHI], new_a_drives)
         x = volume_jump_k(c, x, sector, a_drives, new_sector, new_a_drives)
         sector, a_drives = new_sector, new_a_drives
     return x, sector, a_drives, stuck_k(c, x, sector, a_drives, load)
@@ -207,7 +209,7 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
                                                  valve_b, load)
     done = 0.0
     while done < duration:
-        v_a, v_b, _ = geometry.volumes(c[0], x[PHI], sector, a_drives)
+        v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
         stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
         h = min(max_step, duration - done)
         if stiffness * h > RK4_STABLE_STEP:
@@ -242,7 +244,7 @@ SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'md
 @kernel
 def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: int,
                   a_drives: bool, valve_a: float, valve_b: float) -> None:
-    v_a, v_b, slope = geometry.volumes(c[0], x[PHI], sector, a_drives)
+    v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
     row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
     row[8] = flow.mass_flow(c[1], valve_a, x[P_A])
@@ -321,7 +323,12 @@ def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
     """
     c, load = model.constants, command.load_torque
     direction = motion_direction(c, x0, mode.sector, mode.a_drives, load)
-    kinds = STUCK_EVENTS if mode.stuck else SLIDING_EVENTS
+    if mode.stuck:
+        kinds = STUCK_EVENTS
+    elif model.chambers.has_sectors:
+        kinds = SLIDING_EVENTS
+    else:
+        kinds = (ZERO_SPEED,)                # the Fourier model has no vane passages
     return {kind: (lambda x, kind=kind: guard(c, kind, x, mode.sector, mode.a_drives,
                                               direction, load))
             for kind in kinds}

@@ -29,6 +29,9 @@ The equations, with the differences from the printed paper:
   does, which destroys (P_a - P_b) dV of internal energy and some gas at each passage;
   ``'conservative'`` moves the cell's gas with it: the donor keeps its pressure and the
   receiver's pressure becomes the volume-weighted mix, conserving mass and energy.
+- ``volume_model = 'fourier'`` replaces V_a, V_b and dV_a/dphi by the series
+  (5.1)-(5.4) of Section V (:mod:`airmotor_sim.fourier`), as the paper does: no
+  sectors, so no vane passages and no volume jumps; dV_a/dt is (5.3) times omega.
 """
 
 from __future__ import annotations
@@ -36,8 +39,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airmotor_sim import flow, friction, geometry
+import numpy as np
+
+from airmotor_sim import flow, fourier, friction, geometry
 from airmotor_sim.flow import Valve
+from airmotor_sim.fourier import FourierChambers
 from airmotor_sim.friction import StickSlipFriction
 from airmotor_sim.geometry import ChamberGeometry
 from airmotor_sim.jit import kernel
@@ -48,10 +54,11 @@ STATE_SIZE = 8
 
 Vector = tuple[float, ...]
 
-#: Layout of the thermodynamic and inertial constants tuple.
-TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE = range(4)
-#: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples.
-Constants = tuple[tuple[float, ...], ...]
+#: Layout of the thermodynamic, inertial and model-option constants tuple.
+TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
+#: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
+#: and the Fourier coefficient array of :class:`~airmotor_sim.fourier.FourierChambers`.
+Constants = tuple
 
 
 @dataclass(frozen=True)
@@ -190,10 +197,28 @@ def driving_chamber(command: ValveCommand, a_drives: bool) -> bool:
 
 
 @kernel
+def chamber_volumes_k(c: Constants, phi: float, sector: int,
+                      a_drives: bool) -> tuple[float, float, float]:
+    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier)."""
+    if c[4][TH_FOURIER] != 0.0:
+        return fourier.series_volumes(c[5], c[4][TH_VANES], c[0][geometry.G_TOTAL_VOLUME],
+                                      phi, a_drives)
+    return geometry.volumes(c[0], phi, sector, a_drives)
+
+
+@kernel
+def chamber_sector_k(c: Constants, phi: float, a_drives: bool) -> int:
+    """Return the sector index of phi; always 0 in the Fourier model (no sectors)."""
+    if c[4][TH_FOURIER] != 0.0:
+        return 0
+    return geometry.sector_of(c[0], phi, a_drives)
+
+
+@kernel
 def applied_torque_k(c: Constants, x: Vector, sector: int, a_drives: bool,
                      load_torque: float) -> float:
     """Return drive torque M = (P_a - P_b) dV_a/dphi plus the load torque, in N m."""
-    slope = geometry.volumes(c[0], x[PHI], sector, a_drives)[2]
+    slope = chamber_volumes_k(c, x[PHI], sector, a_drives)[2]
     return (x[P_A] - x[P_B]) * slope + load_torque
 
 
@@ -210,7 +235,7 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     """Return dx/dt; see :meth:`AirMotorModel.derivatives`."""
     th = c[4]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
-    v_a, v_b, slope = geometry.volumes(c[0], phi, sector, a_drives)
+    v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
     w_a = flow.mass_flow(c[1], valve_a, p_a)
     w_b = flow.mass_flow(c[2], valve_b, p_b)
     if stuck:
@@ -242,8 +267,8 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
                   new_sector: int, new_a_drives: bool) -> Vector:
     """Return the state after the volumes jump; see :meth:`AirMotorModel.volume_jump`."""
     phi = x[PHI]
-    v_a0, v_b0, _ = geometry.volumes(c[0], phi, old_sector, old_a_drives)
-    v_a1, v_b1, _ = geometry.volumes(c[0], phi, new_sector, new_a_drives)
+    v_a0, v_b0, _ = chamber_volumes_k(c, phi, old_sector, old_a_drives)
+    v_a1, v_b1, _ = chamber_volumes_k(c, phi, new_sector, new_a_drives)
     p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
     if c[4][TH_CONSERVATIVE] == 0.0:
         m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
@@ -268,6 +293,10 @@ def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_
                               flow.flow_slope(c[2], valve_b, x[P_B]) / v_b)
 
 
+#: Placeholder coefficient array of the exact volume model (same type as a series').
+_NO_SERIES = np.zeros((2, 4, 1))
+
+
 class AirMotorModel:
     """The N-vane air motor model of Luo, Wang et al. (WCE 2008), corrected.
 
@@ -280,16 +309,26 @@ class AirMotorModel:
     def __init__(self, params: MotorParams) -> None:
         self.params = params
         self.geometry = ChamberGeometry(params)
+        #: The volume model selected by ``params.volume_model``: the exact piecewise
+        #: volumes (the geometry itself) or the continuous series of Section V. Both
+        #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
+        #: ``has_sectors`` says whether vane passages exist.
+        self.chambers = (self.geometry if params.volume_model == 'exact'
+                         else FourierChambers(params))
         self.valve_a = Valve(params, params.port_width_a)
         self.valve_b = Valve(params, params.port_width_b)
         self.friction = StickSlipFriction(params)
         self.conservative = params.vane_transition == 'conservative'
         self._rt = params.gas_constant * params.supply_temperature
+        series = self.chambers.has_sectors is False
         thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
-                  1.0 / params.inertia, 1.0 if self.conservative else 0.0)
-        #: The constants tuple the kernel functions take.
+                  1.0 / params.inertia, 1.0 if self.conservative else 0.0,
+                  1.0 if series else 0.0, float(params.vanes))
+        coefficients = self.chambers.coefficients if series else _NO_SERIES
+        #: The constants the kernel functions take.
         self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
-                                     self.valve_b.constants, self.friction.constants, thermo)
+                                     self.valve_b.constants, self.friction.constants, thermo,
+                                     coefficients)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -307,8 +346,8 @@ class AirMotorModel:
         """
         p = self.params
         a_drives = True
-        sector = self.geometry.sector_of(p.initial_angle, a_drives)
-        v_a, v_b, _ = self.geometry.volumes(p.initial_angle, sector, a_drives)
+        sector = self.chambers.sector_of(p.initial_angle, a_drives)
+        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
              p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
@@ -379,7 +418,7 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
         return MotorOutputs(
             v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
             mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
@@ -426,6 +465,6 @@ class AirMotorModel:
             product with the step size inside their stability region.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, _ = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        v_a, v_b, _ = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
         return pressure_stiffness_k(self.constants, x, v_a, v_b, command.valve_a,
                                     command.valve_b)

@@ -16,10 +16,12 @@ from airmotor_sim import jit
 from airmotor_sim.model import ValveCommand
 from airmotor_sim.params import MotorParams
 from airmotor_sim.simulate import simulate
-result = simulate(MotorParams(vanes=5, vane_transition='conservative').validated(),
-                  ValveCommand(0.003, -0.002, 0.2), 0.08)
-print(json.dumps({'compiled': jit.COMPILED,
-                  'rows': [list(map(float, result[c])) for c in ('omega', 'p_a', 'p_b')]}))
+rows = []
+for params in (MotorParams(vanes=5, vane_transition='conservative'),
+               MotorParams(vanes=8, volume_model='fourier', fourier_harmonics=6)):
+    result = simulate(params.validated(), ValveCommand(0.003, -0.002, 0.2), 0.08)
+    rows += [list(map(float, result[c])) for c in ('omega', 'p_a', 'p_b')]
+print(json.dumps({'compiled': jit.COMPILED, 'rows': rows}))
 '''
 
 
@@ -36,4 +38,4 @@ def test_package_works_without_numba_and_matches_the_compiled_path() -> None:
     assert fast['compiled'] is jit.COMPILED
     for plain_column, fast_column in zip(plain['rows'], fast['rows']):
         np.testing.assert_allclose(fast_column, plain_column, rtol=1e-10)
-    assert max(plain['rows'][0]) > 10.0    # the run did spin the rotor
+    assert max(plain['rows'][0]) > 10.0 and max(plain['rows'][3]) > 10.0   # both spun
