@@ -78,7 +78,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--load-torque', type=_finite, default=0.0, metavar='M',
                         help='external load torque in N m (positive in +phi direction)')
     parser.add_argument('--max-step', type=_positive, default=1e-4, metavar='S',
-                        help='largest integration step in s (default 1e-4)')
+                        help='largest integration step in s (default 1e-4; sweep: 1e-3)')
     parser.add_argument('--sample-interval', type=_positive, default=1e-3, metavar='S',
                         help='output sample interval in s (default 1e-3)')
 
@@ -127,6 +127,71 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help='up to this time in s after the start of the run')
 
 
+def _parse_axis(item: str) -> tuple[str, list]:
+    name, sep, text = item.partition('=')
+    values = [parse_value(v) for v in text.split(',') if v.strip()]
+    if not sep or not name or not values:
+        raise ParameterError('--vary', item, 'must have the form NAME=V1,V2,...')
+    return name.strip(), values
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    import csv
+    import time
+    from pathlib import Path
+
+    from airmotor_sim.batch import SUMMARY_COLUMNS, grid, run_batch
+
+    base = load_params(args.params, args.overrides)
+    axes = dict(_parse_axis(item) for item in args.vary)
+    points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
+    start = time.perf_counter()
+    summaries = run_batch(cases, args.duration, SolverConfig(args.max_step, args.sample_interval),
+                          args.workers)
+    wall = time.perf_counter() - start
+    path = Path(args.output)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(list(axes) + list(SUMMARY_COLUMNS))
+        for point, summary in zip(points, summaries):
+            writer.writerow([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS])
+    print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
+          f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
+    return 0
+
+
+def _harmonics_list(text: str) -> list[int]:
+    try:
+        values = [int(item) for item in text.split(',')]
+    except ValueError:
+        values = []
+    if not values or any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(
+            f'{text!r} must be a comma-separated list of integers >= 1, e.g. 1,3,10,30')
+    return values
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from airmotor_sim.compare import compare_models, format_comparison, write_comparison_csv
+    params = load_params(args.params, args.overrides)
+    command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
+    comparison = compare_models(params, command, args.duration, args.harmonics,
+                                SolverConfig(args.max_step, args.sample_interval))
+    if args.output:
+        write_comparison_csv(comparison, args.output)
+        print(f'wrote {args.output}')
+    if args.plot:
+        from airmotor_sim.plotting import plot_comparison
+        plot_comparison(comparison, args.plot)
+        print(f'wrote {args.plot}')
+    print(f'N = {params.vanes}, exact model with {params.vane_transition} vane transition '
+          f'against the Fourier series (5.1)-(5.4), {args.duration:g} s; '
+          f'exact mean speed {comparison.rows[0].mean_speed_exact:.3f} rad/s')
+    print(format_comparison(comparison))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -151,6 +216,35 @@ def build_parser() -> argparse.ArgumentParser:
                                               'statistics and air consumption of a run.')
     _add_run_arguments(summary)
     summary.set_defaults(run=_run_summary)
+    sweep = commands.add_parser(
+        'sweep', help='simulate a grid of motors and summarise each',
+        description='Simulate every combination of the --vary values from rest and write '
+                    'one CSV row per motor: mean speed, mean torque, air consumption, mean '
+                    'pressures and ripple over the second half of the run.')
+    add_model_arguments(sweep)
+    sweep.add_argument('--vary', action='append', default=[], metavar='NAME=V1,V2,...',
+                       help='values of a parameter or of valve_a, valve_b, load_torque '
+                            '(repeatable; the grid is their product)')
+    sweep.add_argument('--output', default='sweep.csv', metavar='sweep.csv',
+                       help='CSV file to write (default sweep.csv)')
+    sweep.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='worker threads (default: number of CPUs)')
+    # Larger steps than the node's: the mean-speed error stays below 1e-5 and the
+    # pressure error below 300 Pa (test_batch.py), at a tenth of the cost.
+    sweep.set_defaults(max_step=1e-3)
+    sweep.set_defaults(run=_run_sweep)
+    cmp = commands.add_parser(
+        'compare', help='compare the Fourier volume model with the exact one',
+        description='Static error of the Fourier series of V_a and dV_a/dphi and dynamic '
+                    'error of a simulation with volume_model=fourier against the exact '
+                    'model, for each number of harmonics (paper Section V).')
+    add_model_arguments(cmp)
+    cmp.add_argument('--harmonics', type=_harmonics_list, default=[1, 3, 10, 30],
+                     metavar='H,H,...', help='numbers of harmonics (default 1,3,10,30)')
+    cmp.add_argument('--output', metavar='compare.csv', help='write the table as CSV')
+    cmp.add_argument('--plot', metavar='compare.png',
+                     help='write exact and approximate volumes, pressures and speed')
+    cmp.set_defaults(run=_run_compare)
     return parser
 
 

@@ -29,6 +29,9 @@ The equations, with the differences from the printed paper:
   does, which destroys (P_a - P_b) dV of internal energy and some gas at each passage;
   ``'conservative'`` moves the cell's gas with it: the donor keeps its pressure and the
   receiver's pressure becomes the volume-weighted mix, conserving mass and energy.
+- ``volume_model = 'fourier'`` replaces V_a, V_b and dV_a/dphi by the series
+  (5.1)-(5.4) of Section V (:mod:`airmotor_sim.fourier`), as the paper does: no
+  sectors, so no vane passages and no volume jumps; dV_a/dt is (5.3) times omega.
 """
 
 from __future__ import annotations
@@ -36,15 +39,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from airmotor_sim import flow, fourier, friction, geometry
 from airmotor_sim.flow import Valve
+from airmotor_sim.fourier import FourierChambers
 from airmotor_sim.friction import StickSlipFriction
 from airmotor_sim.geometry import ChamberGeometry
+from airmotor_sim.jit import kernel
 from airmotor_sim.params import MotorParams
 
 PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
 STATE_SIZE = 8
 
 Vector = tuple[float, ...]
+
+#: Layout of the thermodynamic, inertial and model-option constants tuple.
+TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
+#: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
+#: and the Fourier coefficient array of :class:`~airmotor_sim.fourier.FourierChambers`.
+Constants = tuple
 
 
 @dataclass(frozen=True)
@@ -152,6 +166,15 @@ class MotorOutputs:
     mdot_b: float
 
 
+@kernel
+def driving_chamber_k(valve_a: float, valve_b: float, a_drives: bool) -> bool:
+    """Return True if A drives: the chamber on supply drives; if neither or both, no change."""
+    a_on_supply = valve_a > 0.0
+    if a_on_supply != (valve_b > 0.0):
+        return a_on_supply
+    return a_drives
+
+
 def driving_chamber(command: ValveCommand, a_drives: bool) -> bool:
     """Return True if chamber A drives under ``command``.
 
@@ -170,11 +193,108 @@ def driving_chamber(command: ValveCommand, a_drives: bool) -> bool:
     bool
         True if A drives, False if B drives.
     """
-    a_on_supply = command.valve_a > 0.0
-    b_on_supply = command.valve_b > 0.0
-    if a_on_supply != b_on_supply:
-        return a_on_supply
-    return a_drives
+    return driving_chamber_k(command.valve_a, command.valve_b, a_drives)
+
+
+@kernel
+def chamber_volumes_k(c: Constants, phi: float, sector: int,
+                      a_drives: bool) -> tuple[float, float, float]:
+    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier)."""
+    if c[4][TH_FOURIER] != 0.0:
+        return fourier.series_volumes(c[5], c[4][TH_VANES], c[0][geometry.G_TOTAL_VOLUME],
+                                      phi, a_drives)
+    return geometry.volumes(c[0], phi, sector, a_drives)
+
+
+@kernel
+def chamber_sector_k(c: Constants, phi: float, a_drives: bool) -> int:
+    """Return the sector index of phi; always 0 in the Fourier model (no sectors)."""
+    if c[4][TH_FOURIER] != 0.0:
+        return 0
+    return geometry.sector_of(c[0], phi, a_drives)
+
+
+@kernel
+def applied_torque_k(c: Constants, x: Vector, sector: int, a_drives: bool,
+                     load_torque: float) -> float:
+    """Return drive torque M = (P_a - P_b) dV_a/dphi plus the load torque, in N m."""
+    slope = chamber_volumes_k(c, x[PHI], sector, a_drives)[2]
+    return (x[P_A] - x[P_B]) * slope + load_torque
+
+
+@kernel
+def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: float) -> bool:
+    """Return True if the rotor is at rest and stiction holds it."""
+    return x[OMEGA] == 0.0 and friction.holds(
+        c[3], applied_torque_k(c, x, sector, a_drives, load_torque))
+
+
+@kernel
+def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+                  valve_a: float, valve_b: float, load_torque: float) -> Vector:
+    """Return dx/dt; see :meth:`AirMotorModel.derivatives`."""
+    th = c[4]
+    phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
+    v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
+    w_a = flow.mass_flow(c[1], valve_a, p_a)
+    w_b = flow.mass_flow(c[2], valve_b, p_b)
+    if stuck:
+        dphi = 0.0
+        domega = 0.0
+    else:
+        applied = (p_a - p_b) * slope + load_torque
+        dphi = omega
+        domega = (applied - friction.sliding_torque(c[3], omega, applied)) * th[TH_INV_INERTIA]
+    dva_dt = slope * dphi
+    k, krt = th[TH_K], th[TH_KRT]
+    dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
+    dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
+    supplied = 0.0
+    exhausted = 0.0
+    if valve_a > 0.0:
+        supplied += w_a
+    elif valve_a < 0.0:
+        exhausted -= w_a
+    if valve_b > 0.0:
+        supplied += w_b
+    elif valve_b < 0.0:
+        exhausted -= w_b
+    return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+
+
+@kernel
+def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
+                  new_sector: int, new_a_drives: bool) -> Vector:
+    """Return the state after the volumes jump; see :meth:`AirMotorModel.volume_jump`."""
+    phi = x[PHI]
+    v_a0, v_b0, _ = chamber_volumes_k(c, phi, old_sector, old_a_drives)
+    v_a1, v_b1, _ = chamber_volumes_k(c, phi, new_sector, new_a_drives)
+    p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
+    if c[4][TH_CONSERVATIVE] == 0.0:
+        m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
+    elif v_a1 < v_a0:
+        cell = v_a0 - v_a1
+        moved = m_a * cell / v_a0
+        m_a, m_b = m_a - moved, m_b + moved
+        p_b = (p_b * v_b0 + p_a * cell) / v_b1
+    else:
+        cell = v_b0 - v_b1
+        moved = m_b * cell / v_b0
+        m_a, m_b = m_a + moved, m_b - moved
+        p_a = (p_a * v_a0 + p_b * cell) / v_a1
+    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+
+
+@kernel
+def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
+                         valve_b: float) -> float:
+    """Return k R T_s |dw/dP| / V, the larger pressure eigenvalue magnitude, in 1/s."""
+    return c[4][TH_KRT] * max(flow.flow_slope(c[1], valve_a, x[P_A]) / v_a,
+                              flow.flow_slope(c[2], valve_b, x[P_B]) / v_b)
+
+
+#: Placeholder coefficient array of the exact volume model (same type as a series').
+_NO_SERIES = np.zeros((2, 4, 1))
 
 
 class AirMotorModel:
@@ -189,14 +309,26 @@ class AirMotorModel:
     def __init__(self, params: MotorParams) -> None:
         self.params = params
         self.geometry = ChamberGeometry(params)
+        #: The volume model selected by ``params.volume_model``: the exact piecewise
+        #: volumes (the geometry itself) or the continuous series of Section V. Both
+        #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
+        #: ``has_sectors`` says whether vane passages exist.
+        self.chambers = (self.geometry if params.volume_model == 'exact'
+                         else FourierChambers(params))
         self.valve_a = Valve(params, params.port_width_a)
         self.valve_b = Valve(params, params.port_width_b)
         self.friction = StickSlipFriction(params)
         self.conservative = params.vane_transition == 'conservative'
-        self._k = params.heat_capacity_ratio
-        self._krt = params.heat_capacity_ratio * params.gas_constant * params.supply_temperature
         self._rt = params.gas_constant * params.supply_temperature
-        self._inv_inertia = 1.0 / params.inertia
+        series = self.chambers.has_sectors is False
+        thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
+                  1.0 / params.inertia, 1.0 if self.conservative else 0.0,
+                  1.0 if series else 0.0, float(params.vanes))
+        coefficients = self.chambers.coefficients if series else _NO_SERIES
+        #: The constants the kernel functions take.
+        self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
+                                     self.valve_b.constants, self.friction.constants, thermo,
+                                     coefficients)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -214,8 +346,8 @@ class AirMotorModel:
         """
         p = self.params
         a_drives = True
-        sector = self.geometry.sector_of(p.initial_angle, a_drives)
-        v_a, v_b, _ = self.geometry.volumes(p.initial_angle, sector, a_drives)
+        sector = self.chambers.sector_of(p.initial_angle, a_drives)
+        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
              p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
@@ -224,8 +356,8 @@ class AirMotorModel:
 
     def applied_torque(self, x: Vector, mode: Mode, command: ValveCommand) -> float:
         """Return drive torque plus load torque in N m (friction not included)."""
-        _, _, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
-        return (x[P_A] - x[P_B]) * slope + command.load_torque
+        return applied_torque_k(self.constants, x, mode.sector, mode.a_drives,
+                                command.load_torque)
 
     def settle_mode(self, x: Vector, mode: Mode, command: ValveCommand) -> Mode:
         """Return the stiction mode a state at ``omega = 0`` is in.
@@ -245,7 +377,7 @@ class AirMotorModel:
             ``mode`` with ``stuck`` set: a rotor at rest sticks when friction holds it;
             a moving rotor never sticks.
         """
-        stuck = x[OMEGA] == 0.0 and self.friction.holds(self.applied_torque(x, mode, command))
+        stuck = stuck_k(self.constants, x, mode.sector, mode.a_drives, command.load_torque)
         if stuck == mode.stuck:
             return mode
         return Mode(mode.sector, mode.a_drives, stuck)
@@ -267,24 +399,8 @@ class AirMotorModel:
         tuple of float
             Time derivatives of the eight continuous states.
         """
-        phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
-        v_a, v_b, slope = self.geometry.volumes(phi, mode.sector, mode.a_drives)
-        x_a, x_b = command.valve_a, command.valve_b
-        w_a = self.valve_a.mass_flow(x_a, p_a)
-        w_b = self.valve_b.mass_flow(x_b, p_b)
-        if mode.stuck:
-            dphi = domega = 0.0
-        else:
-            applied = (p_a - p_b) * slope + command.load_torque
-            dphi = omega
-            domega = (applied - self.friction.sliding_torque(omega, applied)) * self._inv_inertia
-        dva_dt = slope * dphi
-        k, krt = self._k, self._krt
-        dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
-        dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
-        supplied = (w_a if x_a > 0.0 else 0.0) + (w_b if x_b > 0.0 else 0.0)
-        exhausted = (-w_a if x_a < 0.0 else 0.0) + (-w_b if x_b < 0.0 else 0.0)
-        return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+        return derivatives_k(self.constants, x, mode.sector, mode.a_drives, mode.stuck,
+                             command.valve_a, command.valve_b, command.load_torque)
 
     def outputs(self, state: MotorState, command: ValveCommand) -> MotorOutputs:
         """Return volumes, torque and mass flows of a state under ``command``.
@@ -302,7 +418,7 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = self.geometry.volumes(x[PHI], mode.sector, mode.a_drives)
+        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
         return MotorOutputs(
             v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
             mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
@@ -329,41 +445,26 @@ class AirMotorModel:
             the cell's gas moves with the cell at the donor's pressure, which conserves
             m_a + m_b and P_a V_a + P_b V_b (internal energy) exactly.
         """
-        phi = x[PHI]
-        v_a0, v_b0, _ = self.geometry.volumes(phi, old.sector, old.a_drives)
-        v_a1, v_b1, _ = self.geometry.volumes(phi, new.sector, new.a_drives)
-        p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
-        if not self.conservative:
-            m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
-        elif v_a1 < v_a0:
-            cell = v_a0 - v_a1
-            moved = m_a * cell / v_a0
-            m_a, m_b = m_a - moved, m_b + moved
-            p_b = (p_b * v_b0 + p_a * cell) / v_b1
-        else:
-            cell = v_b0 - v_b1
-            moved = m_b * cell / v_b0
-            m_a, m_b = m_a + moved, m_b - moved
-            p_a = (p_a * v_a0 + p_b * cell) / v_a1
-        return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+        return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
+                             new.a_drives)
 
-    def pressure_stiffness(self, state_volumes: tuple[float, float],
-                           command: ValveCommand) -> float:
-        """Return a bound on the pressure eigenvalues |d(dP/dt)/dP| in 1/s.
+    def pressure_stiffness(self, state: MotorState, command: ValveCommand) -> float:
+        """Return the pressure eigenvalue magnitude k R T_s |dw/dP| / V in 1/s.
 
         Parameters
         ----------
-        state_volumes : tuple of float
-            Current (V_a, V_b) in m^3.
+        state : MotorState
+            The state.
         command : ValveCommand
             The valve inputs.
 
         Returns
         -------
         float
-            k R T_s |dw/dP| / V, maximised over both chambers; explicit integrators
-            limit their step to keep the product with the step size small.
+            The larger of the two chambers' values; explicit integrators keep its
+            product with the step size inside their stability region.
         """
-        v_a, v_b = state_volumes
-        return self._krt * max(self.valve_a.max_flow_slope(command.valve_a) / v_a,
-                               self.valve_b.max_flow_slope(command.valve_b) / v_b)
+        x, mode = state.x, state.mode
+        v_a, v_b, _ = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
+        return pressure_stiffness_k(self.constants, x, v_a, v_b, command.valve_a,
+                                    command.valve_b)
