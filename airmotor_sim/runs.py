@@ -453,8 +453,11 @@ def overview_figure(run: Run, title: str = ''):
             if series is None or not len(series.values):
                 missing.append(legend)
                 continue
-            style = {'drawstyle': 'steps-post', 'linestyle': '--'} if name == 'setpoint' else {}
-            ax.plot(series.t, series.values * scale, label=legend, **style)
+            t, values, style = series.t, series.values, {}
+            if name == 'setpoint':   # a step line, held to the end of the run
+                t, values = np.append(t, run.end), np.append(values, values[-1])
+                style = {'drawstyle': 'steps-post', 'linestyle': '--'}
+            ax.plot(t, values * scale, label=legend, **style)
         if missing:
             ax.text(0.01, 0.04, 'not recorded: ' + ', '.join(missing), transform=ax.transAxes,
                     fontsize=8, color='0.4')

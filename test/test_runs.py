@@ -174,6 +174,9 @@ def test_plot_of_a_bag_has_every_quantity_with_units(bag_dir: Path, tmp_path: Pa
     lines = [[line.get_label() for line in ax.get_lines()] for ax in fig.axes]
     assert lines == [['speed', 'setpoint'], ['chamber A', 'chamber B'],
                      ['valve A command', 'valve B command']]
+    setpoint = fig.axes[0].get_lines()[1]      # a step line held to the end of the run
+    assert list(setpoint.get_xdata()[-2:]) == pytest.approx([0.999, 1.995], abs=1e-5)
+    assert list(setpoint.get_ydata()) == [0.0, 40.0, 40.0]
     assert fig.axes[1].get_lines()[0].get_ydata()[0] == pytest.approx(500.0)   # kPa
     assert fig.axes[2].get_lines()[0].get_ydata()[-1] == pytest.approx(1.0)    # mm
     proc = subprocess.run([sys.executable, '-m', 'airmotor_sim', 'plot', str(bag_dir),
