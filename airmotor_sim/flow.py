@@ -53,15 +53,25 @@ def flow_function(c: Constants, ratio: float) -> float:
 
 
 @kernel
+def _port(c: Constants, spool: float) -> tuple[float, float]:
+    """Return the pressure of the port the spool connects to and C_d C_0 A |X| / sqrt(T_s).
+
+    X > 0 connects the supply, X < 0 the exhaust; |X| is clamped to the spool limit. A
+    closed valve (X = 0) has zero conductance.
+    """
+    if spool > 0.0:
+        return c[V_SUPPLY], c[V_CONDUCTANCE] * min(spool, c[V_MAX_SPOOL])
+    if spool < 0.0:
+        return c[V_EXHAUST], c[V_CONDUCTANCE] * min(-spool, c[V_MAX_SPOOL])
+    return c[V_EXHAUST], 0.0
+
+
+@kernel
 def mass_flow(c: Constants, spool: float, chamber_pressure: float) -> float:
     """Return the mass flow in kg/s into a chamber through a valve, (3.13) both ways."""
-    if spool > 0.0:
-        port_pressure = c[V_SUPPLY]
-    elif spool < 0.0:
-        port_pressure = c[V_EXHAUST]
-    else:
+    port_pressure, conductance = _port(c, spool)
+    if conductance == 0.0:
         return 0.0
-    conductance = c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL])
     if port_pressure >= chamber_pressure:
         return conductance * port_pressure * flow_function(c, chamber_pressure / port_pressure)
     return -conductance * chamber_pressure * flow_function(c, port_pressure / chamber_pressure)
@@ -89,13 +99,9 @@ def flow_slope(c: Constants, spool: float, chamber_pressure: float) -> float:
     Explicit integrators use it to keep the step within their stability region: the
     pressure equation's eigenvalue is about k R T_s |dw/dP| / V.
     """
-    if spool > 0.0:
-        port_pressure = c[V_SUPPLY]
-    elif spool < 0.0:
-        port_pressure = c[V_EXHAUST]
-    else:
+    port_pressure, conductance = _port(c, spool)
+    if conductance == 0.0:
         return 0.0
-    conductance = c[V_CONDUCTANCE] * min(abs(spool), c[V_MAX_SPOOL])
     if port_pressure >= chamber_pressure:
         return conductance * abs(_flow_function_slope(c, chamber_pressure / port_pressure))
     ratio = port_pressure / chamber_pressure
