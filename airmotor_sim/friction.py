@@ -27,13 +27,14 @@ def holds(c: Constants, applied_torque: float) -> bool:
 
 
 @kernel
-def sliding_torque(c: Constants, omega: float, applied_torque: float) -> float:
+def sliding_torque(c: Constants, omega: float, direction: float) -> float:
     """Return the friction torque of a sliding rotor in N m, opposing the motion.
 
-    At exactly omega = 0 (the instant of breakaway) the motion starts in the direction
-    of the applied torque.
+    ``direction`` (+1 or -1) is the direction of motion, held over an integration step:
+    the Coulomb part must not flip sign inside a step as omega passes zero (the
+    integrators stop at omega = 0 and let stiction decide), and at the instant of
+    breakaway (omega = 0) it is the direction of the applied torque.
     """
-    direction = omega if omega != 0.0 else applied_torque
     return math.copysign(c[FR_COULOMB], direction) + c[FR_VISCOUS] * omega
 
 
@@ -69,19 +70,19 @@ class StickSlipFriction:
         """
         return holds(self.constants, applied_torque)
 
-    def sliding_torque(self, omega: float, applied_torque: float) -> float:
+    def sliding_torque(self, omega: float, direction: float) -> float:
         """Return the friction torque of a sliding rotor, opposing the motion.
 
         Parameters
         ----------
         omega : float
             Rotor speed in rad/s.
-        applied_torque : float
-            Drive plus load torque in N m.
+        direction : float
+            Direction of motion, +1 or -1 (see :func:`sliding_torque`).
 
         Returns
         -------
         float
             Friction torque in N m, to be subtracted from the applied torque.
         """
-        return sliding_torque(self.constants, omega, applied_torque)
+        return sliding_torque(self.constants, omega, direction)

@@ -34,8 +34,8 @@ from airmotor_sim.jit import kernel
 from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, TH_FOURIER, AirMotorModel, Constants,
                                 Mode, MotorState, ValveCommand, Vector, applied_torque_k,
                                 chamber_sector_k, chamber_volumes_k, derivatives_k,
-                                driving_chamber_k, pressure_stiffness_k, stuck_k,
-                                volume_jump_k)
+                                driving_chamber_k, motion_direction_k, pressure_stiffness_k,
+                                stuck_k, volume_jump_k)
 
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
 RK4_STABLE_STEP = 2.0
@@ -59,14 +59,19 @@ def _axpy(x: Vector, h: float, k: Vector) -> Vector:
 
 @kernel
 def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-             valve_a: float, valve_b: float, load: float, h: float) -> Vector:
-    """Return the classical fourth-order Runge-Kutta step of size h from x."""
-    k1 = derivatives_k(c, x, sector, a_drives, stuck, valve_a, valve_b, load)
-    k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, valve_a, valve_b,
-                       load)
-    k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, valve_a, valve_b,
-                       load)
-    k4 = derivatives_k(c, _axpy(x, h, k3), sector, a_drives, stuck, valve_a, valve_b, load)
+             direction: float, valve_a: float, valve_b: float, load: float,
+             h: float) -> Vector:
+    """Return the classical fourth-order Runge-Kutta step of size h from x.
+
+    The direction of motion (for the sign of Coulomb friction) is held over the step.
+    """
+    k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load)
+    k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, direction, valve_a,
+                       valve_b, load)
+    k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, direction, valve_a,
+                       valve_b, load)
+    k4 = derivatives_k(c, _axpy(x, h, k3), sector, a_drives, stuck, direction, valve_a,
+                       valve_b, load)
     s = h / 6.0
     return (x[0] + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
             x[1] + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
@@ -76,15 +81,6 @@ def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
             x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
             x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
             x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]))
-
-
-@kernel
-def motion_direction(c: Constants, x: Vector, sector: int, a_drives: bool,
-                     load: float) -> float:
-    """Return +1 or -1, the direction the rotor moves (or starts to move) in."""
-    if x[OMEGA] != 0.0:
-        return math.copysign(1.0, x[OMEGA])
-    return math.copysign(1.0, applied_torque_k(c, x, sector, a_drives, load))
 
 
 @kernel
@@ -175,7 +171,8 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < tau < hi:
             tau = 0.5 * (lo + hi)
-        x_tau = rk4_step(c, x0, sector, a_drives, stuck, valve_a, valve_b, load, tau)
+        x_tau = rk4_step(c, x0, sector, a_drives, stuck, direction, valve_a, valve_b, load,
+                         tau)
         g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
         if g_tau > 0.0:
             hi, g_hi, x_hi = tau, g_tau, x_tau
@@ -214,10 +211,10 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
         h = min(max_step, duration - done)
         if stiffness * h > RK4_STABLE_STEP:
             h = RK4_STABLE_STEP / stiffness
-        x1 = rk4_step(c, x, sector, a_drives, stuck, valve_a, valve_b, load, h)
+        direction = motion_direction_k(c, x, sector, a_drives, load)
+        x1 = rk4_step(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load, h)
         if not _finite(x1):
             return False, x1, sector, a_drives, stuck, done
-        direction = motion_direction(c, x, sector, a_drives, load)
         first_kind, first_tau, first_x = -1, h, x1
         for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
             if (kind == BREAKAWAY) != stuck:
@@ -322,7 +319,7 @@ def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
         ``{kind: g(x)}``; each g is negative before its event and crosses zero upwards.
     """
     c, load = model.constants, command.load_torque
-    direction = motion_direction(c, x0, mode.sector, mode.a_drives, load)
+    direction = motion_direction_k(c, x0, mode.sector, mode.a_drives, load)
     if mode.stuck:
         kinds = STUCK_EVENTS
     elif model.chambers.has_sectors:
@@ -548,7 +545,12 @@ class AdaptiveIntegrator:
                 event.direction = 1.0
                 events.append(event)
             pending = times[times > t]
-            sol = solve_ivp(lambda _t, y: model.derivatives(tuple(y), mode, command),
+            direction = motion_direction_k(model.constants, x, mode.sector, mode.a_drives,
+                                           command.load_torque)
+            sol = solve_ivp(lambda _t, y, d=direction: derivatives_k(
+                                model.constants, tuple(y), mode.sector, mode.a_drives,
+                                mode.stuck, d, command.valve_a, command.valve_b,
+                                command.load_torque),
                             (t, t_end), np.array(x), method=self.method, rtol=self.rtol,
                             atol=atol, events=events, t_eval=pending)
             if sol.status == -1:

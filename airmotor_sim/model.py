@@ -26,7 +26,8 @@ The equations, with the differences from the printed paper:
   torque (N m, positive in the positive joint direction) acts on the rotor.
 - At a vane passage (or a change of driving chamber) V_a and V_b jump by the volume of
   a cell. ``vane_transition = 'paper'`` keeps both pressures continuous, as the paper
-  does, which destroys (P_a - P_b) dV of internal energy and some gas at each passage;
+  does, which destroys (P_a - P_b) dV of internal energy at each passage (the moved
+  gas no longer shows in the pressures);
   ``'conservative'`` moves the cell's gas with it: the donor keeps its pressure and the
   receiver's pressure becomes the volume-weighted mix, conserving mass and energy.
 - ``volume_model = 'fourier'`` replaces V_a, V_b and dV_a/dphi by the series
@@ -223,6 +224,15 @@ def applied_torque_k(c: Constants, x: Vector, sector: int, a_drives: bool,
 
 
 @kernel
+def motion_direction_k(c: Constants, x: Vector, sector: int, a_drives: bool,
+                       load_torque: float) -> float:
+    """Return +1 or -1, the direction the rotor moves (or, at rest, starts to move) in."""
+    if x[OMEGA] != 0.0:
+        return math.copysign(1.0, x[OMEGA])
+    return math.copysign(1.0, applied_torque_k(c, x, sector, a_drives, load_torque))
+
+
+@kernel
 def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: float) -> bool:
     """Return True if the rotor is at rest and stiction holds it."""
     return x[OMEGA] == 0.0 and friction.holds(
@@ -231,8 +241,9 @@ def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: f
 
 @kernel
 def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-                  valve_a: float, valve_b: float, load_torque: float) -> Vector:
-    """Return dx/dt; see :meth:`AirMotorModel.derivatives`."""
+                  direction: float, valve_a: float, valve_b: float,
+                  load_torque: float) -> Vector:
+    """Return dx/dt; see :meth:`AirMotorModel.derivatives` (``direction``: of motion)."""
     th = c[4]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
     v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
@@ -244,7 +255,8 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     else:
         applied = (p_a - p_b) * slope + load_torque
         dphi = omega
-        domega = (applied - friction.sliding_torque(c[3], omega, applied)) * th[TH_INV_INERTIA]
+        domega = (applied - friction.sliding_torque(c[3], omega, direction)) \
+            * th[TH_INV_INERTIA]
     dva_dt = slope * dphi
     k, krt = th[TH_K], th[TH_KRT]
     dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
@@ -270,18 +282,21 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
     v_a0, v_b0, _ = chamber_volumes_k(c, phi, old_sector, old_a_drives)
     v_a1, v_b1, _ = chamber_volumes_k(c, phi, new_sector, new_a_drives)
     p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
-    if c[4][TH_CONSERVATIVE] == 0.0:
-        m_a, m_b = m_a * v_a1 / v_a0, m_b * v_b1 / v_b0
-    elif v_a1 < v_a0:
+    conservative = c[4][TH_CONSERVATIVE] != 0.0
+    # The cell's gas goes with the cell, at the donor's density, in both treatments; the
+    # 'paper' treatment leaves both pressures as they were.
+    if v_a1 < v_a0:
         cell = v_a0 - v_a1
         moved = m_a * cell / v_a0
         m_a, m_b = m_a - moved, m_b + moved
-        p_b = (p_b * v_b0 + p_a * cell) / v_b1
+        if conservative:
+            p_b = (p_b * v_b0 + p_a * cell) / v_b1
     else:
         cell = v_b0 - v_b1
         moved = m_b * cell / v_b0
         m_a, m_b = m_a + moved, m_b - moved
-        p_a = (p_a * v_a0 + p_b * cell) / v_a1
+        if conservative:
+            p_a = (p_a * v_a0 + p_b * cell) / v_a1
     return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
 
 
@@ -399,8 +414,10 @@ class AirMotorModel:
         tuple of float
             Time derivatives of the eight continuous states.
         """
+        direction = motion_direction_k(self.constants, x, mode.sector, mode.a_drives,
+                                       command.load_torque)
         return derivatives_k(self.constants, x, mode.sector, mode.a_drives, mode.stuck,
-                             command.valve_a, command.valve_b, command.load_torque)
+                             direction, command.valve_a, command.valve_b, command.load_torque)
 
     def outputs(self, state: MotorState, command: ValveCommand) -> MotorOutputs:
         """Return volumes, torque and mass flows of a state under ``command``.
@@ -440,10 +457,11 @@ class AirMotorModel:
         Returns
         -------
         tuple of float
-            The continuous state just after the jump. With ``'paper'`` the pressures
-            are unchanged and each chamber keeps its density; with ``'conservative'``
-            the cell's gas moves with the cell at the donor's pressure, which conserves
-            m_a + m_b and P_a V_a + P_b V_b (internal energy) exactly.
+            The continuous state just after the jump. The cell's gas moves with the
+            cell at the donor's density (m_a + m_b is conserved in both treatments).
+            With ``'paper'`` the pressures are unchanged; with ``'conservative'`` the
+            receiver's pressure mixes in the cell's gas at the donor's pressure, which
+            conserves P_a V_a + P_b V_b (internal energy) exactly.
         """
         return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
                              new.a_drives)

@@ -96,21 +96,36 @@ def test_paper_transition_does_not_conserve_energy() -> None:
     assert energy(model, states[-1]) != pytest.approx(energy(model, states[0]), rel=1e-2)
 
 
-def mass_balance_error(transition: str) -> float:
+@pytest.mark.parametrize('transition', ['paper', 'conservative'])
+def test_mass_balance_closes_and_masses_stay_bounded(transition: str) -> None:
+    """Chamber masses change only through the ports; the jumps move gas between them."""
     model = model_with(vane_transition=transition)
-    states = run(model, FORWARD, 0.3)
-    x0, x1 = states[0].x, states[-1].x
-    stored = (x1[M_A] + x1[M_B]) - (x0[M_A] + x0[M_B])
-    through_ports = x1[M_SUPPLIED] - x1[M_EXHAUSTED]
-    return abs(stored - through_ports) / x1[M_SUPPLIED]
+    states = run(model, FORWARD, 2.0)
+    x0 = states[0].x
+    for state in states[::100]:
+        x = state.x
+        stored = (x[M_A] + x[M_B]) - (x0[M_A] + x0[M_B])
+        assert stored == pytest.approx(x[M_SUPPLIED] - x[M_EXHAUSTED], rel=1e-9, abs=1e-15)
+        assert 0 < x[M_A] < 1e-3 and 0 < x[M_B] < 1e-2
 
 
-def test_mass_balance_closes_with_conservative_transition() -> None:
-    assert mass_balance_error('conservative') < 1e-9
-
-
-def test_mass_balance_does_not_close_with_paper_transition() -> None:
-    assert mass_balance_error('paper') > 1e-3
+@pytest.mark.parametrize('transition', ['paper', 'conservative'])
+def test_vane_passage_moves_the_cell_gas(transition: str) -> None:
+    model = model_with(vane_transition=transition)
+    x = (0.5, 50.0, 5e5, 1.2e5, 1e-4, 2e-5, 0.0, 0.0)
+    before, after = Mode(0, True, False), Mode(1, True, False)
+    _, high = model.geometry.sector_bounds(0, True)
+    x = (high,) + x[1:]
+    y = model.volume_jump(x, before, after)
+    v_a0, v_b0, _ = model.geometry.volumes(high, 0, True)
+    v_a1, v_b1, _ = model.geometry.volumes(high, 1, True)
+    moved = x[M_A] * (v_a0 - v_a1) / v_a0
+    assert y[M_A] == pytest.approx(x[M_A] - moved) and y[M_B] == pytest.approx(x[M_B] + moved)
+    assert y[P_A] == x[P_A]
+    if transition == 'paper':
+        assert y[P_B] == x[P_B]               # the moved gas does not show in P_b
+    else:
+        assert y[P_B] * v_b1 == pytest.approx(x[P_B] * v_b0 + x[P_A] * (v_a0 - v_a1))
 
 
 def test_conservative_transition_runs_slower_than_paper() -> None:
@@ -141,12 +156,16 @@ def test_stiction_holds_the_rotor_below_m_c() -> None:
 
 
 def test_stiction_breaks_away_above_m_c() -> None:
+    """The load turns the rotor until the gas spring of the closed chambers holds it."""
     model = model_with()
-    states = run(model, ValveCommand(load_torque=0.55), 0.2)
-    assert not states[-1].mode.stuck
-    assert states[-1].omega > 0 and states[-1].phi > 0
-    states = run(model, ValveCommand(load_torque=-0.55), 0.2)
-    assert states[-1].omega < 0 and states[-1].phi < 0
+    for load in (0.55, -0.55):
+        states = run(model, ValveCommand(load_torque=load), 0.2)
+        assert not states[1].mode.stuck
+        assert max(abs(s.omega) for s in states) > 0.1
+        assert all(s.omega * load >= 0 for s in states)          # never moves backwards
+        assert states[-1].phi * load > 0 and states[-1].mode.stuck
+        torque = model.applied_torque(states[-1].x, states[-1].mode, ValveCommand(0, 0, load))
+        assert abs(torque) <= 0.5
 
 
 def test_resting_rotor_is_not_pushed_backwards() -> None:
@@ -165,6 +184,17 @@ def test_breakaway_happens_when_drive_torque_reaches_m_c() -> None:
     torque_at = model.applied_torque(states[moving].x, states[moving].mode, command)
     assert torque_before <= 0.5 < torque_at + 1e-9
     assert torque_at == pytest.approx(0.5, rel=0.02)
+
+
+@pytest.mark.parametrize('transition', ['paper', 'conservative'])
+def test_rotor_sticks_when_the_valves_close_with_pressure_trapped(transition: str) -> None:
+    """Near omega = 0 the Coulomb sign must not flip inside a step (no endless creep)."""
+    model = model_with(vane_transition=transition)
+    spinning = run(model, FORWARD, 0.3)[-1]
+    states = run(model, ValveCommand(), 0.5, spinning)
+    assert states[-1].mode.stuck and states[-1].omega == 0.0
+    assert abs(model.applied_torque(states[-1].x, states[-1].mode, ValveCommand())) <= 0.5
+    assert all(s.phi == states[-1].phi for s in states[-100:])
 
 
 def test_decelerating_rotor_comes_to_rest_and_sticks() -> None:
