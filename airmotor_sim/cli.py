@@ -8,13 +8,13 @@ import sys
 from typing import Sequence
 
 from airmotor_sim.model import ValveCommand
+from airmotor_sim.node_config import NODE_SPECS
 from airmotor_sim.params import MotorParams, ParameterError, parse_value, read_params_file
 from airmotor_sim.simulate import SolverConfig, format_summary, simulate, summarize, write_csv
 
-#: Parameters of motor_node that may share a params file with the model parameters.
-NODE_PARAMETER_NAMES = frozenset({
-    'physics_rate', 'publish_rate', 'max_step', 'command_timeout', 'joint_name',
-    'use_sim_time', 'publish_clock', 'real_time_factor', 'lockstep'})
+#: Parameters of motor_node that may share a params file with the model parameters:
+#: the node's own (:data:`~airmotor_sim.node_config.NODE_SPECS`) and ROS's use_sim_time.
+NODE_PARAMETER_NAMES = frozenset(NODE_SPECS) | {'use_sim_time'}
 
 
 def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParams:

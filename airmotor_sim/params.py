@@ -45,7 +45,8 @@ class ParamSpec:
     """Description of one parameter: type, unit, range and meaning.
 
     ``low``/``high`` bound the value; ``low_open``/``high_open`` make a bound strict.
-    ``choices`` lists the allowed strings of a string parameter.
+    ``choices`` lists the allowed strings of a string parameter; without choices any
+    non-empty string is allowed.
     ``read_only`` marks parameters a running node cannot change.
     """
 
@@ -65,6 +66,8 @@ class ParamSpec:
         """Return the rule of this parameter in words, for error messages."""
         if self.choices:
             return 'must be one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.kind is str:
+            return 'must be a non-empty string'
         parts = []
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
@@ -94,7 +97,8 @@ class ParamSpec:
         if value is None and self.optional:
             return None
         if self.kind is str:
-            if not isinstance(value, str) or value not in self.choices:
+            if (not isinstance(value, str) or not value
+                    or (self.choices and value not in self.choices)):
                 raise ParameterError(self.name, value, self.rule())
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):

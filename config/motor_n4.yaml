@@ -29,3 +29,9 @@
     vane_transition: "paper"  # pressures at a vane passage: 'paper' keeps both continuous (the paper), 'conservative' moves the passing cell's gas and conserves mass and energy
     initial_angle: 0.0  # rotor angle phi at start and after reset [rad]
     initial_velocity: 0.0  # rotor speed at start and after reset [rad/s]
+    # motor_node's own parameters (the offline simulator ignores them):
+    physics_rate: 1000.0  # rate of the physics loop; each tick integrates the elapsed node-clock time [Hz]
+    publish_rate: 100.0  # rate of joint_states and chamber pressures, at most physics_rate [Hz]
+    max_step: 0.0001  # largest RK4 integration step [s]
+    command_timeout: 0.5  # both valves close when no valve command came for this long; 0 disables [s]
+    joint_name: "rotor_joint"  # name of the rotor joint in joint_states (read-only)

@@ -1,0 +1,121 @@
+"""Parameters of ``motor_node`` itself: loop rates, step size, watchdog, joint name.
+
+They live next to the model parameters (:mod:`airmotor_sim.params`) in the same params
+file and follow the same rules (:class:`~airmotor_sim.params.ParamSpec`), but they
+describe the real-time loop, not the motor, so the offline simulator ignores them.
+No rclpy here: the node declares ROS parameters from these specs.
+
+Rules:
+
+- ``physics_rate`` in [10, 10000] Hz: below 10 Hz a tick would exceed the catch-up
+  bound of the loop (:data:`airmotor_sim.motor_runtime.MAX_CATCH_UP`), above 10 kHz
+  Python cannot keep up.
+- ``publish_rate`` in (0, ``physics_rate``]: a state is published on a physics tick,
+  so there cannot be more publications than ticks.
+- ``max_step`` in (0, 1e-3] s: it bounds the RK4 step; a tick of the physics loop
+  is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
+  tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
+  vane passage at full speed.
+- ``command_timeout`` >= 0 s, 0 disables the watchdog.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from airmotor_sim.params import ParameterError, ParamSpec
+
+_SPECS = (
+    ParamSpec('physics_rate', float, 'Hz',
+              'rate of the physics loop: each tick integrates the time elapsed on the node '
+              'clock', low=10.0, high=10000.0),
+    ParamSpec('publish_rate', float, 'Hz',
+              'rate of joint_states and chamber pressures (at most physics_rate)',
+              low=0.0, high=10000.0, low_open=True),
+    ParamSpec('max_step', float, 's', 'largest RK4 integration step',
+              low=0.0, high=1e-3, low_open=True),
+    ParamSpec('command_timeout', float, 's',
+              'both valves close when no valve command came for this long (0 disables)',
+              low=0.0),
+    ParamSpec('joint_name', str, '', 'name of the rotor joint in joint_states',
+              read_only=True),
+)
+
+#: Specification of every parameter of motor_node that is not a model parameter.
+NODE_SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in _SPECS}
+
+#: Period of /diagnostics in s (fixed, as diagnostic_updater does).
+DIAGNOSTICS_PERIOD = 1.0
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Settings of the real-time loop of ``motor_node``.
+
+    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    See :data:`NODE_SPECS` for units and rules.
+    """
+
+    physics_rate: float = 1000.0
+    publish_rate: float = 100.0
+    max_step: float = 1e-4
+    command_timeout: float = 0.5
+    joint_name: str = 'rotor_joint'
+
+    @property
+    def physics_period(self) -> float:
+        """Nominal interval between physics ticks in s."""
+        return 1.0 / self.physics_rate
+
+    @property
+    def publish_period(self) -> float:
+        """Nominal interval between publications in s."""
+        return 1.0 / self.publish_rate
+
+    def validated(self) -> NodeConfig:
+        """Check every value and the rule between the rates.
+
+        Returns
+        -------
+        NodeConfig
+            A copy with values normalised to their types.
+
+        Raises
+        ------
+        ParameterError
+            Naming the first parameter that breaks a rule, its value and the rule.
+        """
+        values = {name: NODE_SPECS[name].check(getattr(self, name)) for name in NODE_SPECS}
+        checked = NodeConfig(**values)
+        if checked.publish_rate > checked.physics_rate:
+            raise ParameterError('publish_rate', checked.publish_rate,
+                                 f'must be <= physics_rate ({checked.physics_rate:g} Hz)')
+        return checked
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the settings as a plain ``{name: value}`` dictionary."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any]) -> NodeConfig:
+        """Build a validated configuration from a mapping, defaults for missing names.
+
+        Parameters
+        ----------
+        mapping : Mapping[str, Any]
+            Parameter names and values; names that are not node parameters are
+            ignored (they are model parameters or belong to other nodes).
+
+        Returns
+        -------
+        NodeConfig
+            The validated configuration.
+
+        Raises
+        ------
+        ParameterError
+            For a value that breaks a rule.
+        """
+        return cls(**{name: mapping[name] for name in NODE_SPECS if name in mapping}).validated()

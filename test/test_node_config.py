@@ -1,0 +1,58 @@
+"""motor_node's own parameters: defaults, rules, and the shared params files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from airmotor_sim.cli import NODE_PARAMETER_NAMES, load_params
+from airmotor_sim.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, read_params_file
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
+def test_defaults_are_valid_and_as_documented() -> None:
+    config = NodeConfig().validated()
+    assert (config.physics_rate, config.publish_rate, config.max_step, config.command_timeout,
+            config.joint_name) == (1000.0, 100.0, 1e-4, 0.5, 'rotor_joint')
+    assert config.physics_period == pytest.approx(1e-3)
+    assert NODE_SPECS['joint_name'].read_only
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'physics_rate': 5.0}, "parameter 'physics_rate' = 5.0: must be a finite number >= 10"),
+    ({'publish_rate': 0.0}, "parameter 'publish_rate' = 0.0: must be a finite number > 0"),
+    ({'publish_rate': 2000.0}, "parameter 'publish_rate' = 2000.0: must be <= physics_rate "
+                               "(1000 Hz)"),
+    ({'max_step': 0.01}, "parameter 'max_step' = 0.01: must be a finite number > 0 and <= 0.001"),
+    ({'command_timeout': -1.0}, "parameter 'command_timeout' = -1.0: must be a finite number >= 0"),
+    ({'joint_name': ''}, "parameter 'joint_name' = '': must be a non-empty string"),
+    ({'joint_name': 3}, "parameter 'joint_name' = 3: must be a non-empty string"),
+    ({'physics_rate': float('nan')}, "parameter 'physics_rate' = nan"),
+])
+def test_invalid_values_name_parameter_value_and_rule(changes: dict, message: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        NodeConfig.from_mapping(changes)
+    assert str(info.value).startswith(message)
+
+
+def test_integer_rates_are_accepted_as_floats() -> None:
+    config = NodeConfig.from_mapping({'physics_rate': 2000, 'publish_rate': 2000})
+    assert config.physics_rate == 2000.0 and isinstance(config.publish_rate, float)
+
+
+def test_node_parameter_names_derive_from_the_specs() -> None:
+    assert NODE_PARAMETER_NAMES == set(NODE_SPECS) | {'use_sim_time'}
+    assert not NODE_PARAMETER_NAMES & set(PARAM_SPECS)
+
+
+@pytest.mark.parametrize('name, vanes', [('motor.yaml', 8), ('motor_n4.yaml', 4),
+                                         ('motor_n5.yaml', 5), ('motor_n16.yaml', 16)])
+def test_shipped_files_hold_both_parameter_sets(name: str, vanes: int) -> None:
+    values = read_params_file(CONFIG / name)
+    assert set(NODE_SPECS) <= set(values)
+    assert NodeConfig.from_mapping(values) == NodeConfig()
+    # The offline command line reads the same file and skips the node's parameters.
+    assert load_params(str(CONFIG / name), []) == MotorParams(vanes=vanes).validated()
