@@ -1,0 +1,198 @@
+"""The motor driver core without ROS: time keeping, publishing, watchdog, inputs, faults."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from airmotor_sim.integrators import FixedStepIntegrator
+from airmotor_sim.model import ValveCommand
+from airmotor_sim.motor_runtime import (INPUT_WARNING_INTERVAL, MAX_CATCH_UP, Event, Input,
+                                        Level, MotorRuntime)
+from airmotor_sim.node_config import NodeConfig
+from airmotor_sim.params import MotorParams
+
+MS = 1_000_000
+FORWARD = {Input.VALVE_A: 0.002, Input.VALVE_B: -0.002}
+
+
+def make_runtime(config: NodeConfig = NodeConfig(), **params: object) -> MotorRuntime:
+    return MotorRuntime(MotorParams(**params).validated(), config.validated())
+
+
+def command(runtime: MotorRuntime, inputs: dict, now_ns: int) -> None:
+    for which, value in inputs.items():
+        runtime.receive(which, value, now_ns)
+
+
+def run(runtime: MotorRuntime, start_ns: int, stop_ns: int, step_ns: int = MS,
+        inputs: dict | None = None) -> list:
+    """Tick every step_ns in [start_ns, stop_ns], sending inputs before each tick."""
+    samples = []
+    for now in range(start_ns, stop_ns + 1, step_ns):
+        if inputs:
+            command(runtime, inputs, now)
+        sample = runtime.tick(now)
+        if sample is not None:
+            samples.append(sample)
+    return samples
+
+
+def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
+    runtime = make_runtime()
+    command(runtime, FORWARD, 0)
+    intervals_ms = [1, 1, 4, 1, 0.5, 7, 1, 1, 2, 1] * 20    # 2, 4, 7 ms are late (> 1.5)
+    now = 0
+    runtime.tick(now)
+    for interval in intervals_ms:
+        now += round(interval * MS)
+        runtime.tick(now)
+    total = now / 1e9
+    assert runtime.state.t == pytest.approx(total, abs=1e-12)
+    assert runtime.stats.ticks == len(intervals_ms)
+    assert runtime.stats.late_ticks == 3 * 20
+    assert runtime.stats.lateness == pytest.approx(20 * (0.003 + 0.006 + 0.001))
+    assert runtime.stats.dropped == 0.0
+    # The same trajectory as one offline integration over the same time.
+    reference = FixedStepIntegrator(runtime.model, 1e-4).advance(
+        runtime.model.initial_state(), ValveCommand(0.002, -0.002), total)
+    assert runtime.state.phi == pytest.approx(reference.phi, rel=1e-6)
+    assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-6)
+    assert runtime.state.p_a == pytest.approx(reference.p_a, rel=1e-6)
+
+
+def test_an_interval_beyond_the_catch_up_bound_is_cut_and_counted_as_dropped() -> None:
+    runtime = make_runtime()
+    runtime.tick(0)
+    runtime.tick(1000 * MS)
+    assert runtime.state.t == pytest.approx(MAX_CATCH_UP)
+    assert runtime.stats.dropped == pytest.approx(1.0 - MAX_CATCH_UP)
+    assert runtime.stats.late_ticks == 1
+    report = runtime.diagnostics(1000 * MS)
+    assert report.level == Level.WARN and 'dropped' in report.message
+
+
+def test_publications_follow_publish_rate_on_tick_times() -> None:
+    runtime = make_runtime(NodeConfig(physics_rate=1000.0, publish_rate=100.0))
+    samples = run(runtime, 0, 1000 * MS)
+    assert len(samples) == 101                        # t = 0, 10, ..., 1000 ms
+    stamps = [s.stamp_ns for s in samples]
+    assert all(b - a == 10 * MS for a, b in zip(stamps, stamps[1:]))
+    # Late ticks (every 3 ms) still give a publication on the first tick past each
+    # deadline, stamped with that tick's time, at the configured mean rate.
+    late = run(make_runtime(), 0, 999 * MS, step_ns=3 * MS)
+    assert len(late) == 100
+    assert all(s.stamp_ns % (3 * MS) == 0 for s in late)
+
+
+def test_watchdog_closes_the_valves_once_and_a_command_resumes() -> None:
+    runtime = make_runtime(NodeConfig(command_timeout=0.1))
+    run(runtime, 0, 50 * MS, inputs=FORWARD)
+    runtime.drain_events()
+    run(runtime, 51 * MS, 300 * MS)
+    events = runtime.drain_events()
+    assert [e.level for e in events] == ['warn']
+    assert 'no valve command for 0.1 s' in events[0].text
+    assert runtime.command == ValveCommand(0.0, 0.0, 0.0)
+    assert runtime.diagnostics(300 * MS).level == Level.WARN
+    runtime.receive(Input.VALVE_A, 0.001, 301 * MS)
+    assert runtime.drain_events() == [Event('info', 'valve commands resumed (valve_a/command)')]
+    assert runtime.command == ValveCommand(0.001, 0.0, 0.0)   # B stays closed
+
+
+def test_zero_command_timeout_disables_the_watchdog() -> None:
+    runtime = make_runtime(NodeConfig(command_timeout=0.0))
+    run(runtime, 0, 10 * MS, inputs=FORWARD)
+    run(runtime, 11 * MS, 2000 * MS, step_ns=10 * MS)
+    assert runtime.command == ValveCommand(0.002, -0.002, 0.0)
+    assert dict(runtime.diagnostics(2000 * MS).values)['watchdog'] == 'disabled'
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_input_is_ignored_with_a_throttled_warning(bad: float) -> None:
+    runtime = make_runtime()
+    command(runtime, {Input.VALVE_A: 0.002, Input.LOAD_TORQUE: 0.1}, 0)
+    for i in range(50):                               # 50 bad values within 49 ms
+        runtime.receive(Input.VALVE_A, bad, i * MS)
+    runtime.receive(Input.LOAD_TORQUE, bad, 10 * MS)
+    assert runtime.command == ValveCommand(0.002, 0.0, 0.1)
+    events = runtime.drain_events()
+    assert [e.level for e in events] == ['warn', 'warn']
+    assert f'ignored non-finite value {bad!r} on valve_a/command (keeping 0.002)' == events[0].text
+    assert 'on load_torque' in events[1].text
+    runtime.receive(Input.VALVE_A, bad, round(INPUT_WARNING_INTERVAL * 1e9))
+    (event,) = runtime.drain_events()
+    assert event.text.endswith('(49 more since the last such warning)')
+
+
+def test_spool_beyond_the_limit_is_clamped_with_a_warning() -> None:
+    runtime = make_runtime(max_spool_displacement=0.003)
+    runtime.receive(Input.VALVE_B, -0.01, 0)
+    assert runtime.command.valve_b == -0.003
+    (event,) = runtime.drain_events()
+    assert event.level == 'warn' and 'clamped -0.01 m on valve_b/command to -0.003 m' in event.text
+
+
+def test_parameter_change_applies_on_the_next_tick_and_keeps_the_state() -> None:
+    runtime, unchanged = make_runtime(), make_runtime()
+    for r in (runtime, unchanged):
+        run(r, 0, 200 * MS, inputs=FORWARD)
+    before = runtime.state
+    runtime.request(runtime.params.replace(supply_pressure=400000.0), runtime.config)
+    assert runtime.params.supply_pressure == 600000.0        # not before the tick
+    run(runtime, 201 * MS, 201 * MS, inputs=FORWARD)
+    assert runtime.params.supply_pressure == 400000.0
+    assert runtime.drain_events()[-1].text == 'parameters applied: supply_pressure = 400000.0 Pa'
+    # Continuous across the change: one 1 ms step from the same state.
+    assert runtime.state.phi == pytest.approx(before.phi + before.omega * 1e-3, rel=1e-3)
+    assert runtime.state.omega == pytest.approx(before.omega, rel=0.05)
+    run(runtime, 202 * MS, 700 * MS, inputs=FORWARD)
+    run(unchanged, 201 * MS, 700 * MS, inputs=FORWARD)
+    assert runtime.state.omega < 0.9 * unchanged.state.omega
+
+
+def test_reset_returns_to_the_initial_state_and_keeps_counting_air() -> None:
+    runtime = make_runtime(initial_pressure_a=200000.0)
+    run(runtime, 0, 100 * MS, inputs={**FORWARD, Input.LOAD_TORQUE: -0.05})
+    supplied = runtime.air_consumed()[0]
+    assert supplied > 0.0 and runtime.state.omega > 10.0
+    state = runtime.reset()
+    assert state.x[:4] == (0.0, 0.0, 200000.0, 101325.0)
+    assert runtime.command == ValveCommand(0.0, 0.0, -0.05)    # load is kept
+    assert runtime.air_consumed()[0] == supplied
+    assert dict(runtime.diagnostics(100 * MS).values)['last valve command age [s]'] == 'never'
+
+
+def test_non_finite_state_closes_valves_resets_and_latches_error_until_reset() -> None:
+    # A rotor inertia of 1e-12 kg m^2 makes the RK4 state blow up within a millisecond.
+    runtime = make_runtime(inertia=1e-12)
+    command(runtime, FORWARD, 0)
+    run(runtime, 0, 5 * MS)
+    events = runtime.drain_events()
+    assert events[0].level == 'error' and 'non-finite' in events[0].text
+    assert 'valves closed and state reset' in events[0].text
+    assert runtime.recoveries >= 1
+    assert runtime.state.is_finite() and runtime.state.omega == 0.0
+    assert runtime.command == ValveCommand(0.0, 0.0, 0.0)
+    report = runtime.diagnostics(5 * MS)
+    assert report.level == Level.ERROR and 'non-finite' in report.message
+    runtime.reset()
+    assert runtime.diagnostics(6 * MS).level == Level.OK
+
+
+def test_diagnostics_report_rates_flows_and_model_options() -> None:
+    runtime = make_runtime(vanes=5)
+    run(runtime, 0, 10 * MS)
+    runtime.diagnostics(10 * MS)
+    run(runtime, 11 * MS, 1010 * MS, inputs=FORWARD)
+    report = runtime.diagnostics(1010 * MS)
+    values = dict(report.values)
+    assert report.level == Level.OK
+    assert float(values['physics rate [Hz]']) == pytest.approx(1000.0)
+    assert float(values['publish rate [Hz]']) == pytest.approx(100.0)
+    assert values['vanes'] == '5' and values['vane_transition'] == 'paper'
+    assert float(values['air consumption [kg/s]']) > 1e-3
+    assert float(values['mass flow A [kg/s]']) > 0.0 > float(values['mass flow B [kg/s]'])
+    v_total = float(values['volume A [m^3]']) + float(values['volume B [m^3]'])
+    assert v_total == pytest.approx(runtime.model.geometry.total_volume, rel=1e-6)
