@@ -1,0 +1,322 @@
+"""``motor_node``: the simulated air motor as a ROS 2 node (node name ``air_motor``).
+
+A thin shell around :class:`airmotor_sim.motor_runtime.MotorRuntime`: it declares the
+parameters of :data:`airmotor_sim.params.PARAM_SPECS` and
+:data:`airmotor_sim.node_config.NODE_SPECS`, feeds messages and node-clock readings to
+the runtime and publishes what it returns. Interface (relative names):
+
+- subscribes ``valve_a/command``, ``valve_b/command`` (std_msgs/Float64, signed spool
+  displacement in m) and ``load_torque`` (std_msgs/Float64, N m);
+- publishes ``joint_states`` (sensor_msgs/JointState), ``chamber_a/pressure``,
+  ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
+  (diagnostic_msgs/DiagnosticArray, 1 Hz);
+- serves ``~/reset`` (std_srvs/Trigger).
+
+Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from functools import partial
+from typing import Any, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
+
+from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
+from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
+from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec, read_params_file
+
+NODE_NAME = 'air_motor'
+
+#: Every parameter the node declares: the model's, then its own.
+ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
+#: Default value of every declared parameter (None: optional, declared unset).
+ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
+
+#: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
+#: late joiner gets no stale command. Publishers of the command topics must be
+#: reliable too (the ROS 2 default).
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+_ROS_TYPES = {int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
+              str: Parameter.Type.STRING}
+_INT64 = 2 ** 63 - 1
+
+
+def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of a parameter spec.
+
+    Parameters
+    ----------
+    spec : ParamSpec
+        Name, type, unit, bounds and read-only flag.
+
+    Returns
+    -------
+    ParameterDescriptor
+        Description with the unit, the rule as ``additional_constraints``, and an
+        integer or floating-point range when the spec has a bound (a missing bound is
+        open-ended; a strict bound is enforced by the on-set validation, since ROS
+        ranges include their ends).
+    """
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    descriptor = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPES[spec.kind].value, description=spec.description + unit,
+        additional_constraints=spec.rule(), read_only=spec.read_only)
+    if spec.low is None and spec.high is None:
+        return descriptor
+    if spec.kind is int:
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.low) if spec.low is not None else -_INT64,
+            to_value=int(spec.high) if spec.high is not None else _INT64, step=1)]
+    elif spec.kind is float:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=spec.low if spec.low is not None else -float('inf'),
+            to_value=spec.high if spec.high is not None else float('inf'), step=0.0)]
+    return descriptor
+
+
+def _stamp(nanoseconds: int) -> TimeMsg:
+    return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+class MotorNode(Node):
+    """The simulated air motor: physics loop, topics, diagnostics, reset, parameters.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ``namespace``,
+        ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value at start-up breaks a rule (the node is destroyed first).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        try:
+            values = {spec.name: self._declare(spec) for spec in ALL_SPECS.values()}
+            self._params = MotorParams.from_mapping(
+                {name: values[name] for name in PARAM_SPECS})
+            self._config = NodeConfig.from_mapping(values)
+        except ParameterError:
+            self.destroy_node()
+            raise
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+
+        self._subscriptions_by_input = {
+            which: self.create_subscription(Float64, which.value,
+                                            partial(self._on_input, which), QOS)
+            for which in Input}
+        self._runtime = MotorRuntime(
+            self._params, self._config,
+            {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
+        self._joint_states = self.create_publisher(JointState, 'joint_states', QOS)
+        self._pressure_a = self.create_publisher(FluidPressure, 'chamber_a/pressure', QOS)
+        self._pressure_b = self.create_publisher(FluidPressure, 'chamber_b/pressure', QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
+        self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
+        self._physics_rate = self._config.physics_rate
+        self._physics_timer = self.create_timer(self._config.physics_period, self._on_tick)
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
+                                                    self._publish_diagnostics)
+        self.get_logger().info(self._startup_summary())
+
+    # Parameters ----------------------------------------------------------------------
+
+    def _declare(self, spec: ParamSpec) -> Any:
+        """Declare one parameter (override from the command line or params file wins).
+
+        An optional parameter (``initial_pressure_a/b``) is declared with its type and
+        no value, so it stays unset unless given. An integer given for a double
+        parameter is accepted as a float, as in the offline command line.
+        """
+        default = ALL_SPECS_DEFAULTS[spec.name]
+        value_or_type = _ROS_TYPES[spec.kind] if default is None else default
+        try:
+            return self.declare_parameter(spec.name, value_or_type,
+                                          parameter_descriptor(spec)).value
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            pass
+        # Declared without type or rule, to read the rejected value and explain it.
+        given = self.declare_parameter(
+            spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
+        self.undeclare_parameter(spec.name)
+        checked = spec.check(given)
+        return self.declare_parameter(spec.name, checked, parameter_descriptor(spec),
+                                      ignore_override=True).value
+
+    def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
+        values = {**self._params.as_dict(), **self._config.as_dict()}
+        values.update({p.name: p.value for p in parameters if p.name in ALL_SPECS})
+        return (MotorParams.from_mapping({name: values[name] for name in PARAM_SPECS}),
+                NodeConfig.from_mapping(values))
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(parameters)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        self._params, self._config = self._candidate(parameters)
+        self._runtime.request(self._params, self._config)
+
+    def _startup_summary(self) -> str:
+        p, c = self._params, self._config
+        options = ', '.join(f'{name} = {getattr(p, name)!r}' for name, spec in PARAM_SPECS.items()
+                            if spec.kind is not float)
+        return (f'air motor ready: {options}, supply {p.supply_pressure:g} Pa, exhaust '
+                f'{p.exhaust_pressure:g} Pa; physics {c.physics_rate:g} Hz, publish '
+                f'{c.publish_rate:g} Hz, max_step {c.max_step:g} s, command_timeout '
+                f'{c.command_timeout:g} s, joint {c.joint_name!r}')
+
+    # Callbacks -----------------------------------------------------------------------
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _log_events(self) -> None:
+        # One call site per severity: rclpy's logger refuses to change the severity of
+        # a call site.
+        logger = self.get_logger()
+        for event in self._runtime.drain_events():
+            if event.level == 'error':
+                logger.error(event.text)
+            elif event.level == 'warn':
+                logger.warning(event.text)
+            else:
+                logger.info(event.text)
+
+    def _on_input(self, which: Input, message: Float64) -> None:
+        self._runtime.receive(which, message.data, self._now_ns())
+        self._log_events()
+
+    def _on_tick(self) -> None:
+        sample = self._runtime.tick(self._now_ns())
+        self._log_events()
+        if sample is not None:
+            self._publish(sample)
+        if self._runtime.config.physics_rate != self._physics_rate:
+            self.destroy_timer(self._physics_timer)
+            self._physics_rate = self._runtime.config.physics_rate
+            self._physics_timer = self.create_timer(self._runtime.config.physics_period,
+                                                    self._on_tick)
+
+    def _publish(self, sample: Sample) -> None:
+        header = Header(stamp=_stamp(sample.stamp_ns))
+        self._joint_states.publish(JointState(
+            header=header, name=[self._runtime.config.joint_name], position=[sample.position],
+            velocity=[sample.velocity], effort=[sample.effort]))
+        self._pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
+                                               variance=0.0))
+        self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
+                                               variance=0.0))
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now_ns()
+        report = self._runtime.diagnostics(now)
+        status = DiagnosticStatus(
+            level=bytes([int(report.level)]),
+            name=f'{self.get_name()}: simulated air motor',
+            message=report.message,
+            hardware_id=f'airmotor_sim/{self.get_fully_qualified_name()}',
+            values=[KeyValue(key=key, value=value) for key, value in report.values])
+        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
+                                                  status=[status]))
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        state = self._runtime.reset()
+        self._log_events()
+        response.success = True
+        response.message = (f'reset to the initial state, valves closed: phi = {state.phi:g} rad, '
+                            f'omega = {state.omega:g} rad/s, p_a = {state.p_a:g} Pa, '
+                            f'p_b = {state.p_b:g} Pa')
+        return response
+
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
+    files, in_ros_args = [], False
+    tokens = iter(argv)
+    for token in tokens:
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token == '--params-file':
+            files.append(next(tokens, ''))
+    return files
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for an invalid parameter or params file (one error line).
+    """
+    argv = list(sys.argv if args is None else args)
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    # SIGTERM, like SIGINT, raises KeyboardInterrupt in the main thread. rclpy's own
+    # handlers are not installed: they shut the context down from another thread, and
+    # an executor caught between its check of the context and building its wait set
+    # then raises RCLError (or leaves a half-built executor) instead of stopping
+    # cleanly. The physics timer wakes the executor every tick, so a signal is acted
+    # on within one tick.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    node = None
+    try:
+        # Checked here because rcl's own parse error comes with a second, vaguer line.
+        for path in params_files(argv):
+            read_params_file(path, NODE_NAME)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = MotorNode()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        logger.error(str(exc))
+        return 2
+    except _rclpy.RCLError as exc:           # rclpy.init rejected the arguments
+        logger.error(str(exc).splitlines()[0])
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,177 @@
+"""Test-side ROS helpers: a probe node that talks to motor_node, and condition waits."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64
+
+from airmotor_sim.motor_runtime import MAX_CATCH_UP
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Deep queues on the probe's side, so a slow test loop does not drop 1 kHz samples.
+DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def installed_executable() -> Path:
+    """Return the motor_node console script where ``ros2 run`` looks for it."""
+    return Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / 'motor_node'
+
+
+def shipped_config(name: str) -> Path:
+    """Return an installed parameter file of the package."""
+    return Path(get_package_share_directory('airmotor_sim')) / 'config' / name
+
+
+def stamp_seconds(message) -> float:
+    """Return a message's header stamp in s."""
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float,
+               what: str) -> None:
+    """Spin ``executor`` until ``condition()`` holds; fail naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.01)
+
+
+class Probe:
+    """A node that records the motor's outputs and publishes its inputs.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        The test's context.
+    executor : Executor
+        The executor the probe is added to (and that the test spins).
+    """
+
+    def __init__(self, context, executor: Executor) -> None:
+        self.node = Node('probe', context=context)
+        self.executor = executor
+        self.joint_states: list[JointState] = []
+        self.pressure_a: list[FluidPressure] = []
+        self.pressure_b: list[FluidPressure] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        node = self.node
+        node.create_subscription(JointState, 'joint_states', self.joint_states.append, DEEP_QOS)
+        node.create_subscription(FluidPressure, 'chamber_a/pressure', self.pressure_a.append,
+                                 DEEP_QOS)
+        node.create_subscription(FluidPressure, 'chamber_b/pressure', self.pressure_b.append,
+                                 DEEP_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, QOS)
+        self._valve_a = node.create_publisher(Float64, 'valve_a/command', QOS)
+        self._valve_b = node.create_publisher(Float64, 'valve_b/command', QOS)
+        self._load = node.create_publisher(Float64, 'load_torque', QOS)
+        self._hold: tuple[float, float] | None = None
+        self._hold_timer = node.create_timer(0.05, self._repeat)
+        executor.add_node(node)
+
+    def hold(self, valve_a: float | None, valve_b: float | None = None) -> None:
+        """Publish the valve commands now and every 50 ms (None: stop publishing)."""
+        self._hold = None if valve_a is None else (valve_a, valve_b)
+        self._repeat()
+
+    def _repeat(self) -> None:
+        if self._hold is not None:
+            self._valve_a.publish(Float64(data=float(self._hold[0])))
+            self._valve_b.publish(Float64(data=float(self._hold[1])))
+
+    def wait_for_subscribers(self, timeout: float = 10.0) -> None:
+        """Wait until the motor subscribes the valve topics (discovery done)."""
+        spin_until(self.executor, lambda: self._valve_a.get_subscription_count() > 0
+                   and self._valve_b.get_subscription_count() > 0, timeout,
+                   'motor_node to subscribe the valve topics')
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin the executor for ``seconds`` of wall time."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_for_samples(self, seconds: float, timeout: float = 30.0) -> list[JointState]:
+        """Spin until joint_states span ``seconds`` of stamps from now; return those."""
+        start = len(self.joint_states)
+        spin_until(self.executor, lambda: len(self.joint_states) > start + 1 and (
+            stamp_seconds(self.joint_states[-1]) - stamp_seconds(self.joint_states[start])
+            >= seconds), timeout, f'{seconds:g} s of joint_states')
+        return self.joint_states[start:]
+
+    def mean_speed(self, seconds: float) -> float:
+        """Return the mean rotor speed in rad/s over the next ``seconds`` of stamps.
+
+        Intervals between samples longer than the motor's catch-up bound are left
+        out: a test process stalled by a loaded machine makes the motor drop that
+        time (by design), which is not what a speed comparison is about.
+        """
+        samples = self.wait_for_samples(seconds)
+        stamps = np.array([stamp_seconds(m) for m in samples])
+        positions = np.array([m.position[0] for m in samples])
+        kept = np.diff(stamps) < 0.8 * MAX_CATCH_UP
+        return float(np.diff(positions)[kept].sum() / np.diff(stamps)[kept].sum())
+
+    def latest_diagnostics(self, condition: Callable, timeout: float, what: str):
+        """Spin until a /diagnostics status of air_motor satisfies ``condition``; return it."""
+        found = []
+
+        def check() -> bool:
+            for array in self.diagnostics:
+                for status in array.status:
+                    if status.name.startswith('air_motor') and condition(status):
+                        found.append(status)
+                        return True
+            self.diagnostics.clear()
+            return False
+        spin_until(self.executor, check, timeout, what)
+        return found[0]
+
+
+def diagnostic_values(status) -> dict[str, str]:
+    """Return a DiagnosticStatus's key/value pairs as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def dominant_frequency(stamps: Sequence[float], values: Sequence[float],
+                       rate: float = 1000.0) -> float:
+    """Return the strongest frequency in Hz of a signal sampled at (possibly uneven) stamps."""
+    grid = np.arange(stamps[0], stamps[-1], 1.0 / rate)
+    signal_ = np.interp(grid, stamps, values)
+    signal_ = (signal_ - signal_.mean()) * np.hanning(len(grid))
+    spectrum = np.abs(np.fft.rfft(signal_))
+    spectrum[0] = 0.0
+    return float(np.fft.rfftfreq(len(grid), 1.0 / rate)[np.argmax(spectrum)])
+
+
+def start_motor_node(*ros_args: str) -> subprocess.Popen:
+    """Start the installed executable in its own process group, output captured."""
+    return subprocess.Popen([str(installed_executable()), '--ros-args', *ros_args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def stop(process: subprocess.Popen, sig: int = signal.SIGINT,
+         timeout: float = 10.0) -> tuple[int, str, str]:
+    """Send ``sig`` to the process group, wait (kill after ``timeout``); return rc, out, err."""
+    if process.poll() is None:
+        os.killpg(process.pid, sig)
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        out, err = process.communicate()
+    return process.returncode, out, err

@@ -1,0 +1,185 @@
+"""motor_node in-process: a real node and a probe node on one executor spun by the test."""
+
+from __future__ import annotations
+
+import os
+from typing import Iterator
+
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_srvs.srv import Trigger
+
+from airmotor_sim.cli import NODE_PARAMETER_NAMES
+from airmotor_sim.model import ValveCommand
+from airmotor_sim.motor_node import MotorNode
+from airmotor_sim.params import MotorParams, ParameterError, read_params_file
+from airmotor_sim.simulate import simulate, summarize
+from node_harness import (Probe, diagnostic_values, installed_executable, shipped_config,
+                          spin_until, stamp_seconds)
+
+FORWARD = (0.002, -0.002)
+REVERSE = (-0.002, 0.002)
+
+
+class Rig:
+    """motor_node started from config/motor.yaml plus ``-p`` overrides, and a probe."""
+
+    def __init__(self, context, *overrides: str) -> None:
+        args = ['--ros-args', '--params-file', str(shipped_config('motor.yaml'))]
+        for item in overrides:
+            args += ['-p', item]
+        self.executor = SingleThreadedExecutor(context=context)
+        self.motor = MotorNode(context=context, cli_args=args)
+        self.executor.add_node(self.motor)
+        self.probe = Probe(context, self.executor)
+        self.probe.wait_for_subscribers()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.motor.destroy_node()
+        self.probe.node.destroy_node()
+
+
+@pytest.fixture
+def rig(ros_context, request) -> Iterator[Rig]:
+    overrides = getattr(request, 'param', ())
+    rig = Rig(ros_context, *overrides)
+    yield rig
+    rig.close()
+
+
+def offline_speed(command: tuple[float, float], **changes: object) -> float:
+    values = read_params_file(shipped_config('motor.yaml'))
+    params = MotorParams.from_mapping({**values, **changes}, allowed_extra=NODE_PARAMETER_NAMES)
+    return summarize(simulate(params, ValveCommand(*command), 1.0))['mean_speed']
+
+
+def test_joint_states_and_pressures_arrive_at_the_publish_rate(rig: Rig) -> None:
+    probe = rig.probe
+    samples = probe.wait_for_samples(1.0)
+    rate = (len(samples) - 1) / (stamp_seconds(samples[-1]) - stamp_seconds(samples[0]))
+    assert 70.0 < rate < 130.0                          # publish_rate 100 Hz
+    spin_until(rig.executor, lambda: len(probe.pressure_b) >= len(probe.joint_states), 5.0,
+               'the pressures of the last joint_states')
+    joint_stamps = [stamp_seconds(m) for m in probe.joint_states]
+    for pressures in (probe.pressure_a, probe.pressure_b):
+        assert [stamp_seconds(m) for m in pressures][:len(joint_stamps)] == joint_stamps
+        assert all(m.variance == 0.0 for m in pressures)
+    message = samples[-1]
+    assert list(message.name) == ['rotor_joint']
+    assert list(message.position) == [0.0] and list(message.velocity) == [0.0]
+    assert probe.pressure_a[-1].fluid_pressure == pytest.approx(101325.0)
+
+
+def test_forward_and_reverse_speeds_match_the_offline_simulator(rig: Rig) -> None:
+    expected = {command: offline_speed(command) for command in (FORWARD, REVERSE)}
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    probe.wait_for_samples(0.4)                          # spin-up takes about 0.05 s
+    forward = probe.mean_speed(0.4)
+    probe.hold(*REVERSE)
+    probe.wait_for_samples(0.5)
+    reverse = probe.mean_speed(0.4)
+    assert forward == pytest.approx(expected[FORWARD], rel=0.02)
+    assert reverse == pytest.approx(expected[REVERSE], rel=0.02)
+    assert reverse < -50.0
+    assert probe.joint_states[-1].effort[0] < 0.0       # drive torque backwards
+
+
+def test_reset_service_returns_to_the_initial_state_with_valves_closed(rig: Rig) -> None:
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    probe.wait_for_samples(0.2)
+    assert probe.joint_states[-1].velocity[0] > 30.0
+    probe.hold(None)
+    client = probe.node.create_client(Trigger, 'air_motor/reset')
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Trigger.Request())
+    spin_until(rig.executor, future.done, 5.0, 'the reset response')
+    assert future.result().success
+    assert 'valves closed' in future.result().message
+    after = probe.wait_for_samples(0.3)[-20:]     # the last 0.2 s
+    assert all(m.position[0] == 0.0 and m.velocity[0] == 0.0 for m in after)
+    assert probe.pressure_a[-1].fluid_pressure == pytest.approx(101325.0)
+    assert probe.pressure_b[-1].fluid_pressure == pytest.approx(101325.0)
+
+
+@pytest.mark.parametrize('rig', [('command_timeout:=0.2',)], indirect=True)
+def test_watchdog_closes_the_valves_and_a_command_resumes(rig: Rig) -> None:
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    probe.wait_for_samples(0.3)
+    probe.hold(None)
+    status = probe.latest_diagnostics(lambda s: s.level == b'\x01', 5.0,
+                                      'a WARN status from the watchdog')
+    values = diagnostic_values(status)
+    assert 'watchdog' in status.message and values['watchdog'].startswith('tripped')
+    assert values['valve_a [m]'] == values['valve_b [m]'] == '0'
+    assert float(values['last valve command age [s]']) > 0.2
+    spin_until(rig.executor, lambda: probe.joint_states[-1].velocity[0] == 0.0, 5.0,
+               'the rotor to stop with both valves closed')
+    probe.hold(*FORWARD)
+    spin_until(rig.executor, lambda: probe.joint_states[-1].velocity[0] > 30.0, 5.0,
+               'the rotor to spin again after a new command')
+
+
+def set_parameter(rig: Rig, name: str, value: object):
+    client = AsyncParameterClient(rig.probe.node, 'air_motor')
+    assert client.wait_for_services(timeout_sec=5.0)
+    future = client.set_parameters([Parameter(name, value=value)])
+    spin_until(rig.executor, future.done, 5.0, f'the answer to setting {name}')
+    (result,) = future.result().results
+    return result
+
+
+def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None:
+    expected = offline_speed(FORWARD, supply_pressure=350000.0)
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    probe.wait_for_samples(0.3)
+    before = probe.mean_speed(0.2)
+    rejected = {
+        'vanes': (16, 'read-only'),
+        'eccentricity': (0.0, "parameter 'eccentricity' = 0.0: must be a finite number > 0"),
+        'rotor_radius': (0.034, "rotor_radius + eccentricity must be <= body_radius"),
+        'publish_rate': (5000.0, "parameter 'publish_rate' = 5000.0: must be <= physics_rate"),
+        'supply_pressure': (90000.0, 'must be > exhaust_pressure'),
+    }
+    for name, (value, reason) in rejected.items():
+        result = set_parameter(rig, name, value)
+        assert not result.successful and reason in result.reason, (name, result.reason)
+    assert rig.motor.get_parameter('eccentricity').value == 0.004
+    assert rig.motor._runtime.params == MotorParams.from_mapping(
+        read_params_file(shipped_config('motor.yaml')), allowed_extra=NODE_PARAMETER_NAMES)
+    assert probe.mean_speed(0.2) == pytest.approx(before, rel=0.02)   # still running
+    assert set_parameter(rig, 'supply_pressure', 350000.0).successful
+    probe.wait_for_samples(0.4)
+    assert probe.mean_speed(0.3) == pytest.approx(expected, rel=0.02)
+
+
+def test_invalid_parameter_at_construction_raises_parameter_error(ros_context) -> None:
+    with pytest.raises(ParameterError, match="parameter 'vanes' = 2: must be an integer >= 3"):
+        MotorNode(context=ros_context, cli_args=['--ros-args', '-p', 'vanes:=2'])
+
+
+def test_optional_initial_pressure_is_unset_by_default_and_settable(ros_context) -> None:
+    node = MotorNode(context=ros_context,
+                     cli_args=['--ros-args', '-p', 'initial_pressure_b:=250000'])
+    try:
+        assert node.get_parameter_or('initial_pressure_a').value is None
+        assert node.describe_parameter('initial_pressure_a').type == Parameter.Type.DOUBLE.value
+        assert node.get_parameter('initial_pressure_b').value == 250000.0   # int accepted
+        assert node._runtime.state.p_a == 101325.0 and node._runtime.state.p_b == 250000.0
+        descriptor = node.describe_parameter('vanes')
+        assert descriptor.read_only and descriptor.integer_range[0].from_value == 3
+        assert 'Pa' in node.describe_parameter('supply_pressure').description
+    finally:
+        node.destroy_node()
+
+
+def test_ros2_run_finds_the_executable() -> None:
+    executable = installed_executable()
+    assert executable.is_file() and os.access(executable, os.X_OK)
+    assert shipped_config('motor.yaml').is_file()

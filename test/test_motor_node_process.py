@@ -1,0 +1,84 @@
+"""The installed motor_node executable as a subprocess, talked to over DDS."""
+
+from __future__ import annotations
+
+import math
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+
+from node_harness import (Probe, dominant_frequency, shipped_config, start_motor_node,
+                          stamp_seconds, stop)
+
+
+@pytest.fixture
+def executor(ros_context):
+    executor = SingleThreadedExecutor(context=ros_context)
+    yield executor
+    executor.shutdown()
+
+
+def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
+        ros_context, executor) -> None:
+    # 5 vanes from the shipped file; publishing at 500 Hz resolves the pressure ripple
+    # (about 43 Hz).
+    process = start_motor_node('--params-file', str(shipped_config('motor_n5.yaml')),
+                               '-p', 'publish_rate:=500.0')
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_subscribers(timeout=20.0)
+        probe.hold(0.002, -0.002)
+        probe.wait_for_samples(0.3)
+        samples = probe.wait_for_samples(1.0)
+    finally:
+        rc, out, err = stop(process, signal.SIGINT)
+    assert rc == 0, err
+    assert 'Traceback' not in err
+    assert 'air motor ready: vanes = 5' in err
+    stamps = np.array([stamp_seconds(m) for m in samples])
+    speed = float(np.mean([m.velocity[0] for m in samples]))
+    assert speed > 50.0
+    by_stamp = {stamp_seconds(m): m.fluid_pressure for m in probe.pressure_a}
+    pressure = np.array([by_stamp[t] for t in stamps if t in by_stamp])
+    times = np.array([t for t in stamps if t in by_stamp])
+    ripple = dominant_frequency(times, pressure)
+    rotation = speed / (2 * math.pi)
+    assert ripple / rotation == pytest.approx(5.0, abs=0.3)
+
+
+def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
+    process = start_motor_node('--params-file', str(shipped_config('motor.yaml')))
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_samples(0.1, timeout=20.0)
+    finally:
+        rc, out, err = stop(process, signal.SIGTERM)
+    assert rc == 0, err
+    assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('yaml_text, message', [
+    ('vanes: 2', "parameter 'vanes' = 2: must be an integer >= 3 and <= 256"),
+    ('rotor_radius: 0.034', 'rotor_radius + eccentricity must be <= body_radius'),
+    ('vane_transition: 5', "parameter 'vane_transition' = 5: must be one of 'paper'"),
+    ('publish_rate: 2000.0', "parameter 'publish_rate' = 2000.0: must be <= physics_rate"),
+    ('inertia: -1.0', "parameter 'inertia' = -1.0: must be a finite number > 0"),
+    ('vanes: [8', 'is not valid YAML'),
+    (None, 'cannot be read: No such file or directory'),
+])
+def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
+        ros_domain_id, tmp_path: Path, yaml_text: str | None, message: str) -> None:
+    path = tmp_path / 'motor.yaml'
+    if yaml_text is not None:
+        path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
+    process = start_motor_node('--params-file', str(path))
+    try:
+        process.wait(timeout=30.0)
+    finally:
+        rc, out, err = stop(process)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and '[ERROR]' in lines[0] and message in lines[0], err
