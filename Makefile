@@ -51,10 +51,10 @@ build: $(STAMP)
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
 
+# Starts motor_node and drives it open loop for a few seconds (airmotor_sim/demo.py).
 demo: build
-	mkdir -p out
-	$(RUN_ENV) && python -P -m airmotor_sim simulate --duration 1.0 \
-	  --valve-a 0.002 --valve-b -0.002 --output out/run.csv --plot out/run.png
+	$(RUN_ENV) && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST && \
+	python -P -m airmotor_sim.demo
 
 test: build
 	$(RUN_ENV) && \
