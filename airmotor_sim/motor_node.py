@@ -40,7 +40,8 @@ from std_srvs.srv import Trigger
 
 from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
 from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
-from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec, read_params_file
+from airmotor_sim.params import (PARAM_SPECS, MotorParams, ParameterError, ParamSpec,
+                                 read_params_file)
 
 NODE_NAME = 'air_motor'
 
@@ -143,6 +144,11 @@ class MotorNode(Node):
                                                     self._publish_diagnostics)
         self.get_logger().info(self._startup_summary())
 
+    @property
+    def runtime(self) -> MotorRuntime:
+        """The driver core (for inspection; it is driven by this node's callbacks)."""
+        return self._runtime
+
     # Parameters ----------------------------------------------------------------------
 
     def _declare(self, spec: ParamSpec) -> Any:
@@ -242,7 +248,7 @@ class MotorNode(Node):
             level=bytes([int(report.level)]),
             name=f'{self.get_name()}: simulated air motor',
             message=report.message,
-            hardware_id=f'airmotor_sim/{self.get_fully_qualified_name()}',
+            hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
             values=[KeyValue(key=key, value=value) for key, value in report.values])
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
                                                   status=[status]))

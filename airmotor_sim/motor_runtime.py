@@ -31,7 +31,7 @@ from typing import Mapping
 from airmotor_sim.integrators import FixedStepIntegrator, NonFiniteStateError
 from airmotor_sim.model import (M_EXHAUSTED, M_SUPPLIED, PHI, AirMotorModel, Mode,
                                 MotorState, ValveCommand)
-from airmotor_sim.node_config import NodeConfig
+from airmotor_sim.node_config import NODE_SPECS, NodeConfig
 from airmotor_sim.params import PARAM_SPECS, MotorParams
 
 #: A tick whose interval exceeds this many nominal periods counts as late.
@@ -139,8 +139,14 @@ class LoopStats:
     longest_interval: float = 0.0
 
 
+@dataclass
+class _Throttle:
+    last_ns: int | None = None
+    suppressed: int = 0
+
+
 def _spec_text(name: str, value: object) -> str:
-    unit = PARAM_SPECS[name].unit if name in PARAM_SPECS else ''
+    unit = {**PARAM_SPECS, **NODE_SPECS}[name].unit
     return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
 
 
@@ -176,7 +182,7 @@ class MotorRuntime:
         self._last_tick_ns: int | None = None
         self._next_publish_ns: int | None = None
         self._events: list[Event] = []
-        self._warnings: dict[tuple[Input, str], list] = {}
+        self._throttles: dict[tuple[Input, str], _Throttle] = {}
         # Air drawn and exhausted before the last reset, in kg (the state's counters
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
@@ -229,15 +235,15 @@ class MotorRuntime:
         self._inputs[which] = value
 
     def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
-        record = self._warnings.setdefault((which, kind), [None, 0])
-        last, suppressed = record
-        if last is not None and now_ns - last < INPUT_WARNING_INTERVAL * _NS:
-            record[1] = suppressed + 1
+        throttle = self._throttles.setdefault((which, kind), _Throttle())
+        if (throttle.last_ns is not None
+                and now_ns - throttle.last_ns < INPUT_WARNING_INTERVAL * _NS):
+            throttle.suppressed += 1
             return
-        if suppressed:
-            text += f' ({suppressed} more since the last such warning)'
+        if throttle.suppressed:
+            text += f' ({throttle.suppressed} more since the last such warning)'
         self._events.append(Event('warn', text))
-        record[:] = [now_ns, 0]
+        throttle.last_ns, throttle.suppressed = now_ns, 0
 
     # Parameters ----------------------------------------------------------------------
 

@@ -151,7 +151,7 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
         result = set_parameter(rig, name, value)
         assert not result.successful and reason in result.reason, (name, result.reason)
     assert rig.motor.get_parameter('eccentricity').value == 0.004
-    assert rig.motor._runtime.params == MotorParams.from_mapping(
+    assert rig.motor.runtime.params == MotorParams.from_mapping(
         read_params_file(shipped_config('motor.yaml')), allowed_extra=NODE_PARAMETER_NAMES)
     assert probe.mean_speed(0.2) == pytest.approx(before, rel=0.02)   # still running
     assert set_parameter(rig, 'supply_pressure', 350000.0).successful
@@ -171,7 +171,7 @@ def test_optional_initial_pressure_is_unset_by_default_and_settable(ros_context)
         assert node.get_parameter_or('initial_pressure_a').value is None
         assert node.describe_parameter('initial_pressure_a').type == Parameter.Type.DOUBLE.value
         assert node.get_parameter('initial_pressure_b').value == 250000.0   # int accepted
-        assert node._runtime.state.p_a == 101325.0 and node._runtime.state.p_b == 250000.0
+        assert node.runtime.state.p_a == 101325.0 and node.runtime.state.p_b == 250000.0
         descriptor = node.describe_parameter('vanes')
         assert descriptor.read_only and descriptor.integer_range[0].from_value == 3
         assert 'Pa' in node.describe_parameter('supply_pressure').description

@@ -196,3 +196,25 @@ def test_diagnostics_report_rates_flows_and_model_options() -> None:
     assert float(values['mass flow A [kg/s]']) > 0.0 > float(values['mass flow B [kg/s]'])
     v_total = float(values['volume A [m^3]']) + float(values['volume B [m^3]'])
     assert v_total == pytest.approx(runtime.model.geometry.total_volume, rel=1e-6)
+
+
+def test_publish_rate_change_applies_on_the_next_tick() -> None:
+    runtime = make_runtime()
+    run(runtime, 0, 100 * MS)
+    runtime.request(runtime.params, NodeConfig(publish_rate=500.0).validated())
+    samples = run(runtime, 101 * MS, 200 * MS)
+    assert 45 <= len(samples) <= 51                     # every 2 ms instead of every 10 ms
+    assert runtime.drain_events()[-1].text == 'parameters applied: publish_rate = 500.0 Hz'
+
+
+def test_clock_jumping_back_restarts_the_timing_without_integrating() -> None:
+    runtime = make_runtime()
+    command(runtime, FORWARD, 0)
+    run(runtime, 0, 100 * MS)
+    before = runtime.state
+    assert runtime.tick(50 * MS) is not None            # publishes the unchanged state
+    assert runtime.state is before
+    (event,) = runtime.drain_events()
+    assert event.level == 'warn' and 'jumped back by 0.050000 s' in event.text
+    runtime.tick(51 * MS)
+    assert runtime.state.t == pytest.approx(before.t + 1e-3)

@@ -27,7 +27,8 @@ def test_defaults_are_valid_and_as_documented() -> None:
     ({'publish_rate': 2000.0}, "parameter 'publish_rate' = 2000.0: must be <= physics_rate "
                                "(1000 Hz)"),
     ({'max_step': 0.01}, "parameter 'max_step' = 0.01: must be a finite number > 0 and <= 0.001"),
-    ({'command_timeout': -1.0}, "parameter 'command_timeout' = -1.0: must be a finite number >= 0"),
+    ({'command_timeout': -1.0}, "parameter 'command_timeout' = -1.0: must be a finite number "
+                                ">= 0"),
     ({'joint_name': ''}, "parameter 'joint_name' = '': must be a non-empty string"),
     ({'joint_name': 3}, "parameter 'joint_name' = 3: must be a non-empty string"),
     ({'physics_rate': float('nan')}, "parameter 'physics_rate' = nan"),
