@@ -104,13 +104,22 @@ class Probe:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.005)
 
+    def now(self) -> float:
+        """Return the probe's clock in s (the system clock, as the motor's)."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
     def wait_for_samples(self, seconds: float, timeout: float = 30.0) -> list[JointState]:
-        """Spin until joint_states span ``seconds`` of stamps from now; return those."""
-        start = len(self.joint_states)
-        spin_until(self.executor, lambda: len(self.joint_states) > start + 1 and (
-            stamp_seconds(self.joint_states[-1]) - stamp_seconds(self.joint_states[start])
-            >= seconds), timeout, f'{seconds:g} s of joint_states')
-        return self.joint_states[start:]
+        """Return the joint_states stamped within the next ``seconds`` from now.
+
+        Selected by stamp, not by arrival, so a backlog of older messages in the
+        probe's queue does not shift the window.
+        """
+        start = self.now()
+        end = start + seconds
+        spin_until(self.executor, lambda: bool(self.joint_states)
+                   and stamp_seconds(self.joint_states[-1]) >= end, timeout,
+                   f'{seconds:g} s of joint_states')
+        return [m for m in self.joint_states if start <= stamp_seconds(m) <= end]
 
     def mean_speed(self, seconds: float) -> float:
         """Return the mean rotor speed in rad/s over the next ``seconds`` of stamps.
