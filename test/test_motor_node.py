@@ -164,7 +164,7 @@ def test_invalid_parameter_at_construction_raises_parameter_error(ros_context) -
         MotorNode(context=ros_context, cli_args=['--ros-args', '-p', 'vanes:=2'])
 
 
-def test_optional_initial_pressure_is_unset_by_default_and_settable(ros_context) -> None:
+def test_optional_initial_pressures_are_declared_unset_and_take_integers(ros_context) -> None:
     node = MotorNode(context=ros_context,
                      cli_args=['--ros-args', '-p', 'initial_pressure_b:=250000'])
     try:
