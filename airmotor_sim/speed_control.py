@@ -1,0 +1,306 @@
+"""The speed loop of the air motor: PID, valve mapping, feedback watchdog, standstill.
+
+This is the core of the ``speed_controller`` node and of the offline closed loop
+(:mod:`airmotor_sim.closed_loop`); it has no ROS dependency. Per control sample:
+
+- no measurement for longer than ``feedback_timeout``: both valves closed, the
+  integral held (:meth:`PID.hold`), until a measurement arrives;
+- setpoint exactly 0 and ``|omega| <= standstill_speed``: both valves closed and the
+  integral cleared. A PI loop cannot hold a rotor with stiction at rest: the integral
+  keeps whatever it had when the rotor stuck, the valve it leaves open fills a chamber
+  until the torque breaks the rotor away, and the loop hunts (stick-slip limit cycle).
+  Closing both valves traps the air and friction holds the rotor;
+- otherwise the PID output u (m) drives the valves in opposition, valve_a = u and
+  valve_b = -u: u > 0 supplies A and exhausts B (forward torque), u < 0 the reverse
+  (backward torque, and braking of forward motion).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from airmotor_sim.params import ParameterError, ParamSpec
+from airmotor_sim.pid import PID, PID_SPECS, PIDGains
+
+
+@dataclass(frozen=True)
+class _NameSpec(ParamSpec):
+    """A free, non-empty string parameter (ParamSpec's strings are choices)."""
+
+    def rule(self) -> str:
+        return 'must be a non-empty string'
+
+    def check(self, value: Any) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise ParameterError(self.name, value, self.rule())
+        return value
+
+
+_SPECS = (
+    *(PID_SPECS[name] for name in ('kp', 'ki', 'kd', 'derivative_filter_time')),
+    ParamSpec('output_limit', float, 'm',
+              'largest valve opening |u| the controller commands (+-output_limit)',
+              low=0.0, high=0.05, low_open=True),
+    ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
+              low=1.0, high=2000.0),
+    ParamSpec('setpoint', float, 'rad/s', 'speed setpoint until one arrives on speed_setpoint'),
+    ParamSpec('feedback_timeout', float, 's',
+              'with no joint_states for this long the valves close and the integral is held',
+              low=0.0, low_open=True),
+    ParamSpec('standstill_speed', float, 'rad/s',
+              'at setpoint 0 and |speed| at most this, the valves close and the integral '
+              'clears (0 disables)', low=0.0),
+    _NameSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
+)
+
+#: Specification of every speed-controller parameter, by name (the ROS parameters).
+CONTROLLER_SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in _SPECS}
+
+_TUNED = PIDGains()
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the speed loop: the ``speed_controller`` node's parameters.
+
+    The gain defaults are those of :class:`PIDGains` (the tuned values, also in
+    ``config/speed_controller.yaml``). See :data:`CONTROLLER_SPECS` for units and rules.
+    """
+
+    kp: float = _TUNED.kp
+    ki: float = _TUNED.ki
+    kd: float = _TUNED.kd
+    derivative_filter_time: float = _TUNED.derivative_filter_time
+    output_limit: float = _TUNED.output_limit
+    control_rate: float = 1.0 / _TUNED.sample_time
+    setpoint: float = 0.0
+    feedback_timeout: float = 0.2
+    standstill_speed: float = 0.2
+    joint_name: str = 'rotor_joint'
+
+    def validated(self) -> ControllerConfig:
+        """Check every value.
+
+        Returns
+        -------
+        ControllerConfig
+            A copy with numbers converted to float.
+
+        Raises
+        ------
+        ParameterError
+            Naming the first parameter that breaks its rule, its value and the rule.
+        """
+        return ControllerConfig(**{name: spec.check(getattr(self, name))
+                                   for name, spec in CONTROLLER_SPECS.items()})
+
+    def replace(self, **changes: Any) -> ControllerConfig:
+        """Return a validated copy with some values changed."""
+        return ControllerConfig.from_mapping({**self.as_dict(), **changes})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the settings as a plain ``{name: value}`` dictionary."""
+        return dataclasses.asdict(self)
+
+    def gains(self) -> PIDGains:
+        """Return the PID settings, with sample time 1 / control_rate."""
+        return PIDGains(kp=self.kp, ki=self.ki, kd=self.kd,
+                        derivative_filter_time=self.derivative_filter_time,
+                        output_limit=self.output_limit,
+                        sample_time=1.0 / self.control_rate).validated()
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any]) -> ControllerConfig:
+        """Build validated settings from a mapping, defaults for missing names.
+
+        Parameters
+        ----------
+        mapping : Mapping[str, Any]
+            Parameter names and values (for example a params file's contents).
+
+        Returns
+        -------
+        ControllerConfig
+            The validated settings.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name (with the closest known one) or a value that breaks a rule.
+        """
+        for name, value in mapping.items():
+            if name not in CONTROLLER_SPECS:
+                close = difflib.get_close_matches(str(name), list(CONTROLLER_SPECS), 1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ''
+                raise ParameterError(str(name), value, 'is not a known parameter' + hint)
+        return cls(**mapping).validated()
+
+
+def valve_commands(u: float) -> tuple[float, float]:
+    """Map the controller output to the two valves.
+
+    Parameters
+    ----------
+    u : float
+        Controller output in m.
+
+    Returns
+    -------
+    tuple of float
+        (valve_a, valve_b) = (u, -u) spool displacements in m.
+    """
+    return u, -u
+
+
+CONTROLLING = 'controlling'
+STANDSTILL = 'standstill'
+NO_FEEDBACK = 'no_feedback'
+
+
+@dataclass(frozen=True)
+class LoopOutput:
+    """Result of one control sample.
+
+    Attributes
+    ----------
+    valve_a, valve_b : float
+        Spool displacements to command, m.
+    u : float
+        Controller output, m (0 when the valves are closed by the watchdog or at
+        standstill).
+    status : str
+        CONTROLLING, STANDSTILL or NO_FEEDBACK.
+    """
+
+    valve_a: float
+    valve_b: float
+    u: float
+    status: str
+
+
+class SpeedLoop:
+    """Speed loop: setpoint and measurement in, valve commands out, one sample at a time.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Settings; validated here. ``config.setpoint`` is the initial setpoint.
+    """
+
+    def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
+        self._config = config.validated()
+        self._pid = PID(self._config.gains())
+        self._setpoint = self._config.setpoint
+        self._speed: float | None = None
+        self._speed_time = -math.inf
+        self._status = NO_FEEDBACK
+
+    @property
+    def config(self) -> ControllerConfig:
+        """The current settings."""
+        return self._config
+
+    @property
+    def setpoint(self) -> float:
+        """The current speed setpoint in rad/s."""
+        return self._setpoint
+
+    @property
+    def pid(self) -> PID:
+        """The PID (read its integral and output; change it through this class)."""
+        return self._pid
+
+    def configure(self, config: ControllerConfig) -> None:
+        """Apply new settings at run time; gains change bumplessly.
+
+        ``config.setpoint`` is the initial setpoint only and does not change the current
+        one.
+
+        Parameters
+        ----------
+        config : ControllerConfig
+            New settings; validated here.
+
+        Raises
+        ------
+        ParameterError
+            If a value breaks its rule (nothing changes).
+        """
+        config = config.validated()
+        self._pid.set_gains(config.gains())
+        self._config = config
+
+    def set_setpoint(self, speed: float) -> None:
+        """Set the speed setpoint.
+
+        Parameters
+        ----------
+        speed : float
+            Setpoint in rad/s.
+
+        Raises
+        ------
+        ValueError
+            If it is not finite (the setpoint is unchanged).
+        """
+        if not math.isfinite(speed):
+            raise ValueError(f'setpoint = {speed!r} rad/s: must be a finite number')
+        self._setpoint = float(speed)
+
+    def measure(self, speed: float, t: float) -> None:
+        """Record a speed measurement.
+
+        Parameters
+        ----------
+        speed : float
+            Measured rotor speed in rad/s.
+        t : float
+            Time of arrival in s, on the clock :meth:`step` is given.
+
+        Raises
+        ------
+        ValueError
+            If the speed is not finite (the measurement is ignored).
+        """
+        if not math.isfinite(speed):
+            raise ValueError(f'measured speed = {speed!r} rad/s: must be a finite number')
+        self._speed = float(speed)
+        self._speed_time = t
+
+    def reset(self) -> None:
+        """Clear the integral and restart the derivative."""
+        self._pid.reset()
+
+    def step(self, t: float) -> LoopOutput:
+        """Run one control sample at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Current time in s, on the clock given to :meth:`measure`.
+
+        Returns
+        -------
+        LoopOutput
+            The valve commands and what the loop is doing.
+        """
+        config = self._config
+        if self._speed is None or t - self._speed_time > config.feedback_timeout:
+            if self._status != NO_FEEDBACK:
+                self._pid.hold()
+            return self._closed(NO_FEEDBACK)
+        if (self._setpoint == 0.0 and config.standstill_speed > 0.0
+                and abs(self._speed) <= config.standstill_speed):
+            self._pid.reset()
+            return self._closed(STANDSTILL)
+        self._status = CONTROLLING
+        u = self._pid.update(self._setpoint, self._speed)
+        return LoopOutput(*valve_commands(u), u, CONTROLLING)
+
+    def _closed(self, status: str) -> LoopOutput:
+        self._status = status
+        return LoopOutput(0.0, 0.0, 0.0, status)

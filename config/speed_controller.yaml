@@ -1,0 +1,17 @@
+# PID speed controller of the air motor (airmotor_sim speed_controller node).
+# Tuned on the motor of config/motor.yaml (N = 8) and checked on N = 4 and 16 without
+# retuning: see README.md ("The speed controller") and `make bench`.
+# The controller output u (m) drives valve_a = u, valve_b = -u.
+# Use: ros2 run airmotor_sim speed_controller --ros-args --params-file THIS_FILE
+/**:
+  ros__parameters:
+    kp: 1.5e-05  # proportional gain [m/(rad/s)]
+    ki: 0.0007  # integral gain [m/rad]
+    kd: 1.0e-07  # derivative gain on the filtered measured acceleration [m s^2/rad]
+    derivative_filter_time: 0.01  # time constant of the derivative filter [s]
+    output_limit: 0.005  # largest valve opening |u| commanded [m]
+    control_rate: 200.0  # control loop and valve command rate [Hz]
+    setpoint: 0.0  # initial speed setpoint [rad/s]
+    feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]
+    standstill_speed: 0.2  # setpoint 0 and |speed| <= this: valves closed, integral cleared [rad/s]
+    joint_name: "rotor_joint"  # joint whose velocity is controlled
