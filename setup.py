@@ -26,10 +26,10 @@ setup(
     entry_points={
         # Add each script here once its module exists; planned:
         #   'motor_node = airmotor_sim.motor_node:main',
-        #   'speed_controller = airmotor_sim.speed_controller:main',
         #   'record = airmotor_sim.recorder:main',
         'console_scripts': [
             'airmotor_sim = airmotor_sim.cli:main',
+            'speed_controller = airmotor_sim.speed_controller:main',
         ],
     },
 )

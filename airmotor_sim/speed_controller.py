@@ -1,0 +1,261 @@
+"""``speed_controller``: a PID speed controller for the air motor as a ROS 2 node.
+
+A thin shell around :class:`airmotor_sim.speed_control.SpeedLoop`. Interface (relative
+names, so namespaces and remapping work):
+
+- subscribes ``joint_states`` (sensor_msgs/JointState; the velocity of ``joint_name``,
+  messages without that joint are ignored) and ``speed_setpoint`` (std_msgs/Float64,
+  rad/s);
+- publishes ``valve_a/command`` and ``valve_b/command`` (std_msgs/Float64, m) at
+  ``control_rate``: valve_a = u, valve_b = -u;
+- serves ``~/reset`` (std_srvs/Trigger): clears the integral.
+
+Parameters (:data:`airmotor_sim.speed_control.CONTROLLER_SPECS`) are declared with
+descriptors and validated before they are set; gains change at run time without a bump
+of the output. Setting ``setpoint`` at run time also sets the current setpoint.
+
+Run it with ``ros2 run airmotor_sim speed_controller --ros-args --params-file
+speed_controller.yaml``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from airmotor_sim.params import ParameterError, ParamSpec
+from airmotor_sim.speed_control import (CONTROLLER_SPECS, NO_FEEDBACK, ControllerConfig,
+                                        SpeedLoop)
+
+NODE_NAME = 'speed_controller'
+
+#: Reliable, keep last 10, like the motor node's topics.
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: Seconds between repeats of a warning about bad input.
+WARNING_THROTTLE = 2.0
+
+_ROS_TYPES = {float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+
+
+def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of a parameter spec.
+
+    Parameters
+    ----------
+    spec : ParamSpec
+        Name, type, unit and bounds.
+
+    Returns
+    -------
+    ParameterDescriptor
+        Description with the unit, the rule as ``additional_constraints`` and a
+        floating-point range when the spec has a bound (a strict bound is enforced by
+        the on-set validation, since ROS ranges include their ends).
+    """
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    descriptor = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPES[spec.kind].value, description=spec.description + unit,
+        additional_constraints=spec.rule())
+    if spec.kind is float and (spec.low is not None or spec.high is not None):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=spec.low if spec.low is not None else -math.inf,
+            to_value=spec.high if spec.high is not None else math.inf, step=0.0)]
+    return descriptor
+
+
+class SpeedController(Node):
+    """PID speed controller: joint_states and setpoint in, valve commands out.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``namespace``,
+        ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value at start-up breaks a rule; the error is logged (one line)
+        and the node destroyed before raising.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = ControllerConfig().as_dict()
+        try:
+            values = {name: self._declare(spec, defaults[name])
+                      for name, spec in CONTROLLER_SPECS.items()}
+            config = ControllerConfig.from_mapping(values)
+        except ParameterError as exc:
+            self.get_logger().error(str(exc))
+            self.destroy_node()
+            raise
+        self._loop = SpeedLoop(config)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+
+        self._valve_a = self.create_publisher(Float64, 'valve_a/command', QOS)
+        self._valve_b = self.create_publisher(Float64, 'valve_b/command', QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS)
+        self.create_subscription(Float64, 'speed_setpoint', self._on_setpoint, QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
+        self._status = NO_FEEDBACK
+        self._had_feedback = False
+        self.get_logger().info(
+            f'speed controller ready: kp = {config.kp:g} m/(rad/s), ki = {config.ki:g} m/rad, '
+            f'kd = {config.kd:g} m s^2/rad, T_f = {config.derivative_filter_time:g} s, '
+            f'|u| <= {config.output_limit:g} m at {config.control_rate:g} Hz, setpoint '
+            f'{config.setpoint:g} rad/s; waiting for joint_states of {config.joint_name!r}')
+
+    @property
+    def loop(self) -> SpeedLoop:
+        """The speed loop (for inspection)."""
+        return self._loop
+
+    # Parameters ----------------------------------------------------------------------
+
+    def _declare(self, spec: ParamSpec, default: Any) -> Any:
+        """Declare one parameter (an override from the command line or a file wins).
+
+        A value the descriptor rejects is read back without type or range and checked by
+        the spec, so the error names the rule; an integer for a double is accepted.
+        """
+        try:
+            return self.declare_parameter(spec.name, default, parameter_descriptor(spec)).value
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            pass
+        given = self.declare_parameter(
+            spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
+        self.undeclare_parameter(spec.name)
+        checked = spec.check(given)
+        return self.declare_parameter(spec.name, checked, parameter_descriptor(spec),
+                                      ignore_override=True).value
+
+    def _candidate(self, parameters: Sequence[Parameter]) -> ControllerConfig:
+        values = self._loop.config.as_dict()
+        values.update({p.name: p.value for p in parameters if p.name in CONTROLLER_SPECS})
+        return ControllerConfig.from_mapping(values)
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(parameters)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        old = self._loop.config
+        config = self._candidate(parameters)
+        self._loop.configure(config)
+        if any(p.name == 'setpoint' for p in parameters):
+            self._loop.set_setpoint(config.setpoint)
+        if config.control_rate != old.control_rate:
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
+
+    # Callbacks -----------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_states(self, message: JointState) -> None:
+        name = self._loop.config.joint_name
+        try:
+            index = list(message.name).index(name)
+        except ValueError:
+            return
+        if index >= len(message.velocity):
+            self.get_logger().warning(
+                f'joint_states without a velocity for {name!r}: ignored',
+                throttle_duration_sec=WARNING_THROTTLE)
+            return
+        try:
+            self._loop.measure(float(message.velocity[index]), self._now())
+        except ValueError as exc:
+            self.get_logger().warning(f'joint_states ignored: {exc}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+
+    def _on_setpoint(self, message: Float64) -> None:
+        try:
+            self._loop.set_setpoint(message.data)
+        except ValueError as exc:
+            self.get_logger().warning(f'speed_setpoint ignored: {exc}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+
+    def _on_tick(self) -> None:
+        out = self._loop.step(self._now())
+        self._valve_a.publish(Float64(data=out.valve_a))
+        self._valve_b.publish(Float64(data=out.valve_b))
+        if out.status == self._status:
+            return
+        config = self._loop.config
+        if out.status == NO_FEEDBACK:
+            self.get_logger().warning(
+                f'no joint_states of {config.joint_name!r} for {config.feedback_timeout:g} s: '
+                'valves closed, integral held')
+        elif not self._had_feedback:
+            self._had_feedback = True
+            self.get_logger().info(f'joint_states of {config.joint_name!r} received: controlling')
+        elif self._status == NO_FEEDBACK:
+            self.get_logger().info(f'joint_states of {config.joint_name!r} back: control resumed')
+        self._status = out.status
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        self._loop.reset()
+        response.success = True
+        response.message = 'integral cleared'
+        return response
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for an invalid parameter (one error line).
+    """
+    rclpy.init(args=list(sys.argv if args is None else args))
+    node = None
+    try:
+        node = SpeedController()
+        rclpy.spin(node)
+    except ParameterError:
+        return 2           # SpeedController logged it
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        # SIGTERM shuts the context down from the signal handler; a callback running at
+        # that moment fails to publish. Only then is the error part of a clean stop.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

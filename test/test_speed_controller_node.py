@@ -1,0 +1,246 @@
+"""speed_controller node over DDS: topics, feedback watchdog, bad input, parameters, reset.
+
+The test plays the motor: it publishes joint_states itself and records the valve
+commands. Real rclpy, one context and domain per test.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from airmotor_sim.speed_control import ControllerConfig
+from airmotor_sim.speed_controller import SpeedController
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.01)
+
+
+class FakeMotor:
+    """Publishes joint_states at 100 Hz (while ``speed`` is not None), records commands."""
+
+    def __init__(self, context, executor, joint: str = 'rotor_joint') -> None:
+        self.node = Node('fake_motor', context=context)
+        self.joint = joint
+        self.speed: float | None = None
+        self.valve_a: list[float] = []
+        self.valve_b: list[float] = []
+        self.node.create_subscription(Float64, 'valve_a/command',
+                                      lambda m: self.valve_a.append(m.data), QOS)
+        self.node.create_subscription(Float64, 'valve_b/command',
+                                      lambda m: self.valve_b.append(m.data), QOS)
+        self._states = self.node.create_publisher(JointState, 'joint_states', QOS)
+        self.setpoint = self.node.create_publisher(Float64, 'speed_setpoint', QOS)
+        self.node.create_timer(0.01, self._publish)
+        executor.add_node(self.node)
+
+    def _publish(self) -> None:
+        if self.speed is not None:
+            self._states.publish(JointState(name=['other_joint', self.joint],
+                                            position=[0.0, 0.0], velocity=[99.0, self.speed],
+                                            effort=[0.0, 0.0]))
+
+    def commands_after(self, count: int) -> list[tuple[float, float]]:
+        return list(zip(self.valve_a[count:], self.valve_b[count:]))
+
+
+@pytest.fixture
+def rig(ros_context):
+    executor = SingleThreadedExecutor(context=ros_context)
+    controller = SpeedController(
+        context=ros_context,
+        parameter_overrides=[Parameter('setpoint', value=30.0),
+                             Parameter('feedback_timeout', value=0.2)])
+    executor.add_node(controller)
+    motor = FakeMotor(ros_context, executor)
+    spin_until(executor, lambda: motor.setpoint.get_subscription_count() > 0
+               and len(motor.valve_a) > 0, 10.0, 'discovery of the controller')
+    yield executor, controller, motor
+    executor.shutdown()
+    motor.node.destroy_node()
+    controller.destroy_node()
+
+
+def test_valves_open_in_opposition_with_feedback_and_close_when_it_stops(rig, capfd) -> None:
+    executor, controller, motor = rig
+    # Before any joint_states: closed.
+    assert all(c == (0.0, 0.0) for c in motor.commands_after(0))
+    motor.speed = 10.0
+    mark = len(motor.valve_a)
+    spin_until(executor, lambda: len(motor.valve_a) > mark + 20, 10.0, '20 commands')
+    controlling = motor.commands_after(mark + 5)
+    assert all(a > 0.0 and b == -a for a, b in controlling[-10:])
+    # The controller publishes at its rate, not at the 100 Hz of the feedback.
+    start = len(motor.valve_a)
+    t0 = time.monotonic()
+    spin_until(executor, lambda: time.monotonic() - t0 > 1.0, 5.0, '1 s')
+    rate = (len(motor.valve_a) - start) / (time.monotonic() - t0)
+    assert 100.0 < rate < 260.0
+    # Feedback stops: within the timeout (plus scheduling slack) both valves close.
+    motor.speed = None
+    stopped = len(motor.valve_a)
+    spin_until(executor, lambda: motor.commands_after(stopped)[-1:] == [(0.0, 0.0)],
+               10.0, 'closed valves after the feedback stopped')
+    held = controller.loop.pid.integral
+    assert held > 0.0
+    mark = len(motor.valve_a)
+    spin_until(executor, lambda: len(motor.valve_a) > mark + 20, 10.0, '20 more commands')
+    assert all(c == (0.0, 0.0) for c in motor.commands_after(mark))
+    assert controller.loop.pid.integral == held
+    # Feedback resumes: control resumes from the held integral.
+    motor.speed = 10.0
+    spin_until(executor, lambda: motor.valve_a[-1] > 0.0, 10.0, 'control to resume')
+    assert controller.loop.pid.integral >= held
+    # One warning when the feedback went, one info when it came back.
+    log = capfd.readouterr().err
+    assert log.count("no joint_states of 'rotor_joint' for 0.2 s: valves closed, "
+                     'integral held') == 1
+    assert log.count("joint_states of 'rotor_joint' back: control resumed") == 1
+
+
+def test_joint_states_without_the_joint_are_ignored(ros_context) -> None:
+    executor = SingleThreadedExecutor(context=ros_context)
+    controller = SpeedController(context=ros_context,
+                                 parameter_overrides=[Parameter('setpoint', value=30.0)])
+    executor.add_node(controller)
+    motor = FakeMotor(ros_context, executor, joint='wheel_joint')
+    motor.speed = 0.0
+    spin_until(executor, lambda: len(motor.valve_a) > 50, 10.0, '50 commands')
+    assert all(c == (0.0, 0.0) for c in motor.commands_after(0))
+    executor.shutdown()
+    motor.node.destroy_node()
+    controller.destroy_node()
+
+
+def test_non_finite_setpoint_and_feedback_are_ignored(rig) -> None:
+    executor, controller, motor = rig
+    motor.speed = 5.0
+    spin_until(executor, lambda: motor.valve_a[-1] > 0.0, 10.0, 'control')
+    motor.setpoint.publish(Float64(data=math.nan))
+    motor.setpoint.publish(Float64(data=-math.inf))
+    motor.setpoint.publish(Float64(data=12.0))
+    spin_until(executor, lambda: controller.loop.setpoint == 12.0, 10.0, 'setpoint 12')
+    motor.speed = math.nan
+    mark = len(motor.valve_a)
+    spin_until(executor, lambda: motor.commands_after(mark)[-1:] == [(0.0, 0.0)],
+               10.0, 'NaN feedback to count as no feedback')
+    assert all(math.isfinite(a) and math.isfinite(b) for a, b in motor.commands_after(0))
+    assert controller.loop.setpoint == 12.0
+
+
+def _set(executor, node: Node, **values) -> list:
+    client = node.create_client(SetParameters, '/speed_controller/set_parameters')
+    spin_until(executor, client.service_is_ready, 10.0, 'the parameter service')
+    request = SetParameters.Request(parameters=[
+        Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+    future = client.call_async(request)
+    spin_until(executor, future.done, 10.0, 'set_parameters')
+    node.destroy_client(client)
+    return future.result().results
+
+
+def test_parameters_are_validated_and_gains_change_at_run_time(rig) -> None:
+    executor, controller, motor = rig
+    node = motor.node
+    result, = _set(executor, node, kp=4e-5)
+    assert result.successful and controller.loop.config.kp == 4e-5
+    # Out of a descriptor's range: rclpy's reason; strict bounds and strings: the spec's.
+    for name, value, words in [('kp', -1.0, 'kp out of range'),
+                               ('output_limit', 0.0, "'output_limit' = 0.0: must be"),
+                               ('control_rate', 0.5, 'control_rate out of range'),
+                               ('feedback_timeout', math.nan, 'feedback_timeout out of range'),
+                               ('setpoint', math.inf, "'setpoint' = inf: must be"),
+                               ('joint_name', '', "'joint_name' = '': must be")]:
+        result, = _set(executor, node, **{name: value})
+        assert not result.successful
+        assert words in result.reason
+    assert controller.loop.config == ControllerConfig(
+        kp=4e-5, setpoint=30.0, feedback_timeout=0.2)
+    results = _set(executor, node, setpoint=-7.5, control_rate=100.0)
+    assert [r.successful for r in results] == [True, True]
+    assert controller.loop.setpoint == -7.5
+    mark = len(motor.valve_a)
+    t0 = time.monotonic()
+    spin_until(executor, lambda: time.monotonic() - t0 > 1.0, 5.0, '1 s')
+    assert 50.0 < (len(motor.valve_a) - mark) / (time.monotonic() - t0) < 130.0
+
+
+def test_reset_service_clears_the_integral(rig) -> None:
+    executor, controller, motor = rig
+    motor.speed = 10.0
+    spin_until(executor, lambda: controller.loop.pid.integral > 1e-4, 10.0, 'integral action')
+    motor.speed = None          # hold the integral, so nothing adds to it after the reset
+    spin_until(executor, lambda: motor.valve_a[-1:] == [0.0], 10.0, 'the hold')
+    client = motor.node.create_client(Trigger, '/speed_controller/reset')
+    spin_until(executor, client.service_is_ready, 10.0, 'the reset service')
+    future = client.call_async(Trigger.Request())
+    spin_until(executor, future.done, 10.0, 'reset')
+    assert future.result().success
+    assert controller.loop.pid.integral == 0.0
+
+
+def _executable() -> Path:
+    from ament_index_python.packages import get_package_prefix
+    return Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / 'speed_controller'
+
+
+def test_executable_is_where_ros2_run_finds_it_and_stops_cleanly(ros_domain_id, ros_context) -> None:
+    executable = _executable()
+    assert os.access(executable, os.X_OK)
+    from ament_index_python.packages import get_package_share_directory
+    config = Path(get_package_share_directory('airmotor_sim')) / 'config' / 'speed_controller.yaml'
+    assert config.is_file()
+    executor = SingleThreadedExecutor(context=ros_context)
+    motor = FakeMotor(ros_context, executor)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        process = subprocess.Popen([sys.executable, str(executable), '--ros-args',
+                                    '--params-file', str(config)],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   start_new_session=True)
+        try:
+            mark = len(motor.valve_a)
+            spin_until(executor, lambda: len(motor.valve_a) > mark + 10, 20.0,
+                       'commands from the subprocess')
+            process.send_signal(sig)
+            out, err = process.communicate(timeout=10.0)
+        finally:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+        assert process.returncode == 0, err
+        assert 'Traceback' not in out + err
+        assert 'speed controller ready' in out + err
+    executor.shutdown()
+    motor.node.destroy_node()
+
+
+def test_invalid_parameter_at_start_exits_2_naming_it(ros_domain_id) -> None:
+    result = subprocess.run([sys.executable, str(_executable()), '--ros-args',
+                             '-p', 'kp:=-0.001'], capture_output=True, text=True,
+                            timeout=30.0, start_new_session=True)
+    assert result.returncode == 2
+    assert "parameter 'kp' = -0.001: must be a finite number >= 0" in result.stderr
+    assert 'Traceback' not in result.stderr
