@@ -30,7 +30,7 @@ RUN_ENV = . $(INSTALL)/setup.sh && \
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: venv build demo test clean distclean
+.PHONY: venv build demo test bench clean distclean
 
 venv: $(STAMP)
 
@@ -60,6 +60,11 @@ test: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P -m pytest
+
+# Benchmarks: every script in bench/ against the installed package; figures to out/.
+bench: build
+	mkdir -p out
+	$(RUN_ENV) && for script in bench/*.py; do python -P "$$script"; done
 
 clean:
 	rm -rf build install log out
