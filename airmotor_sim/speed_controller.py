@@ -20,15 +20,10 @@ speed_controller.yaml``.
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Any, Sequence
 
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -36,7 +31,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from airmotor_sim.params import ParameterError, ParamSpec
+from airmotor_sim.params import ParameterError
+from airmotor_sim.ros_support import declare_from_spec, run_node
 from airmotor_sim.speed_control import (CONTROLLER_SPECS, NO_FEEDBACK, ControllerConfig,
                                         SpeedLoop)
 
@@ -47,34 +43,6 @@ QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 #: Seconds between repeats of a warning about bad input.
 WARNING_THROTTLE = 2.0
-
-_ROS_TYPES = {float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
-
-
-def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the ROS parameter descriptor of a parameter spec.
-
-    Parameters
-    ----------
-    spec : ParamSpec
-        Name, type, unit and bounds.
-
-    Returns
-    -------
-    ParameterDescriptor
-        Description with the unit, the rule as ``additional_constraints`` and a
-        floating-point range when the spec has a bound (a strict bound is enforced by
-        the on-set validation, since ROS ranges include their ends).
-    """
-    unit = f' [{spec.unit}]' if spec.unit else ''
-    descriptor = ParameterDescriptor(
-        name=spec.name, type=_ROS_TYPES[spec.kind].value, description=spec.description + unit,
-        additional_constraints=spec.rule())
-    if spec.kind is float and (spec.low is not None or spec.high is not None):
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=spec.low if spec.low is not None else -math.inf,
-            to_value=spec.high if spec.high is not None else math.inf, step=0.0)]
-    return descriptor
 
 
 class SpeedController(Node):
@@ -97,7 +65,7 @@ class SpeedController(Node):
         super().__init__(NODE_NAME, **kwargs)
         defaults = ControllerConfig().as_dict()
         try:
-            values = {name: self._declare(spec, defaults[name])
+            values = {name: declare_from_spec(self, spec, defaults[name])
                       for name, spec in CONTROLLER_SPECS.items()}
             config = ControllerConfig.from_mapping(values)
         except ParameterError as exc:
@@ -128,23 +96,6 @@ class SpeedController(Node):
         return self._loop
 
     # Parameters ----------------------------------------------------------------------
-
-    def _declare(self, spec: ParamSpec, default: Any) -> Any:
-        """Declare one parameter (an override from the command line or a file wins).
-
-        A value the descriptor rejects is read back without type or range and checked by
-        the spec, so the error names the rule; an integer for a double is accepted.
-        """
-        try:
-            return self.declare_parameter(spec.name, default, parameter_descriptor(spec)).value
-        except (InvalidParameterTypeException, InvalidParameterValueException):
-            pass
-        given = self.declare_parameter(
-            spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
-        self.undeclare_parameter(spec.name)
-        checked = spec.check(given)
-        return self.declare_parameter(spec.name, checked, parameter_descriptor(spec),
-                                      ignore_override=True).value
 
     def _candidate(self, parameters: Sequence[Parameter]) -> ControllerConfig:
         values = self._loop.config.as_dict()
@@ -234,27 +185,9 @@ def main(args: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 after a clean stop, 2 for an invalid parameter (one error line).
+        0 after a clean stop, 2 for an invalid parameter or params file (one error line).
     """
-    rclpy.init(args=list(sys.argv if args is None else args))
-    node = None
-    try:
-        node = SpeedController()
-        rclpy.spin(node)
-    except ParameterError:
-        return 2           # SpeedController logged it
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # SIGTERM shuts the context down from the signal handler; a callback running at
-        # that moment fails to publish. Only then is the error part of a clean stop.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SpeedController, NODE_NAME, CONTROLLER_SPECS, args)
 
 
 if __name__ == '__main__':

@@ -237,10 +237,44 @@ def test_executable_is_where_ros2_run_finds_it_and_stops_cleanly(ros_domain_id, 
     motor.node.destroy_node()
 
 
-def test_invalid_parameter_at_start_exits_2_naming_it(ros_domain_id) -> None:
-    result = subprocess.run([sys.executable, str(_executable()), '--ros-args',
-                             '-p', 'kp:=-0.001'], capture_output=True, text=True,
-                            timeout=30.0, start_new_session=True)
+@pytest.mark.parametrize('arguments, yaml_text, message', [
+    (['-p', 'kp:=-0.001'], None, "parameter 'kp' = -0.001: must be a finite number >= 0"),
+    (['-p', 'control_rate:=5000.0'], None, "parameter 'control_rate' = 5000.0: must be"),
+    (['-p', 'joint_name:=""'], None, "parameter 'joint_name' = '': must be a non-empty"),
+    ([], 'kd: [1', 'is not valid YAML'),
+    ([], None, 'cannot be read: No such file or directory'),
+])
+def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
+        ros_domain_id, tmp_path: Path, arguments, yaml_text, message) -> None:
+    path = tmp_path / 'speed_controller.yaml'
+    if yaml_text is not None:
+        path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
+    if not arguments:
+        arguments = ['--params-file', str(path)]
+    result = subprocess.run([sys.executable, str(_executable()), '--ros-args', *arguments],
+                            capture_output=True, text=True, timeout=30.0,
+                            start_new_session=True)
     assert result.returncode == 2
-    assert "parameter 'kp' = -0.001: must be a finite number >= 0" in result.stderr
-    assert 'Traceback' not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and '[ERROR]' in lines[0] and message in lines[0], result.stderr
+
+
+def test_misspelt_parameter_in_the_params_file_is_pointed_out(ros_domain_id,
+                                                               tmp_path: Path) -> None:
+    path = tmp_path / 'speed_controller.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    kpp: 1.0e-5\n    inertia: 1.0e-3\n')
+    process = subprocess.Popen([sys.executable, str(_executable()), '--ros-args',
+                                '--params-file', str(path)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        lines = []
+        while time.monotonic() < deadline and not any('ready' in line for line in lines):
+            lines.append(process.stderr.readline())
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        _, rest = process.communicate(timeout=10.0)
+    log = ''.join(lines) + rest
+    assert f"{path}: unknown parameter 'kpp' ignored (did you mean 'kp'?)" in log
+    assert 'inertia' not in log            # another node's parameter: not ours to judge
+    assert process.returncode == 0
