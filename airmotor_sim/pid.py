@@ -75,8 +75,8 @@ class PIDGains:
         Conditional integration on (True, the default) or off (for comparison).
     """
 
-    kp: float = 1.5e-5
-    ki: float = 7.0e-4
+    kp: float = 8.0e-6
+    ki: float = 5.0e-4
     kd: float = 1.0e-7
     derivative_filter_time: float = 0.01
     output_limit: float = 0.005

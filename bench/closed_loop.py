@@ -5,8 +5,8 @@ Runs the scenario of :data:`airmotor_sim.closed_loop.STANDARD_SCENARIO` (0 -> 40
 and PID in one process:
 
 - ``PID``: the defaults of config/speed_controller.yaml, feedback every sample;
-- ``PID, fb 100 Hz +5 ms``: the same, fed as over DDS from motor_node's 100 Hz
-  joint_states, each measurement 5 ms old on arrival;
+- ``PID, fb 100 Hz +5 ms`` and ``+15 ms``: the same, fed as over DDS from
+  motor_node's 100 Hz joint_states, each measurement 5 ms or 15 ms old on arrival;
 - ``open loop``: the baseline, measured in the same run: each setpoint gets the fixed
   valve opening the PID settled at (no feedback), so the load steps show what the
   integral removes.
@@ -120,9 +120,12 @@ def main() -> int:
         params = MotorParams(vanes=vanes).validated()
         run, cpu = timed(run_closed_loop, params, config, STANDARD_SCENARIO)
         rows.append(row(vanes, 'PID', measure_standard(run), cpu))
-        late, cpu_late = timed(run_closed_loop, params, config, STANDARD_SCENARIO,
-                               feedback_every=2, feedback_lag=1)
-        rows.append(row(vanes, 'PID, fb 100 Hz +5 ms', measure_standard(late), cpu_late))
+        for lag in (1, 3):
+            late, cpu_late = timed(run_closed_loop, params, config, STANDARD_SCENARIO,
+                                   feedback_every=2, feedback_lag=lag)
+            age = lag * 1000.0 / config.control_rate
+            rows.append(row(vanes, f'PID, fb 100 Hz +{age:g} ms', measure_standard(late),
+                            cpu_late))
         openings = {0.0: 0.0, 40.0: settled_opening(run, 0.6, 1.0),
                     -30.0: settled_opening(run, 5.5, 5.9)}
         baseline, cpu_open = timed(run_loop, params, OpenLoop(openings),

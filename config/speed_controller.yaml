@@ -5,8 +5,8 @@
 # Use: ros2 run airmotor_sim speed_controller --ros-args --params-file THIS_FILE
 /**:
   ros__parameters:
-    kp: 1.5e-05  # proportional gain [m/(rad/s)]
-    ki: 0.0007  # integral gain [m/rad]
+    kp: 8.0e-06  # proportional gain [m/(rad/s)]
+    ki: 0.0005  # integral gain [m/rad]
     kd: 1.0e-07  # derivative gain on the filtered measured acceleration [m s^2/rad]
     derivative_filter_time: 0.01  # time constant of the derivative filter [s]
     output_limit: 0.005  # largest valve opening |u| commanded [m]

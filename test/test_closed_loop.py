@@ -27,11 +27,11 @@ def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
 
 def test_without_standstill_the_rotor_hunts_at_setpoint_zero() -> None:
     # The reason for the standstill rule: a PI loop and stiction make a limit cycle.
-    scenario = Scenario(4.0, (Event(0.0, setpoint=40.0), Event(0.5, setpoint=0.0)))
+    scenario = Scenario(6.0, (Event(0.0, setpoint=40.0), Event(0.5, setpoint=0.0)))
     params = MotorParams().validated()
     hunting = rest_figures(run_closed_loop(params, ControllerConfig(standstill_speed=0.0),
-                                           scenario), 1.0, 4.0)
-    still = rest_figures(run_closed_loop(params, ControllerConfig(), scenario), 1.0, 4.0)
+                                           scenario), 1.0, 6.0)
+    still = rest_figures(run_closed_loop(params, ControllerConfig(), scenario), 1.0, 6.0)
     assert hunting.breakaways >= 3
     assert hunting.peak_speed > TARGETS['rest_speed']
     assert still.breakaways == 0
