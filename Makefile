@@ -61,10 +61,13 @@ test: build
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P -m pytest
 
-# Benchmarks: every script in bench/ against the installed package; figures to out/.
+# Benchmarks against the installed package (offline, then the real nodes over DDS);
+# figures to out/.
 bench: build
 	mkdir -p out
-	$(RUN_ENV) && for script in bench/*.py; do python -P "$$script"; done
+	$(RUN_ENV) && \
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
+	python -P bench/closed_loop.py --ros --csv out/closed_loop.csv
 
 clean:
 	rm -rf build install log out

@@ -9,10 +9,15 @@ and PID in one process:
   motor_node's 100 Hz joint_states, each measurement 5 ms or 15 ms old on arrival;
 - ``open loop``: the baseline, measured in the same run: each setpoint gets the fixed
   valve opening the PID settled at (no feedback), so the load steps show what the
-  integral removes.
+  integral removes;
+- ``DDS: two nodes`` (with ``--ros``): the installed motor_node and speed_controller
+  as processes with the shipped params files, the scenario played in real time by a
+  recorder node over DDS (ROS_DOMAIN_ID from the environment); the figures come from
+  the recorded joint_states and include the latency of the setpoint message. CPU is
+  not given for it (it runs in real time).
 
 Prints one table, the targets on top, and writes the figures as CSV.
-Usage: python -P bench/closed_loop.py [--csv out/closed_loop.csv]
+Usage: python -P bench/closed_loop.py [--ros] [--csv out/closed_loop.csv]
 """
 
 from __future__ import annotations
@@ -55,6 +60,21 @@ class OpenLoop:
         return LoopOutput(*valve_commands(self._u), self._u, 'open_loop')
 
 
+def run_over_dds(vanes: int) -> ClosedLoopResult:
+    """Play the standard scenario on motor_node and speed_controller; the recording."""
+    import rclpy
+    from rclpy.context import Context
+
+    from airmotor_sim.closed_loop_ros import run_scenario
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        return run_scenario(context, STANDARD_SCENARIO, vanes=vanes)
+    finally:
+        rclpy.shutdown(context=context)
+
+
 def settled_opening(run: ClosedLoopResult, t0: float, t1: float) -> float:
     """Mean output of a run over [t0, t1): the opening the PID needed there."""
     return float(np.mean(run.u[(run.t >= t0) & (run.t < t1)]))
@@ -81,6 +101,8 @@ def fmt(value) -> str:
         return str(value)
     if math.isinf(value):
         return 'never'
+    if math.isnan(value):
+        return '-'
     return f'{value:.3f}' if abs(value) < 100 else f'{value:.0f}'
 
 
@@ -107,6 +129,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--csv', default='out/closed_loop.csv', metavar='FILE',
                         help='where to write the figures (default out/closed_loop.csv)')
+    parser.add_argument('--ros', action='store_true',
+                        help='also run the two real nodes over DDS (about 10 s per N)')
     args = parser.parse_args()
     config = ControllerConfig()
     print(f'speed controller defaults: kp = {config.kp:g} m/(rad/s), ki = {config.ki:g} m/rad, '
@@ -131,6 +155,9 @@ def main() -> int:
         baseline, cpu_open = timed(run_loop, params, OpenLoop(openings),
                                    1.0 / config.control_rate, STANDARD_SCENARIO)
         rows.append(row(vanes, 'open loop (baseline)', measure_standard(baseline), cpu_open))
+        if args.ros:
+            rows.append(row(vanes, 'DDS: two nodes', measure_standard(run_over_dds(vanes)),
+                            math.nan))
     print_table(rows)
     path = Path(args.csv)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -278,3 +278,16 @@ def test_misspelt_parameter_in_the_params_file_is_pointed_out(ros_domain_id,
     assert f"{path}: unknown parameter 'kpp' ignored (did you mean 'kp'?)" in log
     assert 'inertia' not in log            # another node's parameter: not ours to judge
     assert process.returncode == 0
+
+
+def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
+    _, controller, _ = rig
+    kp, rate, joint = controller.describe_parameters(['kp', 'control_rate', 'joint_name'])
+    assert kp.description.endswith('[m/(rad/s)]')
+    assert kp.additional_constraints == 'must be a finite number >= 0'
+    assert (kp.floating_point_range[0].from_value, kp.floating_point_range[0].to_value) == \
+        (0.0, math.inf)
+    assert (rate.floating_point_range[0].from_value,
+            rate.floating_point_range[0].to_value) == (1.0, 2000.0)
+    assert joint.type == Parameter.Type.STRING.value and not joint.floating_point_range
+    assert all(controller.has_parameter(name) for name in ControllerConfig().as_dict())
