@@ -1,0 +1,257 @@
+"""The closed loop over DDS: motor_node and speed_controller as processes, and a recorder.
+
+The two installed executables run as the user would run them (``ros2 run``), each in
+its own process group; :class:`Recorder` is a node in the caller's process that
+publishes ``speed_setpoint`` and ``load_torque`` and records ``joint_states`` and
+``valve_a/command``. :func:`run_scenario` plays a
+:class:`~airmotor_sim.closed_loop.Scenario` in real time and returns the recording as a
+:class:`~airmotor_sim.closed_loop.ClosedLoopResult`, so the offline figures
+(:func:`~airmotor_sim.closed_loop.measure_standard`) apply to it unchanged.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from airmotor_sim.closed_loop import ClosedLoopResult, Scenario
+
+PACKAGE = 'airmotor_sim'
+#: Deep, reliable queues on the recorder's side so that no sample is dropped.
+RECORDER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Setpoint and load are published again this often (s), as a user's script would.
+REPUBLISH_PERIOD = 0.2
+
+
+def installed_executable(name: str) -> Path:
+    """Return a console script of the package where ``ros2 run`` looks for it."""
+    return Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE / name
+
+
+def shipped_config(name: str) -> Path:
+    """Return an installed parameter file of the package (``share/airmotor_sim/config``)."""
+    return Path(get_package_share_directory(PACKAGE)) / 'config' / name
+
+
+class NodeProcess:
+    """An installed node executable running in its own process group, output to a file.
+
+    Parameters
+    ----------
+    executable : str
+        Name of the console script (``motor_node``, ``speed_controller``).
+    ros_args : sequence of str
+        Arguments after ``--ros-args``.
+    """
+
+    def __init__(self, executable: str, ros_args: Sequence[str] = ()) -> None:
+        self.name = executable
+        self._log = tempfile.TemporaryFile(mode='w+')
+        self._output: str | None = None
+        self.process = subprocess.Popen(
+            [str(installed_executable(executable)), '--ros-args', *ros_args],
+            stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str]:
+        """Send ``sig`` to the process group, wait (kill after ``timeout`` s).
+
+        Returns
+        -------
+        tuple
+            The exit code and everything the process printed (stopping twice is
+            harmless).
+        """
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, sig)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        if self._output is None:
+            self._log.seek(0)
+            self._output = self._log.read()
+            self._log.close()
+        return self.process.returncode, self._output
+
+
+class Recorder:
+    """A node that drives the loop's inputs and records its outputs.
+
+    Parameters
+    ----------
+    context : Context
+        An initialised rclpy context (its domain is the loop's).
+    joint_name : str
+        The joint to record from joint_states.
+    """
+
+    def __init__(self, context: Context, joint_name: str = 'rotor_joint') -> None:
+        self.node = Node('closed_loop_recorder', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.joint_name = joint_name
+        self.samples: list[tuple[float, float, float]] = []     # stamp, position, velocity
+        self.commands: list[tuple[float, float]] = []           # receive time, valve_a
+        self._setpoint_pub = self.node.create_publisher(Float64, 'speed_setpoint', 10)
+        self._load_pub = self.node.create_publisher(Float64, 'load_torque', 10)
+        self.node.create_subscription(JointState, 'joint_states', self._on_joint_states,
+                                      RECORDER_QOS)
+        self.node.create_subscription(Float64, 'valve_a/command', self._on_command,
+                                      RECORDER_QOS)
+        self.setpoint = 0.0
+        self.load_torque = 0.0
+        self.node.create_timer(REPUBLISH_PERIOD, self._publish)
+
+    def now(self) -> float:
+        """Return the node clock in s."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_states(self, message: JointState) -> None:
+        if self.joint_name in message.name:
+            i = list(message.name).index(self.joint_name)
+            stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            self.samples.append((stamp, message.position[i], message.velocity[i]))
+
+    def _on_command(self, message: Float64) -> None:
+        self.commands.append((self.now(), message.data))
+
+    def _publish(self) -> None:
+        self._setpoint_pub.publish(Float64(data=float(self.setpoint)))
+        self._load_pub.publish(Float64(data=float(self.load_torque)))
+
+    def set_inputs(self, setpoint: float | None = None, load_torque: float | None = None) -> None:
+        """Change the setpoint (rad/s) and/or the load torque (N m) and publish them now."""
+        if setpoint is not None:
+            self.setpoint = setpoint
+        if load_torque is not None:
+            self.load_torque = load_torque
+        self._publish()
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin until ``condition()`` holds; raise TimeoutError naming ``what``."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_for_loop(self, timeout: float = 30.0) -> None:
+        """Wait until both nodes are up and connected: the controller takes setpoints,
+        the motor loads, joint_states and valve commands arrive."""
+        self.spin_until(lambda: self._setpoint_pub.get_subscription_count() > 0
+                        and self._load_pub.get_subscription_count() > 0
+                        and len(self.samples) > 5 and len(self.commands) > 5,
+                        timeout, 'motor_node and speed_controller')
+
+    def mean_speed(self, seconds: float) -> float:
+        """Return the mean speed (rad/s) over the last ``seconds`` of recorded stamps."""
+        stamps = np.array([s[0] for s in self.samples])
+        first = int(np.searchsorted(stamps, stamps[-1] - seconds))
+        (t0, phi0, _), (t1, phi1, _) = self.samples[first], self.samples[-1]
+        return (phi1 - phi0) / (t1 - t0) if t1 > t0 else self.samples[-1][2]
+
+    def result(self, start: float, vanes: int, scenario: Scenario) -> ClosedLoopResult:
+        """Return the recording from ``start`` (node clock, s) as a closed-loop result.
+
+        Setpoint and load columns follow the scenario; ``u`` is the last valve_a
+        command received before each joint_states stamp.
+        """
+        data = np.array([s for s in self.samples if s[0] >= start])
+        t = data[:, 0] - start
+        setpoint, load = np.zeros_like(t), np.zeros_like(t)
+        for event in scenario.events:
+            after = t >= event.time
+            if event.setpoint is not None:
+                setpoint[after] = event.setpoint
+            if event.load_torque is not None:
+                load[after] = event.load_torque
+        times = np.array([c[0] for c in self.commands])
+        values = np.array([c[1] for c in self.commands])
+        index = np.clip(np.searchsorted(times, data[:, 0], side='right') - 1, 0, len(values) - 1)
+        return ClosedLoopResult(t, setpoint, load, data[:, 1], data[:, 2], values[index], vanes)
+
+    def destroy(self) -> None:
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def start_loop(motor_args: Sequence[str] = (), controller_args: Sequence[str] = ()
+               ) -> tuple[NodeProcess, NodeProcess]:
+    """Start motor_node and speed_controller with the shipped params files.
+
+    Parameters
+    ----------
+    motor_args, controller_args : sequence of str
+        Further ROS arguments of each (``-p name:=value``), after the params file.
+
+    Returns
+    -------
+    tuple of NodeProcess
+        The motor and the controller.
+    """
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
+                                       *motor_args])
+    controller = NodeProcess('speed_controller',
+                             ['--params-file', str(shipped_config('speed_controller.yaml')),
+                              *controller_args])
+    return motor, controller
+
+
+def run_scenario(context: Context, scenario: Scenario, vanes: int = 8) -> ClosedLoopResult:
+    """Run a scenario in real time on the two real nodes and return the recording.
+
+    Parameters
+    ----------
+    context : Context
+        An initialised rclpy context on the domain to use (the processes inherit
+        ROS_DOMAIN_ID from the environment: they must agree).
+    scenario : Scenario
+        Setpoint and load changes, from rest.
+    vanes : int
+        N of the motor (overrides the params file).
+
+    Returns
+    -------
+    ClosedLoopResult
+        joint_states from the first event on, times from it.
+
+    Raises
+    ------
+    RuntimeError
+        If a node exits early or the loop does not come up (with the nodes' output).
+    """
+    processes = start_loop(motor_args=['-p', f'vanes:={vanes}'])
+    recorder = Recorder(context)
+    try:
+        recorder.wait_for_loop()
+        start = recorder.now()
+        for event in scenario.events:
+            recorder.spin_until(lambda: recorder.now() - start >= event.time, event.time + 10.0,
+                                f'the event at {event.time:g} s')
+            recorder.set_inputs(event.setpoint, event.load_torque)
+        recorder.spin_until(lambda: recorder.samples[-1][0] - start >= scenario.duration,
+                            scenario.duration + 10.0, 'the end of the scenario')
+        return recorder.result(start, vanes, scenario)
+    except TimeoutError as exc:
+        outputs = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
+        raise RuntimeError(f'{exc}\n' + '\n'.join(outputs)) from None
+    finally:
+        recorder.destroy()
+        for process in processes:
+            process.stop()
