@@ -21,8 +21,9 @@ derivative terms, so the output with the new gains at the last inputs equals the
 output. After :meth:`PID.reset` or :meth:`PID.hold` the derivative restarts from the
 next measurement, so neither gives a derivative kick.
 
-The structure follows Astrom and Hagglund, *Advanced PID Control* (ISA 2006), ch. 3 and
-13 (derivative filter, conditional integration, bumpless parameter change).
+The structure (derivative filter, conditional integration, bumpless parameter change)
+is the textbook one of Astrom and Hagglund, *Advanced PID Control* (ISA, 2006); the
+motor's paper has no controller.
 """
 
 from __future__ import annotations
@@ -245,15 +246,11 @@ class PID:
                                 / (g.derivative_filter_time + h))
         pd = g.kp * error - g.kd * self._derivative
         integral = self._integral + g.ki * h * error
-        unsaturated = pd + integral
         limit = g.output_limit
-        saturated = abs(unsaturated) > limit
-        if not (g.anti_windup and saturated and error * unsaturated > 0.0):
+        winding_up = abs(pd + integral) > limit and error * (pd + integral) > 0.0
+        if not (g.anti_windup and winding_up):
             self._integral = integral
-            unsaturated = pd + integral
-        else:
-            unsaturated = pd + self._integral
-        self._output = min(max(unsaturated, -limit), limit)
+        self._output = min(max(pd + self._integral, -limit), limit)
         self._last_measurement = measurement
         self._last_error = error
         return self._output
