@@ -17,30 +17,24 @@ Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.ya
 
 from __future__ import annotations
 
-import signal
 import sys
 from functools import partial
 from typing import Any, Sequence
 
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
 from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
-from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec, read_params_file
+from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec
+from airmotor_sim.ros_support import declare_from_spec, run_node
 
 NODE_NAME = 'air_motor'
 
@@ -54,43 +48,6 @@ ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().
 #: reliable too (the ROS 2 default).
 QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-_ROS_TYPES = {int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
-              str: Parameter.Type.STRING}
-_INT64 = 2 ** 63 - 1
-
-
-def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the ROS parameter descriptor of a parameter spec.
-
-    Parameters
-    ----------
-    spec : ParamSpec
-        Name, type, unit, bounds and read-only flag.
-
-    Returns
-    -------
-    ParameterDescriptor
-        Description with the unit, the rule as ``additional_constraints``, and an
-        integer or floating-point range when the spec has a bound (a missing bound is
-        open-ended; a strict bound is enforced by the on-set validation, since ROS
-        ranges include their ends).
-    """
-    unit = f' [{spec.unit}]' if spec.unit else ''
-    descriptor = ParameterDescriptor(
-        name=spec.name, type=_ROS_TYPES[spec.kind].value, description=spec.description + unit,
-        additional_constraints=spec.rule(), read_only=spec.read_only)
-    if spec.low is None and spec.high is None:
-        return descriptor
-    if spec.kind is int:
-        descriptor.integer_range = [IntegerRange(
-            from_value=int(spec.low) if spec.low is not None else -_INT64,
-            to_value=int(spec.high) if spec.high is not None else _INT64, step=1)]
-    elif spec.kind is float:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=spec.low if spec.low is not None else -float('inf'),
-            to_value=spec.high if spec.high is not None else float('inf'), step=0.0)]
-    return descriptor
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -115,7 +72,8 @@ class MotorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         try:
-            values = {spec.name: self._declare(spec) for spec in ALL_SPECS.values()}
+            values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
+                      for spec in ALL_SPECS.values()}
             self._params = MotorParams.from_mapping(
                 {name: values[name] for name in PARAM_SPECS})
             self._config = NodeConfig.from_mapping(values)
@@ -144,28 +102,6 @@ class MotorNode(Node):
         self.get_logger().info(self._startup_summary())
 
     # Parameters ----------------------------------------------------------------------
-
-    def _declare(self, spec: ParamSpec) -> Any:
-        """Declare one parameter (override from the command line or params file wins).
-
-        An optional parameter (``initial_pressure_a/b``) is declared with its type and
-        no value, so it stays unset unless given. An integer given for a double
-        parameter is accepted as a float, as in the offline command line.
-        """
-        default = ALL_SPECS_DEFAULTS[spec.name]
-        value_or_type = _ROS_TYPES[spec.kind] if default is None else default
-        try:
-            return self.declare_parameter(spec.name, value_or_type,
-                                          parameter_descriptor(spec)).value
-        except (InvalidParameterTypeException, InvalidParameterValueException):
-            pass
-        # Declared without type or rule, to read the rejected value and explain it.
-        given = self.declare_parameter(
-            spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
-        self.undeclare_parameter(spec.name)
-        checked = spec.check(given)
-        return self.declare_parameter(spec.name, checked, parameter_descriptor(spec),
-                                      ignore_override=True).value
 
     def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
         values = {**self._params.as_dict(), **self._config.as_dict()}
@@ -258,21 +194,6 @@ class MotorNode(Node):
         return response
 
 
-
-def params_files(argv: Sequence[str]) -> list[str]:
-    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
-    files, in_ros_args = [], False
-    tokens = iter(argv)
-    for token in tokens:
-        if token == '--ros-args':
-            in_ros_args = True
-        elif token == '--':
-            in_ros_args = False
-        elif in_ros_args and token == '--params-file':
-            files.append(next(tokens, ''))
-    return files
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM.
 
@@ -286,36 +207,7 @@ def main(args: Sequence[str] | None = None) -> int:
     int
         0 after a clean stop, 2 for an invalid parameter or params file (one error line).
     """
-    argv = list(sys.argv if args is None else args)
-    logger = rclpy.logging.get_logger(NODE_NAME)
-    # SIGTERM, like SIGINT, raises KeyboardInterrupt in the main thread. rclpy's own
-    # handlers are not installed: they shut the context down from another thread, and
-    # an executor caught between its check of the context and building its wait set
-    # then raises RCLError (or leaves a half-built executor) instead of stopping
-    # cleanly. The physics timer wakes the executor every tick, so a signal is acted
-    # on within one tick.
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
-    node = None
-    try:
-        # Checked here because rcl's own parse error comes with a second, vaguer line.
-        for path in params_files(argv):
-            read_params_file(path, NODE_NAME)
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = MotorNode()
-        rclpy.spin(node)
-    except ParameterError as exc:
-        logger.error(str(exc))
-        return 2
-    except _rclpy.RCLError as exc:           # rclpy.init rejected the arguments
-        logger.error(str(exc).splitlines()[0])
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args)
 
 
 if __name__ == '__main__':

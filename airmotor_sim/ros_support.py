@@ -7,22 +7,26 @@
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
   exit code 0 and a bad parameter into one error line and exit code 2.
+
+No node imports another: both nodes use these.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+import signal
 import sys
 from typing import Any, Callable, Collection, Sequence
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from airmotor_sim.params import ParameterError, ParamSpec, read_params_file
 
@@ -156,11 +160,17 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
              args: Sequence[str] | None = None) -> int:
     """Start, spin and stop a node: the body of its ``main()``.
 
+    SIGTERM, like SIGINT, raises KeyboardInterrupt in the main thread. rclpy's own
+    handlers are not installed: they shut the context down from another thread, and an
+    executor caught between its check of the context and building its wait set then
+    raises RCLError (or a callback fails to publish) instead of stopping cleanly. The
+    nodes' timers wake the executor often, so a signal is acted on within one period.
+
     Parameters
     ----------
     factory : callable
-        Builds the node (after ``rclpy.init``); raises ParameterError, already logged,
-        for a bad parameter.
+        Builds the node (after ``rclpy.init``); raises ParameterError for a bad
+        parameter, after destroying what it built.
     node_name : str
         Name of the node (for its sections of the params files and the log).
     known : collection of str
@@ -176,30 +186,23 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
     """
     argv = list(sys.argv if args is None else args)
     logger = rclpy.logging.get_logger(node_name)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    node = None
     try:
         for path in params_files(argv):
             for warning in misspelt_parameters(path, node_name, known):
                 logger.warning(warning)
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = factory()
+        rclpy.spin(node)
     except ParameterError as exc:
         logger.error(str(exc))
         return 2
-    except _rclpy.RCLError as exc:
+    except _rclpy.RCLError as exc:           # rclpy.init rejected the arguments
         logger.error(str(exc).splitlines()[0])
         return 2
-    node = None
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except ParameterError:
-        return 2           # the node logged it
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _rclpy.RCLError:
-        # SIGTERM shuts the context down from the signal handler; a callback running at
-        # that moment fails to publish. Only then is the error part of a clean stop.
-        if rclpy.ok():
-            raise
     finally:
         if node is not None:
             node.destroy_node()

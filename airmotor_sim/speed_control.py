@@ -27,19 +27,6 @@ from airmotor_sim.params import ParameterError, ParamSpec
 from airmotor_sim.pid import PID, PID_SPECS, PIDGains
 
 
-@dataclass(frozen=True)
-class _NameSpec(ParamSpec):
-    """A free, non-empty string parameter (ParamSpec's strings are choices)."""
-
-    def rule(self) -> str:
-        return 'must be a non-empty string'
-
-    def check(self, value: Any) -> str:
-        if not isinstance(value, str) or not value.strip():
-            raise ParameterError(self.name, value, self.rule())
-        return value
-
-
 _SPECS = (
     *(PID_SPECS[name] for name in ('kp', 'ki', 'kd', 'derivative_filter_time')),
     ParamSpec('output_limit', float, 'm',
@@ -54,7 +41,7 @@ _SPECS = (
     ParamSpec('standstill_speed', float, 'rad/s',
               'at setpoint 0 and |speed| at most this, the valves close and the integral '
               'clears (0 disables)', low=0.0),
-    _NameSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
+    ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
 )
 
 #: Specification of every speed-controller parameter, by name (the ROS parameters).

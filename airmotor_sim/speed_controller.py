@@ -57,8 +57,7 @@ class SpeedController(Node):
     Raises
     ------
     ParameterError
-        If a parameter value at start-up breaks a rule; the error is logged (one line)
-        and the node destroyed before raising.
+        If a parameter value at start-up breaks a rule (the node is destroyed first).
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -68,8 +67,7 @@ class SpeedController(Node):
             values = {name: declare_from_spec(self, spec, defaults[name])
                       for name, spec in CONTROLLER_SPECS.items()}
             config = ControllerConfig.from_mapping(values)
-        except ParameterError as exc:
-            self.get_logger().error(str(exc))
+        except ParameterError:
             self.destroy_node()
             raise
         self._loop = SpeedLoop(config)
