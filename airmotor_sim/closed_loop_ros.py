@@ -3,7 +3,7 @@
 The two installed executables run as the user would run them (``ros2 run``), each in
 its own process group; :class:`Recorder` is a node in the caller's process that
 publishes ``speed_setpoint`` and ``load_torque`` and records ``joint_states`` and
-``valve_a/command``. :func:`run_scenario` plays a
+``valve_a/command`` (and the motor's latest ``/diagnostics``). :func:`run_scenario` plays a
 :class:`~airmotor_sim.closed_loop.Scenario` in real time and returns the recording as a
 :class:`~airmotor_sim.closed_loop.ClosedLoopResult`, so the offline figures
 (:func:`~airmotor_sim.closed_loop.measure_standard`) apply to it unchanged.
@@ -21,6 +21,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -107,12 +108,15 @@ class Recorder:
         self.joint_name = joint_name
         self.samples: list[tuple[float, float, float]] = []     # stamp, position, velocity
         self.commands: list[tuple[float, float]] = []           # receive time, valve_a
+        self.diagnostics: dict[str, str] = {}                   # motor_node's latest
         self._setpoint_pub = self.node.create_publisher(Float64, 'speed_setpoint', 10)
         self._load_pub = self.node.create_publisher(Float64, 'load_torque', 10)
         self.node.create_subscription(JointState, 'joint_states', self._on_joint_states,
                                       RECORDER_QOS)
         self.node.create_subscription(Float64, 'valve_a/command', self._on_command,
                                       RECORDER_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      10)
         self.setpoint = 0.0
         self.load_torque = 0.0
         self.node.create_timer(REPUBLISH_PERIOD, self._publish)
@@ -129,6 +133,11 @@ class Recorder:
 
     def _on_command(self, message: Float64) -> None:
         self.commands.append((self.now(), message.data))
+
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            if status.name.startswith('air_motor'):
+                self.diagnostics = {kv.key: kv.value for kv in status.values}
 
     def _publish(self) -> None:
         self._setpoint_pub.publish(Float64(data=float(self.setpoint)))
@@ -213,7 +222,8 @@ def start_loop(motor_args: Sequence[str] = (), controller_args: Sequence[str] = 
     return motor, controller
 
 
-def run_scenario(context: Context, scenario: Scenario, vanes: int = 8) -> ClosedLoopResult:
+def run_scenario(context: Context, scenario: Scenario, vanes: int = 8
+                 ) -> tuple[ClosedLoopResult, dict[str, str]]:
     """Run a scenario in real time on the two real nodes and return the recording.
 
     Parameters
@@ -228,13 +238,15 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8) -> Closed
 
     Returns
     -------
-    ClosedLoopResult
-        joint_states from the first event on, times from it.
+    tuple
+        The recording (joint_states from the first event on, times from it) and the
+        motor's last /diagnostics values (empty if none arrived).
 
     Raises
     ------
     RuntimeError
-        If a node exits early or the loop does not come up (with the nodes' output).
+        If the loop does not come up or a node does not stop with exit code 0 (with
+        the nodes' output).
     """
     processes = start_loop(motor_args=['-p', f'vanes:={vanes}'])
     recorder = Recorder(context)
@@ -247,11 +259,14 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8) -> Closed
             recorder.set_inputs(event.setpoint, event.load_torque)
         recorder.spin_until(lambda: recorder.samples[-1][0] - start >= scenario.duration,
                             scenario.duration + 10.0, 'the end of the scenario')
-        return recorder.result(start, vanes, scenario)
+        result = recorder.result(start, vanes, scenario), recorder.diagnostics
     except TimeoutError as exc:
         outputs = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
         raise RuntimeError(f'{exc}\n' + '\n'.join(outputs)) from None
     finally:
         recorder.destroy()
-        for process in processes:
-            process.stop()
+        stopped = [(p.name, *p.stop()) for p in processes]
+    for name, code, output in stopped:
+        if code != 0:
+            raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
+    return result

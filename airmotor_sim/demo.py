@@ -1,132 +1,113 @@
-"""Open-loop demo: start motor_node, drive its valves for a few seconds, print what it sends.
+"""Closed-loop demo: motor_node and speed_controller over DDS, a setpoint sequence.
 
 ``python -m airmotor_sim.demo`` (what ``make demo`` runs) starts the installed
-``motor_node`` executable with the shipped ``config/motor.yaml``, as ``ros2 run`` would,
-then runs three phases of constant valve commands (forward, valves closed, reverse),
-printing the rotor speed and the chamber pressures it receives on ``joint_states`` and
-``chamber_*/pressure`` four times a second, and the node's own figures from
-``/diagnostics`` at the end. It stops the node with SIGINT and returns its exit code.
+``motor_node`` and ``speed_controller`` executables with the shipped params files, as
+``ros2 run`` would, publishes the setpoints 0 -> 40 -> -20 -> 0 rad/s, records
+joint_states, prints what was reached in each phase and the motor node's own figures
+from ``/diagnostics``, and stops both nodes with SIGINT.
 """
 
 from __future__ import annotations
 
-import math
-import os
-import signal
-import subprocess
+import argparse
 import sys
-import time
-from pathlib import Path
+from typing import Sequence
 
+import numpy as np
 import rclpy
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Float64
+from rclpy.context import Context
 
-#: (name, valve A, valve B, duration): spool displacements in m, duration in s.
-PHASES = (('forward', 0.002, -0.002, 1.5), ('closed', 0.0, 0.0, 1.0),
-          ('reverse', -0.002, 0.002, 1.5))
-PRINT_INTERVAL = 0.25
+from airmotor_sim.closed_loop import (ClosedLoopResult, Event, Scenario, mean_speed,
+                                      rest_figures, step_figures)
+from airmotor_sim.closed_loop_ros import run_scenario
 
-
-class OpenLoopDriver(Node):
-    """Publishes constant valve commands and keeps the latest motor outputs."""
-
-    def __init__(self) -> None:
-        super().__init__('open_loop_demo')
-        self.valve_a = self.create_publisher(Float64, 'valve_a/command', 10)
-        self.valve_b = self.create_publisher(Float64, 'valve_b/command', 10)
-        self.joint: JointState | None = None
-        self.pressures = [math.nan, math.nan]
-        self.diagnostics: dict[str, str] = {}
-        self.create_subscription(JointState, 'joint_states', self._on_joint, 10)
-        self.create_subscription(FluidPressure, 'chamber_a/pressure',
-                                 lambda m: self._on_pressure(0, m), 10)
-        self.create_subscription(FluidPressure, 'chamber_b/pressure',
-                                 lambda m: self._on_pressure(1, m), 10)
-        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-
-    def _on_joint(self, message: JointState) -> None:
-        self.joint = message
-
-    def _on_pressure(self, index: int, message: FluidPressure) -> None:
-        self.pressures[index] = message.fluid_pressure
-
-    def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        for status in message.status:
-            if status.name.startswith('air_motor'):
-                self.diagnostics = {kv.key: kv.value for kv in status.values}
-
-    def command(self, valve_a: float, valve_b: float) -> None:
-        """Publish one command to each valve (m)."""
-        self.valve_a.publish(Float64(data=valve_a))
-        self.valve_b.publish(Float64(data=valve_b))
+#: (start time in s, setpoint in rad/s) of each phase; the last lasts until DURATION.
+PHASES = ((0.0, 0.0), (1.0, 40.0), (3.5, -20.0), (6.0, 0.0))
+DURATION = 8.0
 
 
-def spin_for(node: Node, seconds: float) -> None:
-    """Process callbacks for ``seconds`` of wall time."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.01)
+def demo_scenario() -> Scenario:
+    """Return the setpoint sequence of the demo as a scenario."""
+    return Scenario(DURATION, tuple(Event(start, setpoint=target) for start, target in PHASES))
 
 
-def run(driver: OpenLoopDriver) -> None:
-    """Run the phases, printing the motor's outputs."""
-    print(f"{'t [s]':>6} {'phase':<8} {'speed [rad/s]':>13} {'[rpm]':>7} "
-          f"{'p_a [kPa]':>9} {'p_b [kPa]':>9} {'torque [N m]':>12}")
-    start = time.monotonic()
-    for name, valve_a, valve_b, duration in PHASES:
-        end = time.monotonic() + duration
-        while time.monotonic() < end:
-            driver.command(valve_a, valve_b)     # repeated: the watchdog wants them
-            spin_for(driver, PRINT_INTERVAL)
-            joint = driver.joint
-            print(f'{time.monotonic() - start:6.2f} {name:<8} {joint.velocity[0]:13.2f} '
-                  f'{joint.velocity[0] * 30 / math.pi:7.0f} {driver.pressures[0] / 1e3:9.1f} '
-                  f'{driver.pressures[1] / 1e3:9.1f} {joint.effort[0]:12.3f}')
-    spin_for(driver, 1.0)                         # one more /diagnostics
-    figures = driver.diagnostics
-    if figures:
-        print('motor_node reports: physics {} Hz, publish {} Hz, late ticks {}, '
-              'air supplied {} kg'.format(figures.get('physics rate [Hz]'),
-                                          figures.get('publish rate [Hz]'),
-                                          figures.get('late ticks'),
-                                          figures.get('air supplied [kg]')))
+def phase_table(run: ClosedLoopResult, phases: Sequence[tuple[float, float]],
+                duration: float) -> list[str]:
+    """Return the lines of the table of what each phase reached.
+
+    Parameters
+    ----------
+    run : ClosedLoopResult
+        The recording.
+    phases : sequence of (float, float)
+        Start time (s) and setpoint (rad/s) of each phase.
+    duration : float
+        End of the last phase, s.
+
+    Returns
+    -------
+    list of str
+        Header and one line per phase: the mean speed over the last half second, its
+        error, the time to settle within 2 % and the overshoot (pitch-averaged speed),
+        the speed ripple, and the mean valve opening; at setpoint 0 the largest |speed|
+        after the first second instead of settling and overshoot.
+    """
+    header = (f"{'phase':>5}  {'from s':>6}  {'setpoint':>8}  {'reached':>8}  {'error %':>7}  "
+              f"{'settled s':>9}  {'overshoot %':>11}  {'ripple':>6}  {'u mm':>6}")
+    lines = [header, '-' * len(header)]
+    ends = [start for start, _ in phases[1:]] + [duration]
+    previous = 0.0
+    for number, ((start, target), end) in enumerate(zip(phases, ends), 1):
+        reached = mean_speed(run, end - 0.5, end)
+        tail = (run.t >= end - 0.5) & (run.t < end)
+        opening = 1000.0 * float(np.mean(run.u[tail]))
+        ripple = float(np.ptp(run.omega[tail]))
+        if target == 0.0:
+            rest = rest_figures(run, min(start + 1.0, end - 0.5), end)
+            error, settled, overshoot = '', f'|w|<={rest.peak_speed:.2f}', ''
+        else:
+            step = step_figures(run, start, end, previous, target, hold=0.5)
+            error = f'{step.steady_state_error:+.2f}'
+            settled = f'{step.settling_time:.3f}' if np.isfinite(step.settling_time) else 'no'
+            overshoot = f'{step.overshoot:.1f}'
+        lines.append(f'{number:>5}  {start:>6.1f}  {target:>8.1f}  {reached:>8.2f}  {error:>7}  '
+                     f'{settled:>9}  {overshoot:>11}  {ripple:>6.2f}  {opening:>6.3f}')
+        previous = target
+    return lines
 
 
-def main() -> int:
-    """Start motor_node, drive it open loop, stop it; return its exit code."""
-    executable = Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / 'motor_node'
-    params = Path(get_package_share_directory('airmotor_sim')) / 'config' / 'motor.yaml'
-    print(f'starting {executable} --ros-args --params-file {params}')
-    motor = subprocess.Popen([str(executable), '--ros-args', '--params-file', str(params)],
-                             start_new_session=True)
-    rclpy.init()
-    driver = OpenLoopDriver()
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the demo; return 0, or 1 if the loop did not come up."""
+    parser = argparse.ArgumentParser(prog='python -m airmotor_sim.demo',
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument('--vanes', type=int, default=8, help='number of vanes N (default 8)')
+    options = parser.parse_args(args)
+    scenario = demo_scenario()
+    print(f'starting motor_node (N = {options.vanes}) and speed_controller; setpoints '
+          + ' -> '.join(f'{target:g}' for _, target in PHASES) + ' rad/s '
+          f'over {DURATION:g} s')
+    context = Context()
+    rclpy.init(context=context)
     try:
-        deadline = time.monotonic() + 30.0
-        while driver.joint is None:
-            if time.monotonic() > deadline or motor.poll() is not None:
-                print('motor_node did not come up', file=sys.stderr)
-                return 1
-            rclpy.spin_once(driver, timeout_sec=0.1)
-        run(driver)
+        run, diagnostics = run_scenario(context, scenario, vanes=options.vanes)
+    except RuntimeError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        pass
+        return 130
     finally:
-        driver.destroy_node()
-        rclpy.try_shutdown()
-        if motor.poll() is None:
-            os.killpg(motor.pid, signal.SIGINT)
-        try:
-            code = motor.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            os.killpg(motor.pid, signal.SIGKILL)
-            code = motor.wait()
-        print(f'motor_node stopped with exit code {code}')
-    return code
+        rclpy.shutdown(context=context)
+    print('\n'.join(phase_table(run, PHASES, DURATION)))
+    print('speeds in rad/s; reached = mean over the last 0.5 s of the phase; settled = time '
+          'to stay within 2 % (speed averaged over one vane pitch); ripple = peak-to-peak '
+          'over the last 0.5 s; u = mean valve opening')
+    if diagnostics:
+        print('motor_node reports: physics {} Hz, publish {} Hz, late ticks {}, dropped time '
+              '{} s, air supplied {} kg'.format(
+                  *(diagnostics.get(key, '?') for key in (
+                      'physics rate [Hz]', 'publish rate [Hz]', 'late ticks',
+                      'dropped time [s]', 'air supplied [kg]'))))
+    return 0
 
 
 if __name__ == '__main__':

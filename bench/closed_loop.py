@@ -70,9 +70,12 @@ def run_over_dds(vanes: int) -> ClosedLoopResult:
     context = Context()
     rclpy.init(context=context)
     try:
-        return run_scenario(context, STANDARD_SCENARIO, vanes=vanes)
+        run, diagnostics = run_scenario(context, STANDARD_SCENARIO, vanes=vanes)
     finally:
         rclpy.shutdown(context=context)
+    print(f"N = {vanes} over DDS: motor_node late ticks {diagnostics.get('late ticks', '?')}, "
+          f"dropped time {diagnostics.get('dropped time [s]', '?')} s")
+    return run
 
 
 def settled_opening(run: ClosedLoopResult, t0: float, t1: float) -> float:

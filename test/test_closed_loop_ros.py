@@ -1,0 +1,71 @@
+"""The two real nodes over DDS: motor_node and speed_controller as installed executables."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from airmotor_sim.closed_loop import run_closed_loop
+from airmotor_sim.closed_loop_ros import Recorder, start_loop
+from airmotor_sim.demo import DURATION, PHASES, demo_scenario, phase_table
+from airmotor_sim.params import MotorParams
+from airmotor_sim.speed_control import ControllerConfig
+
+TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
+
+
+def test_setpoints_published_by_the_test_are_reached_and_held(ros_context) -> None:
+    processes = start_loop()
+    recorder = Recorder(ros_context)
+    try:
+        recorder.wait_for_loop()
+        assert all(abs(s[2]) < 1e-9 for s in recorder.samples)        # at rest, setpoint 0
+        for setpoint in (30.0, -20.0):
+            recorder.set_inputs(setpoint=setpoint)
+            since = recorder.now()
+
+            def reached() -> bool:
+                return (recorder.samples[-1][0] - since >= 0.5 and
+                        abs(recorder.mean_speed(0.5) - setpoint) <= TOLERANCE * abs(setpoint))
+            recorder.spin_until(reached, 20.0, f'the mean speed to reach {setpoint:g} rad/s')
+            held_from = recorder.samples[-1][0]
+            recorder.spin_until(lambda: recorder.samples[-1][0] - held_from >= 1.0, 20.0,
+                                'one more second of joint_states')
+            assert recorder.mean_speed(1.0) == pytest.approx(setpoint, rel=TOLERANCE)
+        # The valve commands are the controller's: finite, within the output limit.
+        commands = np.array([c[1] for c in recorder.commands])
+        assert np.all(np.isfinite(commands))
+        assert np.all(np.abs(commands) <= ControllerConfig().output_limit)
+    finally:
+        recorder.destroy()
+        results = [process.stop(signal.SIGINT) for process in processes]
+    for (rc, output), process in zip(results, processes):
+        assert rc == 0, f'{process.name}:\n{output}'
+        assert 'Traceback' not in output
+
+
+def test_demo_table_reports_each_phase() -> None:
+    # The table of `make demo`, on the offline loop (the DDS run is the next test).
+    run = run_closed_loop(MotorParams().validated(), ControllerConfig(), demo_scenario())
+    lines = phase_table(run, PHASES, DURATION)
+    assert len(lines) == 2 + len(PHASES)
+    for line, (_, target) in zip(lines[2:], PHASES):
+        reached = float(line.split()[3])
+        assert reached == pytest.approx(target, abs=0.01 * abs(target) + 0.05)
+
+
+def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id) -> None:
+    result = subprocess.run([sys.executable, '-m', 'airmotor_sim.demo'], capture_output=True,
+                            text=True, timeout=120.0, start_new_session=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+    rows = [line.split() for line in result.stdout.splitlines()
+            if re.match(r'\s+\d+\s+\d', line)]
+    assert [float(row[2]) for row in rows] == [target for _, target in PHASES]
+    for row in rows:
+        target, reached = float(row[2]), float(row[3])
+        assert reached == pytest.approx(target, abs=0.05 * abs(target) + 0.5)
