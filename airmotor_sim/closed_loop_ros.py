@@ -160,10 +160,19 @@ class Recorder:
             self.executor.spin_once(timeout_sec=0.005)
 
     def wait_for_loop(self, timeout: float = 30.0) -> None:
-        """Wait until both nodes are up and connected: the controller takes setpoints,
-        the motor loads, joint_states and valve commands arrive."""
+        """Wait until both nodes are up and connected to each other and to the recorder.
+
+        The graph must show the controller subscribed to joint_states and the motor to
+        the valve commands (besides the recorder's own subscriptions), the controller
+        and the motor must take setpoints and loads, and joint_states and valve commands
+        must arrive.
+        """
+        node = self.node
         self.spin_until(lambda: self._setpoint_pub.get_subscription_count() > 0
                         and self._load_pub.get_subscription_count() > 0
+                        and node.count_subscribers('joint_states') >= 2
+                        and node.count_subscribers('valve_a/command') >= 2
+                        and node.count_subscribers('valve_b/command') >= 1
                         and len(self.samples) > 5 and len(self.commands) > 5,
                         timeout, 'motor_node and speed_controller')
 
