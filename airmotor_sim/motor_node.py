@@ -101,6 +101,11 @@ class MotorNode(Node):
                                                     self._publish_diagnostics)
         self.get_logger().info(self._startup_summary())
 
+    @property
+    def runtime(self) -> MotorRuntime:
+        """The driver core (for inspection; it is driven by this node's callbacks)."""
+        return self._runtime
+
     # Parameters ----------------------------------------------------------------------
 
     def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
@@ -178,7 +183,7 @@ class MotorNode(Node):
             level=bytes([int(report.level)]),
             name=f'{self.get_name()}: simulated air motor',
             message=report.message,
-            hardware_id=f'airmotor_sim/{self.get_fully_qualified_name()}',
+            hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
             values=[KeyValue(key=key, value=value) for key, value in report.values])
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
                                                   status=[status]))
