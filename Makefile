@@ -30,7 +30,7 @@ RUN_ENV = . $(INSTALL)/setup.sh && \
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: venv build demo test clean distclean
+.PHONY: venv build demo test bench clean distclean
 
 venv: $(STAMP)
 
@@ -60,6 +60,14 @@ test: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P -m pytest
+
+# Benchmarks against the installed package (offline, then the real nodes over DDS);
+# figures to out/.
+bench: build
+	mkdir -p out
+	$(RUN_ENV) && \
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
+	python -P bench/closed_loop.py --ros --csv out/closed_loop.csv
 
 clean:
 	rm -rf build install log out
