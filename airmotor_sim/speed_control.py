@@ -1,15 +1,10 @@
-"""The speed loop of the air motor: PID, valve mapping, feedback watchdog, standstill.
+"""The speed loop of the air motor: PID, valve mapping, feedback watchdog.
 
 This is the core of the ``speed_controller`` node and of the offline closed loop
 (:mod:`airmotor_sim.closed_loop`); it has no ROS dependency. Per control sample:
 
 - no measurement for longer than ``feedback_timeout``: both valves closed, the
   integral held (:meth:`PID.hold`), until a measurement arrives;
-- setpoint exactly 0 and ``|omega| <= standstill_speed``: both valves closed and the
-  integral cleared. A PI loop cannot hold a rotor with stiction at rest: the integral
-  keeps whatever it had when the rotor stuck, the valve it leaves open fills a chamber
-  until the torque breaks the rotor away, and the loop hunts (stick-slip limit cycle).
-  Closing both valves traps the air and friction holds the rotor;
 - otherwise the PID output u (m) drives the valves in opposition, valve_a = u and
   valve_b = -u: u > 0 supplies A and exhausts B (forward torque), u < 0 the reverse
   (backward torque, and braking of forward motion).
@@ -38,9 +33,6 @@ _SPECS = (
     ParamSpec('feedback_timeout', float, 's',
               'with no joint_states for this long the valves close and the integral is held',
               low=0.0, low_open=True),
-    ParamSpec('standstill_speed', float, 'rad/s',
-              'at setpoint 0 and |speed| at most this, the valves close and the integral '
-              'clears (0 disables)', low=0.0),
     ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
 )
 
@@ -66,7 +58,6 @@ class ControllerConfig:
     control_rate: float = 1.0 / _TUNED.sample_time
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
-    standstill_speed: float = 0.2
     joint_name: str = 'rotor_joint'
 
     def validated(self) -> ControllerConfig:
@@ -144,7 +135,6 @@ def valve_commands(u: float) -> tuple[float, float]:
 
 
 CONTROLLING = 'controlling'
-STANDSTILL = 'standstill'
 NO_FEEDBACK = 'no_feedback'
 
 
@@ -157,10 +147,9 @@ class LoopOutput:
     valve_a, valve_b : float
         Spool displacements to command, m.
     u : float
-        Controller output, m (0 when the valves are closed by the watchdog or at
-        standstill).
+        Controller output, m (0 when the watchdog has closed the valves).
     status : str
-        CONTROLLING, STANDSTILL or NO_FEEDBACK.
+        CONTROLLING or NO_FEEDBACK.
     """
 
     valve_a: float
@@ -280,10 +269,6 @@ class SpeedLoop:
             if self._status != NO_FEEDBACK:
                 self._pid.hold()
             return self._closed(NO_FEEDBACK)
-        if (self._setpoint == 0.0 and config.standstill_speed > 0.0
-                and abs(self._speed) <= config.standstill_speed):
-            self._pid.reset()
-            return self._closed(STANDSTILL)
         self._status = CONTROLLING
         u = self._pid.update(self._setpoint, self._speed)
         return LoopOutput(*valve_commands(u), u, CONTROLLING)

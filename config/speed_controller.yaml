@@ -13,5 +13,4 @@
     control_rate: 200.0  # control loop and valve command rate [Hz]
     setpoint: 0.0  # initial speed setpoint [rad/s]
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]
-    standstill_speed: 0.2  # setpoint 0 and |speed| <= this: valves closed, integral cleared [rad/s]
     joint_name: "rotor_joint"  # joint whose velocity is controlled

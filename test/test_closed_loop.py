@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from airmotor_sim.closed_loop import (TARGETS, ClosedLoopResult, Event, Scenario, mean_speed,
-                                      pitch_average, rest_figures, run_closed_loop,
+                                      pitch_average, run_closed_loop,
                                       standard_figures, step_figures)
 from airmotor_sim.params import MotorParams
 from airmotor_sim.speed_control import ControllerConfig
@@ -23,19 +23,6 @@ def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
     assert figures.backward_recovery <= TARGETS['recovery_time']
     assert figures.rest.peak_speed <= TARGETS['rest_speed']
     assert figures.rest.breakaways == TARGETS['rest_breakaways']
-
-
-def test_without_standstill_the_rotor_hunts_at_setpoint_zero() -> None:
-    # The reason for the standstill rule: a PI loop and stiction make a limit cycle.
-    scenario = Scenario(6.0, (Event(0.0, setpoint=40.0), Event(0.5, setpoint=0.0)))
-    params = MotorParams().validated()
-    hunting = rest_figures(run_closed_loop(params, ControllerConfig(standstill_speed=0.0),
-                                           scenario), 1.0, 6.0)
-    still = rest_figures(run_closed_loop(params, ControllerConfig(), scenario), 1.0, 6.0)
-    assert hunting.breakaways >= 3
-    assert hunting.peak_speed > TARGETS['rest_speed']
-    assert still.breakaways == 0
-    assert still.peak_speed < 0.2 * TARGETS['rest_speed']
 
 
 def test_load_step_is_rejected_by_the_integral_and_load_is_applied() -> None:

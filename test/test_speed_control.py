@@ -1,4 +1,4 @@
-"""Speed-loop core: settings and their file, valve mapping, watchdog, standstill."""
+"""Speed-loop core: settings and their file, valve mapping, watchdog."""
 
 import math
 from pathlib import Path
@@ -7,7 +7,7 @@ import pytest
 
 from airmotor_sim.params import ParameterError, read_params_file
 from airmotor_sim.pid import PIDGains
-from airmotor_sim.speed_control import (CONTROLLER_SPECS, CONTROLLING, NO_FEEDBACK, STANDSTILL,
+from airmotor_sim.speed_control import (CONTROLLER_SPECS, CONTROLLING, NO_FEEDBACK,
                                         ControllerConfig, SpeedLoop, valve_commands)
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'speed_controller.yaml'
@@ -25,7 +25,6 @@ def test_params_file_holds_exactly_the_defaults() -> None:
     ('control_rate', 0.0, '>= 1'),
     ('output_limit', 0.0, '> 0'),
     ('feedback_timeout', 0.0, '> 0'),
-    ('standstill_speed', -0.1, '>= 0'),
     ('setpoint', math.nan, 'finite number'),
     ('joint_name', '', 'non-empty string'),
     ('joint_name', 3, 'non-empty string'),
@@ -76,25 +75,6 @@ def test_stale_feedback_closes_the_valves_and_holds_the_integral() -> None:
     loop.measure(5.0, 0.5)
     assert loop.step(0.5).status == CONTROLLING
     assert loop.pid.integral == pytest.approx(held + config.ki * h * 15.0)
-
-
-def test_standstill_closes_the_valves_and_clears_the_integral_at_setpoint_zero() -> None:
-    loop = SpeedLoop(ControllerConfig(setpoint=0.0, standstill_speed=0.2))
-    loop.measure(3.0, 0.0)
-    assert loop.step(0.0).status == CONTROLLING
-    assert loop.step(0.005).u < 0.0                 # braking
-    loop.measure(0.1, 0.01)
-    out = loop.step(0.01)
-    assert (out.valve_a, out.valve_b, out.status) == (0.0, 0.0, STANDSTILL)
-    assert loop.pid.integral == 0.0
-    loop.set_setpoint(0.1)                          # any non-zero setpoint: control again
-    assert loop.step(0.015).status == CONTROLLING
-
-
-def test_standstill_speed_zero_disables_it() -> None:
-    loop = SpeedLoop(ControllerConfig(setpoint=0.0, standstill_speed=0.0))
-    loop.measure(0.0, 0.0)
-    assert loop.step(0.0).status == CONTROLLING
 
 
 def test_non_finite_setpoint_and_measurement_are_rejected_and_ignored() -> None:
