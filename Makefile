@@ -64,10 +64,15 @@ test: build
 # Benchmarks against the installed package (offline, then the real nodes over DDS);
 # figures to out/.
 bench: build
-	mkdir -p out
+	mkdir -p out/bench
 	$(RUN_ENV) && \
-	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
-	python -P bench/closed_loop.py --ros --csv out/closed_loop.csv
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
+	       PYTHONPATH="$$PYTHONPATH:$(CURDIR)/bench" && \
+	python -P bench/offline.py --output out/bench/offline.csv && \
+	python -P bench/batch.py --output out/bench/batch.csv && \
+	python -P bench/scaling.py --output out/bench/scaling.csv && \
+	python -P bench/motor_node_cpu.py && \
+	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv
 
 clean:
 	rm -rf build install log out

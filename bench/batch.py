@@ -9,7 +9,7 @@ throughput (simulated motor-seconds per wall second) taken from that subset. Acc
 mean speed over the second half against solve_ivp at rtol 1e-10 on the subset.
 Target: at least 100 times the baseline's throughput, mean-speed error <= 1e-3.
 
-Usage: python bench/batch.py [--motors 1000] [--subset 12] [--output bench/results/batch.csv]
+Usage: python bench/batch.py [--motors 1000] [--subset 12] [--output out/bench/batch.csv]
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--motors', type=int, default=1000)
     parser.add_argument('--subset', type=int, default=12)
-    parser.add_argument('--output', default='bench/results/batch.csv')
+    parser.add_argument('--output', default='out/bench/batch.csv')
     args = parser.parse_args()
     print(machine())
     loads = args.motors // 25

@@ -14,7 +14,7 @@ baseline, and the errors against the reference (relative mean speed over the sec
 max |p_a - p_a_ref|). Targets: >= 10x faster than the baseline, mean-speed error <= 1e-3,
 pressure error <= 1 kPa.
 
-Usage: python bench/offline.py [--output bench/results/offline.csv] [--repeat 3]
+Usage: python bench/offline.py [--output out/bench/offline.csv] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def errors(run: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--output', default='bench/results/offline.csv')
+    parser.add_argument('--output', default='out/bench/offline.csv')
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
     print(f'{machine()}; best of {args.repeat}')

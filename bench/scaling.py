@@ -10,7 +10,7 @@ simulated by the package's offline simulator:
 
 The baseline of the same run is the exact model at N = 8.
 
-Usage: python bench/scaling.py [--output bench/results/scaling.csv] [--repeat 3]
+Usage: python bench/scaling.py [--output out/bench/scaling.csv] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def cost(params: MotorParams, repeat: int) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--output', default='bench/results/scaling.csv')
+    parser.add_argument('--output', default='out/bench/scaling.csv')
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
     print(f'{machine()}; best of {args.repeat}')
