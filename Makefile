@@ -30,7 +30,7 @@ RUN_ENV = . $(INSTALL)/setup.sh && \
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: venv build demo test clean distclean
+.PHONY: venv build demo test bench clean distclean
 
 venv: $(STAMP)
 
@@ -51,15 +51,28 @@ build: $(STAMP)
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
 
+# Starts motor_node and drives it open loop for a few seconds (airmotor_sim/demo.py).
 demo: build
-	mkdir -p out
-	$(RUN_ENV) && python -P -m airmotor_sim simulate --duration 1.0 \
-	  --valve-a 0.002 --valve-b -0.002 --output out/run.csv --plot out/run.png
+	$(RUN_ENV) && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST && \
+	python -P -m airmotor_sim.demo
 
 test: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P -m pytest
+
+# Benchmarks against the installed package (offline, then the real nodes over DDS);
+# figures to out/.
+bench: build
+	mkdir -p out/bench
+	$(RUN_ENV) && \
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
+	       PYTHONPATH="$$PYTHONPATH:$(CURDIR)/bench" && \
+	python -P bench/offline.py --output out/bench/offline.csv && \
+	python -P bench/batch.py --output out/bench/batch.csv && \
+	python -P bench/scaling.py --output out/bench/scaling.csv && \
+	python -P bench/motor_node_cpu.py && \
+	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv
 
 clean:
 	rm -rf build install log out
