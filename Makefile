@@ -53,8 +53,9 @@ build: $(STAMP)
 
 # Starts motor_node and drives it open loop for a few seconds (airmotor_sim/demo.py).
 demo: build
+	mkdir -p out
 	$(RUN_ENV) && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST && \
-	python -P -m airmotor_sim.demo
+	python -P -m airmotor_sim.demo --record out/demo_bag --plot out/demo.png
 
 test: build
 	$(RUN_ENV) && \

@@ -54,17 +54,20 @@ class NodeProcess:
     Parameters
     ----------
     executable : str
-        Name of the console script (``motor_node``, ``speed_controller``).
+        Name of the console script (``motor_node``, ``speed_controller``, ``record``).
     ros_args : sequence of str
         Arguments after ``--ros-args``.
+    args : sequence of str
+        The executable's own arguments, before ``--ros-args`` (``record -o DIR``).
     """
 
-    def __init__(self, executable: str, ros_args: Sequence[str] = ()) -> None:
+    def __init__(self, executable: str, ros_args: Sequence[str] = (),
+                 args: Sequence[str] = ()) -> None:
         self.name = executable
         self._log = tempfile.TemporaryFile(mode='w+')
         self._output: str | None = None
         self.process = subprocess.Popen(
-            [str(installed_executable(executable)), '--ros-args', *ros_args],
+            [str(installed_executable(executable)), *args, '--ros-args', *ros_args],
             stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str]:

@@ -4,13 +4,16 @@
 ``motor_node`` and ``speed_controller`` executables with the shipped params files, as
 ``ros2 run`` would, publishes the setpoints 0 -> 40 -> -20 -> 0 rad/s, records
 joint_states, prints what was reached in each phase and the motor node's own figures
-from ``/diagnostics``, and stops both nodes with SIGINT.
+from ``/diagnostics``, and stops both nodes with SIGINT. With ``--record DIR`` the
+installed ``record`` executable writes every default topic into the rosbag2 bag DIR
+meanwhile; the demo then prints the bag's summary and, with ``--plot FIG.png``, plots it.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -19,7 +22,9 @@ from rclpy.context import Context
 
 from airmotor_sim.closed_loop import (ClosedLoopResult, Event, Scenario, mean_speed,
                                       rest_figures, step_figures)
-from airmotor_sim.closed_loop_ros import run_scenario
+from airmotor_sim.bag import BagExistsError, prepare_output
+from airmotor_sim.closed_loop_ros import NodeProcess, run_scenario
+from airmotor_sim.runs import format_run_summary, load_run, plot_overview
 
 #: (start time in s, setpoint in rad/s) of each phase; the last lasts until DURATION.
 PHASES = ((0.0, 0.0), (1.0, 40.0), (3.5, -20.0), (6.0, 0.0))
@@ -81,11 +86,28 @@ def main(args: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='python -m airmotor_sim.demo',
                                      description=__doc__.splitlines()[0])
     parser.add_argument('--vanes', type=int, default=8, help='number of vanes N (default 8)')
+    parser.add_argument('--record', metavar='DIR',
+                        help='record the run with the installed record executable into the '
+                             'rosbag2 bag DIR (an old bag there is replaced), then print '
+                             'its summary')
+    parser.add_argument('--plot', metavar='FIG.png', help='with --record: plot the bag')
     options = parser.parse_args(args)
+    if options.plot and not options.record:
+        parser.error('--plot needs --record')
     scenario = demo_scenario()
     print(f'starting motor_node (N = {options.vanes}) and speed_controller; setpoints '
           + ' -> '.join(f'{target:g}' for _, target in PHASES) + ' rad/s '
-          f'over {DURATION:g} s')
+          f'over {DURATION:g} s' + (f'; recording into {options.record}'
+                                    if options.record else ''))
+    recorder = None
+    if options.record:
+        try:
+            prepare_output(Path(options.record), overwrite=True)
+        except BagExistsError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        # Started before the nodes, so that its subscriptions are up when they publish.
+        recorder = NodeProcess('record', args=['-o', options.record])
     context = Context()
     rclpy.init(context=context)
     try:
@@ -97,6 +119,7 @@ def main(args: Sequence[str] | None = None) -> int:
         return 130
     finally:
         rclpy.shutdown(context=context)
+        recorded = recorder.stop() if recorder is not None else None
     print('\n'.join(phase_table(run, PHASES, DURATION)))
     print('speeds in rad/s; reached = mean over the last 0.5 s of the phase; settled = time '
           'to stay within 2 % (speed averaged over one vane pitch); ripple = peak-to-peak '
@@ -107,6 +130,17 @@ def main(args: Sequence[str] | None = None) -> int:
                   *(diagnostics.get(key, '?') for key in (
                       'physics rate [Hz]', 'publish rate [Hz]', 'late ticks',
                       'dropped time [s]', 'air supplied [kg]'))))
+    if recorded is not None:
+        code, output = recorded
+        if code != 0:
+            print(f'error: record stopped with exit code {code}:\n{output}', file=sys.stderr)
+            return 1
+        bag = load_run(options.record)
+        if options.plot:
+            plot_overview(bag, options.plot,
+                          title=f'closed-loop demo, N = {options.vanes}: {options.record}')
+            print(f'wrote {options.plot}')
+        print(format_run_summary(bag))
     return 0
 
 

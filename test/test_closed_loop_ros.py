@@ -59,8 +59,9 @@ def test_demo_table_reports_each_phase() -> None:
         assert reached == pytest.approx(target, abs=0.01 * abs(target) + 0.05)
 
 
-def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id) -> None:
-    result = subprocess.run([sys.executable, '-m', 'airmotor_sim.demo'], capture_output=True,
+def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id, tmp_path) -> None:
+    result = subprocess.run([sys.executable, '-m', 'airmotor_sim.demo', '--record', 'bag',
+                             '--plot', 'demo.png'], capture_output=True, cwd=tmp_path,
                             text=True, timeout=120.0, start_new_session=True)
     assert result.returncode == 0, result.stdout + result.stderr
     rows = [line.split() for line in result.stdout.splitlines()
@@ -69,3 +70,18 @@ def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id) -> None
     for row in rows:
         target, reached = float(row[2]), float(row[3])
         assert reached == pytest.approx(target, abs=0.05 * abs(target) + 0.5)
+    # The recording: the bag's summary, with the same steps seen in the bag.
+    lines = result.stdout.splitlines()
+    assert 'wrote demo.png' in lines and (tmp_path / 'demo.png').stat().st_size > 10_000
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    topics = {line.split()[0]: int(line.split()[2]) for line in lines if line.startswith('/')}
+    assert {'/joint_states', '/speed_setpoint', '/valve_a/command', '/diagnostics'} <= set(topics)
+    assert topics['/joint_states'] > 100 * DURATION * 0.8        # 100 Hz for the whole run
+    steps = [[float(x) for x in line.split()] for line in
+             lines[lines.index(next(x for x in lines if 'per setpoint step' in x)) + 2:]
+             if re.match(r'\s+-?\d+\.\d+\s', line)]
+    for step in steps:
+        assert step[3] == pytest.approx(step[2], abs=0.05 * abs(step[2]) + 0.5)
+    assert [step[2] for step in steps][-3:] == [40.0, -20.0, 0.0]
+    assert any(x.startswith('air consumption: ') and ' g/s (from /diagnostics' in x
+               for x in lines)
