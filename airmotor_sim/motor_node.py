@@ -12,12 +12,20 @@ the runtime and publishes what it returns. Interface (relative names):
   (diagnostic_msgs/DiagnosticArray, 1 Hz);
 - serves ``~/reset`` (std_srvs/Trigger).
 
+The physics loop runs in a thread of its own, paced at ``physics_rate`` by a sleep on
+the monotonic clock; each tick advances the model by the elapsed node-clock time. An
+rclpy timer at 1 kHz costs about a quarter of a core in executor overhead alone, the
+sleep a few per cent. Subscriptions, the service, parameter changes and diagnostics
+stay on the executor; one lock serialises their access to the runtime.
+
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
+import time
 from functools import partial
 from typing import Any, Sequence
 
@@ -71,6 +79,9 @@ class MotorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._physics: threading.Thread | None = None
         try:
             values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
                       for spec in ALL_SPECS.values()}
@@ -95,11 +106,19 @@ class MotorNode(Node):
         self._pressure_b = self.create_publisher(FluidPressure, 'chamber_b/pressure', QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
-        self._physics_rate = self._config.physics_rate
-        self._physics_timer = self.create_timer(self._config.physics_period, self._on_tick)
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
                                                     self._publish_diagnostics)
         self.get_logger().info(self._startup_summary())
+        self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
+                                         daemon=True)
+        self._physics.start()
+
+    def destroy_node(self) -> None:
+        """Stop the physics thread, then destroy the node."""
+        self._stop.set()
+        if self._physics is not None and self._physics is not threading.current_thread():
+            self._physics.join(timeout=5.0)
+        super().destroy_node()
 
     @property
     def runtime(self) -> MotorRuntime:
@@ -123,7 +142,8 @@ class MotorNode(Node):
 
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
         self._params, self._config = self._candidate(parameters)
-        self._runtime.request(self._params, self._config)
+        with self._lock:
+            self._runtime.request(self._params, self._config)
 
     def _startup_summary(self) -> str:
         p, c = self._params, self._config
@@ -152,19 +172,34 @@ class MotorNode(Node):
                 logger.info(event.text)
 
     def _on_input(self, which: Input, message: Float64) -> None:
-        self._runtime.receive(which, message.data, self._now_ns())
-        self._log_events()
+        with self._lock:
+            self._runtime.receive(which, message.data, self._now_ns())
+            self._log_events()
+
+    def _run_physics(self) -> None:
+        due = time.monotonic()
+        while not self._stop.is_set():
+            period = self._runtime.config.physics_period
+            due += period
+            delay = due - time.monotonic()
+            if delay > 0.0:
+                if self._stop.wait(delay):
+                    return
+            elif delay < -period:
+                due = time.monotonic()       # fell behind by a period: restart the grid
+            try:
+                self._on_tick()
+            except Exception:
+                if self._stop.is_set() or not self.context.ok():
+                    return                   # shutting down: the publishers are gone
+                raise
 
     def _on_tick(self) -> None:
-        sample = self._runtime.tick(self._now_ns())
-        self._log_events()
+        with self._lock:
+            sample = self._runtime.tick(self._now_ns())
+            self._log_events()
         if sample is not None:
             self._publish(sample)
-        if self._runtime.config.physics_rate != self._physics_rate:
-            self.destroy_timer(self._physics_timer)
-            self._physics_rate = self._runtime.config.physics_rate
-            self._physics_timer = self.create_timer(self._runtime.config.physics_period,
-                                                    self._on_tick)
 
     def _publish(self, sample: Sample) -> None:
         header = Header(stamp=_stamp(sample.stamp_ns))
@@ -178,7 +213,8 @@ class MotorNode(Node):
 
     def _publish_diagnostics(self) -> None:
         now = self._now_ns()
-        report = self._runtime.diagnostics(now)
+        with self._lock:
+            report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),
             name=f'{self.get_name()}: simulated air motor',
@@ -190,8 +226,9 @@ class MotorNode(Node):
 
     def _on_reset(self, _request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
-        state = self._runtime.reset()
-        self._log_events()
+        with self._lock:
+            state = self._runtime.reset()
+            self._log_events()
         response.success = True
         response.message = (f'reset to the initial state, valves closed: phi = {state.phi:g} rad, '
                             f'omega = {state.omega:g} rad/s, p_a = {state.p_a:g} Pa, '
