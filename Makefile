@@ -71,7 +71,7 @@ bench: build
 	python -P bench/offline.py --output out/bench/offline.csv && \
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
-	python -P bench/motor_node_cpu.py && \
+	python -P bench/realtime.py --output out/bench/realtime.csv && \
 	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv
 
 clean:

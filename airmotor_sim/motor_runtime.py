@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, fields
+from collections import deque
+from dataclasses import dataclass, field, fields
 from typing import Mapping
 
 from airmotor_sim.integrators import FixedStepIntegrator, NonFiniteStateError
@@ -111,6 +112,10 @@ class Diagnostics:
     values: tuple[tuple[str, str], ...]
 
 
+#: Tick intervals kept for the 99th percentile of a diagnostics report.
+INTERVAL_WINDOW = 10_000
+
+
 @dataclass
 class LoopStats:
     """Counters of the physics loop since start.
@@ -129,6 +134,9 @@ class LoopStats:
         Samples handed out for publishing.
     longest_interval : float
         Longest tick interval in s since the last diagnostics report.
+    recent_intervals : deque of float
+        Tick intervals in s since the last diagnostics report (the newest
+        ``INTERVAL_WINDOW``), for the percentile of the report.
     """
 
     ticks: int = 0
@@ -137,12 +145,21 @@ class LoopStats:
     dropped: float = 0.0
     publications: int = 0
     longest_interval: float = 0.0
+    recent_intervals: deque = field(default_factory=lambda: deque(maxlen=INTERVAL_WINDOW))
 
 
 @dataclass
 class _Throttle:
     last_ns: int | None = None
     suppressed: int = 0
+
+
+def _percentile(values: deque, fraction: float) -> str:
+    """Return the ``fraction`` quantile of ``values`` formatted in s ('n/a' if empty)."""
+    if not values:
+        return 'n/a'
+    ordered = sorted(values)
+    return f'{ordered[min(len(ordered) - 1, int(fraction * len(ordered)))]:.6f}'
 
 
 def _spec_text(name: str, value: object) -> str:
@@ -325,6 +342,7 @@ class MotorRuntime:
         stats = self.stats
         stats.ticks += 1
         stats.longest_interval = max(stats.longest_interval, interval)
+        stats.recent_intervals.append(interval)
         period = self.config.physics_period
         if interval > LATE_FACTOR * period:
             stats.late_ticks += 1
@@ -488,8 +506,11 @@ class MotorRuntime:
             ('late ticks', str(stats.late_ticks)),
             ('lateness [s]', f'{stats.lateness:.6f}'),
             ('longest tick interval [s]', f'{stats.longest_interval:.6f}'),
+            ('tick interval p99 [s]', _percentile(stats.recent_intervals, 0.99)),
             ('dropped time [s]', f'{stats.dropped:.6f}'),
             ('simulated time [s]', f'{self.state.t:.6f}'),
+            ('clock time of the state [s]', ('n/a' if self._last_tick_ns is None
+                                             else f'{self._last_tick_ns / _NS:.6f}')),
             ('last valve command age [s]', age),
             ('watchdog', watchdog),
             ('valve_a [m]', f'{command.valve_a:g}'),
@@ -512,6 +533,7 @@ class MotorRuntime:
         values += [(name, str(getattr(self.params, name))) for name, spec in PARAM_SPECS.items()
                    if spec.kind is not float]
         stats.longest_interval = 0.0
+        stats.recent_intervals.clear()
         if self._fault is not None:
             level, message = Level.ERROR, f'recovered from a non-finite state: {self._fault}'
         elif self._watchdog_tripped:

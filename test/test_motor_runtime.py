@@ -54,12 +54,31 @@ def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
     assert runtime.stats.late_ticks == 3 * 20
     assert runtime.stats.lateness == pytest.approx(20 * (0.003 + 0.006 + 0.001))
     assert runtime.stats.dropped == 0.0
+    values = dict(runtime.diagnostics(now).values)
+    assert float(values['clock time of the state [s]']) == pytest.approx(total, abs=1e-6)
+    assert float(values['simulated time [s]']) == pytest.approx(total, abs=1e-6)
     # The same trajectory as one offline integration over the same time.
     reference = FixedStepIntegrator(runtime.model, 1e-4).advance(
         runtime.model.initial_state(), ValveCommand(0.002, -0.002), total)
     assert runtime.state.phi == pytest.approx(reference.phi, rel=1e-6)
     assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-6)
     assert runtime.state.p_a == pytest.approx(reference.p_a, rel=1e-6)
+
+
+def test_diagnostics_report_the_99th_percentile_tick_interval_of_the_window() -> None:
+    runtime = make_runtime()
+    now = 0
+    runtime.tick(now)
+    runtime.diagnostics(now)
+    for i in range(1000):                     # ten 5 ms ticks among 990 of 1 ms
+        now += (5 if i % 100 == 7 else 1) * MS
+        runtime.tick(now)
+    values = dict(runtime.diagnostics(now).values)
+    assert values['tick interval p99 [s]'] == '0.005000'
+    for _ in range(100):
+        now += MS
+        runtime.tick(now)
+    assert dict(runtime.diagnostics(now).values)['tick interval p99 [s]'] == '0.001000'
 
 
 def test_an_interval_beyond_the_catch_up_bound_is_cut_and_counted_as_dropped() -> None:
