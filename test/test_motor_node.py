@@ -61,11 +61,22 @@ def test_joint_states_and_pressures_arrive_at_the_publish_rate(rig: Rig) -> None
     samples = probe.wait_for_samples(1.0)
     rate = (len(samples) - 1) / (stamp_seconds(samples[-1]) - stamp_seconds(samples[0]))
     assert 70.0 < rate < 130.0                          # publish_rate 100 Hz
-    spin_until(rig.executor, lambda: len(probe.pressure_b) >= len(probe.joint_states), 5.0,
-               'the pressures of the last joint_states')
-    joint_stamps = [stamp_seconds(m) for m in probe.joint_states]
+    # Each topic is matched by discovery on its own, so the first messages of one may
+    # precede the others'; from the first stamp all three have, they must agree one to
+    # one. New messages keep arriving: compare the joint_states received so far.
+    joint = [stamp_seconds(m) for m in probe.joint_states]
+    def caught_up() -> bool:
+        topics = (probe.pressure_a, probe.pressure_b)
+        return all(topics) and min(stamp_seconds(p[-1]) for p in topics) >= joint[-1]
+
+    spin_until(rig.executor, caught_up, 5.0, 'the pressures of the joint_states received so far')
+    start = max(stamp_seconds(topic[0]) for topic in
+                (probe.joint_states, probe.pressure_a, probe.pressure_b))
+    joint_stamps = [t for t in joint if t >= start]
+    assert len(joint_stamps) > 50
     for pressures in (probe.pressure_a, probe.pressure_b):
-        assert [stamp_seconds(m) for m in pressures][:len(joint_stamps)] == joint_stamps
+        stamps = [stamp_seconds(m) for m in pressures if stamp_seconds(m) >= start]
+        assert stamps[:len(joint_stamps)] == joint_stamps
         assert all(m.variance == 0.0 for m in pressures)
     message = samples[-1]
     assert list(message.name) == ['rotor_joint']
