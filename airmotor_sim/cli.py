@@ -77,8 +77,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                         help='spool displacement of valve B in m (>0 supply, <0 exhaust)')
     parser.add_argument('--load-torque', type=_finite, default=0.0, metavar='M',
                         help='external load torque in N m (positive in +phi direction)')
-    parser.add_argument('--max-step', type=_positive, default=1e-4, metavar='S',
-                        help='largest integration step in s (default 1e-4; sweep: 1e-3)')
+    parser.add_argument('--max-step', type=_positive, default=SolverConfig.max_step,
+                        metavar='S', help='largest integration step in s (default '
+                                          f'{SolverConfig.max_step:g})')
     parser.add_argument('--sample-interval', type=_positive, default=1e-3, metavar='S',
                         help='output sample interval in s (default 1e-3)')
 
@@ -229,9 +230,6 @@ def build_parser() -> argparse.ArgumentParser:
                        help='CSV file to write (default sweep.csv)')
     sweep.add_argument('--workers', type=int, default=None, metavar='N',
                        help='worker threads (default: number of CPUs)')
-    # Larger steps than the node's: the mean-speed error stays below 1e-5 and the
-    # pressure error below 300 Pa (test_batch.py), at a tenth of the cost.
-    sweep.set_defaults(max_step=1e-3)
     sweep.set_defaults(run=_run_sweep)
     cmp = commands.add_parser(
         'compare', help='compare the Fourier volume model with the exact one',

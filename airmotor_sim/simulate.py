@@ -24,12 +24,15 @@ class SolverConfig:
     Attributes
     ----------
     max_step : float
-        Largest RK4 step in s.
+        Largest RK4 step in s. The offline default, 1e-3 s, is ten times the node's:
+        against the rtol 1e-10 reference the mean speed stays within 1e-5 and the
+        pressures within 300 Pa even with 5 mm openings (test_batch.py), at a tenth
+        of the cost; the step is cut further wherever the flow is stiff.
     sample_interval : float
         Interval between output samples in s.
     """
 
-    max_step: float = 1e-4
+    max_step: float = 1e-3
     sample_interval: float = 1e-3
 
     def __post_init__(self) -> None:

@@ -3,8 +3,8 @@
 For N = 4, 8, 16 and both vane transitions, 1 s from rest with valve A at +2 mm and valve
 B at -2 mm, sampled every 1 ms:
 
-- ``RK4 1e-4``: the package's offline simulator (`simulate`) with the node's default
-  max_step, and ``RK4 1e-3`` with the sweep's;
+- ``RK4 1e-3``: the package's offline simulator (`simulate`) at its default max_step,
+  and ``RK4 1e-4`` at the node's default;
 - ``baseline``: scipy.integrate.solve_ivp (LSODA, rtol 1e-6) with terminal events at the
   vane passages over the same right-hand side, what a user would otherwise write;
 - the reference: the same adaptive solver at rtol 1e-10.
