@@ -1,14 +1,14 @@
 """Benchmark 4 of issue 7 (offline part): cost per simulated second against N and H.
 
-One motor, 1 s from rest, valves +2 mm / -2 mm, max_step 1e-4 s (the node's default),
-simulated by the package's offline simulator:
+One motor, 1 s from rest, valves +2 mm / -2 mm, simulated by the package's offline
+simulator at max_step 1e-4 s (the node's default) and 1e-3 s (the offline default):
 
-- the exact model for N = 3 ... 64: the cost should not grow with N (a vane passage
-  costs a located event, but the number of RK4 steps is set by max_step);
+- the exact model for N = 3 ... 64: the number of RK4 steps is set by max_step, but
+  each vane passage adds the few RK4 sub-steps that locate it, N times per revolution;
 - the Fourier model at N = 8 for H = 1 ... 100 harmonics: the series costs O(H) per
   right-hand side.
 
-The baseline of the same run is the exact model at N = 8.
+The baseline of the same run is the exact model at N = 8 at the same max_step.
 
 Usage: python bench/scaling.py [--output out/bench/scaling.csv] [--repeat 3]
 """
@@ -21,14 +21,15 @@ from common import best_time, machine, print_table, write_csv
 
 from airmotor_sim.model import ValveCommand
 from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import simulate
+from airmotor_sim.simulate import SolverConfig, simulate
 
 COMMAND = ValveCommand(0.002, -0.002)
 
 
-def cost(params: MotorParams, repeat: int) -> tuple[float, float]:
+def cost(params: MotorParams, repeat: int, max_step: float) -> tuple[float, float]:
     """Return (wall ms per simulated second, mean speed) of a 1 s run."""
-    wall, result = best_time(lambda: simulate(params, COMMAND, 1.0), repeat)
+    solver = SolverConfig(max_step=max_step)
+    wall, result = best_time(lambda: simulate(params, COMMAND, 1.0, solver), repeat)
     return wall * 1e3, float(result['omega'][500:].mean())
 
 
@@ -39,19 +40,20 @@ def main() -> None:
     args = parser.parse_args()
     print(f'{machine()}; best of {args.repeat}')
     simulate(MotorParams().validated(), COMMAND, 0.01)          # load the compiled kernel
-    baseline, _ = cost(MotorParams().validated(), args.repeat)
     rows = []
-    for vanes in (3, 4, 5, 6, 8, 12, 16, 24, 32, 48, 64):
-        wall, speed = cost(MotorParams(vanes=vanes).validated(), args.repeat)
-        rows.append(('exact', vanes, 0, wall, wall / baseline, speed))
-    for harmonics in (1, 3, 10, 30, 100):
-        params = MotorParams(volume_model='fourier', fourier_harmonics=harmonics).validated()
-        wall, speed = cost(params, args.repeat)
-        rows.append(('fourier', 8, harmonics, wall, wall / baseline, speed))
-    header = ('volume_model', 'vanes', 'harmonics', 'wall_ms_per_sim_s', 'relative_to_N8_exact',
-              'mean_speed_rad_s')
-    print_table(header, [(r[0], str(r[1]), str(r[2]), f'{r[3]:.2f}', f'{r[4]:.2f}',
-                          f'{r[5]:.2f}') for r in rows])
+    for max_step in (1e-4, 1e-3):
+        baseline, _ = cost(MotorParams().validated(), args.repeat, max_step)
+        for vanes in (3, 4, 5, 6, 8, 12, 16, 24, 32, 48, 64):
+            wall, speed = cost(MotorParams(vanes=vanes).validated(), args.repeat, max_step)
+            rows.append((max_step, 'exact', vanes, 0, wall, wall / baseline, speed))
+        for harmonics in (1, 3, 10, 30, 100):
+            params = MotorParams(volume_model='fourier', fourier_harmonics=harmonics).validated()
+            wall, speed = cost(params, args.repeat, max_step)
+            rows.append((max_step, 'fourier', 8, harmonics, wall, wall / baseline, speed))
+    header = ('max_step_s', 'volume_model', 'vanes', 'harmonics', 'wall_ms_per_sim_s',
+              'relative_to_N8_exact', 'mean_speed_rad_s')
+    print_table(header, [(f'{r[0]:g}', r[1], str(r[2]), str(r[3]), f'{r[4]:.2f}', f'{r[5]:.2f}',
+                          f'{r[6]:.2f}') for r in rows])
     write_csv(args.output, header, rows)
 
 
