@@ -26,7 +26,8 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <!-- rosbags (pure-Python rosbag2 reader/writer) has no rosdep key:
-       install it with pip (pinned in requirements.txt; see README.md). -->
+       install it with pip (pinned in requirements.txt; see README.md).
+       numba (optional, the compiled fast path) likewise. -->
 
   <test_depend>python3-pytest</test_depend>
 
