@@ -40,6 +40,11 @@ from airmotor_sim.model import (OMEGA, P_A, P_B, PHI, TH_FOURIER, AirMotorModel,
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
 RK4_STABLE_STEP = 2.0
 
+#: Halvings of a step searched for the negative side of a guard that starts at zero.
+MAX_HALVINGS = 40
+#: Events in a row at the start of a step before the step is taken regardless.
+MAX_INSTANT_EVENTS = 8
+
 #: Event kinds.
 PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY = range(4)
 #: The kinds armed while the rotor slides, and while it is stuck.
@@ -164,8 +169,23 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
     """Illinois regula falsi on tau -> guard(RK4 step of size tau from x0), in (0, h]."""
     lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
     hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
-    if g_lo >= 0.0:
+    if g_lo > 0.0:
         return 0.0, x0
+    if g_lo == 0.0:
+        # x0 lies on the guard's surface, where the previous event left it (omega = 0
+        # at breakaway). Find a point just after it on the negative side, so that the
+        # crossing inside the step is bracketed rather than taken to be at 0 again.
+        tau = h
+        for _ in range(MAX_HALVINGS):
+            tau *= 0.5
+            g_tau = guard(c, kind, rk4_step(c, x0, sector, a_drives, stuck, direction,
+                                            valve_a, valve_b, load, tau),
+                          sector, a_drives, direction, load)
+            if g_tau < 0.0:
+                lo, g_lo = tau, g_tau
+                break
+        else:
+            return 0.0, x0
     side = 0
     while hi - lo > tolerance:
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
@@ -205,6 +225,7 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
     x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
                                                  valve_b, load)
     done = 0.0
+    instant = 0
     while done < duration:
         v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
         stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
@@ -224,9 +245,16 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
                                    valve_b, load, direction, tolerance)
                 if first_kind < 0 or tau < first_tau:
                     first_kind, first_tau, first_x = kind, tau, x_tau
-        if first_kind < 0:
+        if first_kind >= 0 and first_tau == 0.0:
+            instant += 1
+        else:
+            instant = 0
+        if first_kind < 0 or instant > MAX_INSTANT_EVENTS:
+            # No event, or events that keep firing without time advancing (a state on
+            # the edge of stick/slip): take the step, so that the loop always progresses.
             x = x1
             done += h
+            instant = 0
         else:
             x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
             done += first_tau

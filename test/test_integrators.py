@@ -70,3 +70,20 @@ def test_non_finite_state_raises_and_leaves_input_state_unchanged() -> None:
         for _ in range(100):
             state = integrator.advance(state, ValveCommand(0.005, -0.005), 1e-3)
     assert start.is_finite() and start.t == 0.0 and math.isfinite(start.p_a)
+
+
+@pytest.mark.timeout(60)
+def test_breakaway_whose_torque_reverses_inside_a_step_does_not_hang() -> None:
+    """A state the 10-minute soak reached: omega = 0 at breakaway, and the drive torque
+    reverses within the next step. The zero-speed event used to be found at tau = 0 over
+    and over, and advance() never returned."""
+    from airmotor_sim.model import Mode, MotorState
+    model = AirMotorModel(MotorParams().validated())
+    state = MotorState(558.1766734708152, (
+        202.87346399175516, 0.008442925790414522, 119255.75731071379, 600065.7499472863,
+        0.29611411827190903, 0.22618276485733185, 1.0583471434079887, 0.5360967531170268),
+        Mode(258, False, False))
+    command = ValveCommand(0.0023338544459365783, -0.004571039126420994, 5.580498059424276)
+    end = FixedStepIntegrator(model, 1e-4).advance(state, command, 0.05505779843056006)
+    assert end.t == pytest.approx(state.t + 0.05505779843056006)
+    assert end.is_finite() and end.omega > 50.0        # load and valve A drive it forward
