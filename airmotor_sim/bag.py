@@ -9,8 +9,9 @@ PlotJuggler open.
 from __future__ import annotations
 
 import shutil
+import struct
 from pathlib import Path
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, Iterator, NamedTuple, Sequence
 
 from rosbags.interfaces import (
     Connection,
@@ -22,6 +23,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import decompress, get_qos
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -202,7 +204,9 @@ class BagWriter:
     Topics are added with their type and the QoS profiles their publishers offer; each
     message is written as the CDR bytes received, with a receive time stamp in ns.
     :meth:`close` writes the MCAP summary and ``metadata.yaml``; a bag whose writer was
-    never closed has neither.
+    never closed (process killed) has neither, and holds only the chunks written by
+    :meth:`flush` (rosbags keeps up to 1 MiB of messages in memory otherwise):
+    :func:`recover` copies them into a bag that readers open.
 
     Parameters
     ----------
@@ -281,6 +285,19 @@ class BagWriter:
         self._writer.write(self._connections[topic], timestamp_ns, data)
         self._counts[topic] += 1
 
+    def flush(self) -> None:
+        """Write the messages so far to the file as a complete MCAP chunk, and to the OS.
+
+        What a killed process leaves is then readable with :func:`recover` up to here.
+        Uses rosbags' MCAP storage writer, which otherwise closes a chunk only at 1 MiB.
+        """
+        if self._writer is None:
+            raise ValueError(f'bag {self.path} is closed')
+        storage = self._writer.storage
+        if storage.chunk.msgs:
+            storage.close_chunk()
+        storage.bio.flush()
+
     @property
     def counts(self) -> dict[str, int]:
         """Messages written per topic."""
@@ -296,3 +313,94 @@ class BagWriter:
         writer, self._writer = self._writer, None
         if writer is not None:
             writer.close()
+
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x03, 0x04, 0x05, 0x06
+
+
+def _records(data: bytes | memoryview, start: int = 0) -> Iterator[tuple[int, memoryview]]:
+    """Yield ``(opcode, content)`` of the complete MCAP records in ``data`` from ``start``.
+
+    Stops at the first record cut short (the end of a file whose writer was killed).
+    """
+    position = start
+    while position + 9 <= len(data):
+        opcode = data[position]
+        (length,) = struct.unpack_from('<Q', data, position + 1)
+        end = position + 9 + length
+        if end > len(data):
+            return
+        yield opcode, memoryview(data)[position + 9:end]
+        position = end
+
+
+def _string(content: memoryview, offset: int) -> tuple[str, int]:
+    (length,) = struct.unpack_from('<I', content, offset)
+    return bytes(content[offset + 4:offset + 4 + length]).decode(), offset + 4 + length
+
+
+def recover(damaged: str | Path, output: str | Path, *, overwrite: bool = False
+            ) -> dict[str, int]:
+    """Copy the complete chunks of a bag that was never closed into a new, closed bag.
+
+    A recorder killed with SIGKILL leaves ``<name>.mcap`` without its summary and
+    footer and no ``metadata.yaml``: neither rosbags nor ``ros2 bag`` open it. The MCAP
+    records are read in file order up to the last complete chunk (the last
+    :meth:`BagWriter.flush` or 1 MiB boundary); schemas, channels with their offered
+    QoS and messages with their receive stamps are written to ``output``.
+
+    Parameters
+    ----------
+    damaged : str or Path
+        Bag directory holding one ``.mcap`` file.
+    output : str or Path
+        Bag directory to create.
+    overwrite : bool
+        Replace an existing bag at ``output``.
+
+    Returns
+    -------
+    dict
+        Messages recovered per topic.
+
+    Raises
+    ------
+    ValueError
+        If ``damaged`` does not hold exactly one file that starts as an MCAP file.
+    """
+    files = sorted(Path(damaged).glob('*.mcap'))
+    if len(files) != 1:
+        raise ValueError(f'{damaged}: expected one .mcap file, found {len(files)}')
+    data = files[0].read_bytes()
+    if not data.startswith(_MCAP_MAGIC):
+        raise ValueError(f'{files[0]}: not an MCAP file')
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str, list[Qos]]] = {}    # topic, type, offered QoS
+    with BagWriter(output, overwrite=overwrite) as bag:
+        for opcode, chunk in _records(data, len(_MCAP_MAGIC)):
+            if opcode != _OP_CHUNK:
+                continue
+            uncompressed_size, crc = struct.unpack_from('<QI', chunk, 16)
+            compression, offset = _string(chunk, 28)
+            (compressed_size,) = struct.unpack_from('<Q', chunk, offset)
+            records = decompress(bytes(chunk[offset + 8:offset + 8 + compressed_size]),
+                                 compression, uncompressed_size, crc)
+            for inner, content in _records(records):
+                if inner == _OP_SCHEMA:
+                    (schema_id,) = struct.unpack_from('<H', content, 0)
+                    schemas[schema_id], _ = _string(content, 2)
+                elif inner == _OP_CHANNEL:
+                    channel_id, schema_id = struct.unpack_from('<HH', content, 0)
+                    topic, offset = _string(content, 4)
+                    _, offset = _string(content, offset)          # message encoding
+                    (length,) = struct.unpack_from('<I', content, offset)
+                    metadata = bytes(content[offset + 4:offset + 4 + length])
+                    channels[channel_id] = (topic, schemas[schema_id], get_qos(metadata))
+                elif inner == _OP_MESSAGE:
+                    channel_id, _, log_time = struct.unpack_from('<HIQ', content, 0)
+                    topic, msgtype, offers = channels[channel_id]
+                    if not bag.has_topic(topic):
+                        bag.add_topic(topic, msgtype, offers)
+                    bag.write(topic, log_time, bytes(content[22:]))
+        return bag.counts

@@ -4,6 +4,8 @@ Node ``airmotor_recorder``. It subscribes to each topic as serialized messages (
 bytes that a bag stores), stamps each with its receive time on the node clock and hands
 it to :class:`airmotor_sim.bag.BagWriter`. On SIGINT or SIGTERM it stops taking new
 work, drains what the subscriptions have already received, closes the bag and exits 0.
+Every :data:`FLUSH_PERIOD` s it writes what it has as a complete chunk, so that a
+recorder killed with SIGKILL leaves a bag that :func:`airmotor_sim.bag.recover` reads.
 """
 
 from __future__ import annotations
@@ -56,6 +58,9 @@ GRAPH_POLL_PERIOD = 0.2
 #: (local delivery takes well under that), and the longest time spent draining.
 STOP_GRACE = 0.1
 DRAIN_TIMEOUT = 2.0
+#: Period in s of :meth:`~airmotor_sim.bag.BagWriter.flush`: at most this much of the
+#: recording (plus what is in transit) is lost if the recorder is killed with SIGKILL.
+FLUSH_PERIOD = 1.0
 
 
 def _to_bag_qos(profile: QoSProfile) -> Qos:
@@ -111,6 +116,7 @@ class Recorder(Node):
             if topic.msgtype is not None:
                 self._subscribe(topic.name, topic.msgtype, offers=())
         self._graph_timer = self.create_timer(GRAPH_POLL_PERIOD, self._check_graph)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD, bag.flush)
         self.get_logger().info(
             f'recording {len(self._plan)} topics to {bag.path}: '
             + ', '.join(t.name for t in self._plan))

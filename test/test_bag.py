@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,7 @@ from airmotor_sim.bag import (
     duration_to_qos_time,
     incompatibility,
     plan_topics,
+    recover,
     requested_qos,
 )
 
@@ -143,3 +145,48 @@ def test_existing_output_is_refused_unless_overwrite_and_a_bag(tmp_path: Path) -
             BagWriter(tmp_path / name, overwrite=True)
     assert (tmp_path / 'file.txt').read_text() == 'data'
     assert (tmp_path / 'dir' / 'keep.txt').read_text() == 'data'
+
+
+def float64(value: float) -> bytes:
+    return TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/Float64'](data=value),
+                                   'std_msgs/msg/Float64')
+
+
+def test_recover_reads_what_was_flushed_before_the_writer_died(tmp_path: Path) -> None:
+    reliable = offer(QosReliability.RELIABLE, QosDurability.VOLATILE)
+    bag = BagWriter(tmp_path / 'live')
+    bag.add_topic('/a', 'std_msgs/msg/Float64', [reliable])
+    for i in range(10):
+        bag.write('/a', 1000 + i, float64(i))
+    bag.flush()
+    bag.add_topic('/b', 'std_msgs/msg/Float64')
+    for i in range(10, 15):
+        bag.write('/a', 1000 + i, float64(i))
+        bag.write('/b', 1000 + i, float64(-i))
+    bag.flush()
+    bag.write('/a', 2000, float64(99.0))        # never flushed: lost with the process
+    # A copy of the directory now is what SIGKILL leaves: no summary, no metadata.yaml.
+    shutil.copytree(tmp_path / 'live', tmp_path / 'killed')
+    bag.close()
+    assert not (tmp_path / 'killed' / 'metadata.yaml').exists()
+    assert recover(tmp_path / 'killed', tmp_path / 'recovered') == {'/a': 15, '/b': 5}
+    with Reader(tmp_path / 'recovered') as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        assert by_topic['/a'].ext.offered_qos_profiles == [reliable]
+        rows = [(c.topic, t, TYPESTORE.deserialize_cdr(raw, c.msgtype).data)
+                for c, t, raw in reader.messages()]
+    assert [r for r in rows if r[0] == '/a'] == [('/a', 1000 + i, float(i)) for i in range(15)]
+    assert [r for r in rows if r[0] == '/b'] == [('/b', 1000 + i, -float(i))
+                                                 for i in range(10, 15)]
+    # A closed bag recovers whole (its summary records are skipped).
+    assert recover(tmp_path / 'live', tmp_path / 'again') == {'/a': 16, '/b': 5}
+
+
+def test_recover_refuses_what_is_not_one_mcap_file(tmp_path: Path) -> None:
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ValueError, match='expected one .mcap file, found 0'):
+        recover(tmp_path / 'empty', tmp_path / 'out')
+    (tmp_path / 'text').mkdir()
+    (tmp_path / 'text' / 'text.mcap').write_text('hello')
+    with pytest.raises(ValueError, match='not an MCAP file'):
+        recover(tmp_path / 'text', tmp_path / 'out')
