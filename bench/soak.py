@@ -1,0 +1,42 @@
+"""The soak of issue 8: 10 simulated minutes of random commands per motor, one table row each.
+
+Random spool displacements (± max_spool_displacement) and load torques (± the stall
+torque), each held 10-100 ms, through the node's integrator; see
+:mod:`airmotor_sim.soak`. Prints commands, the extremes of the pressures and the speed,
+the worst relative mass-balance residual and the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from common import machine
+
+from airmotor_sim.params import MotorParams
+from airmotor_sim.soak import soak
+
+
+def main() -> None:
+    """Run the soak at N = 8 (defaults), 4 and 16 in both vane transitions; print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=600.0,
+                        help='simulated seconds per case (default 600)')
+    options = parser.parse_args()
+    print(machine())
+    print(f'{"N":>3} {"transition":>12} {"commands":>9} {"min p [Pa]":>11} '
+          f'{"max p [Pa]":>11} {"max |w|":>8} {"mass resid.":>11} {"finite":>6} {"wall [s]":>8}')
+    for vanes in (8, 4, 16):
+        for transition in ('paper', 'conservative'):
+            start = time.perf_counter()
+            report = soak(MotorParams().replace(vanes=vanes, vane_transition=transition),
+                          options.duration, seed=vanes)
+            wall = time.perf_counter() - start
+            print(f'{vanes:>3} {transition:>12} {report.commands:>9} '
+                  f'{report.min_pressure:>11.0f} {report.max_pressure:>11.0f} '
+                  f'{report.max_speed:>8.1f} {report.worst_mass_residual:>11.1e} '
+                  f'{str(report.all_finite):>6} {wall:>8.1f}')
+
+
+if __name__ == '__main__':
+    main()
