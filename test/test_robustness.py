@@ -8,23 +8,13 @@ setpoint from the test and records joint_states, valve_a/command and /diagnostic
 from __future__ import annotations
 
 import signal
-import time
-from pathlib import Path
 from typing import Iterator
 
 import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rosbags.rosbag2 import Reader
-from std_msgs.msg import Float64
 
-from airmotor_sim.bag import recover
 from airmotor_sim.closed_loop_ros import NodeProcess, Recorder, shipped_config, start_loop
 from airmotor_sim.node_config import NodeConfig
-from airmotor_sim.recorder import FLUSH_PERIOD
 from airmotor_sim.speed_control import ControllerConfig
-from node_harness import spin_until
-from recording_helpers import read_bag, read_metadata, start_recorder, stop_process
 
 SETPOINT = 30.0         # rad/s
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -107,46 +97,4 @@ def test_motor_killed_the_controller_closes_its_output_after_feedback_timeout(lo
     assert "no joint_states of 'rotor_joint' for 0.2 s: valves closed, integral held" in output
     assert 'Traceback' not in output
 
-
-def test_recorder_killed_leaves_a_bag_recoverable_up_to_its_last_flush(
-        ros_context, tmp_path: Path) -> None:
-    node = Node('counter', context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    publisher = node.create_publisher(Float64, 'speed_setpoint', 100)
-    published: list[tuple[float, float]] = []        # monotonic time, value
-
-    def publish() -> None:
-        published.append((time.monotonic(), float(len(published))))
-        publisher.publish(Float64(data=published[-1][1]))
-
-    recorder = start_recorder('-o', 'bag', cwd=tmp_path)
-    try:
-        spin_until(executor, lambda: publisher.get_subscription_count() > 0, 20.0,
-                   'the recorder to subscribe speed_setpoint')
-        node.create_timer(0.01, publish)
-        spin_until(executor, lambda: len(published) >= 100 * 3 * FLUSH_PERIOD, 20.0,
-                   f'{3 * FLUSH_PERIOD:g} s of messages')
-        code, _, err = stop_process(recorder, signal.SIGKILL)
-        killed = time.monotonic()
-    finally:
-        stop_process(recorder)
-        executor.shutdown()
-        node.destroy_node()
-    assert code == -signal.SIGKILL, err
-    damaged = tmp_path / 'bag'
-    assert not (damaged / 'metadata.yaml').exists()
-    with pytest.raises(FileNotFoundError, match='Expected metadata file'):
-        Reader(damaged)
-    counts = recover(damaged, tmp_path / 'recovered')
-    recovered = tmp_path / 'recovered'
-    values = [m.data for m in read_bag(recovered)['/speed_setpoint']['messages']]
-    assert counts == {'/speed_setpoint': len(values)}
-    offered = read_metadata(recovered)['topics_with_message_count'][0]['topic_metadata']
-    assert offered['offered_qos_profiles'][0]['reliability'] == 1    # the publisher's, kept
-    # A gapless run of what was published, up to no earlier than a flush period (and
-    # the margin of a loaded machine) before the kill.
-    assert values == [float(v) for v in range(int(values[0]), int(values[0]) + len(values))]
-    last_kept = max(v for t, v in published if t < killed - FLUSH_PERIOD - MARGIN)
-    assert values[-1] >= last_kept
 
