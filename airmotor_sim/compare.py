@@ -13,7 +13,6 @@ For each number of harmonics H the comparison reports
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -26,7 +25,8 @@ from airmotor_sim.fourier import chamber_series
 from airmotor_sim.geometry import ChamberGeometry
 from airmotor_sim.model import ValveCommand
 from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import SimulationResult, SolverConfig, simulate, summarize
+from airmotor_sim.simulate import (SimulationResult, SolverConfig, simulate, summarize,
+                                   write_table_csv)
 
 #: Angles per sector at which the static errors are evaluated.
 STATIC_SAMPLES = 8192
@@ -199,10 +199,5 @@ def write_comparison_csv(comparison: Comparison, path: str | Path) -> None:
     path : str or Path
         Output file; its directory is created if needed.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open('w', newline='') as stream:
-        writer = csv.writer(stream)
-        writer.writerow(COMPARISON_COLUMNS)
-        for row in comparison.rows:
-            writer.writerow(dataclasses.astuple(row))
+    write_table_csv(path, COMPARISON_COLUMNS,
+                    (dataclasses.astuple(row) for row in comparison.rows))

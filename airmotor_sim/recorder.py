@@ -45,7 +45,6 @@ from airmotor_sim.bag import (
     TOPIC_TYPES,
     BagExistsError,
     BagWriter,
-    TopicPlan,
     duration_to_qos_time,
     incompatibility,
     plan_topics,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+from typing import Any, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -148,6 +149,33 @@ def format_summary(summary: dict[str, float]) -> str:
     return '\n'.join(f'{name:<20s}{value}' for name, value in lines)
 
 
+def write_table_csv(path: str | Path, header: Sequence[str],
+                    rows: Iterable[Sequence[Any]]) -> Path:
+    """Write rows under a header row as CSV, creating the file's directory.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file.
+    header : sequence of str
+        Column names.
+    rows : iterable of sequences
+        The rows, one value per column.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        writer.writerows(rows)
+    return path
+
+
 def write_csv(result: SimulationResult, path: str | Path) -> None:
     """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`.
 
@@ -158,10 +186,5 @@ def write_csv(result: SimulationResult, path: str | Path) -> None:
     path : str or Path
         Output file; its directory is created if needed.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open('w', newline='') as stream:
-        writer = csv.writer(stream)
-        writer.writerow(CSV_COLUMNS)
-        data = np.column_stack([result[name] for name in CSV_COLUMNS])
-        writer.writerows(data.tolist())
+    data = np.column_stack([result[name] for name in CSV_COLUMNS])
+    write_table_csv(path, CSV_COLUMNS, data.tolist())

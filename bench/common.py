@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import os
 import platform
 import resource
@@ -16,6 +15,7 @@ from airmotor_sim import jit
 from airmotor_sim.integrators import AdaptiveIntegrator
 from airmotor_sim.model import AirMotorModel, ValveCommand
 from airmotor_sim.params import MotorParams
+from airmotor_sim.simulate import write_table_csv
 
 T = TypeVar('T')
 
@@ -55,14 +55,8 @@ def peak_rss_mib() -> float:
 
 
 def write_csv(path: str | Path, header: Sequence[str], rows: Sequence[Sequence]) -> None:
-    """Write a benchmark table as CSV, creating the directory."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open('w', newline='') as stream:
-        writer = csv.writer(stream)
-        writer.writerow(header)
-        writer.writerows(rows)
-    print(f'wrote {path}')
+    """Write a benchmark table as CSV, creating the directory, and say so."""
+    print(f'wrote {write_table_csv(path, header, rows)}')
 
 
 def print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
