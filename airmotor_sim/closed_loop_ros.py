@@ -48,6 +48,35 @@ def shipped_config(name: str) -> Path:
     return Path(get_package_share_directory(PACKAGE)) / 'config' / name
 
 
+def stop_process_group(process: subprocess.Popen, sig: int = signal.SIGINT,
+                       timeout: float = 10.0) -> tuple[int, str | None, str | None]:
+    """Send ``sig`` to a process's group, wait, and kill the group after ``timeout`` s.
+
+    Parameters
+    ----------
+    process : subprocess.Popen
+        A process started with ``start_new_session=True``.
+    sig : int
+        The signal to stop it with (SIGINT, as Ctrl-C; SIGTERM; ...).
+    timeout : float
+        Seconds to wait before SIGKILL.
+
+    Returns
+    -------
+    tuple
+        Exit code (-SIGKILL if it had to be killed), and stdout and stderr where they
+        were pipes (else None). Stopping a process that has ended is harmless.
+    """
+    if process.poll() is None:
+        os.killpg(process.pid, sig)
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        out, err = process.communicate()
+    return process.returncode, out, err
+
+
 class NodeProcess:
     """An installed node executable running in its own process group, output to a file.
 
@@ -79,13 +108,7 @@ class NodeProcess:
             The exit code and everything the process printed (stopping twice is
             harmless).
         """
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, sig)
-            try:
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait()
+        stop_process_group(self.process, sig, timeout)
         if self._output is None:
             self._log.seek(0)
             self._output = self._log.read()

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import threading
 import time
@@ -48,6 +47,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from airmotor_sim.closed_loop_ros import stop_process_group
 from airmotor_sim.integrators import FixedStepIntegrator
 from airmotor_sim.model import AirMotorModel, ValveCommand
 from airmotor_sim.params import MotorParams
@@ -65,13 +65,7 @@ def start_motor(namespace: str, extra: list[str]) -> subprocess.Popen:
 
 
 def stop(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGINT)
-        try:
-            process.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+    stop_process_group(process)
 
 
 def cpu_seconds(pid: int) -> float:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -18,6 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
+from airmotor_sim.closed_loop_ros import stop_process_group
 from airmotor_sim.motor_runtime import MAX_CATCH_UP
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -173,14 +172,5 @@ def start_motor_node(*ros_args: str) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def stop(process: subprocess.Popen, sig: int = signal.SIGINT,
-         timeout: float = 10.0) -> tuple[int, str, str]:
-    """Send ``sig`` to the process group, wait (kill after ``timeout``); return rc, out, err."""
-    if process.poll() is None:
-        os.killpg(process.pid, sig)
-    try:
-        out, err = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        out, err = process.communicate()
-    return process.returncode, out, err
+#: Stop a process group started by :func:`start_installed` (rc, out, err).
+stop = stop_process_group

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -12,6 +13,8 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 import yaml
+
+from airmotor_sim.closed_loop_ros import stop_process_group
 
 
 def installed_executable(name: str) -> Path:
@@ -30,23 +33,8 @@ def start_recorder(*args: str, cwd: Path) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def stop_process(proc: subprocess.Popen, signum: int = signal.SIGINT,
-                 timeout: float = 20.0) -> tuple[int, str, str]:
-    """Send ``signum`` to the process group, wait; kill it after ``timeout``.
-
-    Returns
-    -------
-    tuple
-        Exit code, stdout, stderr. A process that had to be killed gives -SIGKILL.
-    """
-    if proc.poll() is None:
-        os.killpg(proc.pid, signum)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    return proc.returncode, out, err
+#: Stop a recorder (rc, out, err); a recorder drains its queues, so allow 20 s.
+stop_process = functools.partial(stop_process_group, timeout=20.0)
 
 
 @dataclass
