@@ -73,7 +73,8 @@ bench: build
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
-	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv
+	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv && \
+	python -P bench/sim_time.py --output out/bench/sim_time.csv
 
 clean:
 	rm -rf build install log out

@@ -7,6 +7,7 @@ publishes ``speed_setpoint`` and ``load_torque`` and records ``joint_states`` an
 :class:`~airmotor_sim.closed_loop.Scenario` in real time and returns the recording as a
 :class:`~airmotor_sim.closed_loop.ClosedLoopResult`, so the offline figures
 (:func:`~airmotor_sim.closed_loop.measure_standard`) apply to it unchanged.
+:func:`run_lockstep` runs the two nodes in lockstep on the motor's simulated clock.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -125,10 +127,17 @@ class Recorder:
         An initialised rclpy context (its domain is the loop's).
     joint_name : str
         The joint to record from joint_states.
+    use_sim_time : bool
+        Take simulated time, for a motor with ``publish_clock``: :meth:`now` and the
+        command receive times are then the stamp of the latest joint_states. This
+        costs nothing, where following ``/clock`` would cost a callback per physics
+        tick, CPU that the nodes under test need when they run faster than real time.
     """
 
-    def __init__(self, context: Context, joint_name: str = 'rotor_joint') -> None:
+    def __init__(self, context: Context, joint_name: str = 'rotor_joint',
+                 use_sim_time: bool = False) -> None:
         self.node = Node('closed_loop_recorder', context=context)
+        self._use_sim_time = use_sim_time
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.joint_name = joint_name
@@ -148,7 +157,9 @@ class Recorder:
         self.node.create_timer(REPUBLISH_PERIOD, self._publish)
 
     def now(self) -> float:
-        """Return the node clock in s."""
+        """Return the node clock in s (simulated: the latest joint_states stamp, 0 before)."""
+        if self._use_sim_time:
+            return self.samples[-1][0] if self.samples else 0.0
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def _on_joint_states(self, message: JointState) -> None:
@@ -257,9 +268,10 @@ def start_loop(motor_args: Sequence[str] = (), controller_args: Sequence[str] = 
     return motor, controller
 
 
-def run_scenario(context: Context, scenario: Scenario, vanes: int = 8
-                 ) -> tuple[ClosedLoopResult, dict[str, str]]:
-    """Run a scenario in real time on the two real nodes and return the recording.
+def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
+                 motor_args: Sequence[str] = (), controller_args: Sequence[str] = (),
+                 use_sim_time: bool = False) -> tuple[ClosedLoopResult, dict[str, str]]:
+    """Run a scenario on the two real nodes and return the recording.
 
     Parameters
     ----------
@@ -270,6 +282,11 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8
         Setpoint and load changes, from rest.
     vanes : int
         N of the motor (overrides the params file).
+    motor_args, controller_args : sequence of str
+        Further ROS arguments of each node (``-p name:=value``).
+    use_sim_time : bool
+        Time the scenario on ``/clock`` (give the motor ``publish_clock`` and the
+        controller ``use_sim_time`` through the arguments); else on the system clock.
 
     Returns
     -------
@@ -283,8 +300,9 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8
         If the loop does not come up or a node does not stop with exit code 0 (with
         the nodes' output).
     """
-    processes = start_loop(motor_args=['-p', f'vanes:={vanes}'])
-    recorder = Recorder(context)
+    processes = start_loop(motor_args=['-p', f'vanes:={vanes}', *motor_args],
+                           controller_args=controller_args)
+    recorder = Recorder(context, use_sim_time=use_sim_time)
     try:
         recorder.wait_for_loop()
         start = recorder.now()
@@ -305,3 +323,115 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8
         if code != 0:
             raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
     return result
+
+
+@dataclass(frozen=True)
+class LockstepRun:
+    """A lockstep closed loop as recorded from joint_states.
+
+    Attributes
+    ----------
+    states : list of tuple
+        (stamp ns, position rad, velocity rad/s, effort N m) of each published state,
+        in order, a state published again (while the motor waited for its first
+        answer) kept once.
+    wall_time : float
+        Wall time in s from the first state to the last.
+    outputs : dict of str to str
+        What each node printed.
+    """
+
+    states: list[tuple[int, float, float, float]]
+    wall_time: float
+    outputs: dict[str, str]
+
+    def result(self, setpoint: float, vanes: int) -> ClosedLoopResult:
+        """Return the run as a closed-loop result (valve output not recorded: zeros)."""
+        data = np.array(self.states, dtype=float)
+        t = data[:, 0] * 1e-9
+        return ClosedLoopResult(t, np.full_like(t, setpoint), np.zeros_like(t), data[:, 1],
+                                data[:, 2], np.zeros_like(t), vanes)
+
+
+def run_lockstep(context: Context, duration: float, setpoint: float,
+                 real_time_factor: float = 0.0, rate: float = 200.0,
+                 timeout: float = 60.0) -> LockstepRun:
+    """Run motor_node and speed_controller in lockstep from rest and record joint_states.
+
+    The motor starts first and waits for a controller; once the recorder here
+    receives from it, the controller starts, with ``setpoint`` as its initial
+    setpoint, so that the inputs are the same in every run and the recorder misses
+    no state. The motor publishes at ``rate`` and the controller controls at
+    ``rate`` (lockstep needs both equal).
+
+    Parameters
+    ----------
+    context : Context
+        An initialised rclpy context on the domain to use.
+    duration : float
+        Simulated time to record, s.
+    setpoint : float
+        Speed setpoint, rad/s.
+    real_time_factor : float
+        The motor's pace (0: as fast as the controller answers).
+    rate : float
+        publish_rate of the motor and control_rate of the controller, Hz.
+    timeout : float
+        Wall time allowed for the run, s.
+
+    Returns
+    -------
+    LockstepRun
+        The states and the nodes' output.
+
+    Raises
+    ------
+    RuntimeError
+        If the run does not complete in time or a node does not exit with code 0.
+    """
+    node = Node('lockstep_recorder', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    states: list[tuple[int, float, float, float]] = []
+    arrivals: list[float] = []
+
+    def on_state(message: JointState) -> None:
+        stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+        if not states or stamp > states[-1][0]:
+            states.append((stamp, message.position[0], message.velocity[0], message.effort[0]))
+            arrivals.append(time.monotonic())
+    subscription = node.create_subscription(JointState, 'joint_states', on_state, RECORDER_QOS)
+    motor = NodeProcess('motor_node', [
+        '--params-file', str(shipped_config('motor.yaml')), '-p', 'publish_clock:=true',
+        '-p', 'lockstep:=true', '-p', f'real_time_factor:={real_time_factor!r}',
+        '-p', f'publish_rate:={rate!r}'])
+    processes = [motor]
+    end = round(duration * 1e9)
+    deadline = time.monotonic() + timeout
+    try:
+        while subscription.get_publisher_count() == 0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {timeout:g} s waiting for motor_node')
+            executor.spin_once(timeout_sec=0.01)
+        processes.append(NodeProcess('speed_controller', [
+            '--params-file', str(shipped_config('speed_controller.yaml')),
+            '-p', 'lockstep:=true', '-p', f'setpoint:={setpoint!r}',
+            '-p', f'control_rate:={rate!r}']))
+        while not states or states[-1][0] < end:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {timeout:g} s waiting for {duration:g} s '
+                                   f'of lockstep joint_states (got {len(states)})')
+            executor.spin_once(timeout_sec=0.01)
+    except TimeoutError as exc:
+        outputs = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
+        raise RuntimeError(f'{exc}\n' + '\n'.join(outputs)) from None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        stopped = [(p.name, *p.stop()) for p in processes]
+    for name, code, output in stopped:
+        if code != 0:
+            raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
+    kept = [s for s in states if s[0] <= end]
+    return LockstepRun(kept, arrivals[len(kept) - 1] - arrivals[0],
+                       {name: output for name, _, output in stopped})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from airmotor_sim.node_config import NODE_SPECS
 from airmotor_sim.params import PARAM_SPECS, parse_value
 
 #: Parameter files of the paper's motors by number of vanes (in the package's config/).
@@ -42,6 +43,45 @@ def motor_parameters(vanes: str, config_dir: str | Path) -> list[str | dict[str,
     return [str(config_dir / DEFAULT_MOTOR_FILE), {'vanes': count}]
 
 
-def recorder_arguments(bag: str) -> list[str]:
-    """Return the command line of ``record`` for the launch argument ``bag`` ('' = default)."""
-    return ['-o', bag] if bag else []
+def recorder_arguments(bag: str, real_time_factor: str = '') -> list[str]:
+    """Return the command line of ``record`` for the launch arguments.
+
+    Parameters
+    ----------
+    bag : str
+        The bag directory ('' = the recorder's default name).
+    real_time_factor : str
+        The launch argument ('' = node clock); any factor records on simulated time.
+
+    Returns
+    -------
+    list of str
+        The recorder's own arguments.
+    """
+    return (['-o', bag] if bag else []) + (['--use-sim-time'] if real_time_factor else [])
+
+
+def sim_time_parameters(real_time_factor: str) -> tuple[dict, dict]:
+    """Return the parameter overrides of the motor and the controller for simulated time.
+
+    Parameters
+    ----------
+    real_time_factor : str
+        The launch argument: '' keeps the node clock (no overrides); a factor (0 = as
+        fast as possible) runs the motor on its simulated clock, published on
+        ``/clock``, and the controller on ``/clock``.
+
+    Returns
+    -------
+    tuple of dict
+        Overrides of motor_node, then of speed_controller.
+
+    Raises
+    ------
+    ParameterError
+        If the factor breaks the rule of ``real_time_factor``.
+    """
+    if not real_time_factor:
+        return {}, {}
+    factor = NODE_SPECS['real_time_factor'].check(parse_value(real_time_factor))
+    return {'publish_clock': True, 'real_time_factor': factor}, {'use_sim_time': True}

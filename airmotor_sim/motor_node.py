@@ -9,14 +9,18 @@ the runtime and publishes what it returns. Interface (relative names):
   displacement in m) and ``load_torque`` (std_msgs/Float64, N m);
 - publishes ``joint_states`` (sensor_msgs/JointState), ``chamber_a/pressure``,
   ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
-  (diagnostic_msgs/DiagnosticArray, 1 Hz);
+  (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
+  ``/clock`` (rosgraph_msgs/Clock) at every physics tick;
 - serves ``~/reset`` (std_srvs/Trigger).
 
-The physics loop runs in a thread of its own, paced at ``physics_rate`` by a sleep on
-the monotonic clock; each tick advances the model by the elapsed node-clock time. An
-rclpy timer at 1 kHz costs about a quarter of a core in executor overhead alone, the
-sleep a few per cent. Subscriptions, the service, parameter changes and diagnostics
-stay on the executor; one lock serialises their access to the runtime.
+The physics loop runs in a thread of its own, paced by a sleep on the monotonic clock
+(:class:`airmotor_sim.pacing.Pacer`); each tick advances the model by the elapsed
+node-clock time, or with ``publish_clock`` by one period of the node's simulated clock
+(``real_time_factor`` sets the pace; ``lockstep`` makes each publication wait for the
+controller's answer). An rclpy timer at 1 kHz costs about a quarter of a core in
+executor overhead alone, the sleep a few per cent. Subscriptions, the service,
+parameter changes and diagnostics stay on the executor; one lock serialises their
+access to the runtime. See ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
 """
@@ -35,12 +39,14 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
 from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
+from airmotor_sim.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec
 from airmotor_sim.ros_support import declare_from_spec, run_node
 
@@ -56,6 +62,19 @@ ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().
 #: reliable too (the ROS 2 default).
 QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: /clock as rclcpp's ClockQoS and rclpy's TimeSource: best effort, keep last 1 (a
+#: clock reader wants the newest time, not every one).
+CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+#: Lockstep: until the controller has answered once, the state waiting for an answer
+#: is published again this often (s of wall time), because a controller whose
+#: subscription was still being matched may have missed it.
+LOCKSTEP_RESEND_PERIOD = 0.1
+#: Lockstep: longest start-up wait (s) for a controller in the graph (discovery of a
+#: process started at the same time takes about a second here), and its poll period.
+LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
+LOCKSTEP_POLL_PERIOD = 0.01
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -80,6 +99,10 @@ class MotorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._lock = threading.Lock()
+        # Notified when a valve command arrives (the lockstep answer) and at shutdown.
+        self._answered = threading.Condition(self._lock)
+        self._answered_once = False
+        self._last_sample: Sample | None = None
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         try:
@@ -105,6 +128,8 @@ class MotorNode(Node):
         self._pressure_a = self.create_publisher(FluidPressure, 'chamber_a/pressure', QOS)
         self._pressure_b = self.create_publisher(FluidPressure, 'chamber_b/pressure', QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
+        self._clock_publisher = (self.create_publisher(Clock, '/clock', CLOCK_QOS)
+                       if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
                                                     self._publish_diagnostics)
@@ -116,6 +141,8 @@ class MotorNode(Node):
     def destroy_node(self) -> None:
         """Stop the physics thread, then destroy the node."""
         self._stop.set()
+        with self._answered:
+            self._answered.notify_all()
         if self._physics is not None and self._physics is not threading.current_thread():
             self._physics.join(timeout=5.0)
         super().destroy_node()
@@ -149,14 +176,22 @@ class MotorNode(Node):
         p, c = self._params, self._config
         options = ', '.join(f'{name} = {getattr(p, name)!r}' for name, spec in PARAM_SPECS.items()
                             if spec.kind is not float)
+        if not c.publish_clock:
+            clock = 'node clock'
+        else:
+            clock = ('simulated clock on /clock, real_time_factor '
+                     + (f'{c.real_time_factor:g}' if c.real_time_factor else '0 (as fast as possible)')
+                     + (f', lockstep (timeout {c.lockstep_timeout:g} s)' if c.lockstep else ''))
         return (f'air motor ready: {options}, supply {p.supply_pressure:g} Pa, exhaust '
                 f'{p.exhaust_pressure:g} Pa; physics {c.physics_rate:g} Hz, publish '
                 f'{c.publish_rate:g} Hz, max_step {c.max_step:g} s, command_timeout '
-                f'{c.command_timeout:g} s, joint {c.joint_name!r}')
+                f'{c.command_timeout:g} s, joint {c.joint_name!r}; {clock}')
 
     # Callbacks -----------------------------------------------------------------------
 
     def _now_ns(self) -> int:
+        if self._clock_publisher is not None:
+            return self._runtime.clock_ns
         return self.get_clock().now().nanoseconds
 
     def _log_events(self) -> None:
@@ -172,34 +207,92 @@ class MotorNode(Node):
                 logger.info(event.text)
 
     def _on_input(self, which: Input, message: Float64) -> None:
-        with self._lock:
+        with self._answered:
             self._runtime.receive(which, message.data, self._now_ns())
             self._log_events()
+            if not self._runtime.awaiting_answer:
+                self._answered.notify_all()
 
     def _run_physics(self) -> None:
-        due = time.monotonic()
-        while not self._stop.is_set():
-            period = self._runtime.config.physics_period
-            due += period
-            delay = due - time.monotonic()
-            if delay > 0.0:
-                if self._stop.wait(delay):
+        pacer = Pacer()
+        catch_up = 0.0 if self._clock_publisher is None else SIMULATED_CATCH_UP
+        try:
+            if self._config.lockstep:
+                self._wait_for_controller()
+            while not self._stop.is_set():
+                config = self._runtime.config
+                delay = pacer.delay(config.physics_period, config.real_time_factor, catch_up)
+                if delay > 0.0 and self._stop.wait(delay):
                     return
-            elif delay < -period:
-                due = time.monotonic()       # fell behind by a period: restart the grid
-            try:
                 self._on_tick()
-            except Exception:
-                if self._stop.is_set() or not self.context.ok():
-                    return                   # shutting down: the publishers are gone
-                raise
+                if config.lockstep:
+                    self._await_answer()
+        except Exception:
+            if self._stop.is_set() or not self.context.ok():
+                return                       # shutting down: the publishers are gone
+            raise
 
     def _on_tick(self) -> None:
         with self._lock:
-            sample = self._runtime.tick(self._now_ns())
+            if self._clock_publisher is None:
+                sample = self._runtime.tick(self._now_ns())
+            else:
+                sample = self._runtime.tick_simulated()
             self._log_events()
         if sample is not None:
+            self._last_sample = sample
             self._publish(sample)
+        if self._clock_publisher is not None:
+            self._clock_publisher.publish(Clock(clock=_stamp(self._runtime.clock_ns)))
+
+    def _wait_for_controller(self) -> None:
+        """Lockstep start: wait for a controller, matched, before the first state.
+
+        That is: both valve topics have a matched writer, and joint_states has readers,
+        every one the graph shows matched (a recorder that is already there misses no
+        state). At most :data:`LOCKSTEP_DISCOVERY_TIMEOUT`; the first state is then
+        published whether or not the controller is there (its answer is awaited as
+        any other).
+        """
+        valves = [self._subscriptions_by_input[i] for i in (Input.VALVE_A, Input.VALVE_B)]
+        topic = self._joint_states.topic_name
+
+        def matched() -> bool:
+            readers = self._joint_states.get_subscription_count()
+            return (readers > 0 and readers >= self.count_subscribers(topic)
+                    and all(sub.get_publisher_count() > 0 for sub in valves))
+        if matched():
+            return
+        self.get_logger().info(f'lockstep: waiting up to {LOCKSTEP_DISCOVERY_TIMEOUT:g} s for a '
+                               'controller (a reader of joint_states, writers of both valve '
+                               'commands)')
+        deadline = time.monotonic() + LOCKSTEP_DISCOVERY_TIMEOUT
+        while not matched():
+            if time.monotonic() > deadline:
+                self.get_logger().warning('lockstep: no controller in the graph; starting '
+                                          'without one')
+                return
+            if self._stop.wait(LOCKSTEP_POLL_PERIOD):
+                return
+
+    def _await_answer(self) -> None:
+        """Lockstep: hold the physics thread until both valve topics answered the last state."""
+        timeout = self._runtime.config.lockstep_timeout
+        deadline = time.monotonic() + timeout
+        with self._answered:
+            while self._runtime.awaiting_answer and not self._stop.is_set():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    self._runtime.lockstep_timed_out(timeout)
+                    self._log_events()
+                    return
+                if self._answered_once:
+                    self._answered.wait(remaining)
+                elif not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD)):
+                    if self._runtime.awaiting_answer and self._last_sample is not None:
+                        self._publish(self._last_sample)
+            if not self._stop.is_set():
+                self._answered_once = True
 
     def _publish(self, sample: Sample) -> None:
         header = Header(stamp=_stamp(sample.stamp_ns))
@@ -212,8 +305,8 @@ class MotorNode(Node):
                                                variance=0.0))
 
     def _publish_diagnostics(self) -> None:
-        now = self._now_ns()
         with self._lock:
+            now = self._now_ns()
             report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),

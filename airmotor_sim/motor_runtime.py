@@ -19,15 +19,27 @@ is counted as late when its interval exceeds :data:`LATE_FACTOR` nominal periods
 an interval longer than :data:`MAX_CATCH_UP` (the process was suspended, or the
 machine is overloaded) is cut to that bound; the rest is counted as dropped time, by
 which simulated time then lags the clock.
+
+On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
+runtime is its own clock: each tick advances it, and the state, by exactly one physics
+period, so simulated time never drops and nothing is late in simulated time; how fast
+it runs against the wall clock is the achieved real-time factor of the diagnostics.
+
+Lockstep (``lockstep``): every published state must be answered by a command on each
+valve topic before the node runs the next tick (:attr:`MotorRuntime.awaiting_answer`).
+The node does the waiting; the runtime keeps the account: a timeout
+(:meth:`MotorRuntime.lockstep_timed_out`) makes it carry on with the last command,
+without waiting, until a valve command arrives again.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import time
 from collections import deque
 from dataclasses import dataclass, field, fields
-from typing import Mapping
+from typing import Callable, Mapping
 
 from airmotor_sim.integrators import FixedStepIntegrator, NonFiniteStateError
 from airmotor_sim.model import (M_EXHAUSTED, M_SUPPLIED, PHI, AirMotorModel, Mode,
@@ -39,6 +51,9 @@ from airmotor_sim.params import PARAM_SPECS, MotorParams
 LATE_FACTOR = 1.5
 #: Longest interval in s one tick integrates; the excess is dropped (and counted).
 MAX_CATCH_UP = 0.25
+#: On the simulated clock, diagnostics warn when the achieved real-time factor is below
+#: this fraction of ``real_time_factor`` (not in lockstep, which waits by design).
+SLOW_FACTOR = 0.9
 #: Warnings about bad input on one topic are issued at most once per this many s.
 INPUT_WARNING_INTERVAL = 1.0
 
@@ -179,10 +194,14 @@ class MotorRuntime:
     topics : Mapping[Input, str], optional
         Names of the inputs to use in messages (the node passes its resolved topic
         names); default: the relative topic names.
+    wall_clock : callable, optional
+        Monotonic wall clock in integer ns, for the achieved real-time factor
+        (default :func:`time.monotonic_ns`).
     """
 
     def __init__(self, params: MotorParams, config: NodeConfig,
-                 topics: Mapping[Input, str] | None = None) -> None:
+                 topics: Mapping[Input, str] | None = None,
+                 wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
         self.params = params
         self.config = config
         self.model = AirMotorModel(params)
@@ -199,12 +218,18 @@ class MotorRuntime:
         self._last_tick_ns: int | None = None
         self._next_publish_ns: int | None = None
         self._events: list[Event] = []
+        self._wall_clock = wall_clock
+        # Lockstep: valve inputs that have not answered the last published state yet,
+        # and whether the runtime carries on without waiting after a timeout.
+        self._unanswered: set[Input] = set()
+        self._running_free = False
         self._throttles: dict[tuple[Input, str], _Throttle] = {}
         # Air drawn and exhausted before the last reset, in kg (the state's counters
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
-        # (time ns, ticks, publications, air supplied, dropped time) at the last report.
-        self._report_mark: tuple[int, int, int, float, float] | None = None
+        # (time ns, ticks, publications, air supplied, dropped time, simulated time,
+        # wall time ns) at the last report.
+        self._report_mark: tuple[int, int, int, float, float, float, int] | None = None
 
     # Inputs -------------------------------------------------------------------------
 
@@ -232,6 +257,8 @@ class MotorRuntime:
             Node-clock time of arrival in ns.
         """
         topic = self._topics[which]
+        if which is not Input.LOAD_TORQUE:
+            self._answer(which)
         if not math.isfinite(value):
             self._warn_throttled(which, 'non-finite', now_ns,
                                  f'ignored non-finite value {value!r} on {topic} '
@@ -250,6 +277,43 @@ class MotorRuntime:
                 self._watchdog_tripped = False
                 self._events.append(Event('info', f'valve commands resumed ({topic})'))
         self._inputs[which] = value
+
+    def _answer(self, which: Input) -> None:
+        self._unanswered.discard(which)
+        if self._running_free:
+            self._running_free = False
+            self._events.append(Event('info', f'lockstep resumed: {self._topics[which]} '
+                                              'answered'))
+
+    @property
+    def awaiting_answer(self) -> bool:
+        """Lockstep: True while a valve topic has not answered the last published state.
+
+        A valve command counts as the answer whatever its value (a non-finite one is
+        then ignored as usual); the load torque is not part of the answer.
+        """
+        return bool(self._unanswered)
+
+    def lockstep_timed_out(self, waited: float) -> None:
+        """Lockstep: the answer did not come; carry on with the last command, unpaced.
+
+        Until the next valve command arrives, states are published without waiting for
+        an answer; then lockstep resumes (both are reported as events).
+
+        Parameters
+        ----------
+        waited : float
+            Wall time waited, in s (for the message).
+        """
+        missing = ', '.join(self._topics[i] for i in Input if i in self._unanswered)
+        self._unanswered.clear()
+        self._running_free = True
+        command = self.command
+        self._events.append(Event(
+            'warn', f'lockstep: no command on {missing} within {waited:g} s (lockstep_timeout) '
+                    f'answering the state at t = {self.state.t:.6f} s; carrying on with the '
+                    f'last command (valve_a = {command.valve_a:g} m, valve_b = '
+                    f'{command.valve_b:g} m) until the controller answers'))
 
     def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
         throttle = self._throttles.setdefault((which, kind), _Throttle())
@@ -353,6 +417,25 @@ class MotorRuntime:
         self.advance(duration)
         return self._publication(now_ns)
 
+    @property
+    def clock_ns(self) -> int:
+        """Time of the last tick in ns (0 before the first): the simulated clock's reading."""
+        return 0 if self._last_tick_ns is None else self._last_tick_ns
+
+    def tick_simulated(self) -> Sample | None:
+        """Run one tick on the simulated clock: advance it and the state by one period.
+
+        The first tick is at time 0 and publishes the initial state.
+
+        Returns
+        -------
+        Sample or None
+            As :meth:`tick`.
+        """
+        if self._last_tick_ns is None:
+            return self.tick(0)
+        return self.tick(self._last_tick_ns + round(self.config.physics_period * _NS))
+
     def _publication(self, now_ns: int) -> Sample | None:
         period_ns = round(self.config.publish_period * _NS)
         due = self._next_publish_ns
@@ -363,6 +446,8 @@ class MotorRuntime:
         self._next_publish_ns = (due + period_ns if due is not None and now_ns - due < period_ns
                                  else now_ns + period_ns)
         self.stats.publications += 1
+        if self.config.lockstep and not self._running_free:
+            self._unanswered = {Input.VALVE_A, Input.VALVE_B}
         return self.sample(now_ns)
 
     def _run_watchdog(self, now_ns: int) -> None:
@@ -456,9 +541,10 @@ class MotorRuntime:
         events, self._events = self._events, []
         return events
 
-    def _mark(self, now_ns: int) -> tuple[int, int, int, float, float]:
+    def _mark(self, now_ns: int) -> tuple[int, int, int, float, float, float, int]:
         stats = self.stats
-        return (now_ns, stats.ticks, stats.publications, self.air_consumed()[0], stats.dropped)
+        return (now_ns, stats.ticks, stats.publications, self.air_consumed()[0], stats.dropped,
+                self.state.t, self._wall_clock())
 
     def diagnostics(self, now_ns: int) -> Diagnostics:
         """Summarise the loop and the motor since the previous call.
@@ -472,14 +558,17 @@ class MotorRuntime:
         -------
         Diagnostics
             ERROR while a non-finite recovery is latched (until :meth:`reset`), WARN
-            while the watchdog holds the valves closed or when time was dropped since
-            the previous report, OK otherwise.
+            while the watchdog holds the valves closed, when time was dropped since
+            the previous report, or when the simulated clock ran at less than
+            :data:`SLOW_FACTOR` of ``real_time_factor``; OK otherwise.
         """
         stats = self.stats
         supplied, exhausted = self.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
         window = (now_ns - mark[0]) / _NS
+        wall_window = (now_mark[6] - mark[6]) / _NS
+        achieved = (self.state.t - mark[5]) / wall_window if wall_window > 0 else math.nan
 
         def rate(count: float) -> str:
             return f'{count / window:.1f}' if window > 0 else 'n/a'
@@ -497,7 +586,19 @@ class MotorRuntime:
             watchdog = 'ok'
         age = ('never' if self._last_valve_ns is None
                else f'{(now_ns - self._last_valve_ns) / _NS:.3f}')
+        config = self.config
+        if not config.lockstep:
+            lockstep = 'off'
+        elif self._running_free:
+            lockstep = 'running free: no answer within lockstep_timeout'
+        else:
+            lockstep = 'on'
         values = [
+            ('clock', 'simulated, on /clock' if config.publish_clock else 'node clock'),
+            ('real time factor', 'n/a' if math.isnan(achieved) else f'{achieved:.3f}'),
+            ('real time factor setting', (f'{config.real_time_factor:g}'
+                                          if config.real_time_factor else '0 (as fast as possible)')),
+            ('lockstep', lockstep),
             ('physics rate [Hz]', rate(stats.ticks - mark[1])),
             ('physics rate setting [Hz]', f'{self.config.physics_rate:g}'),
             ('publish rate [Hz]', rate(stats.publications - mark[2])),
@@ -541,6 +642,10 @@ class MotorRuntime:
         elif stats.dropped > mark[4]:
             level, message = Level.WARN, (f'fell behind the clock: dropped '
                                           f'{stats.dropped - mark[4]:.3f} s')
+        elif (config.publish_clock and not config.lockstep and config.real_time_factor > 0.0
+              and achieved < SLOW_FACTOR * config.real_time_factor):
+            level, message = Level.WARN, (f'slower than real_time_factor = '
+                                          f'{config.real_time_factor:g}: achieved {achieved:.3f}')
         else:
             level, message = Level.OK, 'running'
         return Diagnostics(level, message, tuple(values))

@@ -16,7 +16,16 @@ Rules:
   is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
   tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
   vane passage at full speed.
-- ``command_timeout`` >= 0 s, 0 disables the watchdog.
+- ``command_timeout`` >= 0 s, 0 disables the watchdog (on the node's clock: simulated
+  seconds with ``publish_clock``).
+- ``publish_clock`` (read-only): the node keeps its own simulated clock, publishes it
+  on ``/clock`` at every tick and stamps everything with it; see ``docs/sim_time.md``.
+- ``real_time_factor`` in [0, 1000], 0 = as fast as possible. Anything but 1 needs
+  ``publish_clock``: without it the stamps are the node clock's, which the model would
+  then run ahead of or behind.
+- ``lockstep`` (read-only) needs ``publish_clock``: simulated time waits for the
+  controller, so it cannot be the wall clock.
+- ``lockstep_timeout`` > 0 s of wall time.
 """
 
 from __future__ import annotations
@@ -41,6 +50,18 @@ _SPECS = (
               low=0.0),
     ParamSpec('joint_name', str, '', 'name of the rotor joint in joint_states',
               read_only=True),
+    ParamSpec('publish_clock', bool, '',
+              'run on a simulated clock: publish it on /clock at every physics tick and stamp '
+              'every message with it', read_only=True),
+    ParamSpec('real_time_factor', float, '1',
+              'simulated seconds per wall-clock second (0: as fast as possible); other than 1 '
+              'only with publish_clock', low=0.0, high=1000.0),
+    ParamSpec('lockstep', bool, '',
+              'advance one publish period only after a command on both valve topics answered '
+              'the last joint_states (needs publish_clock)', read_only=True),
+    ParamSpec('lockstep_timeout', float, 's',
+              'wall time to wait for the answer in lockstep before carrying on with the last '
+              'command', low=0.0, low_open=True),
 )
 
 #: Specification of every parameter of motor_node that is not a model parameter.
@@ -52,7 +73,7 @@ DIAGNOSTICS_PERIOD = 1.0
 
 @dataclass(frozen=True)
 class NodeConfig:
-    """Settings of the real-time loop of ``motor_node``.
+    """Settings of the real-time loop and the clock of ``motor_node``.
 
     Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
     See :data:`NODE_SPECS` for units and rules.
@@ -63,6 +84,10 @@ class NodeConfig:
     max_step: float = 1e-4
     command_timeout: float = 0.5
     joint_name: str = 'rotor_joint'
+    publish_clock: bool = False
+    real_time_factor: float = 1.0
+    lockstep: bool = False
+    lockstep_timeout: float = 1.0
 
     @property
     def physics_period(self) -> float:
@@ -92,6 +117,13 @@ class NodeConfig:
         if checked.publish_rate > checked.physics_rate:
             raise ParameterError('publish_rate', checked.publish_rate,
                                  f'must be <= physics_rate ({checked.physics_rate:g} Hz)')
+        if checked.real_time_factor != 1.0 and not checked.publish_clock:
+            raise ParameterError('real_time_factor', checked.real_time_factor,
+                                 'must be 1 unless publish_clock is true (the stamps follow the '
+                                 'node clock)')
+        if checked.lockstep and not checked.publish_clock:
+            raise ParameterError('lockstep', checked.lockstep,
+                                 'needs publish_clock true (lockstep runs on simulated time)')
         return checked
 
     def as_dict(self) -> dict[str, Any]:

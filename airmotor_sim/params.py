@@ -47,7 +47,8 @@ class ParamSpec:
 
     ``low``/``high`` bound the value; ``low_open``/``high_open`` make a bound strict.
     ``choices`` lists the allowed strings of a string parameter; without choices any
-    non-empty string is allowed.
+    non-empty string is allowed. A ``bool`` parameter takes true or false only (not 0
+    or 1: YAML and ROS both spell booleans out).
     ``read_only`` marks parameters a running node cannot change.
     """
 
@@ -69,6 +70,8 @@ class ParamSpec:
             return 'must be one of ' + ', '.join(repr(c) for c in self.choices)
         if self.kind is str:
             return 'must be a non-empty string'
+        if self.kind is bool:
+            return 'must be true or false'
         parts = []
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
@@ -100,6 +103,10 @@ class ParamSpec:
         if self.kind is str:
             if (not isinstance(value, str) or not value
                     or (self.choices and value not in self.choices)):
+                raise ParameterError(self.name, value, self.rule())
+            return value
+        if self.kind is bool:
+            if not isinstance(value, bool):
                 raise ParameterError(self.name, value, self.rule())
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):

@@ -2,7 +2,10 @@
 
 Node ``airmotor_recorder``. It subscribes to each topic as serialized messages (the CDR
 bytes that a bag stores), stamps each with its receive time on the node clock and hands
-it to :class:`airmotor_sim.bag.BagWriter`. On SIGINT or SIGTERM it stops taking new
+it to :class:`airmotor_sim.bag.BagWriter`. With ``--use-sim-time`` (as ``ros2 bag record
+--use-sim-time``) the node clock follows ``/clock``, so the receive times are simulated
+times (0 until the first ``/clock`` message arrives); its own timers stay on the steady
+clock. On SIGINT or SIGTERM it stops taking new
 work, drains what the subscriptions have already received, closes the bag and exits 0.
 Every :data:`FLUSH_PERIOD` s it writes what it has as a complete chunk, so that a
 recorder killed with SIGKILL leaves a bag that :func:`airmotor_sim.bag.recover` reads.
@@ -21,8 +24,10 @@ from typing import Sequence
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -114,8 +119,10 @@ class Recorder(Node):
         for topic in self._plan:
             if topic.msgtype is not None:
                 self._subscribe(topic.name, topic.msgtype, offers=())
-        self._graph_timer = self.create_timer(GRAPH_POLL_PERIOD, self._check_graph)
-        self._flush_timer = self.create_timer(FLUSH_PERIOD, bag.flush)
+        # Steady clock: with use_sim_time, simulated time may stand still or race.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._graph_timer = self.create_timer(GRAPH_POLL_PERIOD, self._check_graph, clock=steady)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD, bag.flush, clock=steady)
         self.get_logger().info(
             f'recording {len(self._plan)} topics to {bag.path}: '
             + ', '.join(t.name for t in self._plan))
@@ -233,6 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='topics to record (default: ' + ' '.join(TOPIC_TYPES) + ')')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an existing bag at DIR')
+    parser.add_argument('--use-sim-time', action='store_true',
+                        help='stamp messages with the time on /clock (simulated time)')
     return parser
 
 
@@ -259,7 +268,9 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
-            node = Recorder(bag, options.topics)
+            # Only when asked: an override here would beat -p use_sim_time:=true.
+            sim_time = [Parameter('use_sim_time', value=True)] if options.use_sim_time else []
+            node = Recorder(bag, options.topics, parameter_overrides=sim_time)
         except ValueError as exc:
             print(f'record: error: {exc}', file=sys.stderr)
             bag.close()

@@ -22,7 +22,7 @@ from typing import Any, Callable, Collection, Sequence
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -30,9 +30,11 @@ from rclpy.signals import SignalHandlerOptions
 
 from airmotor_sim.params import ParameterError, ParamSpec, read_params_file
 
-_ROS_TYPES = {int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
-              str: Parameter.Type.STRING}
+_ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+              float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
 _INT64 = 2 ** 63 - 1
+#: Longest time in s the executor waits before the main thread looks at signals.
+SIGNAL_POLL_PERIOD = 0.1
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -163,8 +165,10 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
     SIGTERM, like SIGINT, raises KeyboardInterrupt in the main thread. rclpy's own
     handlers are not installed: they shut the context down from another thread, and an
     executor caught between its check of the context and building its wait set then
-    raises RCLError (or a callback fails to publish) instead of stopping cleanly. The
-    nodes' timers wake the executor often, so a signal is acted on within one period.
+    raises RCLError (or a callback fails to publish) instead of stopping cleanly. A
+    Python signal handler runs only when the main thread leaves the executor's wait, so
+    the wait is bounded by :data:`SIGNAL_POLL_PERIOD`: a node on simulated time whose
+    ``/clock`` has stopped has no timer that would wake it.
 
     Parameters
     ----------
@@ -194,7 +198,10 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
                 logger.warning(warning)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while True:
+            executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
     except ParameterError as exc:
         logger.error(str(exc))
         return 2

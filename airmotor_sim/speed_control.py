@@ -34,6 +34,10 @@ _SPECS = (
               'with no joint_states for this long the valves close and the integral is held',
               low=0.0, low_open=True),
     ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
+    ParamSpec('lockstep', bool, '',
+              "compute one command per new joint_states stamp, at once, instead of on the "
+              "timer: the answer to motor_node's lockstep (its publish_rate must equal "
+              "control_rate)", read_only=True),
 )
 
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
@@ -59,6 +63,7 @@ class ControllerConfig:
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
     joint_name: str = 'rotor_joint'
+    lockstep: bool = False
 
     def validated(self) -> ControllerConfig:
         """Check every value.

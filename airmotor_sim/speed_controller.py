@@ -10,6 +10,13 @@ names, so namespaces and remapping work):
   ``control_rate``: valve_a = u, valve_b = -u;
 - serves ``~/reset`` (std_srvs/Trigger): clears the integral.
 
+The timer runs on the node clock, so with ``use_sim_time: true`` it follows ``/clock``
+(motor_node's simulated clock with ``publish_clock``). With ``lockstep: true`` there is
+no timer: each joint_states with a new stamp is answered at once with one control
+sample, its stamp as the time, and a repeated stamp (motor_node publishing a state
+again while it waits for its first answer) with the same command again, without a new
+sample; see ``docs/sim_time.md``.
+
 Parameters (:data:`airmotor_sim.speed_control.CONTROLLER_SPECS`) are declared with
 descriptors and validated before they are set; gains change at run time without a bump
 of the output. Setting ``setpoint`` at run time also sets the current setpoint.
@@ -40,6 +47,11 @@ NODE_NAME = 'speed_controller'
 
 #: Reliable, keep last 10, like the motor node's topics.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: A timer call that comes this many periods late or more (the node was busy, or on
+#: simulated time the clock jumped) runs at most this many extra control samples with
+#: the latest measurement, so that the integral keeps pace with the clock.
+MAX_MISSED_PERIODS = 10
 
 #: Seconds between repeats of a warning about bad input.
 WARNING_THROTTLE = 2.0
@@ -79,14 +91,21 @@ class SpeedController(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS)
         self.create_subscription(Float64, 'speed_setpoint', self._on_setpoint, QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
+        self._timer = (None if config.lockstep
+                       else self.create_timer(1.0 / config.control_rate, self._on_tick))
+        # Lockstep: the stamp (ns) of the last joint_states answered, and the answer.
+        self._answered_stamp: int | None = None
+        self._answer = Float64(data=0.0), Float64(data=0.0)
+        self._last_tick: float | None = None
         self._status = NO_FEEDBACK
         self._had_feedback = False
         self.get_logger().info(
             f'speed controller ready: kp = {config.kp:g} m/(rad/s), ki = {config.ki:g} m/rad, '
             f'kd = {config.kd:g} m s^2/rad, T_f = {config.derivative_filter_time:g} s, '
             f'|u| <= {config.output_limit:g} m at {config.control_rate:g} Hz, setpoint '
-            f'{config.setpoint:g} rad/s; waiting for joint_states of {config.joint_name!r}')
+            f'{config.setpoint:g} rad/s' + ('; lockstep: one command per joint_states'
+                                            if config.lockstep else '')
+            + f'; waiting for joint_states of {config.joint_name!r}')
 
     @property
     def loop(self) -> SpeedLoop:
@@ -113,7 +132,7 @@ class SpeedController(Node):
         self._loop.configure(config)
         if any(p.name == 'setpoint' for p in parameters):
             self._loop.set_setpoint(config.setpoint)
-        if config.control_rate != old.control_rate:
+        if self._timer is not None and config.control_rate != old.control_rate:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
 
@@ -133,11 +152,37 @@ class SpeedController(Node):
                 f'joint_states without a velocity for {name!r}: ignored',
                 throttle_duration_sec=WARNING_THROTTLE)
             return
+        if self._timer is None:
+            self._answer_state(message, float(message.velocity[index]))
+            return
         try:
             self._loop.measure(float(message.velocity[index]), self._now())
         except ValueError as exc:
             self.get_logger().warning(f'joint_states ignored: {exc}',
                                       throttle_duration_sec=WARNING_THROTTLE)
+
+    def _answer_state(self, message: JointState, speed: float) -> None:
+        """Lockstep: one control sample per new stamp, the same answer for a repeated one."""
+        stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+        if self._answered_stamp is not None and stamp <= self._answered_stamp:
+            if stamp == self._answered_stamp:
+                self._valve_a.publish(self._answer[0])
+                self._valve_b.publish(self._answer[1])
+            return
+        period = 1.0 / self._loop.config.control_rate
+        if (self._answered_stamp is not None
+                and abs((stamp - self._answered_stamp) * 1e-9 - period) > 1e-3 * period):
+            self.get_logger().warning(
+                f'lockstep: joint_states {(stamp - self._answered_stamp) * 1e-9:g} s apart, '
+                f'but control_rate is {self._loop.config.control_rate:g} Hz: set motor_node\'s '
+                'publish_rate to control_rate', throttle_duration_sec=WARNING_THROTTLE)
+        self._answered_stamp = stamp
+        try:
+            self._loop.measure(speed, stamp * 1e-9)
+        except ValueError as exc:
+            self.get_logger().warning(f'joint_states ignored: {exc}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+        self._control(stamp * 1e-9)
 
     def _on_setpoint(self, message: Float64) -> None:
         try:
@@ -147,9 +192,21 @@ class SpeedController(Node):
                                       throttle_duration_sec=WARNING_THROTTLE)
 
     def _on_tick(self) -> None:
-        out = self._loop.step(self._now())
-        self._valve_a.publish(Float64(data=out.valve_a))
-        self._valve_b.publish(Float64(data=out.valve_b))
+        now = self._now()
+        periods = 1
+        if self._last_tick is not None:
+            elapsed = (now - self._last_tick) * self._loop.config.control_rate
+            periods = min(MAX_MISSED_PERIODS + 1, max(1, round(elapsed)))
+        self._last_tick = now
+        self._control(now, periods)
+
+    def _control(self, t: float, periods: int = 1) -> None:
+        for _ in range(periods - 1):
+            self._loop.step(t)
+        out = self._loop.step(t)
+        self._answer = Float64(data=out.valve_a), Float64(data=out.valve_b)
+        self._valve_a.publish(self._answer[0])
+        self._valve_b.publish(self._answer[1])
         if out.status == self._status:
             return
         config = self._loop.config

@@ -37,3 +37,7 @@
     max_step: 0.0001  # largest RK4 integration step [s]
     command_timeout: 0.5  # both valves close when no valve command came for this long; 0 disables [s]
     joint_name: "rotor_joint"  # name of the rotor joint in joint_states (read-only)
+    publish_clock: false  # run on a simulated clock published on /clock; every stamp uses it (read-only; docs/sim_time.md)
+    real_time_factor: 1.0  # simulated s per wall-clock s with publish_clock; 0 = as fast as possible [1]
+    lockstep: false  # with publish_clock: advance one publish period only after both valve commands answered the last joint_states (read-only)
+    lockstep_timeout: 1.0  # wall time to wait for that answer before carrying on with the last command [s]

@@ -14,3 +14,4 @@
     setpoint: 0.0  # initial speed setpoint [rad/s]
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]
     joint_name: "rotor_joint"  # joint whose velocity is controlled
+    lockstep: false  # one command per new joint_states stamp instead of the timer, for motor_node's lockstep (read-only; docs/sim_time.md)

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from airmotor_sim.launch_config import (CONTROLLER_FILE, DEFAULT_MOTOR_FILE, VANE_FILES,
-                                        motor_parameters, recorder_arguments)
+                                        motor_parameters, recorder_arguments,
+                                        sim_time_parameters)
 from airmotor_sim.params import ParameterError, read_params_file
 
 
@@ -38,7 +39,7 @@ def _keyword(call: ast.Call, name: str):
 def test_installed_launch_file_uses_only_declared_arguments_and_installed_executables() -> None:
     tree = ast.parse(_launch_file().read_text())
     declared = [ast.literal_eval(c.args[0]) for c in _calls(tree, 'DeclareLaunchArgument')]
-    assert declared == ['vanes', 'record', 'bag']
+    assert declared == ['vanes', 'record', 'bag', 'real_time_factor']
     used = {ast.literal_eval(c.args[0]) for c in _calls(tree, 'LaunchConfiguration')}
     assert used == set(declared)
     nodes = _calls(tree, 'Node')
@@ -76,6 +77,18 @@ def test_bad_vanes_argument_is_refused_with_the_rule(vanes: str) -> None:
 def test_recorder_arguments() -> None:
     assert recorder_arguments('') == []
     assert recorder_arguments('runs/a') == ['-o', 'runs/a']
+    assert recorder_arguments('runs/a', '5') == ['-o', 'runs/a', '--use-sim-time']
+
+
+def test_real_time_factor_argument_puts_all_three_nodes_on_simulated_time() -> None:
+    assert sim_time_parameters('') == ({}, {})
+    motor, controller = sim_time_parameters('5')
+    assert motor == {'publish_clock': True, 'real_time_factor': 5.0}
+    assert controller == {'use_sim_time': True}
+    assert sim_time_parameters('0')[0]['real_time_factor'] == 0.0
+    with pytest.raises(ParameterError, match="'real_time_factor' = -1.0: must be a finite number "
+                                             '>= 0'):
+        sim_time_parameters('-1')
 
 
 def test_generate_launch_description_where_launch_is_installed() -> None:

@@ -66,6 +66,10 @@ def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
     ('vane_transition: 5', "parameter 'vane_transition' = 5: must be one of 'paper'"),
     ('publish_rate: 2000.0', "parameter 'publish_rate' = 2000.0: must be <= physics_rate"),
     ('inertia: -1.0', "parameter 'inertia' = -1.0: must be a finite number > 0"),
+    ('real_time_factor: 5.0', "parameter 'real_time_factor' = 5.0: must be 1 unless "
+                              'publish_clock is true'),
+    ('lockstep: true', "parameter 'lockstep' = True: needs publish_clock true"),
+    ('publish_clock: 1', "parameter 'publish_clock' = 1: must be true or false"),
     ('vanes: [8', 'is not valid YAML'),
     (None, 'cannot be read: No such file or directory'),
 ])

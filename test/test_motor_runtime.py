@@ -237,3 +237,101 @@ def test_clock_jumping_back_restarts_the_timing_without_integrating() -> None:
     assert event.level == 'warn' and 'jumped back by 0.050000 s' in event.text
     runtime.tick(51 * MS)
     assert runtime.state.t == pytest.approx(before.t + 1e-3)
+
+
+def sim_runtime(wall_ns: list[int] | None = None, **config: object) -> MotorRuntime:
+    clock = (lambda: wall_ns[0]) if wall_ns is not None else None
+    node_config = NodeConfig(publish_clock=True, **config).validated()
+    if clock is None:
+        return MotorRuntime(MotorParams().validated(), node_config)
+    return MotorRuntime(MotorParams().validated(), node_config, wall_clock=clock)
+
+
+def test_simulated_ticks_advance_exactly_one_period_from_zero() -> None:
+    runtime = sim_runtime()
+    command(runtime, FORWARD, 0)
+    samples = [runtime.tick_simulated() for _ in range(1001)]
+    published = [s for s in samples if s is not None]
+    assert runtime.clock_ns == 1000 * MS
+    assert runtime.state.t == pytest.approx(1.0, abs=1e-12)
+    assert [s.stamp_ns for s in published] == [k * 10 * MS for k in range(101)]
+    assert runtime.stats.late_ticks == 0 and runtime.stats.dropped == 0.0
+    # The same state as ticking the node clock on the same 1 ms grid.
+    reference = make_runtime()
+    command(reference, FORWARD, 0)
+    run(reference, 0, 1000 * MS)
+    assert runtime.state.phi == reference.state.phi
+    assert runtime.state.p_a == reference.state.p_a
+
+
+def test_achieved_real_time_factor_is_simulated_over_wall_time() -> None:
+    wall = [0]
+    runtime = sim_runtime(wall, real_time_factor=5.0)
+    runtime.tick_simulated()
+    runtime.diagnostics(runtime.clock_ns)
+    for _ in range(1000):                   # 1 s simulated in 0.25 s of wall time
+        wall[0] += 250_000
+        runtime.tick_simulated()
+    report = runtime.diagnostics(runtime.clock_ns)
+    values = dict(report.values)
+    assert float(values['real time factor']) == pytest.approx(4.0)
+    assert values['real time factor setting'] == '5'
+    assert values['clock'] == 'simulated, on /clock'
+    assert report.level is Level.WARN       # 4 < 0.9 * 5
+    assert report.message == 'slower than real_time_factor = 5: achieved 4.000'
+    for _ in range(1000):                   # then on pace
+        wall[0] += 200_000
+        runtime.tick_simulated()
+    report = runtime.diagnostics(runtime.clock_ns)
+    assert float(dict(report.values)['real time factor']) == pytest.approx(5.0)
+    assert report.level is Level.OK
+
+
+def test_lockstep_awaits_both_valves_after_each_publication() -> None:
+    runtime = sim_runtime(lockstep=True)
+    assert runtime.tick_simulated() is not None         # the state at t = 0
+    assert runtime.awaiting_answer
+    runtime.receive(Input.VALVE_A, 0.002, runtime.clock_ns)
+    runtime.receive(Input.LOAD_TORQUE, 0.1, runtime.clock_ns)
+    assert runtime.awaiting_answer                      # valve_b still missing
+    runtime.receive(Input.VALVE_B, math.nan, runtime.clock_ns)   # an answer, if a bad one
+    assert not runtime.awaiting_answer
+    assert runtime.command.valve_b == 0.0
+    for _ in range(9):
+        assert runtime.tick_simulated() is None and not runtime.awaiting_answer
+    assert runtime.tick_simulated() is not None and runtime.awaiting_answer   # t = 10 ms
+    assert dict(runtime.diagnostics(runtime.clock_ns).values)['lockstep'] == 'on'
+
+
+def test_lockstep_timeout_runs_free_until_a_valve_command_arrives() -> None:
+    runtime = sim_runtime(lockstep=True)
+    runtime.receive(Input.VALVE_A, 0.002, 0)
+    runtime.tick_simulated()
+    runtime.drain_events()
+    runtime.lockstep_timed_out(1.0)
+    assert not runtime.awaiting_answer
+    [event] = runtime.drain_events()
+    assert event.level == 'warn'
+    assert event.text == ('lockstep: no command on valve_a/command, valve_b/command within 1 s '
+                          '(lockstep_timeout) answering the state at t = 0.000000 s; carrying '
+                          'on with the last command (valve_a = 0.002 m, valve_b = 0 m) until '
+                          'the controller answers')
+    samples = [runtime.tick_simulated() for _ in range(30)]
+    assert sum(s is not None for s in samples) == 3 and not runtime.awaiting_answer
+    assert dict(runtime.diagnostics(runtime.clock_ns).values)['lockstep'].startswith(
+        'running free')
+    runtime.receive(Input.VALVE_B, -0.002, runtime.clock_ns)
+    assert runtime.drain_events() == [Event('info', 'lockstep resumed: valve_b/command answered')]
+    samples = [runtime.tick_simulated() for _ in range(10)]
+    assert samples[-1] is not None and runtime.awaiting_answer
+
+
+def test_watchdog_runs_on_the_simulated_clock() -> None:
+    runtime = sim_runtime(command_timeout=0.05)
+    runtime.tick_simulated()
+    command(runtime, FORWARD, runtime.clock_ns)
+    for _ in range(50):
+        runtime.tick_simulated()
+    assert runtime.command.valve_a == 0.002
+    runtime.tick_simulated()                          # 51 ms of simulated time
+    assert runtime.command.valve_a == 0.0

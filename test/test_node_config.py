@@ -57,3 +57,28 @@ def test_shipped_files_hold_both_parameter_sets(name: str, vanes: int) -> None:
     assert NodeConfig.from_mapping(values) == NodeConfig()
     # The offline command line reads the same file and skips the node's parameters.
     assert load_params(str(CONFIG / name), []) == MotorParams(vanes=vanes).validated()
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'real_time_factor': 2.0}, "parameter 'real_time_factor' = 2.0: must be 1 unless "
+                                "publish_clock is true"),
+    ({'real_time_factor': 0.0}, "parameter 'real_time_factor' = 0.0: must be 1 unless"),
+    ({'lockstep': True}, "parameter 'lockstep' = True: needs publish_clock true"),
+    ({'publish_clock': True, 'real_time_factor': -1.0},
+     "parameter 'real_time_factor' = -1.0: must be a finite number >= 0 and <= 1000"),
+    ({'publish_clock': 1}, "parameter 'publish_clock' = 1: must be true or false"),
+    ({'publish_clock': True, 'lockstep': True, 'lockstep_timeout': 0.0},
+     "parameter 'lockstep_timeout' = 0.0: must be a finite number > 0"),
+])
+def test_clock_settings_are_checked_together(changes: dict, message: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        NodeConfig.from_mapping(changes)
+    assert str(info.value).startswith(message)
+
+
+def test_simulated_clock_settings_are_valid_together() -> None:
+    config = NodeConfig.from_mapping({'publish_clock': True, 'real_time_factor': 0,
+                                      'lockstep': True})
+    assert config.real_time_factor == 0.0 and config.lockstep
+    assert NODE_SPECS['publish_clock'].read_only and NODE_SPECS['lockstep'].read_only
+    assert not NODE_SPECS['real_time_factor'].read_only

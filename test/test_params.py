@@ -111,3 +111,12 @@ def test_section_without_ros_parameters_is_rejected(tmp_path: Path) -> None:
 def test_parse_value_uses_yaml_scalars() -> None:
     assert parse_value('8') == 8 and parse_value('0.5') == 0.5
     assert parse_value('conservative') == 'conservative'
+
+
+def test_a_bool_spec_takes_true_or_false_only() -> None:
+    from airmotor_sim.params import ParamSpec
+    spec = ParamSpec('flag', bool, '', 'a switch')
+    assert spec.check(True) is True and spec.check(False) is False
+    for bad in (1, 0, 'true', None):
+        with pytest.raises(ParameterError, match=r"parameter 'flag' = .*: must be true or false"):
+            spec.check(bad)

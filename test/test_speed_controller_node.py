@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from airmotor_sim.speed_control import ControllerConfig
@@ -291,3 +291,94 @@ def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
             rate.floating_point_range[0].to_value) == (1.0, 2000.0)
     assert joint.type == Parameter.Type.STRING.value and not joint.floating_point_range
     assert all(controller.has_parameter(name) for name in ControllerConfig().as_dict())
+
+
+def test_lockstep_answers_each_new_stamp_once_and_a_repeated_one_again(
+        ros_context, capfd) -> None:
+    from builtin_interfaces.msg import Time
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    controller = SpeedController(context=ros_context, parameter_overrides=[
+        Parameter('setpoint', value=30.0), Parameter('lockstep', value=True)])
+    executor.add_node(controller)
+    motor = FakeMotor(ros_context, executor)          # publishes only what the test sends
+    try:
+        spin_until(executor, lambda: motor._states.get_subscription_count() > 0
+                   and motor.node.count_publishers('valve_b/command') > 0
+                   and controller._valve_b.get_subscription_count() > 0, 10.0, 'discovery')
+
+        def state(stamp_ns: int) -> None:
+            motor._states.publish(JointState(
+                header=Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)),
+                name=['rotor_joint'], position=[0.0], velocity=[10.0], effort=[0.0]))
+
+        def answered(count: int) -> tuple[float, float]:
+            spin_until(executor, lambda: len(motor.valve_b) >= count, 10.0, f'answer {count}')
+            return motor.commands_after(count - 1)[0]
+
+        state(0)
+        first = answered(1)
+        integral = controller.loop.pid.integral
+        assert first[0] > 0.0 and first[1] == -first[0]
+        state(0)                                       # the motor publishing it again
+        assert answered(2) == first
+        assert controller.loop.pid.integral == integral
+        state(5_000_000)                               # the next period: a new sample
+        assert answered(3)[0] > first[0]
+        assert controller.loop.pid.integral > integral
+        state(20_000_000)                              # 15 ms after the last one
+        answered(4)
+        deadline = time.monotonic() + 0.2              # 40 timer periods: no timer runs
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert len(motor.valve_a) == len(motor.valve_b) == 4
+    finally:
+        executor.shutdown()
+        motor.node.destroy_node()
+        controller.destroy_node()
+    log = capfd.readouterr().err
+    assert ("lockstep: joint_states 0.015 s apart, but control_rate is 200 Hz: set "
+            "motor_node's publish_rate to control_rate") in log
+
+
+def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
+        ros_context) -> None:
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    controller = SpeedController(context=ros_context, parameter_overrides=[
+        Parameter('setpoint', value=30.0), Parameter('use_sim_time', value=True)])
+    executor.add_node(controller)
+    motor = FakeMotor(ros_context, executor)
+    clock = motor.node.create_publisher(Clock, '/clock', QOS)
+    now = [1_000_000_000]
+
+    def publish_clock(step_ns: int) -> None:
+        now[0] += step_ns
+        clock.publish(Clock(clock=Time(sec=now[0] // 10**9, nanosec=now[0] % 10**9)))
+    try:
+        spin_until(executor, lambda: clock.get_subscription_count() > 0
+                   and motor._states.get_subscription_count() > 0, 10.0, 'discovery')
+        motor.speed = 10.0                          # error 20 rad/s
+
+        def tick(step_ns: int) -> None:
+            """Advance the clock and wait for the one timer call that it makes due."""
+            count = len(motor.valve_a)
+            publish_clock(step_ns)
+            spin_until(executor, lambda: len(motor.valve_a) > count, 10.0, 'a timer call')
+        tick(0)
+        deadline = time.monotonic() + 10.0
+        while controller.loop.pid.integral == 0.0 and time.monotonic() < deadline:
+            tick(5_000_000)                         # one period at a time until feedback
+        integral, count = controller.loop.pid.integral, len(motor.valve_a)
+        assert integral > 0.0
+        per_sample = ControllerConfig().ki * 0.005 * 20.0
+        tick(20_000_000)                            # four periods at once: one timer call
+        assert len(motor.valve_a) == count + 1
+        assert controller.loop.pid.integral == pytest.approx(integral + 4 * per_sample,
+                                                             rel=1e-9)
+    finally:
+        executor.shutdown()
+        motor.node.destroy_node()
+        controller.destroy_node()

@@ -1,0 +1,152 @@
+"""Benchmark of issue 9: simulated time, real-time factors and lockstep.
+
+Three tables, all with the installed nodes as processes:
+
+1. motor_node alone (valves +2 mm / -2 mm held by this process): the real-time
+   factor it achieves and its CPU share of one core, on the node clock (the baseline:
+   ``publish_clock`` false) and on its simulated clock at ``real_time_factor`` 1, 5
+   and 0 (as fast as possible), at the default 1 kHz physics and at 200 Hz. The
+   factor is the motor's own figure from /diagnostics over the last report window.
+2. The free-running closed loop (speed_controller with ``use_sim_time`` on its timer)
+   stepping 0 -> 40 rad/s, at factors 1 and 5, physics and control at 100 Hz: the
+   step figures against issue 5's targets. Settling is timed from the first sample
+   at 10 % of the step, because the setpoint reaches the controller at a simulated
+   time this process cannot pin down.
+3. The lockstep closed loop (the same step from the controller's initial setpoint,
+   200 Hz) at factors 0, 1 and 5: achieved factor (simulated over wall time of the
+   run), step figures, and whether the joint_states equal those of the factor-0 run.
+
+Usage (after ``make build``, in the environment of ``make env``):
+    python -P bench/sim_time.py [--seconds 4] [--output out/bench/sim_time.csv]
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+
+import numpy as np
+import rclpy
+from common import machine, print_table, write_csv
+from diagnostic_msgs.msg import DiagnosticArray
+from realtime import cpu_seconds
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from airmotor_sim.closed_loop import TARGETS, Event, Scenario, step_figures
+from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep, run_scenario, shipped_config
+
+SETPOINT = 40.0
+
+
+def motor_alone(context: Context, seconds: float, extra: list[str]) -> tuple[str, float]:
+    """Run motor_node for ``seconds`` with the valves open; return (factor, CPU share)."""
+    node = Node('sim_time_bench', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    reports: list[dict[str, str]] = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: reports.extend(
+        {kv.key: kv.value for kv in s.values} for s in m.status
+        if s.name.startswith('air_motor')), 10)
+    valves = [node.create_publisher(Float64, f'valve_{x}/command', 10) for x in 'ab']
+    node.create_timer(0.1, lambda: [v.publish(Float64(data=d))
+                                    for v, d in zip(valves, (0.002, -0.002))])
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
+                                       *extra])
+    try:
+        deadline = time.monotonic() + 30.0
+        while not reports and time.monotonic() < deadline:
+            time.sleep(0.05)
+        start_cpu, start = cpu_seconds(motor.process.pid), time.monotonic()
+        time.sleep(seconds)
+        share = (cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
+        factor = reports[-1].get('real time factor', 'n/a') if reports else 'n/a'
+    finally:
+        motor.stop()
+        executor.shutdown()
+        node.destroy_node()
+        spinner.join(timeout=5.0)
+    return factor, share
+
+
+def rise_aligned(run, target: float):
+    """Step figures timed from the first sample at 10 % of the step."""
+    t10 = float(run.t[np.argmax(run.omega >= 0.1 * target)])
+    return step_figures(run, t10, float(run.t[-1]), 0.0, target), t10
+
+
+def figures_row(figures) -> list[str]:
+    ok = (figures.settling_time <= TARGETS['settling_time']
+          and figures.overshoot <= TARGETS['overshoot']
+          and abs(figures.steady_state_error) <= TARGETS['steady_state_error'])
+    return [f'{figures.settling_time:.3f}', f'{figures.overshoot:.1f}',
+            f'{figures.steady_state_error:+.2f}', 'yes' if ok else 'NO']
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=4.0,
+                        help='wall time per motor-alone row, s')
+    parser.add_argument('--output', default='out/bench/sim_time.csv')
+    options = parser.parse_args()
+    print(f'machine: {machine()}')
+    context = Context()
+    rclpy.init(context=context)
+    rows = []
+
+    print('\n1. motor_node alone: achieved real-time factor and CPU')
+    cases = [('node clock (baseline)', []),
+             ('sim, factor 1', ['-p', 'publish_clock:=true']),
+             ('sim, factor 5', ['-p', 'publish_clock:=true', '-p', 'real_time_factor:=5.0']),
+             ('sim, factor 0', ['-p', 'publish_clock:=true', '-p', 'real_time_factor:=0.0']),
+             ('sim, factor 0, physics 200 Hz', ['-p', 'publish_clock:=true', '-p',
+                                                'real_time_factor:=0.0', '-p',
+                                                'physics_rate:=200.0'])]
+    table = []
+    for name, extra in cases:
+        factor, share = motor_alone(context, options.seconds, extra)
+        table.append([name, factor, f'{100 * share:.0f}'])
+        rows.append(['motor alone', name, factor, f'{share:.3f}', '', '', '', ''])
+    print_table(['case', 'achieved factor', 'CPU %'], table)
+
+    print('\n2. free-running closed loop on /clock (physics and control 100 Hz), '
+          'step 0 -> 40 rad/s')
+    scenario = Scenario(duration=1.5, events=(Event(0.0, setpoint=SETPOINT),))
+    table = []
+    for factor in (1.0, 5.0):
+        run, _ = run_scenario(
+            context, scenario,
+            motor_args=['-p', 'publish_clock:=true', '-p', f'real_time_factor:={factor}',
+                        '-p', 'physics_rate:=100.0'],
+            controller_args=['-p', 'use_sim_time:=true', '-p', 'control_rate:=100.0'],
+            use_sim_time=True)
+        figures, _ = rise_aligned(run, SETPOINT)
+        table.append([f'{factor:g}', *figures_row(figures)])
+        rows.append(['free-running', f'factor {factor:g}', '', '', *figures_row(figures)])
+    print_table(['factor', 'settling s (from 10 %)', 'overshoot %', 'ss error %',
+                 'targets met'], table)
+
+    print('\n3. lockstep closed loop (200 Hz), step 0 -> 40 rad/s over 1.5 s')
+    table, reference = [], None
+    for factor in (0.0, 1.0, 5.0):
+        run = run_lockstep(context, duration=1.5, setpoint=SETPOINT, real_time_factor=factor)
+        reference = reference or run.states
+        figures = step_figures(run.result(SETPOINT, vanes=8), 0.0, 1.5, 0.0, SETPOINT)
+        achieved = f'{1.5 / run.wall_time:.2f}'
+        same = 'yes' if run.states == reference else 'NO'
+        table.append([f'{factor:g}', achieved, *figures_row(figures), same])
+        rows.append(['lockstep', f'factor {factor:g}', achieved, '', *figures_row(figures)])
+    print_table(['factor', 'achieved', 'settling s', 'overshoot %', 'ss error %',
+                 'targets met', 'same as factor 0'], table)
+    rclpy.shutdown(context=context)
+    write_csv(options.output, ['table', 'case', 'achieved factor', 'cpu share', 'settling s',
+                               'overshoot %', 'steady-state error %', 'targets met'], rows)
+
+
+if __name__ == '__main__':
+    main()

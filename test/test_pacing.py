@@ -1,0 +1,53 @@
+"""The wall-clock schedule of the physics loop (no ROS)."""
+
+from __future__ import annotations
+
+import pytest
+
+from airmotor_sim.pacing import Pacer
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_ticks_on_time_keep_a_fixed_grid_of_period_over_factor() -> None:
+    clock = FakeClock()
+    pacer = Pacer(clock)
+    assert pacer.delay(1e-3, 1.0) == pytest.approx(1e-3)
+    clock.now += 1e-3
+    assert pacer.delay(1e-3, 4.0) == pytest.approx(0.25e-3)     # period / factor
+    clock.now += 0.35e-3                            # woke 0.1 ms late
+    assert pacer.delay(1e-3, 4.0) == pytest.approx(0.25e-3 - 0.1e-3)
+
+
+def test_factor_zero_never_waits() -> None:
+    clock = FakeClock()
+    pacer = Pacer(clock)
+    assert [pacer.delay(1e-3, 0.0) for _ in range(3)] == [0.0, 0.0, 0.0]
+
+
+def test_a_short_lag_is_made_up_within_catch_up_a_long_one_restarts_the_grid() -> None:
+    clock = FakeClock()
+    pacer = Pacer(clock)
+    pacer.delay(1e-3, 5.0)                          # due at 100.0002
+    clock.now += 0.0101                             # 10 ms late: inside 50 ms catch-up
+    delays = [pacer.delay(1e-3, 5.0, catch_up=0.05) for _ in range(50)]
+    assert delays[:49] == [0.0] * 49                # 49 ticks back to back make it up
+    assert delays[49] == pytest.approx(0.1e-3)
+    clock.now += 1.0                                # 1 s late: beyond it
+    assert pacer.delay(1e-3, 5.0, catch_up=0.05) == 0.0
+    assert pacer.delay(1e-3, 5.0, catch_up=0.05) == pytest.approx(0.2e-3)   # new grid
+
+
+def test_without_catch_up_a_tick_one_period_late_restarts_the_grid() -> None:
+    clock = FakeClock()
+    pacer = Pacer(clock)
+    pacer.delay(1e-3, 1.0)
+    clock.now += 0.0035                             # 2.5 periods late
+    assert pacer.delay(1e-3, 1.0) == 0.0
+    assert pacer.delay(1e-3, 1.0) == pytest.approx(1e-3)

@@ -1,0 +1,197 @@
+"""Simulated time over DDS: /clock, real_time_factor, lockstep, sim-time recording."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+
+from airmotor_sim.closed_loop import TARGETS, step_figures
+from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep
+from node_harness import Probe, diagnostic_values, shipped_config, spin_until
+from recording_helpers import read_bag, recorder_running, wait_until
+
+NS = 1_000_000_000
+SETPOINT = 40.0
+
+
+@pytest.fixture
+def executor(ros_context):
+    executor = SingleThreadedExecutor(context=ros_context)
+    yield executor
+    executor.shutdown()
+
+
+def _stamp_ns(message) -> int:
+    return message.header.stamp.sec * NS + message.header.stamp.nanosec
+
+
+def _start_motor(*ros_args: str) -> NodeProcess:
+    return NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
+                                      '-p', 'publish_clock:=true', *ros_args])
+
+
+def _stop_cleanly(process: NodeProcess) -> str:
+    code, output = process.stop(signal.SIGINT)
+    assert code == 0, output
+    assert 'Traceback' not in output, output
+    return output
+
+
+def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time(
+        ros_context, executor) -> None:
+    motor = _start_motor('-p', 'real_time_factor:=5.0')
+    try:
+        probe = Probe(ros_context, executor)
+        clocks: list[int] = []
+        probe.node.create_subscription(
+            Clock, '/clock', lambda m: clocks.append(m.clock.sec * NS + m.clock.nanosec),
+            qos_profile_sensor_data)
+        spin_until(executor, lambda: len(probe.joint_states) > 0, 30.0, 'joint_states')
+        wall_start, sim_start = time.monotonic(), _stamp_ns(probe.joint_states[-1])
+        spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) - sim_start >= 3 * NS,
+                   20.0, '3 s of simulated time')
+        wall = time.monotonic() - wall_start
+        status = probe.latest_diagnostics(
+            lambda s: diagnostic_values(s)['real time factor'] != 'n/a', 10.0,
+            'a diagnostics report with the achieved factor')
+    finally:
+        _stop_cleanly(motor)
+    assert 3.0 / wall > 2.0                  # far faster than the wall clock
+    values = diagnostic_values(status)
+    assert values['clock'] == 'simulated, on /clock'
+    assert values['real time factor setting'] == '5'
+    assert float(values['real time factor']) > 2.0
+    # /clock: one message per physics tick of 1 ms, never backwards (best effort: a
+    # busy reader misses some).
+    steps = np.diff(clocks)
+    assert len(clocks) > 1000 and np.all(steps > 0) and np.all(steps % 1_000_000 == 0)
+    assert steps.min() == 1_000_000
+    # Every stamp is simulated time: joint_states on the 10 ms publish grid of the
+    # simulated clock, the pressures with the same stamps, diagnostics within it.
+    stamps = np.array([_stamp_ns(m) for m in probe.joint_states])
+    assert np.all(np.diff(stamps) == 10_000_000) and stamps[0] % 10_000_000 == 0
+    assert [_stamp_ns(m) for m in probe.pressure_a] == stamps[:len(probe.pressure_a)].tolist()
+    assert 0 < _stamp_ns(probe.diagnostics[-1]) <= clocks[-1] + NS
+
+
+def test_as_fast_as_possible_reports_the_achieved_factor(ros_context, executor) -> None:
+    motor = _start_motor('-p', 'real_time_factor:=0.0')
+    try:
+        probe = Probe(ros_context, executor)
+        status = probe.latest_diagnostics(
+            lambda s: diagnostic_values(s)['real time factor'] != 'n/a', 30.0,
+            'a diagnostics report with the achieved factor')
+    finally:
+        _stop_cleanly(motor)
+    values = diagnostic_values(status)
+    assert values['real time factor setting'] == '0 (as fast as possible)'
+    assert float(values['real time factor']) > 2.0
+    assert status.level == b'\x00'           # no "slower than" warning without a target
+
+
+def _lockstep_output_is_clean(run) -> None:
+    for name, output in run.outputs.items():
+        assert 'Traceback' not in output, output
+        assert 'lockstep: no command' not in output, output     # no timeout
+
+
+def test_two_lockstep_runs_give_identical_joint_states(ros_context) -> None:
+    first = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
+    second = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
+    for run in (first, second):
+        _lockstep_output_is_clean(run)
+    assert len(first.states) == 201               # 0 ... 1 s every 5 ms
+    assert [s[0] for s in first.states] == [k * 5_000_000 for k in range(201)]
+    assert first.states == second.states          # bit for bit
+    assert first.states[-1][2] == pytest.approx(SETPOINT, rel=0.05)
+
+
+def test_lockstep_step_response_at_factor_5_matches_factor_1(ros_context) -> None:
+    runs = {factor: run_lockstep(ros_context, duration=1.5, setpoint=SETPOINT,
+                                 real_time_factor=factor) for factor in (1.0, 5.0)}
+    figures = {}
+    for factor, run in runs.items():
+        _lockstep_output_is_clean(run)
+        figures[factor] = step_figures(run.result(SETPOINT, vanes=8), 0.0, 1.5, 0.0, SETPOINT)
+        assert figures[factor].settling_time <= TARGETS['settling_time']
+        assert figures[factor].overshoot <= TARGETS['overshoot']
+        assert abs(figures[factor].steady_state_error) <= TARGETS['steady_state_error']
+    # Paced: 1.5 s of simulated time took at least its wall time at factor 1 and
+    # less at factor 5; the responses agree (lockstep makes them the same).
+    assert runs[1.0].wall_time >= 1.5 * 0.95
+    assert runs[5.0].wall_time < runs[1.0].wall_time
+    assert figures[5.0] == figures[1.0]
+
+
+def test_lockstep_without_an_answer_carries_on_then_resumes(ros_context, executor) -> None:
+    motor = _start_motor('-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.3',
+                         '-p', 'real_time_factor:=0.0')
+    try:
+        probe = Probe(ros_context, executor)      # valve writers, but silent at first
+        spin_until(executor, lambda: probe.joint_states
+                   and _stamp_ns(probe.joint_states[-1]) >= NS, 30.0,
+                   'simulated time to run on without an answer')
+        probe.hold(0.002, -0.002)                 # answers now, every 50 ms
+        resumed_at = _stamp_ns(probe.joint_states[-1])
+        spin_until(executor, lambda: any(m.velocity[0] > 1.0 for m in probe.joint_states),
+                   20.0, 'the rotor to move on the commands')
+        wall_start, sim_start = time.monotonic(), _stamp_ns(probe.joint_states[-1])
+        probe.spin_for(1.0)
+        sim_rate = (_stamp_ns(probe.joint_states[-1]) - sim_start) / NS / (
+            time.monotonic() - wall_start)
+    finally:
+        output = _stop_cleanly(motor)
+    assert ('lockstep: no command on /valve_a/command, /valve_b/command within 0.3 s '
+            '(lockstep_timeout) answering the state at t = 0.000000 s; carrying on with the '
+            'last command (valve_a = 0 m, valve_b = 0 m) until the controller answers') in output
+    assert 'lockstep resumed: /valve_a/command answered' in output
+    assert resumed_at >= NS
+    # In step again: one 10 ms period per answer, and answers come every 50 ms.
+    assert sim_rate < 0.5
+
+
+def test_recording_a_sim_time_run_stamps_messages_with_simulated_time(
+        ros_context, executor, tmp_path) -> None:
+    motor = _start_motor('-p', 'real_time_factor:=2.0')
+    try:
+        with recorder_running('-o', 'bag', '--use-sim-time', '--topics', '/joint_states',
+                              cwd=tmp_path) as stopped:
+            probe = Probe(ros_context, executor)
+            spin_until(executor, lambda: probe.joint_states
+                       and _stamp_ns(probe.joint_states[-1]) >= 3 * NS, 30.0,
+                       '3 s of simulated time')
+            wait_until(lambda: (tmp_path / 'bag').is_dir(), 10.0, 'the bag')
+    finally:
+        _stop_cleanly(motor)
+    assert stopped.code == 0, stopped.err
+    entry = read_bag(tmp_path / 'bag')['/joint_states']
+    received = np.array(entry['stamps'])
+    stamped = np.array([_stamp_ns(m) for m in entry['messages']])
+    assert len(received) > 100
+    assert np.all(np.diff(received) >= 0)
+    # Receive times on the simulated clock (which the recorder learns from /clock a
+    # little after each state), not the system clock's ~1.8e18 ns.
+    after_clock = received > 0                     # 0 until the first /clock arrived
+    assert after_clock.mean() > 0.9
+    offset = (received - stamped)[after_clock]
+    assert np.all(np.abs(offset) < 0.2 * NS), offset
+
+
+def test_a_controller_on_a_stopped_simulated_clock_still_stops_on_sigint(
+        ros_context, executor) -> None:
+    controller = NodeProcess('speed_controller', ['-p', 'use_sim_time:=true'])
+    node = Node('watcher', context=ros_context)
+    executor.add_node(node)
+    try:
+        spin_until(executor, lambda: node.count_publishers('valve_a/command') > 0
+                   or node.count_subscribers('joint_states') > 0, 30.0, 'the controller')
+    finally:
+        code, output = controller.stop(signal.SIGINT, timeout=5.0)
+    assert code == 0, output
