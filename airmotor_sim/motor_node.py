@@ -27,6 +27,7 @@ Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.ya
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -36,6 +37,8 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -48,7 +51,7 @@ from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
 from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec
-from airmotor_sim.ros_support import declare_from_spec, run_node
+from airmotor_sim.ros_support import declare_from_spec, low_overhead_executor, run_node
 
 NODE_NAME = 'air_motor'
 
@@ -69,7 +72,8 @@ CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        durability=DurabilityPolicy.VOLATILE)
 #: Lockstep: until the controller has answered once, the state waiting for an answer
 #: is published again this often (s of wall time), because a controller whose
-#: subscription was still being matched may have missed it.
+#: subscription was still being matched may have missed it (a controller answers a
+#: stamp once, so a repeat it has seen gets no second answer).
 LOCKSTEP_RESEND_PERIOD = 0.1
 #: Lockstep: longest start-up wait (s) for a controller in the graph (discovery of a
 #: process started at the same time takes about a second here), and its poll period.
@@ -131,8 +135,11 @@ class MotorNode(Node):
         self._clock_publisher = (self.create_publisher(Clock, '/clock', CLOCK_QOS)
                        if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
-        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
-                                                    self._publish_diagnostics)
+        # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
+        # the EventsExecutor's timers do not follow /clock).
+        self._diagnostics_timer = self.create_timer(
+            DIAGNOSTICS_PERIOD, self._publish_diagnostics,
+            clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self._startup_summary())
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
@@ -213,7 +220,24 @@ class MotorNode(Node):
             if not self._runtime.awaiting_answer:
                 self._answered.notify_all()
 
+    def _set_priority(self) -> None:
+        """Put the physics thread on SCHED_FIFO at ``physics_priority`` (if not 0)."""
+        priority = self._config.physics_priority
+        if priority == 0:
+            return
+        try:
+            # pid 0: the calling thread (Linux schedules threads one by one).
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (PermissionError, AttributeError) as exc:
+            self.get_logger().warning(
+                f'physics_priority = {priority}: SCHED_FIFO refused ({exc}); the physics '
+                'thread runs on normal scheduling (allow it with CAP_SYS_NICE or an rtprio '
+                'limit in /etc/security/limits.conf)')
+        else:
+            self.get_logger().info(f'physics thread on SCHED_FIFO, priority {priority}')
+
     def _run_physics(self) -> None:
+        self._set_priority()
         pacer = Pacer()
         catch_up = 0.0 if self._clock_publisher is None else SIMULATED_CATCH_UP
         try:
@@ -342,7 +366,7 @@ def main(args: Sequence[str] | None = None) -> int:
     int
         0 after a clean stop, 2 for an invalid parameter or params file (one error line).
     """
-    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args)
+    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, low_overhead_executor)
 
 
 if __name__ == '__main__':

@@ -26,6 +26,11 @@ Rules:
 - ``lockstep`` (read-only) needs ``publish_clock``: simulated time waits for the
   controller, so it cannot be the wall clock.
 - ``lockstep_timeout`` > 0 s of wall time.
+- ``physics_priority`` (read-only) in [0, 99]: 0 leaves the physics thread on normal
+  scheduling; 1 to 99 asks for SCHED_FIFO at that priority, as ros2_control's
+  ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
+  node says so once and runs on normal scheduling). Not with ``real_time_factor`` 0: a
+  real-time thread that never sleeps would starve the other programs of its core.
 """
 
 from __future__ import annotations
@@ -62,6 +67,9 @@ _SPECS = (
     ParamSpec('lockstep_timeout', float, 's',
               'wall time to wait for the answer in lockstep before carrying on with the last '
               'command', low=0.0, low_open=True),
+    ParamSpec('physics_priority', int, '',
+              'SCHED_FIFO priority of the physics thread, 1-99 (0: normal scheduling)',
+              low=0, high=99, read_only=True),
 )
 
 #: Specification of every parameter of motor_node that is not a model parameter.
@@ -88,6 +96,7 @@ class NodeConfig:
     real_time_factor: float = 1.0
     lockstep: bool = False
     lockstep_timeout: float = 1.0
+    physics_priority: int = 0
 
     @property
     def physics_period(self) -> float:
@@ -121,6 +130,11 @@ class NodeConfig:
             raise ParameterError('real_time_factor', checked.real_time_factor,
                                  'must be 1 unless publish_clock is true (the stamps follow the '
                                  'node clock)')
+        if checked.physics_priority > 0 and checked.real_time_factor == 0.0:
+            raise ParameterError('real_time_factor', checked.real_time_factor,
+                                 f'must be > 0 with physics_priority = '
+                                 f'{checked.physics_priority} (a SCHED_FIFO thread running '
+                                 'as fast as possible would starve its core)')
         if checked.lockstep and not checked.publish_clock:
             raise ParameterError('lockstep', checked.lockstep,
                                  'needs publish_clock true (lockstep runs on simulated time)')

@@ -6,7 +6,9 @@
   line or a params file gives the spec's message, naming parameter, value and rule;
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
-  exit code 0 and a bad parameter into one error line and exit code 2.
+  exit code 0 and a bad parameter into one error line and exit code 2;
+- :func:`low_overhead_executor` is rclpy's C++ EventsExecutor, for a node whose
+  executor must leave the GIL to another thread as much as it can.
 
 No node imports another: both nodes use these.
 """
@@ -22,7 +24,7 @@ from typing import Any, Callable, Collection, Sequence
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -158,17 +160,43 @@ def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> li
     return warnings
 
 
+def low_overhead_executor() -> Executor:
+    """Return rclpy's EventsExecutor, or a SingleThreadedExecutor where rclpy has none.
+
+    The EventsExecutor (``rclpy.experimental``, in Jazzy since rclpy 7.1) waits and
+    dispatches in C++ and holds the GIL only for the callbacks themselves; the
+    SingleThreadedExecutor rebuilds its wait set in Python for every callback, which
+    here costs several hundred microseconds of GIL per message. Its timers do not
+    follow ``/clock`` (ros2/rclcpp#2457): use it only for nodes whose timers are on
+    the steady clock.
+
+    Returns
+    -------
+    Executor
+        A new executor on the default context.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:                      # an rclpy older than 7.1
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
-             args: Sequence[str] | None = None) -> int:
+             args: Sequence[str] | None = None,
+             executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
     """Start, spin and stop a node: the body of its ``main()``.
 
-    SIGTERM, like SIGINT, raises KeyboardInterrupt in the main thread. rclpy's own
-    handlers are not installed: they shut the context down from another thread, and an
-    executor caught between its check of the context and building its wait set then
-    raises RCLError (or a callback fails to publish) instead of stopping cleanly. A
-    Python signal handler runs only when the main thread leaves the executor's wait, so
-    the wait is bounded by :data:`SIGNAL_POLL_PERIOD`: a node on simulated time whose
-    ``/clock`` has stopped has no timer that would wake it.
+    SIGINT and SIGTERM only set a stop request, which the spin loop checks after every
+    ``spin_once``. rclpy's own handlers are not installed: they shut the context down
+    from another thread, and an executor caught between its check of the context and
+    building its wait set then raises RCLError (or a callback fails to publish) instead
+    of stopping cleanly. Nor does the handler raise KeyboardInterrupt: raised inside a
+    callback that the EventsExecutor called from C++, it comes out of ``spin_once`` as
+    a pybind11 RuntimeError. A Python signal handler runs only when the main thread
+    leaves the executor's wait, so the wait is bounded by :data:`SIGNAL_POLL_PERIOD`:
+    a node on simulated time whose ``/clock`` has stopped has no timer that would wake
+    it.
 
     Parameters
     ----------
@@ -181,6 +209,8 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
         Names of its parameters (to point out misspelt ones in a params file).
     args : sequence of str, optional
         Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+    executor_factory : callable, optional
+        Builds the executor that spins the node (after ``rclpy.init``).
 
     Returns
     -------
@@ -190,7 +220,11 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
     """
     argv = list(sys.argv if args is None else args)
     logger = rclpy.logging.get_logger(node_name)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    stop_requests: list[int] = []
+
+    def request_stop(signum: int, _frame: object) -> None:
+        stop_requests.append(signum)
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         for path in params_files(argv):
@@ -198,9 +232,9 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
                 logger.warning(warning)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = executor_factory()
         executor.add_node(node)
-        while True:
+        while not stop_requests:
             executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
     except ParameterError as exc:
         logger.error(str(exc))
@@ -208,10 +242,12 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
     except _rclpy.RCLError as exc:           # rclpy.init rejected the arguments
         logger.error(str(exc).splitlines()[0])
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return 0

@@ -13,9 +13,9 @@ names, so namespaces and remapping work):
 The timer runs on the node clock, so with ``use_sim_time: true`` it follows ``/clock``
 (motor_node's simulated clock with ``publish_clock``). With ``lockstep: true`` there is
 no timer: each joint_states with a new stamp is answered at once with one control
-sample, its stamp as the time, and a repeated stamp (motor_node publishing a state
-again while it waits for its first answer) with the same command again, without a new
-sample; see ``docs/sim_time.md``.
+sample, its stamp as the time; a stamp already answered (motor_node publishing a state
+again while it waits for its first answer) is not answered again, so that the motor
+never takes a second answer for the next state; see ``docs/sim_time.md``.
 
 Parameters (:data:`airmotor_sim.speed_control.CONTROLLER_SPECS`) are declared with
 descriptors and validated before they are set; gains change at run time without a bump
@@ -93,9 +93,8 @@ class SpeedController(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._timer = (None if config.lockstep
                        else self.create_timer(1.0 / config.control_rate, self._on_tick))
-        # Lockstep: the stamp (ns) of the last joint_states answered, and the answer.
+        # Lockstep: the stamp (ns) of the last joint_states answered.
         self._answered_stamp: int | None = None
-        self._answer = Float64(data=0.0), Float64(data=0.0)
         self._last_tick: float | None = None
         self._status = NO_FEEDBACK
         self._had_feedback = False
@@ -162,12 +161,9 @@ class SpeedController(Node):
                                       throttle_duration_sec=WARNING_THROTTLE)
 
     def _answer_state(self, message: JointState, speed: float) -> None:
-        """Lockstep: one control sample per new stamp, the same answer for a repeated one."""
+        """Lockstep: one control sample, one answer, per new stamp; none for an old one."""
         stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
         if self._answered_stamp is not None and stamp <= self._answered_stamp:
-            if stamp == self._answered_stamp:
-                self._valve_a.publish(self._answer[0])
-                self._valve_b.publish(self._answer[1])
             return
         period = 1.0 / self._loop.config.control_rate
         if (self._answered_stamp is not None
@@ -204,9 +200,8 @@ class SpeedController(Node):
         for _ in range(periods - 1):
             self._loop.step(t)
         out = self._loop.step(t)
-        self._answer = Float64(data=out.valve_a), Float64(data=out.valve_b)
-        self._valve_a.publish(self._answer[0])
-        self._valve_b.publish(self._answer[1])
+        self._valve_a.publish(Float64(data=out.valve_a))
+        self._valve_b.publish(Float64(data=out.valve_b))
         if out.status == self._status:
             return
         config = self._loop.config

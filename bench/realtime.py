@@ -17,8 +17,9 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
   At the default 100 Hz publishing, this includes the wait for the next publication
   slot (up to 10 ms); the 1000 Hz row shows the latency of the loop itself.
 
-Rows: the defaults (N = 8), N = 16, publish_rate 1000 Hz, and four namespaced nodes at
-once (scaling on this 2-core machine). Targets: drift <= 1 ms over 60 s, CPU <= 25 % of
+Rows: the defaults (N = 8), N = 16, publish_rate 1000 Hz, physics_priority 50
+(SCHED_FIFO), and four namespaced nodes at once (scaling on this 2-core machine), at
+the defaults and with physics_priority 50. Targets: drift <= 1 ms over 60 s, CPU <= 25 % of
 a core, received rate within 1 % of publish_rate, command latency p99 <= 5 ms, four
 nodes with under 1 % late ticks.
 
@@ -53,6 +54,9 @@ from airmotor_sim.model import AirMotorModel, ValveCommand
 from airmotor_sim.params import MotorParams
 
 FORWARD = ValveCommand(0.002, -0.002)
+#: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs
+#: on normal scheduling and says so).
+PRIORITY = ['-p', 'physics_priority:=50']
 
 
 def start_motor(namespace: str, extra: list[str]) -> subprocess.Popen:
@@ -226,9 +230,9 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
             publish_rate, median, p99)
 
 
-def four_nodes(args) -> tuple:
+def four_nodes(label: str, extra: list[str], args) -> tuple:
     namespaces = [f'/motor{i}' for i in range(1, 5)]
-    motors = [start_motor(ns, []) for ns in namespaces]
+    motors = [start_motor(ns, extra) for ns in namespaces]
     probe = Probe(namespaces)
     results = []
     try:
@@ -247,7 +251,7 @@ def four_nodes(args) -> tuple:
         for motor in motors:
             stop(motor)
     worst = max(results, key=lambda r: r['late_fraction'])
-    return ('4 nodes, worst', 4, worst['late_fraction'], worst['p99_interval_ms'],
+    return (label, 4, worst['late_fraction'], worst['p99_interval_ms'],
             max(r['drift_ms'] for r in results), worst['window_s'],
             sum(r['cpu_share'] for r in results), 4 * physics_cpu_share(8),
             max(r['peak_rss_mib'] for r in results), min(r['received_hz'] for r in results),
@@ -265,7 +269,9 @@ def main() -> None:
         single('defaults (N = 8)', [], 8, 100.0, args),
         single('N = 16', ['-p', 'vanes:=16'], 16, 100.0, args),
         single('publish 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
-        four_nodes(args),
+        single('physics_priority 50', PRIORITY, 8, 100.0, args),
+        four_nodes('4 nodes, worst', [], args),
+        four_nodes('4 nodes, physics_priority 50, worst', PRIORITY, args),
     ]
     header = ('run', 'nodes', 'late_tick_fraction', 'tick_interval_p99_ms', 'drift_ms',
               'window_s', 'node_cpu_share', 'physics_only_cpu_share', 'peak_rss_MiB',

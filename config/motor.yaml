@@ -41,3 +41,4 @@
     real_time_factor: 1.0  # simulated s per wall-clock s with publish_clock; 0 = as fast as possible [1]
     lockstep: false  # with publish_clock: advance one publish period only after both valve commands answered the last joint_states (read-only)
     lockstep_timeout: 1.0  # wall time to wait for that answer before carrying on with the last command [s]
+    physics_priority: 0  # SCHED_FIFO priority 1-99 of the physics thread (needs CAP_SYS_NICE or an rtprio limit); 0 = normal scheduling (read-only)

@@ -86,10 +86,14 @@ class Probe:
         self._hold = None if valve_a is None else (valve_a, valve_b)
         self._repeat()
 
+    def publish(self, valve_a: float, valve_b: float) -> None:
+        """Publish one command on each valve topic."""
+        self._valve_a.publish(Float64(data=float(valve_a)))
+        self._valve_b.publish(Float64(data=float(valve_b)))
+
     def _repeat(self) -> None:
         if self._hold is not None:
-            self._valve_a.publish(Float64(data=float(self._hold[0])))
-            self._valve_b.publish(Float64(data=float(self._hold[1])))
+            self.publish(*self._hold)
 
     def wait_for_subscribers(self, timeout: float = 10.0) -> None:
         """Wait until the motor subscribes the valve topics (discovery done)."""

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 
-from node_harness import (Probe, dominant_frequency, shipped_config, start_motor_node,
-                          stamp_seconds, stop)
+from node_harness import (Probe, dominant_frequency, installed_executable, shipped_config,
+                          start_motor_node, stamp_seconds, stop)
 
 
 @pytest.fixture
@@ -86,3 +89,56 @@ def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
     assert rc == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and '[ERROR]' in lines[0] and message in lines[0], err
+
+
+def _fifo_permitted() -> bool:
+    """Whether this environment lets a process put a thread on SCHED_FIFO."""
+    probe = subprocess.run([sys.executable, '-c', 'import os; os.sched_setscheduler('
+                            '0, os.SCHED_FIFO, os.sched_param(50))'], capture_output=True)
+    return probe.returncode == 0
+
+
+def _fifo_threads(pid: int) -> list[int]:
+    threads = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            if os.sched_getscheduler(int(task.name)) == os.SCHED_FIFO:
+                threads.append(int(task.name))
+        except (ProcessLookupError, FileNotFoundError):
+            pass
+    return threads
+
+
+@pytest.mark.skipif(not _fifo_permitted(), reason='this environment does not allow SCHED_FIFO')
+def test_physics_priority_puts_the_physics_thread_on_sched_fifo(ros_context, executor) -> None:
+    process = start_motor_node('-p', 'physics_priority:=50')
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_samples(0.2, timeout=20.0)
+        threads = _fifo_threads(process.pid)
+        priorities = [os.sched_getparam(tid).sched_priority for tid in threads]
+    finally:
+        rc, out, err = stop(process, signal.SIGINT)
+    assert rc == 0, err
+    assert priorities == [50]                 # the physics thread only
+    assert 'physics thread on SCHED_FIFO, priority 50' in err
+
+
+def test_a_refused_physics_priority_is_reported_and_the_node_runs_on(
+        ros_context, executor) -> None:
+    # Without CAP_SYS_NICE (root) or with an rtprio limit of 0 (anyone else).
+    prefix = (['setpriv', '--bounding-set=-sys_nice'] if os.geteuid() == 0
+              else ['prlimit', '--rtprio=0'])
+    process = subprocess.Popen([*prefix, str(installed_executable()), '--ros-args', '-p',
+                                'physics_priority:=50'], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_samples(0.2, timeout=20.0)
+        threads = _fifo_threads(process.pid)
+    finally:
+        rc, out, err = stop(process, signal.SIGINT)
+    assert rc == 0, err
+    assert threads == []
+    assert ('physics_priority = 50: SCHED_FIFO refused ([Errno 1] Operation not permitted); '
+            'the physics thread runs on normal scheduling') in err

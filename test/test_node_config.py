@@ -69,6 +69,10 @@ def test_shipped_files_hold_both_parameter_sets(name: str, vanes: int) -> None:
     ({'publish_clock': 1}, "parameter 'publish_clock' = 1: must be true or false"),
     ({'publish_clock': True, 'lockstep': True, 'lockstep_timeout': 0.0},
      "parameter 'lockstep_timeout' = 0.0: must be a finite number > 0"),
+    ({'publish_clock': True, 'real_time_factor': 0.0, 'physics_priority': 50},
+     "parameter 'real_time_factor' = 0.0: must be > 0 with physics_priority = 50"),
+    ({'physics_priority': 100}, "parameter 'physics_priority' = 100: must be an integer >= 0 "
+                                "and <= 99"),
 ])
 def test_clock_settings_are_checked_together(changes: dict, message: str) -> None:
     with pytest.raises(ParameterError) as info:

@@ -7,14 +7,18 @@ setpoint from the test and records joint_states, valve_a/command and /diagnostic
 
 from __future__ import annotations
 
+import os
 import signal
+import time
 from typing import Iterator
 
+import numpy as np
 import pytest
 
 from airmotor_sim.closed_loop_ros import NodeProcess, Recorder, shipped_config, start_loop
 from airmotor_sim.node_config import NodeConfig
 from airmotor_sim.speed_control import ControllerConfig
+from node_harness import Probe, diagnostic_values, spin_until, stamp_seconds
 
 SETPOINT = 30.0         # rad/s
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -98,3 +102,94 @@ def test_motor_killed_the_controller_closes_its_output_after_feedback_timeout(lo
     assert 'Traceback' not in output
 
 
+
+
+@pytest.fixture
+def executor(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    yield executor
+    executor.shutdown()
+
+
+def test_a_command_flood_is_survived_and_the_last_command_wins(ros_context, executor) -> None:
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_subscribers(timeout=20.0)
+        probe.wait_for_samples(0.1, timeout=20.0)
+        # As fast as this process can publish (several kHz on each valve topic), for
+        # 3 s, alternating openings; then +2 mm / -2 mm at 20 Hz.
+        sent, start = 0, time.monotonic()
+        flood_start = stamp_seconds(probe.joint_states[-1])
+        while time.monotonic() - start < 3.0:
+            for value in (0.001, 0.003):
+                probe.publish(value, -0.002)
+            sent += 2
+            if sent % 50 == 0:
+                executor.spin_once(timeout_sec=0.0)
+        rate = sent / (time.monotonic() - start)
+        probe.hold(0.002, -0.002)               # then a controller's pace again
+        status = probe.latest_diagnostics(
+            lambda s: diagnostic_values(s)['valve_a [m]'] == '0.002', 10.0,
+            'the last command in /diagnostics')
+        flood_samples = [stamp_seconds(m) for m in probe.joint_states
+                         if stamp_seconds(m) >= flood_start]
+        speed = probe.mean_speed(0.5)
+    finally:
+        code, output = motor.stop(signal.SIGINT)
+    assert code == 0, output
+    assert 'Traceback' not in output
+    assert rate > 2000.0, f'the flood reached only {rate:.0f} commands/s per topic'
+    # The loop kept running and publishing through the flood.
+    assert max(np.diff(flood_samples)) < 0.25, 'joint_states stalled during the flood'
+    values = diagnostic_values(status)
+    assert values['valve_b [m]'] == '-0.002' and values['watchdog'] == 'ok'
+    assert speed > 20.0
+
+
+def test_a_recorder_killed_with_sigkill_leaves_what_it_flushed(
+        ros_context, executor, tmp_path) -> None:
+    from airmotor_sim.bag import recover
+    from airmotor_sim.recorder import FLUSH_PERIOD
+    from recording_helpers import read_bag, start_recorder, stop_process
+
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
+    recorder = start_recorder('-o', 'bag', '--topics', '/joint_states', cwd=tmp_path)
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_samples(0.1, timeout=20.0)
+
+        def flushed() -> int:
+            """The joint_states that a reader of the live bag finds in complete chunks."""
+            try:
+                return recover(tmp_path / 'bag', tmp_path / 'peek',
+                               overwrite=True).get('/joint_states', 0)
+            except ValueError:                  # no file yet, or not even its magic
+                return 0
+        deadline = time.monotonic() + 30.0
+        while flushed() < 300:                  # 3 s of joint_states flushed
+            assert time.monotonic() < deadline, 'timed out waiting for a flushed chunk'
+            probe.spin_for(0.2)
+        before = flushed()
+        killed_at = probe.now()
+        os.killpg(recorder.pid, signal.SIGKILL)
+        recorder.wait(timeout=10.0)
+        probe.spin_for(0.5)                     # the probe takes what it has been sent
+    finally:
+        stop_process(recorder)
+        motor.stop(signal.SIGINT)
+    assert not (tmp_path / 'bag' / 'metadata.yaml').exists()    # never closed
+    counts = recover(tmp_path / 'bag', tmp_path / 'recovered')
+    assert counts['/joint_states'] >= before
+    stamps = np.array([stamp_seconds(m) for m in
+                       read_bag(tmp_path / 'recovered')['/joint_states']['messages']])
+    # What was recovered has no holes: every state the probe received in that time.
+    received = np.array([stamp_seconds(m) for m in probe.joint_states])
+    overlap = received[(received >= max(stamps[0], received[0])) & (received <= stamps[-1])]
+    assert len(overlap) > 100
+    assert np.array_equal(stamps[stamps >= overlap[0]], overlap)
+    # And what was lost is the last unflushed second or so (at most two flush periods
+    # and a margin for a loaded machine).
+    assert killed_at - stamps[-1] < 2 * FLUSH_PERIOD + 1.0

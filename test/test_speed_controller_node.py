@@ -293,7 +293,7 @@ def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
     assert all(controller.has_parameter(name) for name in ControllerConfig().as_dict())
 
 
-def test_lockstep_answers_each_new_stamp_once_and_a_repeated_one_again(
+def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
         ros_context, capfd) -> None:
     from builtin_interfaces.msg import Time
 
@@ -321,17 +321,16 @@ def test_lockstep_answers_each_new_stamp_once_and_a_repeated_one_again(
         integral = controller.loop.pid.integral
         assert first[0] > 0.0 and first[1] == -first[0]
         state(0)                                       # the motor publishing it again
-        assert answered(2) == first
-        assert controller.loop.pid.integral == integral
         state(5_000_000)                               # the next period: a new sample
-        assert answered(3)[0] > first[0]
+        second = answered(2)
+        assert second[0] > first[0]
         assert controller.loop.pid.integral > integral
         state(20_000_000)                              # 15 ms after the last one
-        answered(4)
+        answered(3)
         deadline = time.monotonic() + 0.2              # 40 timer periods: no timer runs
         while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        assert len(motor.valve_a) == len(motor.valve_b) == 4
+        assert len(motor.valve_a) == len(motor.valve_b) == 3     # one answer per new stamp
     finally:
         executor.shutdown()
         motor.node.destroy_node()
