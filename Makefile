@@ -74,7 +74,9 @@ bench: build
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
 	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv && \
-	python -P bench/sim_time.py --output out/bench/sim_time.csv
+	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
+	python -P bench/flood.py --output out/bench/flood.csv && \
+	python -P bench/soak.py
 
 clean:
 	rm -rf build install log out

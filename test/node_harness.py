@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import subprocess
 import time
-from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -16,22 +14,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.closed_loop_ros import stop_process_group
+from airmotor_sim.closed_loop_ros import installed_executable, stop_process_group
 from airmotor_sim.motor_runtime import MAX_CATCH_UP
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Deep queues on the probe's side, so a slow test loop does not drop 1 kHz samples.
 DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def installed_executable() -> Path:
-    """Return the motor_node console script where ``ros2 run`` looks for it."""
-    return Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / 'motor_node'
-
-
-def shipped_config(name: str) -> Path:
-    """Return an installed parameter file of the package."""
-    return Path(get_package_share_directory('airmotor_sim')) / 'config' / name
 
 
 def stamp_seconds(message) -> float:
@@ -171,7 +159,7 @@ def dominant_frequency(stamps: Sequence[float], values: Sequence[float],
 
 def start_motor_node(*ros_args: str) -> subprocess.Popen:
     """Start the installed executable in its own process group, output captured."""
-    return subprocess.Popen([str(installed_executable()), '--ros-args', *ros_args],
+    return subprocess.Popen([str(installed_executable('motor_node')), '--ros-args', *ros_args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 

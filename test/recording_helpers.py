@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import os
 import signal
 import subprocess
 import time
@@ -14,16 +13,7 @@ from typing import Callable, Iterator
 
 import yaml
 
-from airmotor_sim.closed_loop_ros import stop_process_group
-
-
-def installed_executable(name: str) -> Path:
-    """Return the console script ``name`` of the installed package (where ros2 run looks)."""
-    from ament_index_python.packages import get_package_prefix
-
-    path = Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / name
-    assert path.is_file() and os.access(path, os.X_OK), f'{path} is not an installed executable'
-    return path
+from airmotor_sim.closed_loop_ros import installed_executable, stop_process_group
 
 
 def start_recorder(*args: str, cwd: Path) -> subprocess.Popen:

@@ -12,12 +12,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
+from airmotor_sim.closed_loop_ros import shipped_config
 from airmotor_sim.model import ValveCommand
 from airmotor_sim.motor_node import MotorNode
 from airmotor_sim.params import MotorParams, ParameterError, read_params_file
 from airmotor_sim.simulate import simulate, summarize
-from node_harness import (Probe, diagnostic_values, installed_executable, shipped_config,
-                          spin_until, stamp_seconds)
+from node_harness import (Probe, diagnostic_values, installed_executable, spin_until,
+                          stamp_seconds)
 
 FORWARD = (0.002, -0.002)
 REVERSE = (-0.002, 0.002)
@@ -191,6 +192,6 @@ def test_optional_initial_pressures_are_declared_unset_and_take_integers(ros_con
 
 
 def test_ros2_run_finds_the_executable() -> None:
-    executable = installed_executable()
+    executable = installed_executable('motor_node')
     assert executable.is_file() and os.access(executable, os.X_OK)
     assert shipped_config('motor.yaml').is_file()

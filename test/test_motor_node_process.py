@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 
-from node_harness import (Probe, dominant_frequency, installed_executable, shipped_config,
-                          start_motor_node, stamp_seconds, stop)
+from airmotor_sim.closed_loop_ros import shipped_config
+from node_harness import (Probe, dominant_frequency, installed_executable, start_motor_node,
+                          stamp_seconds, stop)
 
 
 @pytest.fixture
@@ -129,7 +130,7 @@ def test_a_refused_physics_priority_is_reported_and_the_node_runs_on(
     # Without CAP_SYS_NICE (root) or with an rtprio limit of 0 (anyone else).
     prefix = (['setpriv', '--bounding-set=-sys_nice'] if os.geteuid() == 0
               else ['prlimit', '--rtprio=0'])
-    process = subprocess.Popen([*prefix, str(installed_executable()), '--ros-args', '-p',
+    process = subprocess.Popen([*prefix, str(installed_executable('motor_node')), '--ros-args', '-p',
                                 'physics_priority:=50'], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:

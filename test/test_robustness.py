@@ -18,7 +18,7 @@ import pytest
 from airmotor_sim.closed_loop_ros import NodeProcess, Recorder, shipped_config, start_loop
 from airmotor_sim.node_config import NodeConfig
 from airmotor_sim.speed_control import ControllerConfig
-from node_harness import Probe, diagnostic_values, spin_until, stamp_seconds
+from node_harness import Probe, diagnostic_values, stamp_seconds
 
 SETPOINT = 30.0         # rad/s
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s

@@ -13,8 +13,8 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
 from airmotor_sim.closed_loop import TARGETS, step_figures
-from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep
-from node_harness import Probe, diagnostic_values, shipped_config, spin_until
+from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep, shipped_config
+from node_harness import Probe, diagnostic_values, spin_until
 from recording_helpers import read_bag, recorder_running, wait_until
 
 NS = 1_000_000_000
