@@ -217,7 +217,7 @@ class MotorNode(Node):
         with self._answered:
             self._runtime.receive(which, message.data, self._now_ns())
             self._log_events()
-            if not self._runtime.awaiting_answer:
+            if self._config.lockstep and not self._runtime.awaiting_answer:
                 self._answered.notify_all()
 
     def _set_priority(self) -> None:
