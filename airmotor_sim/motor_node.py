@@ -20,7 +20,9 @@ node-clock time, or with ``publish_clock`` by one period of the node's simulated
 controller's answer). An rclpy timer at 1 kHz costs about a quarter of a core in
 executor overhead alone, the sleep a few per cent. Subscriptions, the service,
 parameter changes and diagnostics stay on the executor; one lock serialises their
-access to the runtime. See ``docs/sim_time.md`` for the simulated clock.
+access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor, which holds
+the GIL only while a callback runs (:func:`airmotor_sim.ros_support.low_overhead_executor`).
+See ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
 """

@@ -25,6 +25,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -161,9 +162,9 @@ def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> li
 
 
 def low_overhead_executor() -> Executor:
-    """Return rclpy's EventsExecutor, or a SingleThreadedExecutor where rclpy has none.
+    """Return rclpy's EventsExecutor.
 
-    The EventsExecutor (``rclpy.experimental``, in Jazzy since rclpy 7.1) waits and
+    The EventsExecutor (``rclpy.experimental``, in Jazzy's rclpy 7.1) waits and
     dispatches in C++ and holds the GIL only for the callbacks themselves; the
     SingleThreadedExecutor rebuilds its wait set in Python for every callback, which
     here costs several hundred microseconds of GIL per message. Its timers do not
@@ -175,10 +176,6 @@ def low_overhead_executor() -> Executor:
     Executor
         A new executor on the default context.
     """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:                      # an rclpy older than 7.1
-        return SingleThreadedExecutor()
     return EventsExecutor()
 
 

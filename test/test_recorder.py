@@ -176,7 +176,9 @@ def test_sigterm_namespace_and_discovered_latched_topic(tmp_path: Path, ros_cont
                    and temperature.get_subscription_count() == 1, 30.0,
                    'the recorder to subscribe to /m1/joint_states and /lab/temperature')
         joints.publish(_message('JointState', 0.0, node))
-        _wait_acked([joints])
+        # Matched on the writer's side is not yet received: the late-joining reader
+        # fetches 21.5 from the writer's history, which 22.0 would replace (depth 1).
+        _wait_acked([joints, temperature])
         for i in range(1, 5):
             joints.publish(_message('JointState', float(i), node))
         temperature.publish(Temperature(temperature=22.0))
