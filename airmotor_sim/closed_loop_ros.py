@@ -17,9 +17,10 @@ import signal
 import subprocess
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
@@ -28,6 +29,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -116,6 +118,37 @@ class NodeProcess:
             self._output = self._log.read()
             self._log.close()
         return self.process.returncode, self._output
+
+
+@contextmanager
+def stopped_afterwards(processes: list[NodeProcess]) -> Iterator[dict[str, str]]:
+    """Stop every process in ``processes`` after the block, checking how each ended.
+
+    The list is read when the block ends, so processes started in it count too.
+
+    Yields
+    ------
+    dict of str to str
+        Filled after the block: what each process printed, by name.
+
+    Raises
+    ------
+    RuntimeError
+        For a TimeoutError in the block, or a process that does not stop with exit code
+        0, with what the processes printed.
+    """
+    outputs: dict[str, str] = {}
+    try:
+        yield outputs
+    except TimeoutError as exc:
+        printed = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
+        raise RuntimeError(f'{exc}\n' + '\n'.join(printed)) from None
+    finally:
+        stopped = [(p.name, *p.stop()) for p in processes]
+    for name, code, output in stopped:
+        if code != 0:
+            raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
+        outputs[name] = output
 
 
 class Recorder:
@@ -303,25 +336,19 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
     processes = start_loop(motor_args=['-p', f'vanes:={vanes}', *motor_args],
                            controller_args=controller_args)
     recorder = Recorder(context, use_sim_time=use_sim_time)
-    try:
-        recorder.wait_for_loop()
-        start = recorder.now()
-        for event in scenario.events:
-            recorder.spin_until(lambda: recorder.now() - start >= event.time, event.time + 10.0,
-                                f'the event at {event.time:g} s')
-            recorder.set_inputs(event.setpoint, event.load_torque)
-        recorder.spin_until(lambda: recorder.samples[-1][0] - start >= scenario.duration,
-                            scenario.duration + 10.0, 'the end of the scenario')
-        result = recorder.result(start, vanes, scenario), recorder.diagnostics
-    except TimeoutError as exc:
-        outputs = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
-        raise RuntimeError(f'{exc}\n' + '\n'.join(outputs)) from None
-    finally:
-        recorder.destroy()
-        stopped = [(p.name, *p.stop()) for p in processes]
-    for name, code, output in stopped:
-        if code != 0:
-            raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
+    with stopped_afterwards(list(processes)):
+        try:
+            recorder.wait_for_loop()
+            start = recorder.now()
+            for event in scenario.events:
+                recorder.spin_until(lambda: recorder.now() - start >= event.time,
+                                    event.time + 10.0, f'the event at {event.time:g} s')
+                recorder.set_inputs(event.setpoint, event.load_torque)
+            recorder.spin_until(lambda: recorder.samples[-1][0] - start >= scenario.duration,
+                                scenario.duration + 10.0, 'the end of the scenario')
+            result = recorder.result(start, vanes, scenario), recorder.diagnostics
+        finally:
+            recorder.destroy()
     return result
 
 
@@ -396,7 +423,7 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
     arrivals: list[float] = []
 
     def on_state(message: JointState) -> None:
-        stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
         if not states or stamp > states[-1][0]:
             states.append((stamp, message.position[0], message.velocity[0], message.effort[0]))
             arrivals.append(time.monotonic())
@@ -408,30 +435,23 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
     processes = [motor]
     end = round(duration * 1e9)
     deadline = time.monotonic() + timeout
-    try:
-        while subscription.get_publisher_count() == 0:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:g} s waiting for motor_node')
-            executor.spin_once(timeout_sec=0.01)
-        processes.append(NodeProcess('speed_controller', [
-            '--params-file', str(shipped_config('speed_controller.yaml')),
-            '-p', 'lockstep:=true', '-p', f'setpoint:={setpoint!r}',
-            '-p', f'control_rate:={rate!r}']))
-        while not states or states[-1][0] < end:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:g} s waiting for {duration:g} s '
-                                   f'of lockstep joint_states (got {len(states)})')
-            executor.spin_once(timeout_sec=0.01)
-    except TimeoutError as exc:
-        outputs = [f'--- {p.name} ---\n{p.stop()[1]}' for p in processes]
-        raise RuntimeError(f'{exc}\n' + '\n'.join(outputs)) from None
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        stopped = [(p.name, *p.stop()) for p in processes]
-    for name, code, output in stopped:
-        if code != 0:
-            raise RuntimeError(f'{name} stopped with exit code {code}:\n{output}')
+    with stopped_afterwards(processes) as outputs:
+        try:
+            while subscription.get_publisher_count() == 0:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'timed out after {timeout:g} s waiting for motor_node')
+                executor.spin_once(timeout_sec=0.01)
+            processes.append(NodeProcess('speed_controller', [
+                '--params-file', str(shipped_config('speed_controller.yaml')),
+                '-p', 'lockstep:=true', '-p', f'setpoint:={setpoint!r}',
+                '-p', f'control_rate:={rate!r}']))
+            while not states or states[-1][0] < end:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'timed out after {timeout:g} s waiting for {duration:g} '
+                                       f's of lockstep joint_states (got {len(states)})')
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
     kept = [s for s in states if s[0] <= end]
-    return LockstepRun(kept, arrivals[len(kept) - 1] - arrivals[0],
-                       {name: output for name, _, output in stopped})
+    return LockstepRun(kept, arrivals[len(kept) - 1] - arrivals[0], outputs)

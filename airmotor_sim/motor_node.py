@@ -20,9 +20,8 @@ node-clock time, or with ``publish_clock`` by one period of the node's simulated
 controller's answer). An rclpy timer at 1 kHz costs about a quarter of a core in
 executor overhead alone, the sleep a few per cent. Subscriptions, the service,
 parameter changes and diagnostics stay on the executor; one lock serialises their
-access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor, which holds
-the GIL only while a callback runs (:func:`airmotor_sim.ros_support.low_overhead_executor`).
-See ``docs/sim_time.md`` for the simulated clock.
+access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
+:func:`main`). See ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
 """
@@ -41,6 +40,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -53,7 +53,7 @@ from airmotor_sim.motor_runtime import Input, MotorRuntime, Sample
 from airmotor_sim.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, ParamSpec
-from airmotor_sim.ros_support import declare_from_spec, low_overhead_executor, run_node
+from airmotor_sim.ros_support import declare_from_spec, run_node
 
 NODE_NAME = 'air_motor'
 
@@ -108,7 +108,6 @@ class MotorNode(Node):
         # Notified when a valve command arrives (the lockstep answer) and at shutdown.
         self._answered = threading.Condition(self._lock)
         self._answered_once = False
-        self._last_sample: Sample | None = None
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         try:
@@ -261,12 +260,11 @@ class MotorNode(Node):
     def _on_tick(self) -> None:
         with self._lock:
             if self._clock_publisher is None:
-                sample = self._runtime.tick(self._now_ns())
+                sample = self._runtime.tick(self.get_clock().now().nanoseconds)
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
         if sample is not None:
-            self._last_sample = sample
             self._publish(sample)
         if self._clock_publisher is not None:
             self._clock_publisher.publish(Clock(clock=_stamp(self._runtime.clock_ns)))
@@ -314,9 +312,10 @@ class MotorNode(Node):
                     return
                 if self._answered_once:
                     self._answered.wait(remaining)
-                elif not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD)):
-                    if self._runtime.awaiting_answer and self._last_sample is not None:
-                        self._publish(self._last_sample)
+                elif (not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD))
+                      and self._runtime.awaiting_answer):
+                    # No tick since: the runtime's state is the one that was published.
+                    self._publish(self._runtime.sample(self._runtime.clock_ns))
             if not self._stop.is_set():
                 self._answered_once = True
 
@@ -367,8 +366,17 @@ def main(args: Sequence[str] | None = None) -> int:
     -------
     int
         0 after a clean stop, 2 for an invalid parameter or params file (one error line).
+
+    Notes
+    -----
+    The EventsExecutor (``rclpy.experimental``, Jazzy's rclpy 7.1) waits and dispatches
+    in C++ and holds the GIL only while a callback runs, so the physics thread gets it
+    back sooner; the SingleThreadedExecutor rebuilds its wait set in Python for every
+    callback, several hundred microseconds of GIL per message here. Its timers do not
+    follow ``/clock`` (ros2/rclcpp#2457), which is why the node's only timer is on the
+    steady clock.
     """
-    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, low_overhead_executor)
+    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
 
 
 if __name__ == '__main__':

@@ -163,6 +163,19 @@ class LoopStats:
     recent_intervals: deque = field(default_factory=lambda: deque(maxlen=INTERVAL_WINDOW))
 
 
+@dataclass(frozen=True)
+class _Mark:
+    """The counters at a diagnostics report, to take the next report's rates from."""
+
+    clock_ns: int           # node (or simulated) clock
+    ticks: int
+    publications: int
+    supplied: float         # air supplied, kg
+    dropped: float          # dropped time, s
+    simulated: float        # simulated time, s
+    wall_ns: int            # monotonic wall clock
+
+
 @dataclass
 class _Throttle:
     last_ns: int | None = None
@@ -227,9 +240,7 @@ class MotorRuntime:
         # Air drawn and exhausted before the last reset, in kg (the state's counters
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
-        # (time ns, ticks, publications, air supplied, dropped time, simulated time,
-        # wall time ns) at the last report.
-        self._report_mark: tuple[int, int, int, float, float, float, int] | None = None
+        self._report_mark: _Mark | None = None
 
     # Inputs -------------------------------------------------------------------------
 
@@ -541,10 +552,10 @@ class MotorRuntime:
         events, self._events = self._events, []
         return events
 
-    def _mark(self, now_ns: int) -> tuple[int, int, int, float, float, float, int]:
+    def _mark(self, now_ns: int) -> _Mark:
         stats = self.stats
-        return (now_ns, stats.ticks, stats.publications, self.air_consumed()[0], stats.dropped,
-                self.state.t, self._wall_clock())
+        return _Mark(now_ns, stats.ticks, stats.publications, self.air_consumed()[0],
+                     stats.dropped, self.state.t, self._wall_clock())
 
     def diagnostics(self, now_ns: int) -> Diagnostics:
         """Summarise the loop and the motor since the previous call.
@@ -566,9 +577,9 @@ class MotorRuntime:
         supplied, exhausted = self.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
-        window = (now_ns - mark[0]) / _NS
-        wall_window = (now_mark[6] - mark[6]) / _NS
-        achieved = (self.state.t - mark[5]) / wall_window if wall_window > 0 else math.nan
+        window = (now_ns - mark.clock_ns) / _NS
+        wall_window = (now_mark.wall_ns - mark.wall_ns) / _NS
+        achieved = (self.state.t - mark.simulated) / wall_window if wall_window > 0 else math.nan
 
         def rate(count: float) -> str:
             return f'{count / window:.1f}' if window > 0 else 'n/a'
@@ -599,9 +610,9 @@ class MotorRuntime:
             ('real time factor setting', (f'{config.real_time_factor:g}'
                                           if config.real_time_factor else '0 (as fast as possible)')),
             ('lockstep', lockstep),
-            ('physics rate [Hz]', rate(stats.ticks - mark[1])),
+            ('physics rate [Hz]', rate(stats.ticks - mark.ticks)),
             ('physics rate setting [Hz]', f'{self.config.physics_rate:g}'),
-            ('publish rate [Hz]', rate(stats.publications - mark[2])),
+            ('publish rate [Hz]', rate(stats.publications - mark.publications)),
             ('publish rate setting [Hz]', f'{self.config.publish_rate:g}'),
             ('ticks', str(stats.ticks)),
             ('late ticks', str(stats.late_ticks)),
@@ -627,7 +638,7 @@ class MotorRuntime:
             ('mass flow B [kg/s]', f'{out.mdot_b:.6e}'),
             ('air supplied [kg]', f'{supplied:.6e}'),
             ('air exhausted [kg]', f'{exhausted:.6e}'),
-            ('air consumption [kg/s]', (f'{(supplied - mark[3]) / window:.6e}'
+            ('air consumption [kg/s]', (f'{(supplied - mark.supplied) / window:.6e}'
                                         if window > 0 else 'n/a')),
             ('non-finite recoveries', str(self.recoveries)),
         ]
@@ -639,9 +650,9 @@ class MotorRuntime:
             level, message = Level.ERROR, f'recovered from a non-finite state: {self._fault}'
         elif self._watchdog_tripped:
             level, message = Level.WARN, 'watchdog: no valve command, valves closed'
-        elif stats.dropped > mark[4]:
+        elif stats.dropped > mark.dropped:
             level, message = Level.WARN, (f'fell behind the clock: dropped '
-                                          f'{stats.dropped - mark[4]:.3f} s')
+                                          f'{stats.dropped - mark.dropped:.3f} s')
         elif (config.publish_clock and not config.lockstep and config.real_time_factor > 0.0
               and achieved < SLOW_FACTOR * config.real_time_factor):
             level, message = Level.WARN, (f'slower than real_time_factor = '

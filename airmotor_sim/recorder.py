@@ -55,6 +55,7 @@ from airmotor_sim.bag import (
     plan_topics,
     requested_qos,
 )
+from airmotor_sim.ros_support import SIGNAL_POLL_PERIOD, stop_on_signals
 
 #: Period of the ROS graph check (new topics to discover, publishers with other QoS).
 GRAPH_POLL_PERIOD = 0.2
@@ -256,14 +257,14 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f'record: error: {exc}', file=sys.stderr)
         return 1
 
-    stop_signal: list[int] = []
-
-    def request_stop(signum: int, _frame: object) -> None:
-        stop_signal.append(signum)
-
     # rclpy's own handlers would shut the context down at once; ours only ask the loop to
     # stop, so that the messages already received can still be taken and written.
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    with stop_on_signals() as stop_signal:
+        return _record(bag, options, argv, stop_signal)
+
+
+def _record(bag: BagWriter, options: argparse.Namespace, argv: list[str],
+            stop_signal: list[int]) -> int:
     node = None
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -279,7 +280,7 @@ def main(args: Sequence[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop_signal and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
         node.drain(executor)
         counts = bag.counts
         node.get_logger().info(
@@ -290,8 +291,6 @@ def main(args: Sequence[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
     return 0
 
 

@@ -7,8 +7,8 @@
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
   exit code 0 and a bad parameter into one error line and exit code 2;
-- :func:`low_overhead_executor` is rclpy's C++ EventsExecutor, for a node whose
-  executor must leave the GIL to another thread as much as it can.
+- :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
+  nodes' ``main()`` and ``record``).
 
 No node imports another: both nodes use these.
 """
@@ -19,13 +19,13 @@ import difflib
 import math
 import signal
 import sys
-from typing import Any, Callable, Collection, Sequence
+from contextlib import contextmanager
+from typing import Any, Callable, Collection, Iterator, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -161,22 +161,34 @@ def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> li
     return warnings
 
 
-def low_overhead_executor() -> Executor:
-    """Return rclpy's EventsExecutor.
+@contextmanager
+def stop_on_signals() -> Iterator[list[int]]:
+    """For the ``with`` block, let SIGINT and SIGTERM only record a stop request.
 
-    The EventsExecutor (``rclpy.experimental``, in Jazzy's rclpy 7.1) waits and
-    dispatches in C++ and holds the GIL only for the callbacks themselves; the
-    SingleThreadedExecutor rebuilds its wait set in Python for every callback, which
-    here costs several hundred microseconds of GIL per message. Its timers do not
-    follow ``/clock`` (ros2/rclcpp#2457): use it only for nodes whose timers are on
-    the steady clock.
+    The signal numbers are appended to the yielded list, which the spin loop checks;
+    the previous handlers come back at the end of the block. rclpy's own handlers shut
+    the context down from another thread, and an executor caught between its check of
+    the context and building its wait set then raises RCLError (or a callback fails to
+    publish) instead of stopping cleanly; a KeyboardInterrupt raised inside a callback
+    that the EventsExecutor called from C++ comes out of ``spin_once`` as a pybind11
+    RuntimeError. A Python handler runs only when the main thread leaves the executor's
+    wait: bound the wait (:data:`SIGNAL_POLL_PERIOD`).
 
-    Returns
-    -------
-    Executor
-        A new executor on the default context.
+    Yields
+    ------
+    list of int
+        The signals received so far.
     """
-    return EventsExecutor()
+    requests: list[int] = []
+
+    def request_stop(signum: int, _frame: object) -> None:
+        requests.append(signum)
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield requests
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
@@ -184,16 +196,10 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
              executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
     """Start, spin and stop a node: the body of its ``main()``.
 
-    SIGINT and SIGTERM only set a stop request, which the spin loop checks after every
-    ``spin_once``. rclpy's own handlers are not installed: they shut the context down
-    from another thread, and an executor caught between its check of the context and
-    building its wait set then raises RCLError (or a callback fails to publish) instead
-    of stopping cleanly. Nor does the handler raise KeyboardInterrupt: raised inside a
-    callback that the EventsExecutor called from C++, it comes out of ``spin_once`` as
-    a pybind11 RuntimeError. A Python signal handler runs only when the main thread
-    leaves the executor's wait, so the wait is bounded by :data:`SIGNAL_POLL_PERIOD`:
-    a node on simulated time whose ``/clock`` has stopped has no timer that would wake
-    it.
+    SIGINT and SIGTERM only set a stop request (:func:`stop_on_signals`), which the
+    spin loop checks after every ``spin_once``; rclpy's own handlers are not installed.
+    The wait is bounded by :data:`SIGNAL_POLL_PERIOD`: a node on simulated time whose
+    ``/clock`` has stopped has no timer that would wake it.
 
     Parameters
     ----------
@@ -216,12 +222,14 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
         file (one error line).
     """
     argv = list(sys.argv if args is None else args)
-    logger = rclpy.logging.get_logger(node_name)
-    stop_requests: list[int] = []
+    with stop_on_signals() as stop_requests:
+        return _spin_node(factory, node_name, known, argv, executor_factory, stop_requests)
 
-    def request_stop(signum: int, _frame: object) -> None:
-        stop_requests.append(signum)
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+
+def _spin_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
+               argv: list[str], executor_factory: Callable[[], Executor],
+               stop_requests: list[int]) -> int:
+    logger = rclpy.logging.get_logger(node_name)
     node = None
     try:
         for path in params_files(argv):
@@ -245,6 +253,4 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
     return 0

@@ -34,6 +34,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -131,7 +132,7 @@ class SpeedController(Node):
         self._loop.configure(config)
         if any(p.name == 'setpoint' for p in parameters):
             self._loop.set_setpoint(config.setpoint)
-        if self._timer is not None and config.control_rate != old.control_rate:
+        if not config.lockstep and config.control_rate != old.control_rate:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
 
@@ -151,20 +152,27 @@ class SpeedController(Node):
                 f'joint_states without a velocity for {name!r}: ignored',
                 throttle_duration_sec=WARNING_THROTTLE)
             return
-        if self._timer is None:
-            self._answer_state(message, float(message.velocity[index]))
-            return
+        lockstep = self._loop.config.lockstep
+        if lockstep:
+            stamp = self._new_stamp(message)
+            if stamp is None:
+                return
+            t = stamp * 1e-9
+        else:
+            t = self._now()
         try:
-            self._loop.measure(float(message.velocity[index]), self._now())
+            self._loop.measure(float(message.velocity[index]), t)
         except ValueError as exc:
             self.get_logger().warning(f'joint_states ignored: {exc}',
                                       throttle_duration_sec=WARNING_THROTTLE)
+        if lockstep:
+            self._control(t)
 
-    def _answer_state(self, message: JointState, speed: float) -> None:
-        """Lockstep: one control sample, one answer, per new stamp; none for an old one."""
-        stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+    def _new_stamp(self, message: JointState) -> int | None:
+        """Lockstep: the stamp in ns of a state not answered yet, None for an old one."""
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
         if self._answered_stamp is not None and stamp <= self._answered_stamp:
-            return
+            return None
         period = 1.0 / self._loop.config.control_rate
         if (self._answered_stamp is not None
                 and abs((stamp - self._answered_stamp) * 1e-9 - period) > 1e-3 * period):
@@ -173,12 +181,7 @@ class SpeedController(Node):
                 f'but control_rate is {self._loop.config.control_rate:g} Hz: set motor_node\'s '
                 'publish_rate to control_rate', throttle_duration_sec=WARNING_THROTTLE)
         self._answered_stamp = stamp
-        try:
-            self._loop.measure(speed, stamp * 1e-9)
-        except ValueError as exc:
-            self.get_logger().warning(f'joint_states ignored: {exc}',
-                                      throttle_duration_sec=WARNING_THROTTLE)
-        self._control(stamp * 1e-9)
+        return stamp
 
     def _on_setpoint(self, message: Float64) -> None:
         try:
@@ -197,9 +200,8 @@ class SpeedController(Node):
         self._control(now, periods)
 
     def _control(self, t: float, periods: int = 1) -> None:
-        for _ in range(periods - 1):
-            self._loop.step(t)
-        out = self._loop.step(t)
+        for _ in range(periods):
+            out = self._loop.step(t)
         self._valve_a.publish(Float64(data=out.valve_a))
         self._valve_b.publish(Float64(data=out.valve_b))
         if out.status == self._status:

@@ -23,18 +23,14 @@ Usage (after ``make build``, in the environment of ``make env``):
 from __future__ import annotations
 
 import argparse
-import threading
 import time
 
 import numpy as np
 import rclpy
 from common import machine, print_table, write_csv
-from diagnostic_msgs.msg import DiagnosticArray
+from flood import Flooder, wait_for_report
 from realtime import cpu_seconds
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from std_msgs.msg import Float64
 
 from airmotor_sim.closed_loop import TARGETS, Event, Scenario, step_figures
 from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep, run_scenario, shipped_config
@@ -44,33 +40,18 @@ SETPOINT = 40.0
 
 def motor_alone(context: Context, seconds: float, extra: list[str]) -> tuple[str, float]:
     """Run motor_node for ``seconds`` with the valves open; return (factor, CPU share)."""
-    node = Node('sim_time_bench', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    reports: list[dict[str, str]] = []
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: reports.extend(
-        {kv.key: kv.value for kv in s.values} for s in m.status
-        if s.name.startswith('air_motor')), 10)
-    valves = [node.create_publisher(Float64, f'valve_{x}/command', 10) for x in 'ab']
-    node.create_timer(0.1, lambda: [v.publish(Float64(data=d))
-                                    for v, d in zip(valves, (0.002, -0.002))])
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
                                        *extra])
+    driver = Flooder(context)
     try:
-        deadline = time.monotonic() + 30.0
-        while not reports and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for_report(driver.reports)
         start_cpu, start = cpu_seconds(motor.process.pid), time.monotonic()
-        time.sleep(seconds)
+        driver.run(seconds, 10.0)             # valves held open at 10 Hz
         share = (cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
-        factor = reports[-1].get('real time factor', 'n/a') if reports else 'n/a'
+        factor = driver.reports[-1].get('real time factor', 'n/a')
     finally:
+        driver.destroy()
         motor.stop()
-        executor.shutdown()
-        node.destroy_node()
-        spinner.join(timeout=5.0)
     return factor, share
 
 

@@ -10,6 +10,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from airmotor_sim.closed_loop import TARGETS, step_figures
@@ -29,6 +30,7 @@ def executor(ros_context):
 
 
 def _stamp_ns(message) -> int:
+    # Also for messages that rosbags read back (not rclpy's, so no Time.from_msg).
     return message.header.stamp.sec * NS + message.header.stamp.nanosec
 
 
@@ -51,7 +53,7 @@ def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time
         probe = Probe(ros_context, executor)
         clocks: list[int] = []
         probe.node.create_subscription(
-            Clock, '/clock', lambda m: clocks.append(m.clock.sec * NS + m.clock.nanosec),
+            Clock, '/clock', lambda m: clocks.append(Time.from_msg(m.clock).nanoseconds),
             qos_profile_sensor_data)
         spin_until(executor, lambda: len(probe.joint_states) > 0, 30.0, 'joint_states')
         wall_start, sim_start = time.monotonic(), _stamp_ns(probe.joint_states[-1])

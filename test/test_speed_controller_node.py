@@ -21,6 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
@@ -295,8 +296,6 @@ def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
 
 def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
         ros_context, capfd) -> None:
-    from builtin_interfaces.msg import Time
-
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context, parameter_overrides=[
         Parameter('setpoint', value=30.0), Parameter('lockstep', value=True)])
@@ -309,7 +308,7 @@ def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
 
         def state(stamp_ns: int) -> None:
             motor._states.publish(JointState(
-                header=Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)),
+                header=Header(stamp=Time(nanoseconds=stamp_ns).to_msg()),
                 name=['rotor_joint'], position=[0.0], velocity=[10.0], effort=[0.0]))
 
         def answered(count: int) -> tuple[float, float]:
@@ -342,7 +341,6 @@ def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
 
 def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         ros_context) -> None:
-    from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
     executor = SingleThreadedExecutor(context=ros_context)
@@ -355,7 +353,7 @@ def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
 
     def publish_clock(step_ns: int) -> None:
         now[0] += step_ns
-        clock.publish(Clock(clock=Time(sec=now[0] // 10**9, nanosec=now[0] % 10**9)))
+        clock.publish(Clock(clock=Time(nanoseconds=now[0]).to_msg()))
     try:
         spin_until(executor, lambda: clock.get_subscription_count() > 0
                    and motor._states.get_subscription_count() > 0, 10.0, 'discovery')
