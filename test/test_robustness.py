@@ -168,8 +168,12 @@ def test_a_recorder_killed_with_sigkill_leaves_what_it_flushed(
                                overwrite=True).get('/joint_states', 0)
             except ValueError:                  # no file yet, or not even its magic
                 return 0
+        # 3 s of joint_states flushed after the probe's first one (at most 1 s of them
+        # older, still unflushed then): the probe's record then covers at least 2 s of
+        # what the bag holds, however late discovery made it join.
+        wanted = flushed() + 300
         deadline = time.monotonic() + 30.0
-        while flushed() < 300:                  # 3 s of joint_states flushed
+        while flushed() < wanted:
             assert time.monotonic() < deadline, 'timed out waiting for a flushed chunk'
             probe.spin_for(0.2)
         before = flushed()
