@@ -19,6 +19,8 @@ def test_defaults_are_valid_and_as_documented() -> None:
             config.joint_name) == (1000.0, 100.0, 1e-4, 0.5, 'rotor_joint')
     assert config.physics_period == pytest.approx(1e-3)
     assert NODE_SPECS['joint_name'].read_only
+    assert (config.publish_clock, config.real_time_factor, config.lockstep,
+            config.lockstep_timeout, config.physics_priority) == (False, 1.0, False, 1.0, 0)
 
 
 @pytest.mark.parametrize('changes, message', [
