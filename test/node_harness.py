@@ -146,15 +146,21 @@ def diagnostic_values(status) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
-def dominant_frequency(stamps: Sequence[float], values: Sequence[float],
-                       rate: float = 1000.0) -> float:
-    """Return the strongest frequency in Hz of a signal sampled at (possibly uneven) stamps."""
-    grid = np.arange(stamps[0], stamps[-1], 1.0 / rate)
-    signal_ = np.interp(grid, stamps, values)
-    signal_ = (signal_ - signal_.mean()) * np.hanning(len(grid))
-    spectrum = np.abs(np.fft.rfft(signal_))
+def periods_per_revolution(angles: Sequence[float], values: Sequence[float],
+                           points_per_revolution: int = 256) -> float:
+    """Return the strongest periodicity of ``values`` over the rotor angle, per revolution.
+
+    Analysed over the angle rather than the stamps: a chamber's pressure ripple is a
+    function of the rotor angle, so gaps in the stamps (time the motor dropped on a
+    loaded machine) and small speed changes do not move the peak. A linear trend is
+    removed first, so a slow drift does not win over the ripple.
+    """
+    grid = np.arange(angles[0], angles[-1], 2.0 * np.pi / points_per_revolution)
+    signal_ = np.interp(grid, angles, values)
+    signal_ = signal_ - np.polyval(np.polyfit(grid, signal_, 1), grid)
+    spectrum = np.abs(np.fft.rfft(signal_ * np.hanning(len(grid))))
     spectrum[0] = 0.0
-    return float(np.fft.rfftfreq(len(grid), 1.0 / rate)[np.argmax(spectrum)])
+    return float(np.fft.rfftfreq(len(grid), 1.0 / points_per_revolution)[np.argmax(spectrum)])
 
 
 def start_motor_node(*ros_args: str) -> subprocess.Popen:

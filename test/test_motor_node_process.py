@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -14,8 +13,8 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 
 from airmotor_sim.closed_loop_ros import shipped_config
-from node_harness import (Probe, dominant_frequency, installed_executable, start_motor_node,
-                          stamp_seconds, stop)
+from node_harness import (Probe, installed_executable, periods_per_revolution, spin_until,
+                          start_motor_node, stamp_seconds, stop)
 
 
 @pytest.fixture
@@ -27,8 +26,8 @@ def executor(ros_context):
 
 def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
         ros_context, executor) -> None:
-    # 5 vanes from the shipped file; publishing at 500 Hz resolves the pressure ripple
-    # (about 43 Hz).
+    # 5 vanes from the shipped file: the chamber pressure ripples 5 times per revolution.
+    # Publishing at 500 Hz resolves the ripple (about 43 Hz at this speed).
     process = start_motor_node('--params-file', str(shipped_config('motor_n5.yaml')),
                                '-p', 'publish_rate:=500.0')
     try:
@@ -37,20 +36,22 @@ def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
         probe.hold(0.002, -0.002)
         probe.wait_for_samples(0.3)
         samples = probe.wait_for_samples(1.0)
+        # The pressures come on their own topic: wait until the window's last one is in.
+        spin_until(executor, lambda: bool(probe.pressure_a) and stamp_seconds(
+            probe.pressure_a[-1]) >= stamp_seconds(samples[-1]), 10.0, 'chamber_a/pressure')
     finally:
         rc, out, err = stop(process, signal.SIGINT)
     assert rc == 0, err
     assert 'Traceback' not in err
     assert 'air motor ready: vanes = 5' in err
-    stamps = np.array([stamp_seconds(m) for m in samples])
     speed = float(np.mean([m.velocity[0] for m in samples]))
     assert speed > 50.0
     by_stamp = {stamp_seconds(m): m.fluid_pressure for m in probe.pressure_a}
-    pressure = np.array([by_stamp[t] for t in stamps if t in by_stamp])
-    times = np.array([t for t in stamps if t in by_stamp])
-    ripple = dominant_frequency(times, pressure)
-    rotation = speed / (2 * math.pi)
-    assert ripple / rotation == pytest.approx(5.0, abs=0.3)
+    matched = [(m.position[0], by_stamp[stamp_seconds(m)]) for m in samples
+               if stamp_seconds(m) in by_stamp]
+    assert len(matched) >= 0.95 * len(samples), 'chamber_a/pressure samples missing'
+    angles, pressure = np.array(matched).T
+    assert periods_per_revolution(angles, pressure) == pytest.approx(5.0, abs=0.3)
 
 
 def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
