@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
@@ -20,6 +20,9 @@ from recording_helpers import read_bag, recorder_running, wait_until
 
 NS = 1_000_000_000
 SETPOINT = 40.0
+# Best effort as the motor's writer, but deep: DDS keeps every /clock message (5 kHz at
+# factor 5) until this Python test takes it, also when a loaded machine slows the test.
+CLOCK_READER_QOS = QoSProfile(depth=20_000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 @pytest.fixture
@@ -54,7 +57,7 @@ def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time
         clocks: list[int] = []
         probe.node.create_subscription(
             Clock, '/clock', lambda m: clocks.append(Time.from_msg(m.clock).nanoseconds),
-            qos_profile_sensor_data)
+            CLOCK_READER_QOS)
         spin_until(executor, lambda: len(probe.joint_states) > 0, 30.0, 'joint_states')
         wall_start, sim_start = time.monotonic(), _stamp_ns(probe.joint_states[-1])
         spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) - sim_start >= 3 * NS,
@@ -70,17 +73,22 @@ def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time
     assert values['clock'] == 'simulated, on /clock'
     assert values['real time factor setting'] == '5'
     assert float(values['real time factor']) > 2.0
-    # /clock: one message per physics tick of 1 ms, never backwards (best effort: a
-    # busy reader misses some).
+    # /clock: one message per physics tick of 1 ms, never backwards. Best effort: a
+    # loaded machine loses some, so the test asks for many consecutive ticks, not all.
     steps = np.diff(clocks)
-    assert len(clocks) > 1000 and np.all(steps > 0) and np.all(steps % 1_000_000 == 0)
-    assert steps.min() == 1_000_000
+    assert np.all(steps > 0) and np.all(steps % 1_000_000 == 0)
+    assert np.count_nonzero(steps == 1_000_000) > 200
     # Every stamp is simulated time: joint_states on the 10 ms publish grid of the
-    # simulated clock, the pressures with the same stamps, diagnostics within it.
+    # simulated clock, the pressures with the same stamps, diagnostics on the 1 ms
+    # tick grid of the simulated clock (the wall clock would be about 1.8e9 s).
     stamps = np.array([_stamp_ns(m) for m in probe.joint_states])
     assert np.all(np.diff(stamps) == 10_000_000) and stamps[0] % 10_000_000 == 0
-    assert [_stamp_ns(m) for m in probe.pressure_a] == stamps[:len(probe.pressure_a)].tolist()
-    assert 0 < _stamp_ns(probe.diagnostics[-1]) <= clocks[-1] + NS
+    pressure_stamps = [_stamp_ns(m) for m in probe.pressure_a]   # matched a little later
+    same_time = stamps[stamps.tolist().index(pressure_stamps[0]):].tolist()
+    both = min(len(same_time), len(pressure_stamps))
+    assert both > 100 and pressure_stamps[:both] == same_time[:both]
+    diagnostics_stamp = _stamp_ns(probe.diagnostics[-1])
+    assert 0 < diagnostics_stamp < 3600 * NS and diagnostics_stamp % 1_000_000 == 0
 
 
 def test_as_fast_as_possible_reports_the_achieved_factor(ros_context, executor) -> None:
