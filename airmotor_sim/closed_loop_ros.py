@@ -26,7 +26,7 @@ import numpy as np
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -40,6 +40,8 @@ PACKAGE = 'airmotor_sim'
 RECORDER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Setpoint and load are published again this often (s), as a user's script would.
 REPUBLISH_PERIOD = 0.2
+#: Longest idle wait of :func:`spin_until` before it checks its condition again, s.
+SPIN_POLL_PERIOD = 0.005
 
 
 def installed_executable(name: str) -> Path:
@@ -79,6 +81,33 @@ def stop_process_group(process: subprocess.Popen, sig: int = signal.SIGINT,
         os.killpg(process.pid, signal.SIGKILL)
         out, err = process.communicate()
     return process.returncode, out, err
+
+
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float,
+               what: str) -> None:
+    """Spin ``executor`` until ``condition()`` holds.
+
+    Parameters
+    ----------
+    executor : Executor
+        The executor to spin (one callback, or :data:`SPIN_POLL_PERIOD` s idle, at a time).
+    condition : callable
+        Checked before every spin.
+    timeout : float
+        Wall time allowed, s.
+    what : str
+        What is awaited, for the message.
+
+    Raises
+    ------
+    TimeoutError
+        If ``condition()`` does not hold within ``timeout`` s, naming ``what``.
+    """
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+        executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
 
 
 class NodeProcess:
@@ -223,11 +252,7 @@ class Recorder:
 
     def spin_until(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
         """Spin until ``condition()`` holds; raise TimeoutError naming ``what``."""
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.005)
+        spin_until(self.executor, condition, timeout, what)
 
     def wait_for_loop(self, timeout: float = 30.0) -> None:
         """Wait until both nodes are up and connected to each other and to the recorder.
@@ -437,19 +462,14 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
     deadline = time.monotonic() + timeout
     with stopped_afterwards(processes) as outputs:
         try:
-            while subscription.get_publisher_count() == 0:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'timed out after {timeout:g} s waiting for motor_node')
-                executor.spin_once(timeout_sec=0.01)
+            spin_until(executor, lambda: subscription.get_publisher_count() > 0, timeout,
+                       'motor_node')
             processes.append(NodeProcess('speed_controller', [
                 '--params-file', str(shipped_config('speed_controller.yaml')),
                 '-p', 'lockstep:=true', '-p', f'setpoint:={setpoint!r}',
                 '-p', f'control_rate:={rate!r}']))
-            while not states or states[-1][0] < end:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'timed out after {timeout:g} s waiting for {duration:g} '
-                                       f's of lockstep joint_states (got {len(states)})')
-                executor.spin_once(timeout_sec=0.01)
+            spin_until(executor, lambda: bool(states) and states[-1][0] >= end,
+                       deadline - time.monotonic(), f'{duration:g} s of lockstep joint_states')
         finally:
             executor.shutdown()
             node.destroy_node()

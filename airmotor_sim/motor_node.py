@@ -187,8 +187,7 @@ class MotorNode(Node):
         if not c.publish_clock:
             clock = 'node clock'
         else:
-            clock = ('simulated clock on /clock, real_time_factor '
-                     + (f'{c.real_time_factor:g}' if c.real_time_factor else '0 (as fast as possible)')
+            clock = (f'simulated clock on /clock, real_time_factor {c.real_time_factor_text}'
                      + (f', lockstep (timeout {c.lockstep_timeout:g} s)' if c.lockstep else ''))
         return (f'air motor ready: {options}, supply {p.supply_pressure:g} Pa, exhaust '
                 f'{p.exhaust_pressure:g} Pa; physics {c.physics_rate:g} Hz, publish '

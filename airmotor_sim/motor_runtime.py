@@ -607,8 +607,7 @@ class MotorRuntime:
         values = [
             ('clock', 'simulated, on /clock' if config.publish_clock else 'node clock'),
             ('real time factor', 'n/a' if math.isnan(achieved) else f'{achieved:.3f}'),
-            ('real time factor setting', (f'{config.real_time_factor:g}'
-                                          if config.real_time_factor else '0 (as fast as possible)')),
+            ('real time factor setting', config.real_time_factor_text),
             ('lockstep', lockstep),
             ('physics rate [Hz]', rate(stats.ticks - mark.ticks)),
             ('physics rate setting [Hz]', f'{self.config.physics_rate:g}'),

@@ -104,6 +104,11 @@ class NodeConfig:
         return 1.0 / self.physics_rate
 
     @property
+    def real_time_factor_text(self) -> str:
+        """``real_time_factor`` as the node reports it (0 spelt out)."""
+        return f'{self.real_time_factor:g}' if self.real_time_factor else '0 (as fast as possible)'
+
+    @property
     def publish_period(self) -> float:
         """Nominal interval between publications in s."""
         return 1.0 / self.publish_rate

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from airmotor_sim.integrators import FixedStepIntegrator
-from airmotor_sim.model import M_A, M_B, M_EXHAUSTED, M_SUPPLIED, AirMotorModel, ValveCommand
+from airmotor_sim.model import (M_A, M_B, M_EXHAUSTED, M_SUPPLIED, P_A, P_B, AirMotorModel,
+                                ValveCommand)
 from airmotor_sim.node_config import NodeConfig
 from airmotor_sim.params import MotorParams
 
@@ -59,7 +60,7 @@ def stall_torque(model: AirMotorModel) -> float:
     params = model.params
     state = model.initial_state()
     x = list(state.x)
-    x[2], x[3] = params.supply_pressure, params.exhaust_pressure
+    x[P_A], x[P_B] = params.supply_pressure, params.exhaust_pressure
     return abs(model.applied_torque(tuple(x), state.mode, ValveCommand()))
 
 

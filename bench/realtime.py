@@ -68,10 +68,6 @@ def start_motor(namespace: str, extra: list[str]) -> subprocess.Popen:
         stderr=subprocess.DEVNULL)
 
 
-def stop(process: subprocess.Popen) -> None:
-    stop_process_group(process)
-
-
 def cpu_seconds(pid: int) -> float:
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
@@ -223,7 +219,7 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
         median, p99 = latency_figures(link, args.trials, probe)
     finally:
         probe.close()
-        stop(motor)
+        stop_process_group(motor)
     return (label, 1, figures['late_fraction'], figures['p99_interval_ms'],
             figures['drift_ms'], figures['window_s'], figures['cpu_share'],
             physics_cpu_share(vanes), figures['peak_rss_mib'], figures['received_hz'],
@@ -249,7 +245,7 @@ def four_nodes(label: str, extra: list[str], args) -> tuple:
     finally:
         probe.close()
         for motor in motors:
-            stop(motor)
+            stop_process_group(motor)
     worst = max(results, key=lambda r: r['late_fraction'])
     return (label, 4, worst['late_fraction'], worst['p99_interval_ms'],
             max(r['drift_ms'] for r in results), worst['window_s'],

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from common import machine
+from common import machine, print_table
 
 from airmotor_sim.params import MotorParams
 from airmotor_sim.soak import soak
@@ -24,19 +24,19 @@ def main() -> None:
                         help='simulated seconds per case (default 600)')
     options = parser.parse_args()
     print(machine())
-    print(f'{"N":>3} {"transition":>12} {"commands":>9} {"min p [Pa]":>11} '
-          f'{"max p [Pa]":>11} {"max |w|":>8} {"mass resid.":>11} {"finite":>6} {"wall [s]":>8}')
+    rows = []
     for vanes in (8, 4, 16):
         for transition in ('paper', 'conservative'):
             start = time.perf_counter()
             report = soak(MotorParams().replace(vanes=vanes, vane_transition=transition),
                           options.duration, seed=vanes)
             wall = time.perf_counter() - start
-            print(f'{vanes:>3} {transition:>12} {report.commands:>9} '
-                  f'{report.min_pressure:>11.0f} {report.max_pressure:>11.0f} '
-                  f'{report.max_speed:>8.1f} {report.worst_mass_residual:>11.1e} '
-                  f'{str(report.all_finite):>6} {wall:>8.1f}')
-
+            rows.append([str(vanes), transition, str(report.commands),
+                         f'{report.min_pressure:.0f}', f'{report.max_pressure:.0f}',
+                         f'{report.max_speed:.1f}', f'{report.worst_mass_residual:.1e}',
+                         str(report.all_finite), f'{wall:.1f}'])
+    print_table(['N', 'transition', 'commands', 'min p [Pa]', 'max p [Pa]', 'max |w|',
+                 'mass resid.', 'finite', 'wall [s]'], rows)
 
 if __name__ == '__main__':
     main()

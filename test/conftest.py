@@ -1,4 +1,4 @@
-"""Shared fixtures: DDS isolation for tests that start ROS 2 participants."""
+"""Shared fixtures: DDS isolation for tests that start ROS 2 participants, and an executor."""
 
 from __future__ import annotations
 
@@ -40,3 +40,13 @@ def ros_context(ros_domain_id: int) -> Iterator[object]:
     finally:
         if context.ok():
             rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def executor(ros_context) -> Iterator[object]:
+    """A SingleThreadedExecutor on the test's context, shut down afterwards."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    yield executor
+    executor.shutdown()

@@ -1,4 +1,7 @@
-"""Test-side ROS helpers: a probe node that talks to motor_node, and condition waits."""
+"""Test-side ROS helpers: a probe node that talks to motor_node, and condition waits.
+
+:func:`spin_until` is the package's (:mod:`airmotor_sim.closed_loop_ros`), re-exported.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.closed_loop_ros import installed_executable, stop_process_group
+from airmotor_sim.closed_loop_ros import installed_executable, spin_until, stop_process_group
 from airmotor_sim.motor_runtime import MAX_CATCH_UP
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -25,16 +28,6 @@ DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 def stamp_seconds(message) -> float:
     """Return a message's header stamp in s."""
     return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-
-
-def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float,
-               what: str) -> None:
-    """Spin ``executor`` until ``condition()`` holds; fail naming ``what`` after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.01)
 
 
 class Probe:
@@ -170,5 +163,5 @@ def start_motor_node(*ros_args: str) -> subprocess.Popen:
                             start_new_session=True)
 
 
-#: Stop a process group started by :func:`start_installed` (rc, out, err).
+#: Stop a process group started by :func:`start_motor_node` (rc, out, err).
 stop = stop_process_group

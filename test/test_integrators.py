@@ -5,7 +5,7 @@ import math
 import pytest
 
 from airmotor_sim.integrators import AdaptiveIntegrator, FixedStepIntegrator, NonFiniteStateError
-from airmotor_sim.model import AirMotorModel, ValveCommand
+from airmotor_sim.model import AirMotorModel, Mode, MotorState, ValveCommand
 from airmotor_sim.params import MotorParams
 
 COMMANDS = [ValveCommand(0.002, -0.002), ValveCommand(-0.001, 0.004, 0.3)]
@@ -77,7 +77,6 @@ def test_breakaway_whose_torque_reverses_inside_a_step_does_not_hang() -> None:
     """A state the 10-minute soak reached: omega = 0 at breakaway, and the drive torque
     reverses within the next step. The zero-speed event used to be found at tau = 0 over
     and over, and advance() never returned."""
-    from airmotor_sim.model import Mode, MotorState
     model = AirMotorModel(MotorParams().validated())
     state = MotorState(558.1766734708152, (
         202.87346399175516, 0.008442925790414522, 119255.75731071379, 600065.7499472863,

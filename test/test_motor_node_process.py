@@ -10,18 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 
 from airmotor_sim.closed_loop_ros import shipped_config
 from node_harness import (Probe, installed_executable, periods_per_revolution, spin_until,
                           start_motor_node, stamp_seconds, stop)
-
-
-@pytest.fixture
-def executor(ros_context):
-    executor = SingleThreadedExecutor(context=ros_context)
-    yield executor
-    executor.shutdown()
 
 
 def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -15,6 +14,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from airmotor_sim.closed_loop_ros import shipped_config, spin_until
 from airmotor_sim.runs import air_consumption, load_run, overview_figure, speed_statistics
 from recording_helpers import (installed_executable, read_bag, read_metadata,
                                recorder_running, stop_process)
@@ -25,9 +25,7 @@ SETPOINT_PERIOD = 0.2  # s between setpoint messages, as a user's script sends t
 
 
 def _start_node(executable: str, params_file: str) -> subprocess.Popen:
-    from ament_index_python.packages import get_package_share_directory
-
-    params = Path(get_package_share_directory('airmotor_sim')) / 'config' / params_file
+    params = shipped_config(params_file)
     return subprocess.Popen([str(installed_executable(executable)), '--ros-args',
                              '--params-file', str(params)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -65,11 +63,7 @@ class Driver:
         return self.speeds[max(self.speeds)] if self.speeds else float('nan')
 
     def spin_until(self, condition, timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, condition, timeout, what)
 
     def destroy(self) -> None:
         self.executor.shutdown()

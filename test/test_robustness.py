@@ -15,10 +15,13 @@ from typing import Iterator
 import numpy as np
 import pytest
 
+from airmotor_sim.bag import recover
 from airmotor_sim.closed_loop_ros import NodeProcess, Recorder, shipped_config, start_loop
 from airmotor_sim.node_config import NodeConfig
+from airmotor_sim.recorder import FLUSH_PERIOD
 from airmotor_sim.speed_control import ControllerConfig
 from node_harness import Probe, diagnostic_values, stamp_seconds
+from recording_helpers import read_bag, start_recorder, stop_process
 
 SETPOINT = 30.0         # rad/s
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -102,17 +105,6 @@ def test_motor_killed_the_controller_closes_its_output_after_feedback_timeout(lo
     assert 'Traceback' not in output
 
 
-
-
-@pytest.fixture
-def executor(ros_context):
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=ros_context)
-    yield executor
-    executor.shutdown()
-
-
 def test_a_command_flood_is_survived_and_the_last_command_wins(ros_context, executor) -> None:
     motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
     try:
@@ -151,10 +143,6 @@ def test_a_command_flood_is_survived_and_the_last_command_wins(ros_context, exec
 
 def test_a_recorder_killed_with_sigkill_leaves_what_it_flushed(
         ros_context, executor, tmp_path) -> None:
-    from airmotor_sim.bag import recover
-    from airmotor_sim.recorder import FLUSH_PERIOD
-    from recording_helpers import read_bag, start_recorder, stop_process
-
     motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
     recorder = start_recorder('-o', 'bag', '--topics', '/joint_states', cwd=tmp_path)
     try:

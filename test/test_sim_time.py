@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -23,13 +22,6 @@ SETPOINT = 40.0
 # Best effort as the motor's writer, but deep: DDS keeps every /clock message (5 kHz at
 # factor 5) until this Python test takes it, also when a loaded machine slows the test.
 CLOCK_READER_QOS = QoSProfile(depth=20_000, reliability=ReliabilityPolicy.BEST_EFFORT)
-
-
-@pytest.fixture
-def executor(ros_context):
-    executor = SingleThreadedExecutor(context=ros_context)
-    yield executor
-    executor.shutdown()
 
 
 def _stamp_ns(message) -> int:

@@ -13,7 +13,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable
 
 import pytest
 from rcl_interfaces.srv import SetParameters
@@ -22,22 +21,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
+from airmotor_sim.closed_loop_ros import installed_executable, shipped_config, spin_until
 from airmotor_sim.speed_control import ControllerConfig
 from airmotor_sim.speed_controller import SpeedController
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def spin_until(executor, condition: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.01)
 
 
 class FakeMotor:
@@ -203,16 +196,10 @@ def test_reset_service_clears_the_integral(rig) -> None:
     assert controller.loop.pid.integral == 0.0
 
 
-def _executable() -> Path:
-    from ament_index_python.packages import get_package_prefix
-    return Path(get_package_prefix('airmotor_sim')) / 'lib' / 'airmotor_sim' / 'speed_controller'
-
-
 def test_executable_is_where_ros2_run_finds_it_and_stops_cleanly(ros_domain_id, ros_context) -> None:
-    executable = _executable()
+    executable = installed_executable('speed_controller')
     assert os.access(executable, os.X_OK)
-    from ament_index_python.packages import get_package_share_directory
-    config = Path(get_package_share_directory('airmotor_sim')) / 'config' / 'speed_controller.yaml'
+    config = shipped_config('speed_controller.yaml')
     assert config.is_file()
     executor = SingleThreadedExecutor(context=ros_context)
     motor = FakeMotor(ros_context, executor)
@@ -252,7 +239,7 @@ def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
         path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
     if not arguments:
         arguments = ['--params-file', str(path)]
-    result = subprocess.run([sys.executable, str(_executable()), '--ros-args', *arguments],
+    result = subprocess.run([sys.executable, str(installed_executable('speed_controller')), '--ros-args', *arguments],
                             capture_output=True, text=True, timeout=30.0,
                             start_new_session=True)
     assert result.returncode == 2
@@ -264,7 +251,7 @@ def test_misspelt_parameter_in_the_params_file_is_pointed_out(ros_domain_id,
                                                                tmp_path: Path) -> None:
     path = tmp_path / 'speed_controller.yaml'
     path.write_text('/**:\n  ros__parameters:\n    kpp: 1.0e-5\n    inertia: 1.0e-3\n')
-    process = subprocess.Popen([sys.executable, str(_executable()), '--ros-args',
+    process = subprocess.Popen([sys.executable, str(installed_executable('speed_controller')), '--ros-args',
                                 '--params-file', str(path)], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -341,8 +328,6 @@ def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
 
 def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         ros_context) -> None:
-    from rosgraph_msgs.msg import Clock
-
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context, parameter_overrides=[
         Parameter('setpoint', value=30.0), Parameter('use_sim_time', value=True)])
