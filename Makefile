@@ -30,7 +30,7 @@ RUN_ENV = . $(INSTALL)/setup.sh && \
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: venv build demo test bench clean distclean
+.PHONY: venv build demo test test-fast bench clean distclean
 
 venv: $(STAMP)
 
@@ -51,29 +51,35 @@ build: $(STAMP)
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
 
-# Starts motor_node and drives it open loop for a few seconds (airmotor_sim/demo.py).
+# Starts motor_node and drives it open loop for a few seconds (airmotor_sim/harness/demo.py).
 demo: build
 	mkdir -p out
 	$(RUN_ENV) && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST && \
-	python -P -m airmotor_sim.demo --record out/demo_bag --plot out/demo.png
+	python -P -m airmotor_sim.harness.demo --record out/demo_bag --plot out/demo.png
 
+# PYTEST_ARGS selects tests (make test PYTEST_ARGS='test/test_model.py -k reverse').
 test: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
-	python -P -m pytest
+	python -P -m pytest $(PYTEST_ARGS)
+
+# The tests that start no DDS participant and no node process (well under a minute).
+test-fast: build
+	$(RUN_ENV) && \
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
+	python -P -m pytest -m 'not ros' $(PYTEST_ARGS)
 
 # Benchmarks against the installed package (offline, then the real nodes over DDS);
 # figures to out/.
 bench: build
 	mkdir -p out/bench
 	$(RUN_ENV) && \
-	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
-	       PYTHONPATH="$$PYTHONPATH:$(CURDIR)/bench" && \
+	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P bench/offline.py --output out/bench/offline.csv && \
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
-	python -P bench/closed_loop.py --ros --csv out/bench/closed_loop.csv && \
+	python -P bench/closed_loop.py --ros --output out/bench/closed_loop.csv && \
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
 	python -P bench/flood.py --output out/bench/flood.csv && \
 	python -P bench/soak.py

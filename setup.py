@@ -26,9 +26,9 @@ setup(
     entry_points={
         'console_scripts': [
             'airmotor_sim = airmotor_sim.cli:main',
-            'motor_node = airmotor_sim.motor_node:main',
-            'speed_controller = airmotor_sim.speed_controller:main',
-            'record = airmotor_sim.recorder:main',
+            'motor_node = airmotor_sim.ros.motor_node:main',
+            'speed_controller = airmotor_sim.ros.speed_controller:main',
+            'record = airmotor_sim.ros.recorder_node:main',
         ],
     },
 )

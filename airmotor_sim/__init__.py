@@ -5,7 +5,8 @@ The physics core (``params``, ``geometry``, ``fourier``, ``flow``, ``friction``,
 translate between ROS topics and this core.
 """
 
-from airmotor_sim.model import AirMotorModel, MotorState, ValveCommand
-from airmotor_sim.params import MotorParams, ParameterError
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.physics.model import AirMotorModel, MotorState, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 __all__ = ['AirMotorModel', 'MotorParams', 'MotorState', 'ParameterError', 'ValveCommand']

@@ -7,16 +7,23 @@ import math
 import sys
 from typing import TYPE_CHECKING, Sequence
 
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.node_config import NODE_SPECS
-from airmotor_sim.params import MotorParams, ParameterError, parse_value, read_params_file
-from airmotor_sim.simulate import SolverConfig, format_summary, simulate, summarize, write_csv
+from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
+from airmotor_sim.driver.node_config import NODE_SPECS
+from airmotor_sim.offline.simulate import (
+    SolverConfig,
+    format_summary,
+    simulate,
+    summarize,
+    write_csv,
+)
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 if TYPE_CHECKING:
-    from airmotor_sim.runs import Run
+    from airmotor_sim.recording.runs import Run
 
 #: Parameters of motor_node that may share a params file with the model parameters:
-#: the node's own (:data:`~airmotor_sim.node_config.NODE_SPECS`) and ROS's use_sim_time.
+#: the node's own (:data:`~airmotor_sim.driver.node_config.NODE_SPECS`) and ROS's use_sim_time.
 NODE_PARAMETER_NAMES = frozenset(NODE_SPECS) | {'use_sim_time'}
 
 
@@ -93,7 +100,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         write_csv(result, args.output)
         print(f'wrote {args.output}')
     if args.plot:
-        from airmotor_sim.plotting import plot_run
+        from airmotor_sim.offline.plotting import plot_run
         plot_run(result, args.plot)
         print(f'wrote {args.plot}')
     print(f'N = {params.vanes}, {params.vane_transition} vane transition, '
@@ -103,19 +110,19 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 
 def _load_window(args: argparse.Namespace) -> Run:
-    from airmotor_sim.runs import load_run
+    from airmotor_sim.recording.runs import load_run
     return load_run(args.run_path).window(args.start, args.end)
 
 
 def _run_plot(args: argparse.Namespace) -> int:
-    from airmotor_sim.runs import plot_overview
+    from airmotor_sim.recording.runs import plot_overview
     plot_overview(_load_window(args), args.output)
     print(f'wrote {args.output}')
     return 0
 
 
 def _run_summary(args: argparse.Namespace) -> int:
-    from airmotor_sim.runs import format_run_summary
+    from airmotor_sim.recording.runs import format_run_summary
     print(format_run_summary(_load_window(args)))
     return 0
 
@@ -137,11 +144,10 @@ def _parse_axis(item: str) -> tuple[str, list]:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    import csv
     import time
-    from pathlib import Path
 
-    from airmotor_sim.batch import SUMMARY_COLUMNS, grid, run_batch
+    from airmotor_sim.offline.batch import SUMMARY_COLUMNS, grid, run_batch
+    from airmotor_sim.offline.tables import write_table_csv
 
     base = load_params(args.params, args.overrides)
     axes = dict(_parse_axis(item) for item in args.vary)
@@ -150,13 +156,10 @@ def _run_sweep(args: argparse.Namespace) -> int:
     summaries = run_batch(cases, args.duration, SolverConfig(args.max_step, args.sample_interval),
                           args.workers)
     wall = time.perf_counter() - start
-    path = Path(args.output)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open('w', newline='') as stream:
-        writer = csv.writer(stream)
-        writer.writerow(list(axes) + list(SUMMARY_COLUMNS))
-        for point, summary in zip(points, summaries):
-            writer.writerow([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS])
+    path = write_table_csv(
+        args.output, [*axes, *SUMMARY_COLUMNS],
+        ([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
+         for point, summary in zip(points, summaries)))
     print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
           f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
     return 0
@@ -174,7 +177,11 @@ def _harmonics_list(text: str) -> list[int]:
 
 
 def _run_compare(args: argparse.Namespace) -> int:
-    from airmotor_sim.compare import compare_models, format_comparison, write_comparison_csv
+    from airmotor_sim.offline.compare import (
+        compare_models,
+        format_comparison,
+        write_comparison_csv,
+    )
     params = load_params(args.params, args.overrides)
     command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
     comparison = compare_models(params, command, args.duration, args.harmonics,
@@ -183,7 +190,7 @@ def _run_compare(args: argparse.Namespace) -> int:
         write_comparison_csv(comparison, args.output)
         print(f'wrote {args.output}')
     if args.plot:
-        from airmotor_sim.plotting import plot_comparison
+        from airmotor_sim.offline.plotting import plot_comparison
         plot_comparison(comparison, args.plot)
         print(f'wrote {args.plot}')
     print(f'N = {params.vanes}, exact model with {params.vane_transition} vane transition '

@@ -2,7 +2,7 @@
 
 M = 1000 motors (N in 4, 6, 8, 12, 16; supply pressure 3-6 bar absolute; load torque
 -1 to +0.5 N m; valves +2 mm / -2 mm) are each simulated for 1 s from rest by
-:func:`airmotor_sim.batch.run_batch` (the sweep's max_step of 1e-3 s, all CPUs). The
+:func:`airmotor_sim.offline.batch.run_batch` (the sweep's max_step of 1e-3 s, all CPUs). The
 baseline, solve_ivp (LSODA, rtol 1e-6, events at the vane passages) over the same
 right-hand side, is timed on a random subset of the same motors in the same run and its
 throughput (simulated motor-seconds per wall second) taken from that subset. Accuracy:
@@ -19,13 +19,20 @@ import random
 import time
 
 import numpy as np
-from common import (BASELINE_RTOL, REFERENCE_RTOL, adaptive_run, machine, peak_rss_mib,
-                    print_table, write_csv)
 
-from airmotor_sim.batch import grid, run_batch
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import SolverConfig
+from airmotor_sim.offline.batch import grid, run_batch
+from airmotor_sim.offline.benchmarking import (
+    BASELINE_RTOL,
+    REFERENCE_RTOL,
+    adaptive_run,
+    machine,
+    peak_rss_mib,
+    print_table,
+    write_csv,
+)
+from airmotor_sim.offline.simulate import SolverConfig
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 DURATION = 1.0
 TIMES = np.arange(1, 1001) * 1e-3

@@ -1,6 +1,6 @@
 """Closed-loop figures of the tuned speed controller for N = 4, 8 and 16, with targets.
 
-Runs the scenario of :data:`airmotor_sim.closed_loop.STANDARD_SCENARIO` (0 -> 40 rad/s,
+Runs the scenario of :data:`airmotor_sim.offline.closed_loop.STANDARD_SCENARIO` (0 -> 40 rad/s,
 -1 N m load, stop and rest, 0 -> -30 rad/s, +1 N m load) offline and deterministic, model
 and PID in one process:
 
@@ -17,24 +17,29 @@ and PID in one process:
   not given for it (it runs in real time).
 
 Prints one table, the targets on top, and writes the figures as CSV.
-Usage: python -P bench/closed_loop.py [--ros] [--csv out/closed_loop.csv]
+Usage: python -P bench/closed_loop.py [--ros] [--output out/bench/closed_loop.csv]
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
-from airmotor_sim.closed_loop import (STANDARD_SCENARIO, TARGETS, ClosedLoopResult,
-                                      StandardFigures, measure_standard, run_closed_loop,
-                                      run_loop)
-from airmotor_sim.params import MotorParams
-from airmotor_sim.speed_control import ControllerConfig, LoopOutput, valve_commands
+from airmotor_sim.control.speed_loop import ControllerConfig, LoopOutput, valve_commands
+from airmotor_sim.offline.benchmarking import write_csv
+from airmotor_sim.offline.closed_loop import (
+    STANDARD_SCENARIO,
+    TARGETS,
+    ClosedLoopResult,
+    StandardFigures,
+    measure_standard,
+    run_closed_loop,
+    run_loop,
+)
+from airmotor_sim.physics.params import MotorParams
 
 VANES = (4, 8, 16)
 COLUMNS = ('N', 'case', 'settle_fwd_s', 'overshoot_fwd_pct', 'sse_fwd_pct', 'ripple_fwd_rad_s',
@@ -65,7 +70,7 @@ def run_over_dds(vanes: int) -> ClosedLoopResult:
     import rclpy
     from rclpy.context import Context
 
-    from airmotor_sim.closed_loop_ros import run_scenario
+    from airmotor_sim.harness.scenario import run_scenario
 
     context = Context()
     rclpy.init(context=context)
@@ -130,8 +135,8 @@ def print_table(rows: list[list]) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--csv', default='out/closed_loop.csv', metavar='FILE',
-                        help='where to write the figures (default out/closed_loop.csv)')
+    parser.add_argument('--output', default='out/bench/closed_loop.csv', metavar='FILE',
+                        help='where to write the figures (default out/bench/closed_loop.csv)')
     parser.add_argument('--ros', action='store_true',
                         help='also run the two real nodes over DDS (about 10 s per N)')
     args = parser.parse_args()
@@ -162,13 +167,7 @@ def main() -> int:
             rows.append(row(vanes, 'DDS: two nodes', measure_standard(run_over_dds(vanes)),
                             math.nan))
     print_table(rows)
-    path = Path(args.csv)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open('w', newline='') as handle:
-        writer = csv.writer(handle)
-        writer.writerow(COLUMNS)
-        writer.writerows(rows)
-    print(f'wrote {path}')
+    write_csv(args.output, COLUMNS, rows)
     return 0
 
 

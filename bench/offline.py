@@ -22,12 +22,19 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from common import (BASELINE_RTOL, REFERENCE_RTOL, adaptive_run, best_time, machine,
-                    print_table, write_csv)
 
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import SolverConfig, simulate
+from airmotor_sim.offline.benchmarking import (
+    BASELINE_RTOL,
+    REFERENCE_RTOL,
+    adaptive_run,
+    best_time,
+    machine,
+    print_table,
+    write_csv,
+)
+from airmotor_sim.offline.simulate import SolverConfig, simulate
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 COMMAND = ValveCommand(0.002, -0.002)
 DURATION = 1.0

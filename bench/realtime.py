@@ -39,7 +39,6 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
-from common import machine, print_table, write_csv
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -48,10 +47,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from airmotor_sim.closed_loop_ros import stop_process_group
-from airmotor_sim.integrators import FixedStepIntegrator
-from airmotor_sim.model import AirMotorModel, ValveCommand
-from airmotor_sim.params import MotorParams
+from airmotor_sim.harness.processes import stop_process_group
+from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs

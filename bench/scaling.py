@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import argparse
 
-from common import best_time, machine, print_table, write_csv
-
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import SolverConfig, simulate
+from airmotor_sim.offline.benchmarking import best_time, machine, print_table, write_csv
+from airmotor_sim.offline.simulate import SolverConfig, simulate
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 COMMAND = ValveCommand(0.002, -0.002)
 

@@ -27,13 +27,14 @@ import time
 
 import numpy as np
 import rclpy
-from common import machine, print_table, write_csv
-from flood import Flooder, wait_for_report
-from realtime import cpu_seconds
 from rclpy.context import Context
+from realtime import cpu_seconds
 
-from airmotor_sim.closed_loop import TARGETS, Event, Scenario, step_figures
-from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep, run_scenario, shipped_config
+from airmotor_sim.harness.flooding import Flooder, wait_for_report
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
+from airmotor_sim.harness.scenario import run_lockstep, run_scenario
+from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.offline.closed_loop import TARGETS, Event, Scenario, step_figures
 
 SETPOINT = 40.0
 

@@ -2,7 +2,7 @@
 
 Random spool displacements (± max_spool_displacement) and load torques (± the stall
 torque), each held 10-100 ms, through the node's integrator; see
-:mod:`airmotor_sim.soak`. Prints commands, the extremes of the pressures and the speed,
+:mod:`airmotor_sim.offline.soak`. Prints commands, the extremes of the pressures and the speed,
 the worst relative mass-balance residual and the wall time.
 """
 
@@ -11,10 +11,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from common import machine, print_table
-
-from airmotor_sim.params import MotorParams
-from airmotor_sim.soak import soak
+from airmotor_sim.offline.benchmarking import machine, print_table
+from airmotor_sim.offline.soak import soak
+from airmotor_sim.physics.params import MotorParams
 
 
 def main() -> None:

@@ -13,6 +13,9 @@ clock (0: as fast as possible) and publishes it on /clock; the controller and th
 recorder follow /clock (docs/sim_time.md).
 Publish a setpoint with e.g.
 ``ros2 topic pub --once /speed_setpoint std_msgs/msg/Float64 "{data: 40.0}"``.
+
+The arguments and the nodes are those of :mod:`airmotor_sim.ros.launch_config`; this
+file only turns them into launch actions.
 """
 
 from pathlib import Path
@@ -20,46 +23,28 @@ from pathlib import Path
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from airmotor_sim.launch_config import (CONTROLLER_FILE, motor_parameters, recorder_arguments,
-                                        sim_time_parameters)
-
-PACKAGE = 'airmotor_sim'
+from airmotor_sim.ros.launch_config import LAUNCH_ARGUMENTS, PACKAGE, launched_nodes
 
 
 def _nodes(context):
     config = Path(get_package_share_directory(PACKAGE)) / 'config'
-    vanes = LaunchConfiguration('vanes').perform(context)
-    bag = LaunchConfiguration('bag').perform(context)
-    factor = LaunchConfiguration('real_time_factor').perform(context)
-    motor_sim, controller_sim = sim_time_parameters(factor)
-    return [
-        Node(package=PACKAGE, executable='motor_node', name='air_motor', output='screen',
-             parameters=motor_parameters(vanes, config) + [motor_sim]),
-        Node(package=PACKAGE, executable='speed_controller', name='speed_controller',
-             output='screen', parameters=[str(config / CONTROLLER_FILE), controller_sim]),
-        Node(package=PACKAGE, executable='record', name='airmotor_recorder', output='screen',
-             arguments=recorder_arguments(bag, factor), condition=IfCondition(
-                 LaunchConfiguration('record'))),
-    ]
+    values = {argument.name: LaunchConfiguration(argument.name).perform(context)
+              for argument in LAUNCH_ARGUMENTS}
+    return [Node(package=PACKAGE, executable=node.executable, name=node.name, output='screen',
+                 parameters=node.parameters, arguments=node.arguments)
+            for node in launched_nodes(values, config)]
 
 
 def generate_launch_description():
     """Return the launch description: the arguments, then the nodes they configure."""
     return LaunchDescription([
-        DeclareLaunchArgument('vanes', default_value='8',
-                              description='number of vanes N: 4, 5, 8, 16 select the '
-                                          "paper's parameter files, other N set vanes"),
-        DeclareLaunchArgument('record', default_value='false', choices=['true', 'false'],
-                              description='record the default topics into a bag'),
-        DeclareLaunchArgument('bag', default_value='',
-                              description='bag directory for record:=true '
-                                          '(default rosbag2_<date>-<time>)'),
-        DeclareLaunchArgument('real_time_factor', default_value='',
-                              description='run on simulated time at this factor of the wall '
-                                          'clock (0: as fast as possible); empty: node clock'),
+        *(DeclareLaunchArgument(argument.name, default_value=argument.default,
+                                description=argument.description,
+                                **({'choices': list(argument.choices)}
+                                   if argument.choices else {}))
+          for argument in LAUNCH_ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

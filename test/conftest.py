@@ -50,3 +50,15 @@ def executor(ros_context) -> Iterator[object]:
     executor = SingleThreadedExecutor(context=ros_context)
     yield executor
     executor.shutdown()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark every test that starts DDS participants or node processes ``ros``.
+
+    They are the tests that take ``ros_domain_id`` (directly, or through ``ros_context``
+    and ``executor``): a test that starts ROS 2 must isolate itself, so the fixture
+    finds them all. ``make test-fast`` deselects them with ``-m 'not ros'``.
+    """
+    for item in items:
+        if 'ros_domain_id' in getattr(item, 'fixturenames', ()):
+            item.add_marker(pytest.mark.ros)

@@ -1,6 +1,6 @@
 """Test-side ROS helpers: a probe node that talks to motor_node, and condition waits.
 
-:func:`spin_until` is the package's (:mod:`airmotor_sim.closed_loop_ros`), re-exported.
+:func:`spin_until` is the package's (:mod:`airmotor_sim.harness.scenario`), re-exported.
 """
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.closed_loop_ros import installed_executable, spin_until, stop_process_group
-from airmotor_sim.motor_runtime import MAX_CATCH_UP
+from airmotor_sim.driver.runtime import MAX_CATCH_UP
+from airmotor_sim.harness.processes import installed_executable, stop_process_group
+from airmotor_sim.harness.scenario import spin_until
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Deep queues on the probe's side, so a slow test loop does not drop 1 kHz samples.

@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 import yaml
 
-from airmotor_sim.closed_loop_ros import installed_executable, stop_process_group
+from airmotor_sim.harness.processes import installed_executable, stop_process_group
 
 
 def start_recorder(*args: str, cwd: Path) -> subprocess.Popen:

@@ -7,14 +7,20 @@ from pathlib import Path
 
 import pytest
 import yaml
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+)
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from airmotor_sim.bag import (
+from airmotor_sim.interfaces import TOPIC_TYPES
+from airmotor_sim.recording.bag import (
     BAG_VERSION,
     SUBSCRIPTION_DEPTH,
-    TOPIC_TYPES,
     BagExistsError,
     BagWriter,
     UnknownTypeError,

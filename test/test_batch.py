@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from airmotor_sim.batch import SUMMARY_COLUMNS, grid, run_batch
-from airmotor_sim.integrators import AdaptiveIntegrator
-from airmotor_sim.model import AirMotorModel, ValveCommand
-from airmotor_sim.params import MotorParams, ParameterError
-from airmotor_sim.simulate import SolverConfig, simulate, summarize
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.offline.batch import SUMMARY_COLUMNS, grid, run_batch
+from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
+from airmotor_sim.physics.integrators import AdaptiveIntegrator
+from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 FORWARD = ValveCommand(0.002, -0.002)
 

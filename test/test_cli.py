@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.simulate import CSV_COLUMNS
+from airmotor_sim.offline.simulate import CSV_COLUMNS
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

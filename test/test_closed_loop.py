@@ -5,11 +5,19 @@ import math
 import numpy as np
 import pytest
 
-from airmotor_sim.closed_loop import (TARGETS, ClosedLoopResult, Event, Scenario, mean_speed,
-                                      pitch_average, run_closed_loop,
-                                      standard_figures, step_figures)
-from airmotor_sim.params import MotorParams
-from airmotor_sim.speed_control import ControllerConfig
+from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.offline.closed_loop import (
+    TARGETS,
+    ClosedLoopResult,
+    Event,
+    Scenario,
+    mean_speed,
+    pitch_average,
+    run_closed_loop,
+    standard_figures,
+    step_figures,
+)
+from airmotor_sim.physics.params import MotorParams
 
 
 @pytest.mark.parametrize('vanes', [4, 8, 16])

@@ -10,18 +10,19 @@ import sys
 import numpy as np
 import pytest
 
-from airmotor_sim.closed_loop import run_closed_loop
-from airmotor_sim.closed_loop_ros import Recorder, start_loop
-from airmotor_sim.demo import DURATION, PHASES, demo_scenario, phase_table
-from airmotor_sim.params import MotorParams
-from airmotor_sim.speed_control import ControllerConfig
+from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.harness.demo import DURATION, PHASES, demo_scenario, phase_table
+from airmotor_sim.harness.processes import start_loop
+from airmotor_sim.harness.scenario import ScenarioDriver
+from airmotor_sim.offline.closed_loop import run_closed_loop
+from airmotor_sim.physics.params import MotorParams
 
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
 
 
 def test_setpoints_published_by_the_test_are_reached_and_held(ros_context) -> None:
     processes = start_loop()
-    recorder = Recorder(ros_context)
+    recorder = ScenarioDriver(ros_context)
     try:
         recorder.wait_for_loop()
         assert all(abs(s[2]) < 1e-9 for s in recorder.samples)        # at rest, setpoint 0
@@ -60,7 +61,7 @@ def test_demo_table_reports_each_phase() -> None:
 
 
 def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id, tmp_path) -> None:
-    result = subprocess.run([sys.executable, '-m', 'airmotor_sim.demo', '--record', 'bag',
+    result = subprocess.run([sys.executable, '-m', 'airmotor_sim.harness.demo', '--record', 'bag',
                              '--plot', 'demo.png'], capture_output=True, cwd=tmp_path,
                             text=True, timeout=120.0, start_new_session=True)
     assert result.returncode == 0, result.stdout + result.stderr

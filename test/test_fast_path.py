@@ -6,16 +6,16 @@ import sys
 
 import numpy as np
 
-from airmotor_sim import jit
+from airmotor_sim.physics import jit
 
 RUN = '''
 import json, sys
 if sys.argv[1] == 'plain':
     sys.modules['numba'] = None          # as if numba were not installed
-from airmotor_sim import jit
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import simulate
+from airmotor_sim.physics import jit
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
+from airmotor_sim.offline.simulate import simulate
 rows = []
 for params in (MotorParams(vanes=5, vane_transition='conservative'),
                MotorParams(vanes=8, volume_model='fourier', fourier_harmonics=6)):

@@ -4,8 +4,13 @@ import math
 
 import pytest
 
-from airmotor_sim.flow import LAMINAR_PRESSURE_RATIO, FlowFunction, Valve, flow_slope
-from airmotor_sim.params import MotorParams
+from airmotor_sim.physics.flow import (
+    LAMINAR_PRESSURE_RATIO,
+    FlowFunction,
+    Valve,
+    flow_slope,
+)
+from airmotor_sim.physics.params import MotorParams
 
 PARAMS = MotorParams().validated()
 

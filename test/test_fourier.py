@@ -9,14 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from airmotor_sim.compare import COMPARISON_COLUMNS, static_errors
-from airmotor_sim.fourier import (FourierChambers, appendix_series, chamber_series,
-                                  quadrature_series)
-from airmotor_sim.geometry import ChamberGeometry
-from airmotor_sim.integrators import AdaptiveIntegrator, FixedStepIntegrator
-from airmotor_sim.model import AirMotorModel, MotorState, ValveCommand
-from airmotor_sim.params import MotorParams, ParameterError, read_params_file
-from airmotor_sim.simulate import simulate, summarize
+from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.offline.compare import COMPARISON_COLUMNS, static_errors
+from airmotor_sim.offline.simulate import simulate, summarize
+from airmotor_sim.physics.fourier import (
+    FourierChambers,
+    appendix_series,
+    chamber_series,
+    quadrature_series,
+)
+from airmotor_sim.physics.geometry import ChamberGeometry
+from airmotor_sim.physics.integrators import AdaptiveIntegrator, FixedStepIntegrator
+from airmotor_sim.physics.model import AirMotorModel, MotorState, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 FORWARD = ValveCommand(0.002, -0.002)
 CONFIG = Path(__file__).resolve().parent.parent / 'config'

@@ -4,8 +4,9 @@ import math
 
 import pytest
 
-from airmotor_sim.geometry import ChamberGeometry
-from airmotor_sim.params import MotorParams, ParameterError
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.physics.geometry import ChamberGeometry
+from airmotor_sim.physics.params import MotorParams
 
 
 def geometry(**changes) -> ChamberGeometry:

@@ -4,9 +4,13 @@ import math
 
 import pytest
 
-from airmotor_sim.integrators import AdaptiveIntegrator, FixedStepIntegrator, NonFiniteStateError
-from airmotor_sim.model import AirMotorModel, Mode, MotorState, ValveCommand
-from airmotor_sim.params import MotorParams
+from airmotor_sim.physics.integrators import (
+    AdaptiveIntegrator,
+    FixedStepIntegrator,
+    NonFiniteStateError,
+)
+from airmotor_sim.physics.model import AirMotorModel, Mode, MotorState, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 COMMANDS = [ValveCommand(0.002, -0.002), ValveCommand(-0.001, 0.004, 0.3)]
 

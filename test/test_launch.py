@@ -10,10 +10,18 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.launch_config import (CONTROLLER_FILE, DEFAULT_MOTOR_FILE, VANE_FILES,
-                                        motor_parameters, recorder_arguments,
-                                        sim_time_parameters)
-from airmotor_sim.params import ParameterError, read_params_file
+from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.ros.launch_config import (
+    CONTROLLER_FILE,
+    DEFAULT_MOTOR_FILE,
+    LAUNCH_ARGUMENTS,
+    VANE_FILES,
+    launch_values,
+    launched_nodes,
+    motor_parameters,
+    recorder_arguments,
+    sim_time_parameters,
+)
 
 
 def _share() -> Path:
@@ -27,34 +35,51 @@ def _launch_file() -> Path:
     return path
 
 
-def _calls(tree: ast.AST, name: str) -> list[ast.Call]:
-    return [node for node in ast.walk(tree) if isinstance(node, ast.Call)
-            and getattr(node.func, 'id', getattr(node.func, 'attr', None)) == name]
+def _installed_executable_ok(name: str) -> bool:
+    executable = _share().parent.parent / 'lib' / 'airmotor_sim' / name
+    return executable.is_file() and os.access(executable, os.X_OK)
 
 
-def _keyword(call: ast.Call, name: str):
-    return next((ast.literal_eval(k.value) for k in call.keywords if k.arg == name), None)
+def test_default_launch_starts_motor_and_controller_with_the_shipped_files() -> None:
+    config = _share() / 'config'
+    nodes = launched_nodes({}, config)
+    assert [(n.executable, n.name) for n in nodes] == [('motor_node', 'air_motor'),
+                                                       ('speed_controller', 'speed_controller')]
+    assert nodes[0].parameters == [str(config / DEFAULT_MOTOR_FILE), {}]
+    assert nodes[1].parameters == [str(config / CONTROLLER_FILE), {}]
+    assert all(_installed_executable_ok(n.executable) for n in nodes)
 
 
-def test_installed_launch_file_uses_only_declared_arguments_and_installed_executables() -> None:
+def test_record_true_adds_the_installed_recorder_with_the_bag_directory() -> None:
+    nodes = launched_nodes({'record': 'true', 'bag': 'runs/a', 'real_time_factor': '2'},
+                           _share() / 'config')
+    recorder = nodes[-1]
+    assert (recorder.executable, recorder.name) == ('record', 'airmotor_recorder')
+    assert recorder.arguments == ['-o', 'runs/a', '--use-sim-time']
+    assert _installed_executable_ok(recorder.executable)
+    assert nodes[0].parameters[-1] == {'publish_clock': True, 'real_time_factor': 2.0}
+
+
+@pytest.mark.parametrize('given, words', [
+    ({'record': 'yes'}, "parameter 'record' = 'yes': must be one of 'true', 'false'"),
+    ({'vane': '8'}, "did you mean 'vanes'"),
+])
+def test_bad_launch_arguments_are_refused_with_the_rule(given: dict, words: str) -> None:
+    with pytest.raises(ParameterError, match=words):
+        launched_nodes(given, '/nonexistent')
+
+
+def test_launch_file_takes_arguments_and_nodes_from_launch_config() -> None:
+    # The file must not name an argument or an executable of its own: all of them come
+    # from LAUNCH_ARGUMENTS and launched_nodes, which the tests above check.
     tree = ast.parse(_launch_file().read_text())
-    declared = [ast.literal_eval(c.args[0]) for c in _calls(tree, 'DeclareLaunchArgument')]
-    assert declared == ['vanes', 'record', 'bag', 'real_time_factor']
-    used = {ast.literal_eval(c.args[0]) for c in _calls(tree, 'LaunchConfiguration')}
-    assert used == set(declared)
-    nodes = _calls(tree, 'Node')
-    assert [_keyword(n, 'executable') for n in nodes] == ['motor_node', 'speed_controller',
-                                                          'record']
-    for node in nodes:   # package=PACKAGE, the constant checked below
-        package = next(k.value for k in node.keywords if k.arg == 'package')
-        assert isinstance(package, ast.Name) and package.id == 'PACKAGE'
-    lib = _share().parent.parent / 'lib' / 'airmotor_sim'
-    for node in nodes:
-        executable = lib / _keyword(node, 'executable')
-        assert executable.is_file() and os.access(executable, os.X_OK), executable
-    assert ast.literal_eval(next(
-        n.value for n in tree.body if isinstance(n, ast.Assign)
-        and getattr(n.targets[0], 'id', '') == 'PACKAGE')) == 'airmotor_sim'
+    literals = {node.value for node in ast.walk(tree)
+                if isinstance(node, ast.Constant) and isinstance(node.value, str)}
+    names = {a.name for a in LAUNCH_ARGUMENTS} | {'motor_node', 'speed_controller', 'record'}
+    assert not literals & names
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and node.module == 'airmotor_sim.ros.launch_config' for alias in node.names}
+    assert {'LAUNCH_ARGUMENTS', 'launched_nodes'} <= imported
 
 
 def test_every_parameter_file_the_launch_can_choose_is_installed_and_right() -> None:
@@ -105,8 +130,11 @@ def test_generate_launch_description_where_launch_is_installed() -> None:
     description = module.generate_launch_description()
     assert isinstance(description, LaunchDescription)
     arguments = {a.name: a.default_value for a in description.get_launch_arguments()}
-    assert set(arguments) == {'vanes', 'record', 'bag'}
+    assert list(arguments) == [a.name for a in LAUNCH_ARGUMENTS]
+    given = {'vanes': '16', 'record': 'true', 'bag': 'b'}
     context = LaunchContext()
-    context.launch_configurations.update({'vanes': '16', 'record': 'true', 'bag': 'b'})
+    context.launch_configurations.update(launch_values(given))
     nodes = description.entities[-1].execute(context)
-    assert len(nodes) == 3 and all(isinstance(n, Node) for n in nodes)
+    expected = launched_nodes(given, _share() / 'config')
+    assert len(nodes) == len(expected) and all(isinstance(n, Node) for n in nodes)
+    assert [n.node_executable for n in nodes] == [e.executable for e in expected]

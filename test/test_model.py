@@ -6,11 +6,23 @@ import random
 import numpy as np
 import pytest
 
-from airmotor_sim.integrators import FixedStepIntegrator
-from airmotor_sim.model import (M_A, M_B, M_EXHAUSTED, M_SUPPLIED, OMEGA, P_A, P_B, PHI,
-                                AirMotorModel, Mode, MotorState, ValveCommand)
-from airmotor_sim.params import MotorParams
-from airmotor_sim.simulate import SolverConfig, simulate, summarize
+from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
+from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.model import (
+    M_A,
+    M_B,
+    M_EXHAUSTED,
+    M_SUPPLIED,
+    OMEGA,
+    P_A,
+    P_B,
+    PHI,
+    AirMotorModel,
+    Mode,
+    MotorState,
+    ValveCommand,
+)
+from airmotor_sim.physics.params import MotorParams
 
 FRICTIONLESS = dict(stiction_torque=0.0, viscous_friction=0.0)
 FORWARD = ValveCommand(0.002, -0.002)

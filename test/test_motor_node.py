@@ -6,19 +6,25 @@ import os
 from typing import Iterator
 
 import pytest
+from node_harness import (
+    Probe,
+    diagnostic_values,
+    installed_executable,
+    spin_until,
+    stamp_seconds,
+)
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
-from airmotor_sim.closed_loop_ros import shipped_config
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.motor_node import MotorNode
-from airmotor_sim.params import MotorParams, ParameterError, read_params_file
-from airmotor_sim.simulate import simulate, summarize
-from node_harness import (Probe, diagnostic_values, installed_executable, spin_until,
-                          stamp_seconds)
+from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.offline.simulate import simulate, summarize
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
+from airmotor_sim.ros.motor_node import MotorNode
 
 FORWARD = (0.002, -0.002)
 REVERSE = (-0.002, 0.002)

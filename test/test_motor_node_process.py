@@ -10,10 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from node_harness import (
+    Probe,
+    installed_executable,
+    periods_per_revolution,
+    spin_until,
+    stamp_seconds,
+    start_motor_node,
+    stop,
+)
 
-from airmotor_sim.closed_loop_ros import shipped_config
-from node_harness import (Probe, installed_executable, periods_per_revolution, spin_until,
-                          start_motor_node, stamp_seconds, stop)
+from airmotor_sim.harness.processes import shipped_config
 
 
 def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(

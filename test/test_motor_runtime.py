@@ -6,12 +6,18 @@ import math
 
 import pytest
 
-from airmotor_sim.integrators import FixedStepIntegrator
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.motor_runtime import (INPUT_WARNING_INTERVAL, MAX_CATCH_UP, Event, Input,
-                                        Level, MotorRuntime)
-from airmotor_sim.node_config import NodeConfig
-from airmotor_sim.params import MotorParams
+from airmotor_sim.driver.diagnostics import Level
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.runtime import (
+    INPUT_WARNING_INTERVAL,
+    MAX_CATCH_UP,
+    Input,
+    LogEvent,
+    MotorRuntime,
+)
+from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 MS = 1_000_000
 FORWARD = {Input.VALVE_A: 0.002, Input.VALVE_B: -0.002}
@@ -116,7 +122,7 @@ def test_watchdog_closes_the_valves_once_and_a_command_resumes() -> None:
     assert runtime.command == ValveCommand(0.0, 0.0, 0.0)
     assert runtime.diagnostics(300 * MS).level == Level.WARN
     runtime.receive(Input.VALVE_A, 0.001, 301 * MS)
-    assert runtime.drain_events() == [Event('info', 'valve commands resumed (valve_a/command)')]
+    assert runtime.drain_events() == [LogEvent('info', 'valve commands resumed (valve_a/command)')]
     assert runtime.command == ValveCommand(0.001, 0.0, 0.0)   # B stays closed
 
 
@@ -321,7 +327,7 @@ def test_lockstep_timeout_runs_free_until_a_valve_command_arrives() -> None:
     assert dict(runtime.diagnostics(runtime.clock_ns).values)['lockstep'].startswith(
         'running free')
     runtime.receive(Input.VALVE_B, -0.002, runtime.clock_ns)
-    assert runtime.drain_events() == [Event('info', 'lockstep resumed: valve_b/command answered')]
+    assert runtime.drain_events() == [LogEvent('info', 'lockstep resumed: valve_b/command answered')]
     samples = [runtime.tick_simulated() for _ in range(10)]
     assert samples[-1] is not None and runtime.awaiting_answer
 

@@ -7,8 +7,9 @@ from pathlib import Path
 import pytest
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES, load_params
-from airmotor_sim.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.params import PARAM_SPECS, MotorParams, ParameterError, read_params_file
+from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -56,7 +57,7 @@ def test_node_parameter_names_derive_from_the_specs() -> None:
 def test_shipped_files_hold_both_parameter_sets(name: str, vanes: int) -> None:
     values = read_params_file(CONFIG / name)
     assert set(NODE_SPECS) <= set(values)
-    assert NodeConfig.from_mapping(values) == NodeConfig()
+    assert NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS) == NodeConfig()
     # The offline command line reads the same file and skips the node's parameters.
     assert load_params(str(CONFIG / name), []) == MotorParams(vanes=vanes).validated()
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from airmotor_sim.pacing import Pacer
+from airmotor_sim.driver.pacing import Pacer
 
 
 class FakeClock:

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.params import (PARAM_SPECS, MotorParams, ParameterError, parse_value,
-                                 read_params_file)
+from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 
@@ -114,7 +114,7 @@ def test_parse_value_uses_yaml_scalars() -> None:
 
 
 def test_a_bool_spec_takes_true_or_false_only() -> None:
-    from airmotor_sim.params import ParamSpec
+    from airmotor_sim.config_schema import ParamSpec
     spec = ParamSpec('flag', bool, '', 'a switch')
     assert spec.check(True) is True and spec.check(False) is False
     for bad in (1, 0, 'true', None):

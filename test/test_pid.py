@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from airmotor_sim.params import ParameterError
-from airmotor_sim.pid import PID, PID_SPECS, PIDGains
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
 H = 0.01
 

@@ -17,9 +17,13 @@ import pytest
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-from recording_helpers import (installed_executable, read_bag, read_metadata,
-                               recorder_running, wait_until)
+from recording_helpers import (
+    installed_executable,
+    read_bag,
+    read_metadata,
+    recorder_running,
+    wait_until,
+)
 
 RELIABLE = QoSProfile(depth=10)
 BEST_EFFORT = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)

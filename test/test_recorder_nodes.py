@@ -11,13 +11,24 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from recording_helpers import (
+    installed_executable,
+    read_bag,
+    read_metadata,
+    recorder_running,
+    stop_process,
+)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.closed_loop_ros import shipped_config, spin_until
-from airmotor_sim.runs import air_consumption, load_run, overview_figure, speed_statistics
-from recording_helpers import (installed_executable, read_bag, read_metadata,
-                               recorder_running, stop_process)
+from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.recording.runs import (
+    air_consumption,
+    load_run,
+    overview_figure,
+    speed_statistics,
+)
 
 SETPOINT = 40.0
 HOLD = 1.5             # s recorded after the speed has reached the setpoint

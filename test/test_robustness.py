@@ -1,7 +1,7 @@
 """Faults between the nodes: the installed motor_node and speed_controller killed and restarted.
 
 Each node runs as ``ros2 run`` would run it, in its own process group
-(:class:`~airmotor_sim.closed_loop_ros.NodeProcess`); :class:`Recorder` publishes the
+(:class:`~airmotor_sim.harness.processes.NodeProcess`); :class:`ScenarioDriver` publishes the
 setpoint from the test and records joint_states, valve_a/command and /diagnostics.
 """
 
@@ -14,14 +14,15 @@ from typing import Iterator
 
 import numpy as np
 import pytest
-
-from airmotor_sim.bag import recover
-from airmotor_sim.closed_loop_ros import NodeProcess, Recorder, shipped_config, start_loop
-from airmotor_sim.node_config import NodeConfig
-from airmotor_sim.recorder import FLUSH_PERIOD
-from airmotor_sim.speed_control import ControllerConfig
 from node_harness import Probe, diagnostic_values, stamp_seconds
 from recording_helpers import read_bag, start_recorder, stop_process
+
+from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.harness.processes import NodeProcess, shipped_config, start_loop
+from airmotor_sim.harness.scenario import ScenarioDriver
+from airmotor_sim.recording.bag import recover
+from airmotor_sim.ros.recorder_node import FLUSH_PERIOD
 
 SETPOINT = 30.0         # rad/s
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -32,11 +33,11 @@ AT_REST = 0.05          # rad/s
 
 
 @pytest.fixture
-def loop(ros_context) -> Iterator[tuple[dict[str, NodeProcess], Recorder]]:
+def loop(ros_context) -> Iterator[tuple[dict[str, NodeProcess], ScenarioDriver]]:
     """Both nodes running and connected, the setpoint reached; every process stopped after."""
     motor, controller = start_loop()
     processes = {'motor': motor, 'controller': controller}
-    recorder = Recorder(ros_context)
+    recorder = ScenarioDriver(ros_context)
     try:
         recorder.wait_for_loop()
         reach_setpoint(recorder)
@@ -47,7 +48,7 @@ def loop(ros_context) -> Iterator[tuple[dict[str, NodeProcess], Recorder]]:
             process.stop(signal.SIGINT)
 
 
-def reach_setpoint(recorder: Recorder, timeout: float = 20.0) -> None:
+def reach_setpoint(recorder: ScenarioDriver, timeout: float = 20.0) -> None:
     """Publish :data:`SETPOINT` and wait until the mean speed over 0.5 s is within tolerance."""
     recorder.set_inputs(setpoint=SETPOINT)
     since = recorder.now()

@@ -13,13 +13,18 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from airmotor_sim.bag import BagWriter
 from airmotor_sim.cli import main
-from airmotor_sim.model import ValveCommand
-from airmotor_sim.params import MotorParams
-from airmotor_sim.runs import (air_consumption, format_run_summary, load_run, overview_figure,
-                               speed_statistics)
-from airmotor_sim.simulate import SolverConfig, simulate, summarize, write_csv
+from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize, write_csv
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
+from airmotor_sim.recording.bag import BagWriter
+from airmotor_sim.recording.runs import (
+    air_consumption,
+    format_run_summary,
+    load_run,
+    overview_figure,
+    speed_statistics,
+)
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T0 = 1_700_000_000 * 10**9   # bag start, ns since the epoch

@@ -7,15 +7,16 @@ import time
 
 import numpy as np
 import pytest
+from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from recording_helpers import read_bag, recorder_running, wait_until
 from rosgraph_msgs.msg import Clock
 
-from airmotor_sim.closed_loop import TARGETS, step_figures
-from airmotor_sim.closed_loop_ros import NodeProcess, run_lockstep, shipped_config
-from node_harness import Probe, diagnostic_values, spin_until
-from recording_helpers import read_bag, recorder_running, wait_until
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
+from airmotor_sim.harness.scenario import run_lockstep
+from airmotor_sim.offline.closed_loop import TARGETS, step_figures
 
 NS = 1_000_000_000
 SETPOINT = 40.0
@@ -166,9 +167,14 @@ def test_recording_a_sim_time_run_stamps_messages_with_simulated_time(
         with recorder_running('-o', 'bag', '--use-sim-time', '--topics', '/joint_states',
                               cwd=tmp_path) as stopped:
             probe = Probe(ros_context, executor)
+            # The recorder starts as a process of its own: on a loaded machine it may
+            # subscribe well after the motor has begun, so the 3 s count from then.
             spin_until(executor, lambda: probe.joint_states
-                       and _stamp_ns(probe.joint_states[-1]) >= 3 * NS, 30.0,
-                       '3 s of simulated time')
+                       and probe.node.count_subscribers('/joint_states') >= 2, 30.0,
+                       "the recorder's subscription to /joint_states")
+            start = _stamp_ns(probe.joint_states[-1])
+            spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) >= start + 3 * NS,
+                       30.0, '3 s of simulated time')
             wait_until(lambda: (tmp_path / 'bag').is_dir(), 10.0, 'the bag')
     finally:
         _stop_cleanly(motor)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from airmotor_sim.params import MotorParams
-from airmotor_sim.soak import HOLD_RANGE, soak
+from airmotor_sim.offline.soak import HOLD_RANGE, soak
+from airmotor_sim.physics.params import MotorParams
 
 DURATION = 30.0         # simulated s per case; bench/soak.py runs 600
 

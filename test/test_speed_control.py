@@ -5,10 +5,16 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.params import ParameterError, read_params_file
-from airmotor_sim.pid import PIDGains
-from airmotor_sim.speed_control import (CONTROLLER_SPECS, CONTROLLING, NO_FEEDBACK,
-                                        ControllerConfig, SpeedLoop, valve_commands)
+from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.control.pid import PIDGains
+from airmotor_sim.control.speed_loop import (
+    CONTROLLER_SPECS,
+    CONTROLLING,
+    NO_FEEDBACK,
+    ControllerConfig,
+    SpeedLoop,
+    valve_commands,
+)
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'speed_controller.yaml'
 

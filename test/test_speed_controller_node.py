@@ -26,9 +26,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
-from airmotor_sim.closed_loop_ros import installed_executable, shipped_config, spin_until
-from airmotor_sim.speed_control import ControllerConfig
-from airmotor_sim.speed_controller import SpeedController
+from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.harness.processes import installed_executable, shipped_config
+from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.ros.speed_controller import SpeedController
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -1,0 +1,230 @@
+"""The speed loop of the air motor: PID, valve mapping, feedback watchdog.
+
+This is the core of the ``speed_controller`` node and of the offline closed loop
+(:mod:`airmotor_sim.offline.closed_loop`); it has no ROS dependency. Per control sample:
+
+- no measurement for longer than ``feedback_timeout``: both valves closed, the
+  integral held (:meth:`PID.hold`), until a measurement arrives;
+- otherwise the PID output u (m) drives the valves in opposition, valve_a = u and
+  valve_b = -u: u > 0 supplies A and exhausts B (forward torque), u < 0 the reverse
+  (backward torque, and braking of forward motion).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar, Mapping
+
+from airmotor_sim.config_schema import ConfigTable, ParamSpec, specs_table
+from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
+
+#: Specification of every speed-controller parameter, by name (the ROS parameters).
+CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
+    *(PID_SPECS[name] for name in ('kp', 'ki', 'kd', 'derivative_filter_time')),
+    ParamSpec('output_limit', float, 'm',
+              'largest valve opening |u| the controller commands (+-output_limit)',
+              low=0.0, high=0.05, low_open=True),
+    ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
+              low=1.0, high=2000.0),
+    ParamSpec('setpoint', float, 'rad/s', 'speed setpoint until one arrives on speed_setpoint'),
+    ParamSpec('feedback_timeout', float, 's',
+              'with no joint_states for this long the valves close and the integral is held',
+              low=0.0, low_open=True),
+    ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
+    ParamSpec('lockstep', bool, '',
+              "compute one command per new joint_states stamp, at once, instead of on the "
+              "timer: the answer to motor_node's lockstep (its publish_rate must equal "
+              "control_rate)", read_only=True),
+)
+
+_TUNED = PIDGains()
+
+
+@dataclass(frozen=True)
+class ControllerConfig(ConfigTable):
+    """Settings of the speed loop: the ``speed_controller`` node's parameters.
+
+    The gain defaults are those of :class:`PIDGains` (the tuned values, also in
+    ``config/speed_controller.yaml``). See :data:`CONTROLLER_SPECS` for units and rules.
+    """
+
+    SPECS: ClassVar[Mapping[str, ParamSpec]] = CONTROLLER_SPECS
+
+    kp: float = _TUNED.kp
+    ki: float = _TUNED.ki
+    kd: float = _TUNED.kd
+    derivative_filter_time: float = _TUNED.derivative_filter_time
+    output_limit: float = _TUNED.output_limit
+    control_rate: float = 1.0 / _TUNED.sample_time
+    setpoint: float = 0.0
+    feedback_timeout: float = 0.2
+    joint_name: str = 'rotor_joint'
+    lockstep: bool = False
+
+    def gains(self) -> PIDGains:
+        """Return the PID settings, with sample time 1 / control_rate."""
+        return PIDGains(kp=self.kp, ki=self.ki, kd=self.kd,
+                        derivative_filter_time=self.derivative_filter_time,
+                        output_limit=self.output_limit,
+                        sample_time=1.0 / self.control_rate)
+
+
+def valve_commands(u: float) -> tuple[float, float]:
+    """Map the controller output to the two valves.
+
+    Parameters
+    ----------
+    u : float
+        Controller output in m.
+
+    Returns
+    -------
+    tuple of float
+        (valve_a, valve_b) = (u, -u) spool displacements in m.
+    """
+    return u, -u
+
+
+CONTROLLING = 'controlling'
+NO_FEEDBACK = 'no_feedback'
+
+
+@dataclass(frozen=True)
+class LoopOutput:
+    """Result of one control sample.
+
+    Attributes
+    ----------
+    valve_a, valve_b : float
+        Spool displacements to command, m.
+    u : float
+        Controller output, m (0 when the watchdog has closed the valves).
+    status : str
+        CONTROLLING or NO_FEEDBACK.
+    """
+
+    valve_a: float
+    valve_b: float
+    u: float
+    status: str
+
+
+class SpeedLoop:
+    """Speed loop: setpoint and measurement in, valve commands out, one sample at a time.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Settings; validated here. ``config.setpoint`` is the initial setpoint.
+    """
+
+    def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
+        self._config = config.validated()
+        self._pid = PID(self._config.gains())
+        self._setpoint = self._config.setpoint
+        self._speed: float | None = None
+        self._speed_time = -math.inf
+        self._status = NO_FEEDBACK
+
+    @property
+    def config(self) -> ControllerConfig:
+        """The current settings."""
+        return self._config
+
+    @property
+    def setpoint(self) -> float:
+        """The current speed setpoint in rad/s."""
+        return self._setpoint
+
+    @property
+    def pid(self) -> PID:
+        """The PID (read its integral and output; change it through this class)."""
+        return self._pid
+
+    def configure(self, config: ControllerConfig) -> None:
+        """Apply new settings at run time; gains change bumplessly.
+
+        ``config.setpoint`` is the initial setpoint only and does not change the current
+        one.
+
+        Parameters
+        ----------
+        config : ControllerConfig
+            New settings; validated here.
+
+        Raises
+        ------
+        ParameterError
+            If a value breaks its rule (nothing changes).
+        """
+        config = config.validated()
+        self._pid.set_gains(config.gains())
+        self._config = config
+
+    def set_setpoint(self, speed: float) -> None:
+        """Set the speed setpoint.
+
+        Parameters
+        ----------
+        speed : float
+            Setpoint in rad/s.
+
+        Raises
+        ------
+        ValueError
+            If it is not finite (the setpoint is unchanged).
+        """
+        if not math.isfinite(speed):
+            raise ValueError(f'setpoint = {speed!r} rad/s: must be a finite number')
+        self._setpoint = float(speed)
+
+    def measure(self, speed: float, t: float) -> None:
+        """Record a speed measurement.
+
+        Parameters
+        ----------
+        speed : float
+            Measured rotor speed in rad/s.
+        t : float
+            Time of arrival in s, on the clock :meth:`step` is given.
+
+        Raises
+        ------
+        ValueError
+            If the speed is not finite (the measurement is ignored).
+        """
+        if not math.isfinite(speed):
+            raise ValueError(f'measured speed = {speed!r} rad/s: must be a finite number')
+        self._speed = float(speed)
+        self._speed_time = t
+
+    def reset(self) -> None:
+        """Clear the integral and restart the derivative."""
+        self._pid.reset()
+
+    def step(self, t: float) -> LoopOutput:
+        """Run one control sample at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Current time in s, on the clock given to :meth:`measure`.
+
+        Returns
+        -------
+        LoopOutput
+            The valve commands and what the loop is doing.
+        """
+        config = self._config
+        if self._speed is None or t - self._speed_time > config.feedback_timeout:
+            if self._status != NO_FEEDBACK:
+                self._pid.hold()
+            return self._closed(NO_FEEDBACK)
+        self._status = CONTROLLING
+        u = self._pid.update(self._setpoint, self._speed)
+        return LoopOutput(*valve_commands(u), u, CONTROLLING)
+
+    def _closed(self, status: str) -> LoopOutput:
+        self._status = status
+        return LoopOutput(0.0, 0.0, 0.0, status)

@@ -1,0 +1,224 @@
+"""The motor's diagnostics report: loop counters and what a /diagnostics status says.
+
+:class:`~airmotor_sim.driver.runtime.MotorRuntime` keeps the counters
+(:class:`LoopStats`) and takes a :class:`ReportMark` at every report; :func:`report`
+turns the counters, the marks and the motor's state into one status: level, summary
+and the key/value pairs motor_node publishes (values as text). No clock is read here
+and nothing is changed: the report is a function of its inputs.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.physics.model import MotorOutputs, MotorState, ValveCommand
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+
+#: On the simulated clock, diagnostics warn when the achieved real-time factor is below
+#: this fraction of ``real_time_factor`` (not in lockstep, which waits by design).
+SLOW_FACTOR = 0.9
+#: Tick intervals kept for the 99th percentile of a diagnostics report.
+INTERVAL_WINDOW = 10_000
+
+_NS = 1_000_000_000
+
+
+class Level(enum.IntEnum):
+    """Diagnostic level, numerically equal to diagnostic_msgs/DiagnosticStatus levels."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """One diagnostic status: level, summary and key/value pairs (values as text)."""
+
+    level: Level
+    message: str
+    values: tuple[tuple[str, str], ...]
+
+
+@dataclass
+class LoopStats:
+    """Counters of the physics loop since start.
+
+    Attributes
+    ----------
+    ticks : int
+        Ticks that advanced the state.
+    late_ticks : int
+        Ticks whose interval exceeded ``LATE_FACTOR`` nominal periods.
+    lateness : float
+        Sum over late ticks of (interval - nominal period), in s.
+    dropped : float
+        Time in s not integrated because a tick exceeded ``MAX_CATCH_UP``.
+    publications : int
+        Samples handed out for publishing.
+    longest_interval : float
+        Longest tick interval in s since the last diagnostics report.
+    recent_intervals : deque of float
+        Tick intervals in s since the last diagnostics report (the newest
+        ``INTERVAL_WINDOW``), for the percentile of the report.
+    """
+
+    ticks: int = 0
+    late_ticks: int = 0
+    lateness: float = 0.0
+    dropped: float = 0.0
+    publications: int = 0
+    longest_interval: float = 0.0
+    recent_intervals: deque = field(default_factory=lambda: deque(maxlen=INTERVAL_WINDOW))
+
+
+@dataclass(frozen=True)
+class ReportMark:
+    """The counters at a diagnostics report, to take the next report's rates from."""
+
+    clock_ns: int           # node (or simulated) clock
+    ticks: int
+    publications: int
+    supplied: float         # air supplied, kg
+    dropped: float          # dropped time, s
+    simulated: float        # simulated time, s
+    wall_ns: int            # monotonic wall clock
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    """Everything a report is made of.
+
+    Attributes
+    ----------
+    params, config : MotorParams, NodeConfig
+        The parameters in force.
+    stats : LoopStats
+        The loop's counters.
+    previous, now : ReportMark
+        The counters at the previous report and now.
+    state, command, outputs : MotorState, ValveCommand, MotorOutputs
+        The motor's state, the inputs in force and the quantities derived from both.
+    supplied, exhausted : float
+        Air drawn from the supply and given to the exhaust since start, kg.
+    watchdog, command_age, lockstep : str
+        The watchdog's state, the age of the last valve command, the lockstep state,
+        as the report shows them.
+    last_tick_ns : int or None
+        Clock time of the state, ns (None before the first tick).
+    recoveries : int
+        Non-finite states recovered from.
+    fault : str or None
+        The latched non-finite fault, if any.
+    watchdog_tripped : bool
+        True while the watchdog holds the valves closed.
+    """
+
+    params: MotorParams
+    config: NodeConfig
+    stats: LoopStats
+    previous: ReportMark
+    now: ReportMark
+    state: MotorState
+    command: ValveCommand
+    outputs: MotorOutputs
+    supplied: float
+    exhausted: float
+    watchdog: str
+    command_age: str
+    lockstep: str
+    last_tick_ns: int | None
+    recoveries: int
+    fault: str | None
+    watchdog_tripped: bool
+
+
+def percentile_text(values: deque, fraction: float) -> str:
+    """Return the ``fraction`` quantile of ``values`` formatted in s ('n/a' if empty)."""
+    if not values:
+        return 'n/a'
+    ordered = sorted(values)
+    return f'{ordered[min(len(ordered) - 1, int(fraction * len(ordered)))]:.6f}'
+
+
+def report(inputs: ReportInputs) -> Diagnostics:
+    """Return the diagnostic status of the motor over the window since the previous report.
+
+    Parameters
+    ----------
+    inputs : ReportInputs
+        Counters, marks and state.
+
+    Returns
+    -------
+    Diagnostics
+        ERROR while a non-finite recovery is latched, WARN while the watchdog holds the
+        valves closed, when time was dropped in the window, or when the simulated clock
+        ran at less than :data:`SLOW_FACTOR` of ``real_time_factor``; OK otherwise.
+    """
+    stats, mark, now, config = inputs.stats, inputs.previous, inputs.now, inputs.config
+    state, command, out = inputs.state, inputs.command, inputs.outputs
+    window = (now.clock_ns - mark.clock_ns) / _NS
+    wall_window = (now.wall_ns - mark.wall_ns) / _NS
+    achieved = (state.t - mark.simulated) / wall_window if wall_window > 0 else math.nan
+
+    def rate(count: float) -> str:
+        return f'{count / window:.1f}' if window > 0 else 'n/a'
+
+    values = [
+        ('clock', 'simulated, on /clock' if config.publish_clock else 'node clock'),
+        ('real time factor', 'n/a' if math.isnan(achieved) else f'{achieved:.3f}'),
+        ('real time factor setting', config.real_time_factor_text),
+        ('lockstep', inputs.lockstep),
+        ('physics rate [Hz]', rate(stats.ticks - mark.ticks)),
+        ('physics rate setting [Hz]', f'{config.physics_rate:g}'),
+        ('publish rate [Hz]', rate(stats.publications - mark.publications)),
+        ('publish rate setting [Hz]', f'{config.publish_rate:g}'),
+        ('ticks', str(stats.ticks)),
+        ('late ticks', str(stats.late_ticks)),
+        ('lateness [s]', f'{stats.lateness:.6f}'),
+        ('longest tick interval [s]', f'{stats.longest_interval:.6f}'),
+        ('tick interval p99 [s]', percentile_text(stats.recent_intervals, 0.99)),
+        ('dropped time [s]', f'{stats.dropped:.6f}'),
+        ('simulated time [s]', f'{state.t:.6f}'),
+        ('clock time of the state [s]', ('n/a' if inputs.last_tick_ns is None
+                                         else f'{inputs.last_tick_ns / _NS:.6f}')),
+        ('last valve command age [s]', inputs.command_age),
+        ('watchdog', inputs.watchdog),
+        ('valve_a [m]', f'{command.valve_a:g}'),
+        ('valve_b [m]', f'{command.valve_b:g}'),
+        ('load torque [N m]', f'{command.load_torque:g}'),
+        ('position [rad]', f'{state.phi:.6f}'),
+        ('velocity [rad/s]', f'{state.omega:.6f}'),
+        ('pressure A [Pa]', f'{state.p_a:.1f}'),
+        ('pressure B [Pa]', f'{state.p_b:.1f}'),
+        ('volume A [m^3]', f'{out.v_a:.6e}'),
+        ('volume B [m^3]', f'{out.v_b:.6e}'),
+        ('mass flow A [kg/s]', f'{out.mdot_a:.6e}'),
+        ('mass flow B [kg/s]', f'{out.mdot_b:.6e}'),
+        ('air supplied [kg]', f'{inputs.supplied:.6e}'),
+        ('air exhausted [kg]', f'{inputs.exhausted:.6e}'),
+        ('air consumption [kg/s]', (f'{(inputs.supplied - mark.supplied) / window:.6e}'
+                                    if window > 0 else 'n/a')),
+        ('non-finite recoveries', str(inputs.recoveries)),
+    ]
+    values += [(name, str(getattr(inputs.params, name))) for name, spec in PARAM_SPECS.items()
+               if spec.kind is not float]
+    if inputs.fault is not None:
+        level, message = Level.ERROR, f'recovered from a non-finite state: {inputs.fault}'
+    elif inputs.watchdog_tripped:
+        level, message = Level.WARN, 'watchdog: no valve command, valves closed'
+    elif stats.dropped > mark.dropped:
+        level, message = Level.WARN, (f'fell behind the clock: dropped '
+                                      f'{stats.dropped - mark.dropped:.3f} s')
+    elif (config.publish_clock and not config.lockstep and config.real_time_factor > 0.0
+          and achieved < SLOW_FACTOR * config.real_time_factor):
+        level, message = Level.WARN, (f'slower than real_time_factor = '
+                                      f'{config.real_time_factor:g}: achieved {achieved:.3f}')
+    else:
+        level, message = Level.OK, 'running'
+    return Diagnostics(level, message, tuple(values))

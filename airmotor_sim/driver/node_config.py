@@ -1,0 +1,142 @@
+"""Parameters of ``motor_node`` itself: loop rates, step size, watchdog, joint name.
+
+They live next to the model parameters (:mod:`airmotor_sim.physics.params`) in the same params
+file and follow the same rules (:class:`~airmotor_sim.physics.params.ParamSpec`), but they
+describe the real-time loop, not the motor, so the offline simulator ignores them.
+No rclpy here: the node declares ROS parameters from these specs.
+
+Rules:
+
+- ``physics_rate`` in [10, 10000] Hz: below 10 Hz a tick would exceed the catch-up
+  bound of the loop (:data:`airmotor_sim.driver.runtime.MAX_CATCH_UP`), above 10 kHz
+  Python cannot keep up.
+- ``publish_rate`` in (0, ``physics_rate``]: a state is published on a physics tick,
+  so there cannot be more publications than ticks.
+- ``max_step`` in (0, 1e-3] s: it bounds the RK4 step; a tick of the physics loop
+  is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
+  tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
+  vane passage at full speed.
+- ``command_timeout`` >= 0 s, 0 disables the watchdog (on the node's clock: simulated
+  seconds with ``publish_clock``).
+- ``publish_clock`` (read-only): the node keeps its own simulated clock, publishes it
+  on ``/clock`` at every tick and stamps everything with it; see ``docs/sim_time.md``.
+- ``real_time_factor`` in [0, 1000], 0 = as fast as possible. Anything but 1 needs
+  ``publish_clock``: without it the stamps are the node clock's, which the model would
+  then run ahead of or behind.
+- ``lockstep`` (read-only) needs ``publish_clock``: simulated time waits for the
+  controller, so it cannot be the wall clock.
+- ``lockstep_timeout`` > 0 s of wall time.
+- ``physics_priority`` (read-only) in [0, 99]: 0 leaves the physics thread on normal
+  scheduling; 1 to 99 asks for SCHED_FIFO at that priority, as ros2_control's
+  ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
+  node says so once and runs on normal scheduling). Not with ``real_time_factor`` 0: a
+  real-time thread that never sleeps would starve the other programs of its core.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Mapping
+
+from airmotor_sim.config_schema import (
+    ConfigTable,
+    ParameterError,
+    ParamSpec,
+    specs_table,
+)
+
+#: Specification of every parameter of motor_node that is not a model parameter.
+NODE_SPECS: dict[str, ParamSpec] = specs_table(
+    ParamSpec('physics_rate', float, 'Hz',
+              'rate of the physics loop: each tick integrates the time elapsed on the node '
+              'clock', low=10.0, high=10000.0),
+    ParamSpec('publish_rate', float, 'Hz',
+              'rate of joint_states and chamber pressures (at most physics_rate)',
+              low=0.0, high=10000.0, low_open=True),
+    ParamSpec('max_step', float, 's', 'largest RK4 integration step',
+              low=0.0, high=1e-3, low_open=True),
+    ParamSpec('command_timeout', float, 's',
+              'both valves close when no valve command came for this long (0 disables)',
+              low=0.0),
+    ParamSpec('joint_name', str, '', 'name of the rotor joint in joint_states',
+              read_only=True),
+    ParamSpec('publish_clock', bool, '',
+              'run on a simulated clock: publish it on /clock at every physics tick and stamp '
+              'every message with it', read_only=True),
+    ParamSpec('real_time_factor', float, '1',
+              'simulated seconds per wall-clock second (0: as fast as possible); other than 1 '
+              'only with publish_clock', low=0.0, high=1000.0),
+    ParamSpec('lockstep', bool, '',
+              'advance one publish period only after a command on both valve topics answered '
+              'the last joint_states (needs publish_clock)', read_only=True),
+    ParamSpec('lockstep_timeout', float, 's',
+              'wall time to wait for the answer in lockstep before carrying on with the last '
+              'command', low=0.0, low_open=True),
+    ParamSpec('physics_priority', int, '',
+              'SCHED_FIFO priority of the physics thread, 1-99 (0: normal scheduling)',
+              low=0, high=99, read_only=True),
+)
+
+#: Period of /diagnostics in s (fixed, as diagnostic_updater does).
+DIAGNOSTICS_PERIOD = 1.0
+
+
+@dataclass(frozen=True)
+class NodeConfig(ConfigTable):
+    """Settings of the real-time loop and the clock of ``motor_node``.
+
+    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    See :data:`NODE_SPECS` for units and rules.
+    """
+
+    SPECS: ClassVar[Mapping[str, ParamSpec]] = NODE_SPECS
+
+    physics_rate: float = 1000.0
+    publish_rate: float = 100.0
+    max_step: float = 1e-4
+    command_timeout: float = 0.5
+    joint_name: str = 'rotor_joint'
+    publish_clock: bool = False
+    real_time_factor: float = 1.0
+    lockstep: bool = False
+    lockstep_timeout: float = 1.0
+    physics_priority: int = 0
+
+    @property
+    def physics_period(self) -> float:
+        """Nominal interval between physics ticks in s."""
+        return 1.0 / self.physics_rate
+
+    @property
+    def real_time_factor_text(self) -> str:
+        """``real_time_factor`` as the node reports it (0 spelt out)."""
+        return f'{self.real_time_factor:g}' if self.real_time_factor else '0 (as fast as possible)'
+
+    @property
+    def publish_period(self) -> float:
+        """Nominal interval between publications in s."""
+        return 1.0 / self.publish_rate
+
+    def check_relations(self) -> None:
+        """Check the rules between the rates and the clock settings.
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter, its value and the rule.
+        """
+        if self.publish_rate > self.physics_rate:
+            raise ParameterError('publish_rate', self.publish_rate,
+                                 f'must be <= physics_rate ({self.physics_rate:g} Hz)')
+        if self.real_time_factor != 1.0 and not self.publish_clock:
+            raise ParameterError('real_time_factor', self.real_time_factor,
+                                 'must be 1 unless publish_clock is true (the stamps follow the '
+                                 'node clock)')
+        if self.physics_priority > 0 and self.real_time_factor == 0.0:
+            raise ParameterError('real_time_factor', self.real_time_factor,
+                                 f'must be > 0 with physics_priority = '
+                                 f'{self.physics_priority} (a SCHED_FIFO thread running '
+                                 'as fast as possible would starve its core)')
+        if self.lockstep and not self.publish_clock:
+            raise ParameterError('lockstep', self.lockstep,
+                                 'needs publish_clock true (lockstep runs on simulated time)')

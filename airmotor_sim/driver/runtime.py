@@ -1,0 +1,542 @@
+"""The simulated motor as a real-time driver, without ROS.
+
+:class:`MotorRuntime` is everything ``motor_node`` does except talking to ROS: it holds
+the model, the integrator and the state, takes the latest inputs with their arrival
+times, advances the state to the time of each tick of the physics loop, runs the
+command watchdog, counts late ticks, accumulates air consumption, applies parameter
+changes between ticks and recovers from a non-finite state. The node only converts
+messages, parameters and clock readings into calls on it, so all of this is tested
+without DDS.
+
+Times of the node clock are integer nanoseconds (as ``rclpy.time.Time.nanoseconds``);
+model time (``state.t``) is float seconds of integrated time since start.
+
+How a tick keeps time: the state is advanced by the node-clock time elapsed since the
+previous tick, in RK4 steps of at most ``max_step``
+(:meth:`~airmotor_sim.physics.integrators.FixedStepIntegrator.advance` splits it). A late tick
+therefore integrates a longer interval and simulated time stays locked to the clock; it
+is counted as late when its interval exceeds :data:`LATE_FACTOR` nominal periods. Only
+an interval longer than :data:`MAX_CATCH_UP` (the process was suspended, or the
+machine is overloaded) is cut to that bound; the rest is counted as dropped time, by
+which simulated time then lags the clock.
+
+On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
+runtime is its own clock: each tick advances it, and the state, by exactly one physics
+period, so simulated time never drops and nothing is late in simulated time; how fast
+it runs against the wall clock is the achieved real-time factor of the diagnostics.
+
+Lockstep (``lockstep``): every published state must be answered by a command on each
+valve topic before the node runs the next tick (:attr:`MotorRuntime.awaiting_answer`).
+The node does the waiting; the runtime keeps the account: a timeout
+(:meth:`MotorRuntime.lockstep_timed_out`) makes it carry on with the last command,
+without waiting, until a valve command arrives again.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, fields
+from typing import Callable, Mapping
+
+from airmotor_sim.driver.diagnostics import (
+    Diagnostics,
+    LoopStats,
+    ReportInputs,
+    ReportMark,
+    report,
+)
+from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.interfaces import LOAD_TORQUE, VALVE_A_COMMAND, VALVE_B_COMMAND
+from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
+from airmotor_sim.physics.model import (
+    M_EXHAUSTED,
+    M_SUPPLIED,
+    PHI,
+    AirMotorModel,
+    Mode,
+    MotorState,
+    ValveCommand,
+)
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+
+#: A tick whose interval exceeds this many nominal periods counts as late.
+LATE_FACTOR = 1.5
+#: Longest interval in s one tick integrates; the excess is dropped (and counted).
+MAX_CATCH_UP = 0.25
+#: Warnings about bad input on one topic are issued at most once per this many s.
+INPUT_WARNING_INTERVAL = 1.0
+
+_NS = 1_000_000_000
+
+
+class Input(enum.Enum):
+    """The inputs of the motor, valued by their default (relative) topic names."""
+
+    VALVE_A = VALVE_A_COMMAND
+    VALVE_B = VALVE_B_COMMAND
+    LOAD_TORQUE = LOAD_TORQUE
+
+
+@dataclass(frozen=True)
+class LogEvent:
+    """Something the node should log.
+
+    Attributes
+    ----------
+    level : str
+        'info', 'warn' or 'error'.
+    text : str
+        The message.
+    """
+
+    level: str
+    text: str
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The published outputs of one state.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Node-clock time of the state in ns.
+    position : float
+        Rotor angle phi in rad, unwrapped.
+    velocity : float
+        Rotor speed omega in rad/s.
+    effort : float
+        Drive torque (P_a - P_b) dV_a/dphi in N m (friction and load not included).
+    pressure_a, pressure_b : float
+        Absolute chamber pressures in Pa.
+    """
+
+    stamp_ns: int
+    position: float
+    velocity: float
+    effort: float
+    pressure_a: float
+    pressure_b: float
+
+
+@dataclass
+class _Throttle:
+    last_ns: int | None = None
+    suppressed: int = 0
+
+
+def _spec_text(name: str, value: object) -> str:
+    unit = {**PARAM_SPECS, **NODE_SPECS}[name].unit
+    return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
+
+
+class MotorRuntime:
+    """The motor driver core: model, state, inputs, watchdog and loop accounting.
+
+    Parameters
+    ----------
+    params : MotorParams
+        Validated model parameters.
+    config : NodeConfig
+        Validated loop settings.
+    topics : Mapping[Input, str], optional
+        Names of the inputs to use in messages (the node passes its resolved topic
+        names); default: the relative topic names.
+    wall_clock : callable, optional
+        Monotonic wall clock in integer ns, for the achieved real-time factor
+        (default :func:`time.monotonic_ns`).
+    """
+
+    def __init__(self, params: MotorParams, config: NodeConfig,
+                 topics: Mapping[Input, str] | None = None,
+                 wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
+        self.params = params
+        self.config = config
+        self.model = AirMotorModel(params)
+        self.integrator = FixedStepIntegrator(self.model, config.max_step)
+        self.state = self.model.initial_state()
+        self.stats = LoopStats()
+        self.recoveries = 0
+        self._topics = {i: (topics or {}).get(i, i.value) for i in Input}
+        self._inputs = {i: 0.0 for i in Input}
+        self._last_valve_ns: int | None = None
+        self._watchdog_tripped = False
+        self._fault: str | None = None
+        self._pending: tuple[MotorParams, NodeConfig] | None = None
+        self._last_tick_ns: int | None = None
+        self._next_publish_ns: int | None = None
+        self._events: list[LogEvent] = []
+        self._wall_clock = wall_clock
+        # Lockstep: valve inputs that have not answered the last published state yet,
+        # and whether the runtime carries on without waiting after a timeout.
+        self._unanswered: set[Input] = set()
+        self._running_free = False
+        self._throttles: dict[tuple[Input, str], _Throttle] = {}
+        # Air drawn and exhausted before the last reset, in kg (the state's counters
+        # restart at a reset).
+        self._air_before_reset = [0.0, 0.0]
+        self._report_mark: ReportMark | None = None
+
+    # Inputs -------------------------------------------------------------------------
+
+    @property
+    def command(self) -> ValveCommand:
+        """The inputs the model integrates with now (watchdog and clamping applied)."""
+        return ValveCommand(self._inputs[Input.VALVE_A], self._inputs[Input.VALVE_B],
+                            self._inputs[Input.LOAD_TORQUE])
+
+    def receive(self, which: Input, value: float, now_ns: int) -> None:
+        """Take a new input value; it acts from the next tick on.
+
+        A non-finite value is ignored (the last valid value stays); a spool
+        displacement beyond ``max_spool_displacement`` is clamped. Both give a warning
+        at most once per :data:`INPUT_WARNING_INTERVAL` per input. A valve command
+        feeds the watchdog and, if the watchdog had closed the valves, reopens control.
+
+        Parameters
+        ----------
+        which : Input
+            Which input.
+        value : float
+            Spool displacement in m (valves) or torque in N m (load).
+        now_ns : int
+            Node-clock time of arrival in ns.
+        """
+        topic = self._topics[which]
+        if which is not Input.LOAD_TORQUE:
+            self._answer(which)
+        if not math.isfinite(value):
+            self._warn_throttled(which, 'non-finite', now_ns,
+                                 f'ignored non-finite value {value!r} on {topic} '
+                                 f'(keeping {self._inputs[which]!r})')
+            return
+        if which is not Input.LOAD_TORQUE:
+            limit = self.params.max_spool_displacement
+            if abs(value) > limit:
+                clamped = math.copysign(limit, value)
+                self._warn_throttled(which, 'clamped', now_ns,
+                                     f'clamped {value!r} m on {topic} to {clamped!r} m '
+                                     f'(max_spool_displacement)')
+                value = clamped
+            self._last_valve_ns = now_ns
+            if self._watchdog_tripped:
+                self._watchdog_tripped = False
+                self._events.append(LogEvent('info', f'valve commands resumed ({topic})'))
+        self._inputs[which] = value
+
+    def _answer(self, which: Input) -> None:
+        self._unanswered.discard(which)
+        if self._running_free:
+            self._running_free = False
+            self._events.append(LogEvent('info', f'lockstep resumed: {self._topics[which]} '
+                                              'answered'))
+
+    @property
+    def awaiting_answer(self) -> bool:
+        """Lockstep: True while a valve topic has not answered the last published state.
+
+        A valve command counts as the answer whatever its value (a non-finite one is
+        then ignored as usual); the load torque is not part of the answer.
+        """
+        return bool(self._unanswered)
+
+    def lockstep_timed_out(self, waited: float) -> None:
+        """Lockstep: the answer did not come; carry on with the last command, unpaced.
+
+        Until the next valve command arrives, states are published without waiting for
+        an answer; then lockstep resumes (both are reported as events).
+
+        Parameters
+        ----------
+        waited : float
+            Wall time waited, in s (for the message).
+        """
+        missing = ', '.join(self._topics[i] for i in Input if i in self._unanswered)
+        self._unanswered.clear()
+        self._running_free = True
+        command = self.command
+        self._events.append(LogEvent(
+            'warn', f'lockstep: no command on {missing} within {waited:g} s (lockstep_timeout) '
+                    f'answering the state at t = {self.state.t:.6f} s; carrying on with the '
+                    f'last command (valve_a = {command.valve_a:g} m, valve_b = '
+                    f'{command.valve_b:g} m) until the controller answers'))
+
+    def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
+        throttle = self._throttles.setdefault((which, kind), _Throttle())
+        if (throttle.last_ns is not None
+                and now_ns - throttle.last_ns < INPUT_WARNING_INTERVAL * _NS):
+            throttle.suppressed += 1
+            return
+        if throttle.suppressed:
+            text += f' ({throttle.suppressed} more since the last such warning)'
+        self._events.append(LogEvent('warn', text))
+        throttle.last_ns, throttle.suppressed = now_ns, 0
+
+    # Parameters ----------------------------------------------------------------------
+
+    def request(self, params: MotorParams, config: NodeConfig) -> None:
+        """Schedule validated parameters to take effect at the start of the next tick.
+
+        Parameters
+        ----------
+        params : MotorParams
+            The complete new model parameter set (validated).
+        config : NodeConfig
+            The complete new loop settings (validated).
+        """
+        self._pending = (params, config)
+
+    def _apply_pending(self) -> None:
+        params, config = self._pending
+        self._pending = None
+        changes = [_spec_text(f.name, getattr(params, f.name)) for f in fields(MotorParams)
+                   if getattr(params, f.name) != getattr(self.params, f.name)]
+        changes += [_spec_text(f.name, getattr(config, f.name)) for f in fields(NodeConfig)
+                    if getattr(config, f.name) != getattr(self.config, f.name)]
+        if params != self.params:
+            self.params = params
+            self.model = AirMotorModel(params)
+            self.state = self._rebase(self.state)
+        self.config = config
+        self.integrator = FixedStepIntegrator(self.model, config.max_step)
+        if changes:
+            self._events.append(LogEvent('info', 'parameters applied: ' + ', '.join(changes)))
+
+    def _rebase(self, state: MotorState) -> MotorState:
+        """Carry a state over to a new model: continuous state kept, mode re-derived.
+
+        phi, omega, pressures, chamber masses and air counters carry over; the sector
+        and the stiction mode are recomputed because geometry and friction may differ.
+        """
+        a_drives = state.mode.a_drives
+        sector = self.model.geometry.sector_of(state.x[PHI], a_drives)
+        mode = self.model.settle_mode(state.x, Mode(sector, a_drives, stuck=False),
+                                      self.command)
+        return MotorState(state.t, state.x, mode)
+
+    # The loop ------------------------------------------------------------------------
+
+    def tick(self, now_ns: int) -> Sample | None:
+        """Run one tick of the physics loop at node-clock time ``now_ns``.
+
+        Applies pending parameters, advances the state by the time elapsed since the
+        previous tick (see the module docstring for late and dropped time) and decides
+        whether a sample is due for publishing.
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time in ns.
+
+        Returns
+        -------
+        Sample or None
+            The state to publish, stamped ``now_ns``, when a publication is due.
+        """
+        if self._pending is not None:
+            self._apply_pending()
+        if self._last_tick_ns is None or now_ns < self._last_tick_ns:
+            if self._last_tick_ns is not None:
+                self._events.append(LogEvent('warn', 'node clock jumped back by '
+                                          f'{(self._last_tick_ns - now_ns) / _NS:.6f} s; '
+                                          'restarting the loop timing'))
+                self._next_publish_ns = None
+            self._last_tick_ns = now_ns
+            if self._report_mark is None:
+                self._report_mark = self._mark(now_ns)
+            return self._publication(now_ns)
+        interval = (now_ns - self._last_tick_ns) / _NS
+        if interval == 0.0:
+            return None
+        self._last_tick_ns = now_ns
+        stats = self.stats
+        stats.ticks += 1
+        stats.longest_interval = max(stats.longest_interval, interval)
+        stats.recent_intervals.append(interval)
+        period = self.config.physics_period
+        if interval > LATE_FACTOR * period:
+            stats.late_ticks += 1
+            stats.lateness += interval - period
+        duration = min(interval, MAX_CATCH_UP)
+        stats.dropped += interval - duration
+        self._run_watchdog(now_ns)
+        self.advance(duration)
+        return self._publication(now_ns)
+
+    @property
+    def clock_ns(self) -> int:
+        """Time of the last tick in ns (0 before the first): the simulated clock's reading."""
+        return 0 if self._last_tick_ns is None else self._last_tick_ns
+
+    def tick_simulated(self) -> Sample | None:
+        """Run one tick on the simulated clock: advance it and the state by one period.
+
+        The first tick is at time 0 and publishes the initial state.
+
+        Returns
+        -------
+        Sample or None
+            As :meth:`tick`.
+        """
+        if self._last_tick_ns is None:
+            return self.tick(0)
+        return self.tick(self._last_tick_ns + round(self.config.physics_period * _NS))
+
+    def _publication(self, now_ns: int) -> Sample | None:
+        period_ns = round(self.config.publish_period * _NS)
+        due = self._next_publish_ns
+        if due is not None and now_ns < due:
+            return None
+        # On schedule: keep the grid, so the mean rate is exact. More than a period
+        # behind (late ticks, or the first tick): restart the grid from now.
+        self._next_publish_ns = (due + period_ns if due is not None and now_ns - due < period_ns
+                                 else now_ns + period_ns)
+        self.stats.publications += 1
+        if self.config.lockstep and not self._running_free:
+            self._unanswered = {Input.VALVE_A, Input.VALVE_B}
+        return self.sample(now_ns)
+
+    def _run_watchdog(self, now_ns: int) -> None:
+        timeout = self.config.command_timeout
+        if (timeout <= 0.0 or self._watchdog_tripped or self._last_valve_ns is None
+                or now_ns - self._last_valve_ns <= timeout * _NS):
+            return
+        self._watchdog_tripped = True
+        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._events.append(LogEvent(
+            'warn', f'no valve command for {timeout:g} s (command_timeout): both valves '
+                    'closed until the next command'))
+
+    def advance(self, duration: float) -> MotorState:
+        """Integrate the state over ``duration`` s with the current inputs.
+
+        A non-finite state (:class:`NonFiniteStateError`, or a non-finite air
+        counter) is never kept: the valves close, the state goes back to the initial
+        state, an error is reported and the diagnostics level stays ERROR until
+        :meth:`reset`.
+
+        Parameters
+        ----------
+        duration : float
+            Interval in s (>= 0).
+
+        Returns
+        -------
+        MotorState
+            The new state.
+        """
+        try:
+            state = self.integrator.advance(self.state, self.command, duration)
+            # The integrator checks phi, omega and the pressures. Of the bookkeeping
+            # states, the air counters are published (diagnostics); the chamber masses
+            # are neither published nor fed back into the dynamics.
+            if not (math.isfinite(state.x[M_SUPPLIED]) and math.isfinite(state.x[M_EXHAUSTED])):
+                raise NonFiniteStateError(f'non-finite air counter at t = {state.t:.6f} s: '
+                                          f'{state.x[M_SUPPLIED]!r}, {state.x[M_EXHAUSTED]!r}')
+        except NonFiniteStateError as exc:
+            self.recoveries += 1
+            self._fault = str(exc)
+            self._restart()
+            self._events.append(LogEvent('error', f'{exc}; valves closed and state reset to the '
+                                               'initial state'))
+        else:
+            self.state = state
+        return self.state
+
+    def _restart(self) -> None:
+        x = self.state.x
+        if math.isfinite(x[M_SUPPLIED]) and math.isfinite(x[M_EXHAUSTED]):
+            self._air_before_reset[0] += x[M_SUPPLIED]
+            self._air_before_reset[1] += x[M_EXHAUSTED]
+        self.state = self.model.initial_state(self.state.t)
+        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._last_valve_ns = None
+        self._watchdog_tripped = False
+
+    def reset(self) -> MotorState:
+        """Go back to the initial state with both valves closed; clear a latched fault.
+
+        The load torque is kept: it is the environment's, not the driver's.
+
+        Returns
+        -------
+        MotorState
+            The new state.
+        """
+        self._restart()
+        self._fault = None
+        self._events.append(LogEvent('info', 'reset to the initial state, valves closed'))
+        return self.state
+
+    # Outputs -------------------------------------------------------------------------
+
+    def sample(self, stamp_ns: int) -> Sample:
+        """Return the current state's outputs stamped ``stamp_ns``."""
+        state = self.state
+        return Sample(stamp_ns, state.phi, state.omega,
+                      self.model.outputs(state, self.command).torque, state.p_a, state.p_b)
+
+    def air_consumed(self) -> tuple[float, float]:
+        """Return the air drawn from supply and given to exhaust since start, in kg."""
+        x = self.state.x
+        return (self._air_before_reset[0] + x[M_SUPPLIED],
+                self._air_before_reset[1] + x[M_EXHAUSTED])
+
+    def drain_events(self) -> list[LogEvent]:
+        """Return and forget the events since the last call."""
+        events, self._events = self._events, []
+        return events
+
+    def _mark(self, now_ns: int) -> ReportMark:
+        stats = self.stats
+        return ReportMark(now_ns, stats.ticks, stats.publications, self.air_consumed()[0],
+                     stats.dropped, self.state.t, self._wall_clock())
+
+
+    def diagnostics(self, now_ns: int) -> Diagnostics:
+        """Summarise the loop and the motor since the previous call.
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time in ns.
+
+        Returns
+        -------
+        Diagnostics
+            The status of :func:`~airmotor_sim.driver.diagnostics.report`; the
+            window's longest interval and percentile restart afterwards.
+        """
+        supplied, exhausted = self.air_consumed()
+        now_mark = self._mark(now_ns)
+        mark, self._report_mark = self._report_mark or now_mark, now_mark
+        timeout = self.config.command_timeout
+        if timeout <= 0.0:
+            watchdog = 'disabled'
+        elif self._watchdog_tripped:
+            watchdog = 'tripped: valves closed'
+        elif self._last_valve_ns is None:
+            watchdog = 'armed, no command yet'
+        else:
+            watchdog = 'ok'
+        if not self.config.lockstep:
+            lockstep = 'off'
+        elif self._running_free:
+            lockstep = 'running free: no answer within lockstep_timeout'
+        else:
+            lockstep = 'on'
+        command = self.command
+        status = report(ReportInputs(
+            params=self.params, config=self.config, stats=self.stats, previous=mark,
+            now=now_mark, state=self.state, command=command,
+            outputs=self.model.outputs(self.state, command), supplied=supplied,
+            exhausted=exhausted, watchdog=watchdog,
+            command_age=('never' if self._last_valve_ns is None
+                         else f'{(now_ns - self._last_valve_ns) / _NS:.3f}'),
+            lockstep=lockstep, last_tick_ns=self._last_tick_ns, recoveries=self.recoveries,
+            fault=self._fault, watchdog_tripped=self._watchdog_tripped))
+        self.stats.longest_interval = 0.0
+        self.stats.recent_intervals.clear()
+        return status

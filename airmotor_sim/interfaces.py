@@ -1,0 +1,37 @@
+"""The package's ROS interface by name: topics, services and their message types.
+
+Defined once here and used by the nodes (:mod:`airmotor_sim.ros`), the driver core
+(:mod:`airmotor_sim.driver`), the recorder's default topic list
+(:mod:`airmotor_sim.recording`) and the harness. Relative names resolve against the
+node's namespace (``-r __ns:=/left``); names with a leading slash are global. Types
+are spelt as rosbag2 stores them (``package/msg/Name``), so that this module imports
+no ROS package.
+"""
+
+from __future__ import annotations
+
+JOINT_STATES = 'joint_states'
+CHAMBER_A_PRESSURE = 'chamber_a/pressure'
+CHAMBER_B_PRESSURE = 'chamber_b/pressure'
+VALVE_A_COMMAND = 'valve_a/command'
+VALVE_B_COMMAND = 'valve_b/command'
+SPEED_SETPOINT = 'speed_setpoint'
+LOAD_TORQUE = 'load_torque'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
+
+#: The private reset service of both nodes (std_srvs/srv/Trigger).
+RESET_SERVICE = '~/reset'
+
+#: Every topic of motor_node and speed_controller with its message type: what the
+#: recorder records by default.
+TOPIC_TYPES: dict[str, str] = {
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    CHAMBER_A_PRESSURE: 'sensor_msgs/msg/FluidPressure',
+    CHAMBER_B_PRESSURE: 'sensor_msgs/msg/FluidPressure',
+    VALVE_A_COMMAND: 'std_msgs/msg/Float64',
+    VALVE_B_COMMAND: 'std_msgs/msg/Float64',
+    SPEED_SETPOINT: 'std_msgs/msg/Float64',
+    LOAD_TORQUE: 'std_msgs/msg/Float64',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+}

@@ -1,0 +1,7 @@
+"""Offline work on the model: simulate, batch and sweep, compare volume models, the
+closed loop without ROS, soak, figures, CSV tables, benchmark support.
+
+May import: :mod:`airmotor_sim.physics`, :mod:`airmotor_sim.control`,
+:mod:`airmotor_sim.driver` (the node's settings, for the soak), matplotlib (figures only).
+Never rclpy or rosbags.
+"""

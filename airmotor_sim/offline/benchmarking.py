@@ -1,0 +1,71 @@
+"""Shared pieces of the benchmarks in bench/: timing, the baseline, the reference solver, tables.
+
+In the package (not beside the scripts) so that `python -P bench/NAME.py` finds it: with
+-P the script's directory is not on sys.path.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import resource
+import time
+from pathlib import Path
+from typing import Callable, Sequence, TypeVar
+
+import numpy as np
+
+from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.physics import jit
+from airmotor_sim.physics.integrators import AdaptiveIntegrator
+from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.params import MotorParams
+
+T = TypeVar('T')
+
+BASELINE_RTOL = 1e-6
+REFERENCE_RTOL = 1e-10
+
+
+def machine() -> str:
+    """Return a one-line description of the machine and the fast path."""
+    return (f'{platform.machine()}, {os.cpu_count()} CPUs, Python '
+            f'{platform.python_version()}, numba kernel '
+            f'{"compiled" if jit.COMPILED else "NOT compiled (plain Python)"}')
+
+
+def best_time(function: Callable[[], T], repeat: int) -> tuple[float, T]:
+    """Return the best wall time of ``repeat`` calls and the last result."""
+    best, result = float('inf'), None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = function()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def adaptive_run(params: MotorParams, command: ValveCommand, times: np.ndarray,
+                 rtol: float) -> np.ndarray:
+    """Run solve_ivp (LSODA, events at vane passages); rows (t, omega, p_a)."""
+    model = AirMotorModel(params)
+    states = AdaptiveIntegrator(model, method='LSODA', rtol=rtol).trajectory(
+        model.initial_state(), command, times)
+    return np.array([(s.t, s.omega, s.p_a) for s in states])
+
+
+def peak_rss_mib() -> float:
+    """Return the peak resident set size of this process in MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def write_csv(path: str | Path, header: Sequence[str], rows: Sequence[Sequence]) -> None:
+    """Write a benchmark table as CSV, creating the directory, and say so."""
+    print(f'wrote {write_table_csv(path, header, rows)}')
+
+
+def print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """Print rows of strings as an aligned table."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    print('  '.join(h.rjust(w) for h, w in zip(header, widths)))
+    for row in rows:
+        print('  '.join(c.rjust(w) for c, w in zip(row, widths)))

@@ -1,0 +1,162 @@
+"""Offline simulation: run the model with constant inputs, sample it, summarise it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.physics.integrators import SAMPLE_COLUMNS, FixedStepIntegrator
+from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.params import MotorParams
+
+#: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
+CSV_COLUMNS = SAMPLE_COLUMNS[:10]
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """How the offline simulator integrates and samples.
+
+    Attributes
+    ----------
+    max_step : float
+        Largest RK4 step in s. The offline default, 1e-3 s, is ten times the node's:
+        against the rtol 1e-10 reference the mean speed stays within 1e-5 and the
+        pressures within 300 Pa even with 5 mm openings (test_batch.py), at a tenth
+        of the cost; the step is cut further wherever the flow is stiff.
+    sample_interval : float
+        Interval between output samples in s.
+    """
+
+    max_step: float = 1e-3
+    sample_interval: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ('max_step', 'sample_interval'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} = {value!r}: must be a finite number > 0')
+
+
+@dataclass
+class SimulationResult:
+    """Sampled trajectory of a run: one array per column, all of the same length.
+
+    Attributes
+    ----------
+    columns : dict[str, numpy.ndarray]
+        ``CSV_COLUMNS`` plus ``m_a``, ``m_b`` (chamber masses, kg) and ``m_supplied``,
+        ``m_exhausted`` (cumulative mass through the supply and exhaust ports, kg).
+    params : MotorParams
+        The parameters of the run.
+    command : ValveCommand
+        The constant inputs of the run.
+    """
+
+    columns: dict[str, np.ndarray]
+    params: MotorParams
+    command: ValveCommand = field(default_factory=ValveCommand)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+
+def simulate(params: MotorParams, command: ValveCommand, duration: float,
+             solver: SolverConfig = SolverConfig()) -> SimulationResult:
+    """Simulate the motor from its initial state with constant inputs.
+
+    Parameters
+    ----------
+    params : MotorParams
+        Validated parameters.
+    command : ValveCommand
+        Valve spool displacements (m) and load torque (N m), held constant.
+    duration : float
+        Simulated time in s (> 0).
+    solver : SolverConfig
+        Step size and output interval.
+
+    Returns
+    -------
+    SimulationResult
+        Samples at t = 0, dt, 2 dt, ... up to ``duration``.
+
+    Raises
+    ------
+    ValueError
+        If ``duration`` or an input is not finite, or ``duration`` <= 0.
+    """
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f'duration = {duration!r}: must be a finite number > 0')
+    for name in ('valve_a', 'valve_b', 'load_torque'):
+        if not math.isfinite(getattr(command, name)):
+            raise ValueError(f'{name} = {getattr(command, name)!r}: must be finite')
+    model = AirMotorModel(params)
+    integrator = FixedStepIntegrator(model, max_step=solver.max_step)
+    samples = int(round(duration / solver.sample_interval))
+    rows, _ = integrator.sample(model.initial_state(), command, solver.sample_interval, samples)
+    return SimulationResult({n: rows[:, i] for i, n in enumerate(SAMPLE_COLUMNS)}, params,
+                            command)
+
+
+def summarize(result: SimulationResult) -> dict[str, float]:
+    """Return steady-state figures over the second half of a run.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A simulated run.
+
+    Returns
+    -------
+    dict[str, float]
+        ``mean_speed`` (rad/s), ``ripple_p_a`` and ``ripple_p_b`` (peak-to-peak, Pa),
+        ``mean_p_a``, ``mean_p_b`` (Pa), ``mean_torque`` (N m) and
+        ``air_consumption`` (mean mass flow from the supply, kg/s).
+    """
+    t = result['t']
+    half = t >= t[-1] / 2
+    span = t[half][-1] - t[half][0]
+    supplied = result['m_supplied'][half]
+    return {
+        'mean_speed': float(np.mean(result['omega'][half])),
+        'mean_p_a': float(np.mean(result['p_a'][half])),
+        'mean_p_b': float(np.mean(result['p_b'][half])),
+        'ripple_p_a': float(np.ptp(result['p_a'][half])),
+        'ripple_p_b': float(np.ptp(result['p_b'][half])),
+        'mean_torque': float(np.mean(result['torque'][half])),
+        'air_consumption': float((supplied[-1] - supplied[0]) / span) if span > 0 else 0.0,
+    }
+
+
+def format_summary(summary: dict[str, float]) -> str:
+    """Return the summary as aligned text lines with units."""
+    lines = [
+        ('mean speed', f"{summary['mean_speed']:.3f} rad/s "
+                       f"({summary['mean_speed'] * 30 / math.pi:.1f} rpm)"),
+        ('mean torque', f"{summary['mean_torque']:.4f} N m"),
+        ('chamber A pressure', f"mean {summary['mean_p_a'] / 1e3:.1f} kPa, "
+                               f"ripple {summary['ripple_p_a'] / 1e3:.2f} kPa p-p"),
+        ('chamber B pressure', f"mean {summary['mean_p_b'] / 1e3:.1f} kPa, "
+                               f"ripple {summary['ripple_p_b'] / 1e3:.2f} kPa p-p"),
+        ('air consumption', f"{summary['air_consumption'] * 1e3:.3f} g/s"),
+    ]
+    return '\n'.join(f'{name:<20s}{value}' for name, value in lines)
+
+
+def write_csv(result: SimulationResult, path: str | Path) -> None:
+    """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or Path
+        Output file; its directory is created if needed.
+    """
+    data = np.column_stack([result[name] for name in CSV_COLUMNS])
+    write_table_csv(path, CSV_COLUMNS, data.tolist())

@@ -1,0 +1,613 @@
+"""The air motor as a hybrid dynamical system: state, inputs, right-hand side, jumps.
+
+Continuous state (the paper's x1..x4 plus mass bookkeeping), in this order:
+
+    phi, omega, p_a, p_b, m_a, m_b, m_supplied, m_exhausted
+
+- x1 = phi (rad), x2 = omega (rad/s), x3 = P_a, x4 = P_b (absolute Pa).
+- m_a, m_b: gas mass in each chamber (kg), integrated from the mass flows, and the
+  mass drawn from the supply and given to the exhaust (kg). They do not feed back into
+  the paper's dynamics; they make air consumption and the mass balance observable.
+
+Discrete state (:class:`Mode`): the sector index j of (3.5), which chamber drives
+(the one whose valve is on supply; unchanged when neither or both are) and whether the
+rotor is stuck by stiction.
+
+The equations, with the differences from the printed paper:
+
+- (3.15) is garbled in print; the energy balance of a chamber with inflow enthalpy at
+  T_s is w = (P dV/dt + V (dP/dt) / k) / (R T_s), which gives (3.16)/(3.17):
+  dP/dt = (k R T_s w - k P dV/dt) / V.
+- The torque is M = (P_a - P_b) dV_a/dphi. This is (3.20) evaluated with the
+  sector-local angle psi; the printed (3.20)/(3.21) use the global angle phi, with
+  which the motor stalls near phi = 144 deg for every N. With psi, mechanical power
+  equals the gas power (P_a - P_b) dV_a/dt.
+- Friction is stick/slip (see :mod:`airmotor_sim.physics.friction`), and an external load
+  torque (N m, positive in the positive joint direction) acts on the rotor.
+- At a vane passage (or a change of driving chamber) V_a and V_b jump by the volume of
+  a cell. ``vane_transition = 'paper'`` keeps both pressures continuous, as the paper
+  does, which destroys (P_a - P_b) dV of internal energy at each passage (the moved
+  gas no longer shows in the pressures);
+  ``'conservative'`` moves the cell's gas with it: the donor keeps its pressure and the
+  receiver's pressure becomes the volume-weighted mix, conserving mass and energy.
+- ``volume_model = 'fourier'`` replaces V_a, V_b and dV_a/dphi by the series
+  (5.1)-(5.4) of Section V (:mod:`airmotor_sim.physics.fourier`), as the paper does: no
+  sectors, so no vane passages and no volume jumps; dV_a/dt is (5.3) times omega.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from airmotor_sim.physics import flow, fourier, friction, geometry
+from airmotor_sim.physics.flow import Valve
+from airmotor_sim.physics.fourier import FourierChambers
+from airmotor_sim.physics.geometry import ChamberGeometry
+from airmotor_sim.physics.jit import kernel
+from airmotor_sim.physics.params import MotorParams
+
+PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
+
+Vector = tuple[float, ...]
+
+#: Slots of the model's constants tuple (:attr:`AirMotorModel.constants`): the
+#: geometry, valve A, valve B, friction and thermodynamic tuples, and the Fourier
+#: coefficient array. Plain integers: numba folds them into the compiled code.
+C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES = range(6)
+#: Slots of the thermodynamic, inertial and model-option tuple (``c[C_THERMO]``).
+TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
+#: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
+#: and the Fourier coefficient array of :class:`~airmotor_sim.physics.fourier.FourierChambers`.
+Constants = tuple
+
+#: Event kinds.
+PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY = range(4)
+#: The kinds armed while the rotor slides, and while it is stuck.
+SLIDING_EVENTS = (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED)
+STUCK_EVENTS = (BREAKAWAY,)
+
+
+@dataclass(frozen=True)
+class ValveCommand:
+    """Inputs of the motor, held constant over an integration interval.
+
+    Attributes
+    ----------
+    valve_a, valve_b : float
+        Signed spool displacements X_a, X_b in m (the paper's u1, u2): > 0 supply,
+        < 0 exhaust, 0 closed.
+    load_torque : float
+        External torque on the rotor in N m, positive in the positive joint direction.
+    """
+
+    valve_a: float = 0.0
+    valve_b: float = 0.0
+    load_torque: float = 0.0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """Discrete state of the hybrid model.
+
+    Attributes
+    ----------
+    sector : int
+        Sector index j the chamber volumes belong to.
+    a_drives : bool
+        True while chamber A is the driving chamber.
+    stuck : bool
+        True while stiction holds the rotor at rest.
+    """
+
+    sector: int
+    a_drives: bool
+    stuck: bool
+
+
+@dataclass(frozen=True)
+class MotorState:
+    """Complete state of the motor at time ``t``.
+
+    Attributes
+    ----------
+    t : float
+        Simulated time in s.
+    x : tuple of float
+        Continuous state, ordered as the module constants PHI ... M_EXHAUSTED.
+    mode : Mode
+        Discrete state.
+    """
+
+    t: float
+    x: Vector
+    mode: Mode
+
+    @property
+    def phi(self) -> float:
+        """Rotor angle in rad, unwrapped."""
+        return self.x[PHI]
+
+    @property
+    def omega(self) -> float:
+        """Rotor speed in rad/s."""
+        return self.x[OMEGA]
+
+    @property
+    def p_a(self) -> float:
+        """Absolute pressure of chamber A in Pa."""
+        return self.x[P_A]
+
+    @property
+    def p_b(self) -> float:
+        """Absolute pressure of chamber B in Pa."""
+        return self.x[P_B]
+
+    def is_finite(self) -> bool:
+        """Return True if every continuous state is finite and both pressures positive."""
+        return (all(math.isfinite(v) for v in self.x)
+                and self.x[P_A] > 0.0 and self.x[P_B] > 0.0)
+
+
+@dataclass(frozen=True)
+class MotorOutputs:
+    """Quantities derived from a state and the inputs, for publishing and logging.
+
+    Attributes
+    ----------
+    v_a, v_b : float
+        Chamber volumes in m^3.
+    dva_dphi : float
+        dV_a/dphi in m^3/rad.
+    torque : float
+        Drive torque M = (P_a - P_b) dV_a/dphi in N m.
+    mdot_a, mdot_b : float
+        Mass flows into the chambers in kg/s.
+    """
+
+    v_a: float
+    v_b: float
+    dva_dphi: float
+    torque: float
+    mdot_a: float
+    mdot_b: float
+
+
+@kernel
+def driving_chamber_k(valve_a: float, valve_b: float, a_drives: bool) -> bool:
+    """Return True if A drives: the chamber on supply drives; if neither or both, no change."""
+    a_on_supply = valve_a > 0.0
+    if a_on_supply != (valve_b > 0.0):
+        return a_on_supply
+    return a_drives
+
+
+@kernel
+def chamber_volumes_k(c: Constants, phi: float, sector: int,
+                      a_drives: bool) -> tuple[float, float, float]:
+    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier)."""
+    if c[C_THERMO][TH_FOURIER] != 0.0:
+        return fourier.series_volumes(c[C_SERIES], c[C_THERMO][TH_VANES],
+                                      c[C_GEOMETRY][geometry.G_TOTAL_VOLUME],
+                                      phi, a_drives)
+    return geometry.volumes(c[C_GEOMETRY], phi, sector, a_drives)
+
+
+@kernel
+def chamber_sector_k(c: Constants, phi: float, a_drives: bool) -> int:
+    """Return the sector index of phi; always 0 in the Fourier model (no sectors)."""
+    if c[C_THERMO][TH_FOURIER] != 0.0:
+        return 0
+    return geometry.sector_of(c[C_GEOMETRY], phi, a_drives)
+
+
+@kernel
+def applied_torque_k(c: Constants, x: Vector, sector: int, a_drives: bool,
+                     load_torque: float) -> float:
+    """Return drive torque M = (P_a - P_b) dV_a/dphi plus the load torque, in N m."""
+    slope = chamber_volumes_k(c, x[PHI], sector, a_drives)[2]
+    # (3.20) at psi: (x_a^2 - r^2) L/2 with x_a of (3.4) is dV_a/dphi of (3.7).
+    return (x[P_A] - x[P_B]) * slope + load_torque
+
+
+@kernel
+def motion_direction_k(c: Constants, x: Vector, sector: int, a_drives: bool,
+                       load_torque: float) -> float:
+    """Return +1 or -1, the direction the rotor moves (or, at rest, starts to move) in."""
+    if x[OMEGA] != 0.0:
+        return math.copysign(1.0, x[OMEGA])
+    return math.copysign(1.0, applied_torque_k(c, x, sector, a_drives, load_torque))
+
+
+@kernel
+def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: float) -> bool:
+    """Return True if the rotor is at rest and stiction holds it."""
+    return x[OMEGA] == 0.0 and friction.holds(
+        c[C_FRICTION], applied_torque_k(c, x, sector, a_drives, load_torque))
+
+
+@kernel
+def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+                  direction: float, valve_a: float, valve_b: float,
+                  load_torque: float) -> Vector:
+    """Return dx/dt; see :meth:`AirMotorModel.derivatives` (``direction``: of motion)."""
+    th = c[C_THERMO]
+    phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
+    v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
+    w_a = flow.mass_flow(c[C_VALVE_A], valve_a, p_a)                # (3.12)
+    w_b = flow.mass_flow(c[C_VALVE_B], valve_b, p_b)
+    if stuck:
+        dphi = 0.0
+        domega = 0.0
+    else:
+        applied = (p_a - p_b) * slope + load_torque                # (3.20)
+        dphi = omega
+        # (3.18) solved for the acceleration, which is (3.21) with friction and load.
+        domega = (applied - friction.sliding_torque(c[C_FRICTION], omega, direction)) \
+            * th[TH_INV_INERTIA]
+    dva_dt = slope * dphi
+    k, krt = th[TH_K], th[TH_KRT]        # from the energy balance (3.15), corrected above
+    dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
+    dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
+    supplied = 0.0
+    exhausted = 0.0
+    if valve_a > 0.0:
+        supplied += w_a
+    elif valve_a < 0.0:
+        exhausted -= w_a
+    if valve_b > 0.0:
+        supplied += w_b
+    elif valve_b < 0.0:
+        exhausted -= w_b
+    return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+
+
+@kernel
+def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
+                  new_sector: int, new_a_drives: bool) -> Vector:
+    """Return the state after the volumes jump; see :meth:`AirMotorModel.volume_jump`."""
+    phi = x[PHI]
+    v_a0, v_b0, _ = chamber_volumes_k(c, phi, old_sector, old_a_drives)
+    v_a1, v_b1, _ = chamber_volumes_k(c, phi, new_sector, new_a_drives)
+    p_a, p_b, m_a, m_b = x[P_A], x[P_B], x[M_A], x[M_B]
+    conservative = c[C_THERMO][TH_CONSERVATIVE] != 0.0
+    # The cell's gas goes with the cell, at the donor's density, in both treatments; the
+    # 'paper' treatment leaves both pressures as they were.
+    if v_a1 < v_a0:
+        cell = v_a0 - v_a1
+        moved = m_a * cell / v_a0
+        m_a, m_b = m_a - moved, m_b + moved
+        if conservative:
+            p_b = (p_b * v_b0 + p_a * cell) / v_b1
+    else:
+        cell = v_b0 - v_b1
+        moved = m_b * cell / v_b0
+        m_a, m_b = m_a + moved, m_b - moved
+        if conservative:
+            p_a = (p_a * v_a0 + p_b * cell) / v_a1
+    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+
+
+@kernel
+def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
+                         valve_b: float) -> float:
+    """Return k R T_s |dw/dP| / V, the larger pressure eigenvalue magnitude, in 1/s."""
+    return c[C_THERMO][TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
+                                     flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+
+
+@kernel
+def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direction: float,
+          load: float) -> float:
+    """Return the guard of an event: negative before it, crossing zero upwards at it.
+
+    Parameters
+    ----------
+    c : tuple
+        Model constants.
+    kind : int
+        PASSAGE_UP or PASSAGE_DOWN (phi leaves the sector), ZERO_SPEED (a sliding rotor
+        reaches omega = 0 moving in ``direction``), BREAKAWAY (a stuck rotor's applied
+        torque exceeds M_c).
+    x : tuple of float
+        Continuous state.
+    sector, a_drives : int, bool
+        Discrete state.
+    direction : float
+        Direction of motion at the start of the interval (+1 or -1).
+    load : float
+        Load torque in N m.
+
+    Returns
+    -------
+    float
+        The guard value.
+    """
+    if kind == PASSAGE_UP or kind == PASSAGE_DOWN:
+        if c[C_THERMO][TH_FOURIER] != 0.0:
+            return -1.0                      # the Fourier model has no vane passages
+        low, high = geometry.sector_bounds(c[C_GEOMETRY], sector, a_drives)
+        return x[PHI] - high if kind == PASSAGE_UP else low - x[PHI]
+    if kind == ZERO_SPEED:
+        return -direction * x[OMEGA]
+    return (abs(applied_torque_k(c, x, sector, a_drives, load))
+            - c[C_FRICTION][friction.FR_STICTION])
+
+
+@kernel
+def apply_event_k(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool,
+                  load: float) -> tuple[Vector, int, bool]:
+    """Return (x, sector, stuck) after the transition of an event at state x."""
+    if kind == PASSAGE_UP or kind == PASSAGE_DOWN:
+        new_sector = sector + 1 if kind == PASSAGE_UP else sector - 1
+        return volume_jump_k(c, x, sector, a_drives, new_sector, a_drives), new_sector, False
+    if kind == ZERO_SPEED:
+        x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED])
+        return x, sector, stuck_k(c, x, sector, a_drives, load)
+    return x, sector, False
+
+
+@kernel
+def apply_command_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
+                    valve_a: float, valve_b: float,
+                    load: float) -> tuple[Vector, int, bool, bool]:
+    """Return (x, sector, a_drives, stuck) brought in line with new inputs.
+
+    A change of driving chamber changes the volume functions at fixed phi (the isolated
+    cells change owner); it is applied as a volume jump. Stiction is re-evaluated for
+    the new drive and load torque.
+    """
+    new_a_drives = driving_chamber_k(valve_a, valve_b, a_drives)
+    if new_a_drives != a_drives:
+        new_sector = chamber_sector_k(c, x[PHI], new_a_drives)
+        x = volume_jump_k(c, x, sector, a_drives, new_sector, new_a_drives)
+        sector, a_drives = new_sector, new_a_drives
+    return x, sector, a_drives, stuck_k(c, x, sector, a_drives, load)
+
+
+#: Placeholder coefficient array of the exact volume model (same type as a series').
+_NO_SERIES = np.zeros((2, 4, 1))
+
+
+class AirMotorModel:
+    """The N-vane air motor model of Luo, Wang et al. (WCE 2008), corrected.
+
+    Parameters
+    ----------
+    params : MotorParams
+        A validated parameter set.
+    """
+
+    def __init__(self, params: MotorParams) -> None:
+        self.params = params
+        self.geometry = ChamberGeometry(params)
+        #: The volume model selected by ``params.volume_model``: the exact piecewise
+        #: volumes (the geometry itself) or the continuous series of Section V. Both
+        #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
+        #: ``has_sectors`` says whether vane passages exist.
+        self.chambers = (self.geometry if params.volume_model == 'exact'
+                         else FourierChambers(params))
+        self.valve_a = Valve(params, params.port_width_a)
+        self.valve_b = Valve(params, params.port_width_b)
+        self.conservative = params.vane_transition == 'conservative'
+        self._rt = params.gas_constant * params.supply_temperature
+        series = self.chambers.has_sectors is False
+        thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
+                  1.0 / params.inertia, 1.0 if self.conservative else 0.0,
+                  1.0 if series else 0.0, float(params.vanes))
+        coefficients = self.chambers.coefficients if series else _NO_SERIES
+        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SERIES.
+        self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
+                                     self.valve_b.constants,
+                                     friction.friction_constants(params), thermo, coefficients)
+
+    def initial_state(self, t: float = 0.0) -> MotorState:
+        """Return the state at start or after a reset, valves closed.
+
+        Parameters
+        ----------
+        t : float
+            Simulated time of the state in s.
+
+        Returns
+        -------
+        MotorState
+            The state from ``initial_angle``, ``initial_velocity`` and the initial
+            pressures, chamber A driving; chamber masses from P V / (R T_s).
+        """
+        p = self.params
+        a_drives = True
+        sector = self.chambers.sector_of(p.initial_angle, a_drives)
+        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
+        p_a, p_b = p.start_pressure_a, p.start_pressure_b
+        x = (p.initial_angle, p.initial_velocity, p_a, p_b,
+             p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
+        mode = Mode(sector, a_drives, stuck=False)
+        return MotorState(t, x, self.settle_mode(x, mode, ValveCommand()))
+
+    def applied_torque(self, x: Vector, mode: Mode, command: ValveCommand) -> float:
+        """Return drive torque plus load torque in N m (friction not included)."""
+        return applied_torque_k(self.constants, x, mode.sector, mode.a_drives,
+                                command.load_torque)
+
+    def settle_mode(self, x: Vector, mode: Mode, command: ValveCommand) -> Mode:
+        """Return the stiction mode a state at ``omega = 0`` is in.
+
+        Parameters
+        ----------
+        x : tuple of float
+            Continuous state.
+        mode : Mode
+            Current discrete state.
+        command : ValveCommand
+            Current inputs (the load torque matters).
+
+        Returns
+        -------
+        Mode
+            ``mode`` with ``stuck`` set: a rotor at rest sticks when friction holds it;
+            a moving rotor never sticks.
+        """
+        stuck = stuck_k(self.constants, x, mode.sector, mode.a_drives, command.load_torque)
+        if stuck == mode.stuck:
+            return mode
+        return Mode(mode.sector, mode.a_drives, stuck)
+
+    def derivatives(self, x: Vector, mode: Mode, command: ValveCommand) -> Vector:
+        """Return dx/dt, the state equations of Section III as corrected.
+
+        Parameters
+        ----------
+        x : tuple of float
+            Continuous state (PHI ... M_EXHAUSTED).
+        mode : Mode
+            Discrete state, held over the evaluation.
+        command : ValveCommand
+            Valve and load inputs.
+
+        Returns
+        -------
+        tuple of float
+            Time derivatives of the eight continuous states.
+        """
+        direction = motion_direction_k(self.constants, x, mode.sector, mode.a_drives,
+                                       command.load_torque)
+        return derivatives_k(self.constants, x, mode.sector, mode.a_drives, mode.stuck,
+                             direction, command.valve_a, command.valve_b, command.load_torque)
+
+    def outputs(self, state: MotorState, command: ValveCommand) -> MotorOutputs:
+        """Return volumes, torque and mass flows of a state under ``command``.
+
+        Parameters
+        ----------
+        state : MotorState
+            The state.
+        command : ValveCommand
+            The inputs.
+
+        Returns
+        -------
+        MotorOutputs
+            Derived quantities in SI units.
+        """
+        x, mode = state.x, state.mode
+        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
+        return MotorOutputs(
+            v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
+            mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
+            mdot_b=self.valve_b.mass_flow(command.valve_b, x[P_B]))
+
+    def volume_jump(self, x: Vector, old: Mode, new: Mode) -> Vector:
+        """Apply the jump of V_a, V_b when the volumes change from ``old`` to ``new``.
+
+        Used at a vane passage (new sector) and at a change of driving chamber, both at
+        fixed phi.
+
+        Parameters
+        ----------
+        x : tuple of float
+            Continuous state just before the jump.
+        old, new : Mode
+            Discrete state before and after.
+
+        Returns
+        -------
+        tuple of float
+            The continuous state just after the jump. The cell's gas moves with the
+            cell at the donor's density (m_a + m_b is conserved in both treatments).
+            With ``'paper'`` the pressures are unchanged; with ``'conservative'`` the
+            receiver's pressure mixes in the cell's gas at the donor's pressure, which
+            conserves P_a V_a + P_b V_b (internal energy) exactly.
+        """
+        return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
+                             new.a_drives)
+
+
+def apply_command(model: AirMotorModel, state: MotorState,
+                  command: ValveCommand) -> MotorState:
+    """Bring a state's discrete part in line with new inputs (see apply_command_k).
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model.
+    state : MotorState
+        State before the new inputs take effect.
+    command : ValveCommand
+        The new inputs.
+
+    Returns
+    -------
+    MotorState
+        The state the integration continues from.
+    """
+    mode = state.mode
+    x, sector, a_drives, stuck = apply_command_k(
+        model.constants, state.x, mode.sector, mode.a_drives, mode.stuck, command.valve_a,
+        command.valve_b, command.load_torque)
+    if (sector, a_drives, stuck) == (mode.sector, mode.a_drives, mode.stuck):
+        return MotorState(state.t, x, mode)
+    return MotorState(state.t, x, Mode(sector, a_drives, stuck))
+
+
+def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
+                    command: ValveCommand) -> dict[int, Callable[[Vector], float]]:
+    """Return the guard functions armed in ``mode``, by event kind (for solve_ivp).
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model.
+    x0 : tuple of float
+        State at the start of the interval (sets the direction of motion).
+    mode : Mode
+        Discrete state over the interval.
+    command : ValveCommand
+        Inputs over the interval.
+
+    Returns
+    -------
+    dict
+        ``{kind: g(x)}``; each g is negative before its event and crosses zero upwards.
+    """
+    c, load = model.constants, command.load_torque
+    direction = motion_direction_k(c, x0, mode.sector, mode.a_drives, load)
+    if mode.stuck:
+        kinds = STUCK_EVENTS
+    elif model.chambers.has_sectors:
+        kinds = SLIDING_EVENTS
+    else:
+        kinds = (ZERO_SPEED,)                # the Fourier model has no vane passages
+    return {kind: (lambda x, kind=kind: guard(c, kind, x, mode.sector, mode.a_drives,
+                                              direction, load))
+            for kind in kinds}
+
+
+def apply_event(model: AirMotorModel, kind: int, x: Vector, mode: Mode,
+                command: ValveCommand) -> tuple[Vector, Mode]:
+    """Apply the transition of one event at the state where it occurs.
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model.
+    kind : int
+        PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED or BREAKAWAY.
+    x : tuple of float
+        Continuous state at the event.
+    mode : Mode
+        Discrete state before the event.
+    command : ValveCommand
+        Current inputs.
+
+    Returns
+    -------
+    tuple
+        The continuous state and the discrete state after the event.
+    """
+    x, sector, stuck = apply_event_k(model.constants, kind, x, mode.sector, mode.a_drives,
+                                     command.load_torque)
+    return x, Mode(sector, mode.a_drives, stuck)

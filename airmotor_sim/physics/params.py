@@ -1,0 +1,180 @@
+"""Model parameters: one table of names, units, defaults and rules.
+
+The same names are used by the YAML files in ``config/``, the ROS parameters of
+``motor_node`` and the ``--set NAME=VALUE`` options of the command line. Defaults are
+the values of Section IV of Luo, Wang et al. (WCE 2008). All values are SI (REP 103):
+lengths in m, angles in rad, pressures absolute in Pa, temperatures in K.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar, Mapping
+
+from airmotor_sim.config_schema import (
+    ConfigTable,
+    ParameterError,
+    ParamSpec,
+    specs_table,
+)
+from airmotor_sim.physics.fourier import FourierChambers
+from airmotor_sim.physics.geometry import ChamberGeometry
+
+VANE_TRANSITIONS = ('paper', 'conservative')
+VOLUME_MODELS = ('exact', 'fourier')
+
+
+#: Specification of every model parameter, by name, in declaration order.
+PARAM_SPECS: dict[str, ParamSpec] = specs_table(
+    ParamSpec('vanes', int, '1', 'number of vanes N', low=3, high=256, read_only=True),
+    ParamSpec('body_radius', float, 'm', 'radius B of the motor body (stator bore)',
+              low=0.0, low_open=True),
+    ParamSpec('eccentricity', float, 'm', 'eccentricity e between rotor and body centres',
+              low=0.0, low_open=True),
+    ParamSpec('rotor_radius', float, 'm', 'rotor radius r', low=0.0, low_open=True),
+    ParamSpec('vane_length', float, 'm', 'active vane length L along the axis',
+              low=0.0, low_open=True),
+    ParamSpec('sealing_angle', float, 'rad', 'sealing angle alpha of the isolating region',
+              low=0.0, high=math.pi / 2, low_open=True, high_open=True),
+    ParamSpec('inertia', float, 'kg m^2', 'rotor and load inertia J',
+              low=0.0, low_open=True),
+    ParamSpec('stiction_torque', float, 'N m', 'stiction torque M_c (breakaway level)',
+              low=0.0),
+    ParamSpec('coulomb_ratio', float, '1',
+              'sliding (Coulomb) friction as a fraction of M_c, the paper\'s partial_c',
+              low=0.0, high=1.0),
+    ParamSpec('viscous_friction', float, 'N m s/rad', 'viscous friction coefficient M_f',
+              low=0.0),
+    ParamSpec('supply_pressure', float, 'Pa', 'absolute supply pressure P_s',
+              low=0.0, low_open=True),
+    ParamSpec('exhaust_pressure', float, 'Pa', 'absolute exhaust pressure P_e',
+              low=0.0, low_open=True),
+    ParamSpec('supply_temperature', float, 'K', 'supply temperature T_s',
+              low=0.0, low_open=True),
+    ParamSpec('heat_capacity_ratio', float, '1', 'ratio of specific heats k',
+              low=1.0, high=2.0, low_open=True),
+    ParamSpec('gas_constant', float, 'J/(kg K)', 'specific gas constant R',
+              low=0.0, low_open=True),
+    ParamSpec('discharge_coefficient', float, '1', 'valve discharge coefficient C_d',
+              low=0.0, high=1.0, low_open=True),
+    ParamSpec('flow_constant', float, 's K^0.5/m', 'orifice flow constant C_0',
+              low=0.0, low_open=True),
+    ParamSpec('critical_pressure_ratio', float, '1', 'critical pressure ratio C_r',
+              low=0.0, high=1.0, low_open=True, high_open=True),
+    ParamSpec('port_width_a', float, 'm', 'effective port width A_a of valve A',
+              low=0.0, low_open=True),
+    ParamSpec('port_width_b', float, 'm', 'effective port width A_b of valve B',
+              low=0.0, low_open=True),
+    ParamSpec('max_spool_displacement', float, 'm',
+              'largest |X| of a valve spool; commands beyond it are clamped',
+              low=0.0, low_open=True),
+    ParamSpec('vane_transition', str, '',
+              "pressures at a vane passage: 'paper' keeps both continuous (the paper), "
+              "'conservative' moves the passing cell's gas and conserves mass and energy",
+              choices=VANE_TRANSITIONS),
+    ParamSpec('volume_model', str, '',
+              "chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, "
+              "'fourier' the continuous series (5.1)-(5.4) of Section V",
+              choices=VOLUME_MODELS, read_only=True),
+    ParamSpec('fourier_harmonics', int, '1',
+              "number of harmonics kept in the series when volume_model is 'fourier'",
+              low=1, high=1000),
+    ParamSpec('initial_angle', float, 'rad', 'rotor angle phi at start and after reset'),
+    ParamSpec('initial_velocity', float, 'rad/s', 'rotor speed at start and after reset'),
+    ParamSpec('initial_pressure_a', float, 'Pa',
+              'chamber A pressure at start (default: exhaust_pressure)',
+              low=0.0, low_open=True, optional=True),
+    ParamSpec('initial_pressure_b', float, 'Pa',
+              'chamber B pressure at start (default: exhaust_pressure)',
+              low=0.0, low_open=True, optional=True),
+)
+
+
+@dataclass(frozen=True)
+class MotorParams(ConfigTable):
+    """Physical parameters of the air motor, valves and load (paper Section IV values).
+
+    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    See :data:`PARAM_SPECS` for units and rules.
+    """
+
+    SPECS: ClassVar[Mapping[str, ParamSpec]] = PARAM_SPECS
+
+    vanes: int = 8
+    body_radius: float = 0.0365
+    eccentricity: float = 0.004
+    rotor_radius: float = 0.0325
+    vane_length: float = 0.0445
+    sealing_angle: float = math.pi / 6
+    inertia: float = 8.77e-4
+    stiction_torque: float = 0.5
+    coulomb_ratio: float = 0.8
+    viscous_friction: float = 0.09
+    supply_pressure: float = 600000.0
+    exhaust_pressure: float = 101325.0
+    supply_temperature: float = 293.0
+    heat_capacity_ratio: float = 1.4
+    gas_constant: float = 287.0
+    discharge_coefficient: float = 0.8
+    flow_constant: float = 0.0404
+    critical_pressure_ratio: float = 0.528
+    port_width_a: float = 0.003
+    port_width_b: float = 0.003
+    max_spool_displacement: float = 0.005
+    vane_transition: str = 'paper'
+    volume_model: str = 'exact'
+    fourier_harmonics: int = 10
+    initial_angle: float = 0.0
+    initial_velocity: float = 0.0
+    initial_pressure_a: float | None = None
+    initial_pressure_b: float | None = None
+
+    @property
+    def start_pressure_a(self) -> float:
+        """Chamber A pressure at start in Pa (``initial_pressure_a`` or exhaust)."""
+        if self.initial_pressure_a is None:
+            return self.exhaust_pressure
+        return self.initial_pressure_a
+
+    @property
+    def start_pressure_b(self) -> float:
+        """Chamber B pressure at start in Pa (``initial_pressure_b`` or exhaust)."""
+        if self.initial_pressure_b is None:
+            return self.exhaust_pressure
+        return self.initial_pressure_b
+
+    def check_relations(self) -> None:
+        """Check the rules between values: the rotor fits the bore, supply above exhaust,
+        chamber volumes stay positive.
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter, its value and the rule.
+        """
+        if self.eccentricity >= self.body_radius:
+            raise ParameterError('eccentricity', self.eccentricity,
+                                 f'must be < body_radius ({self.body_radius:g} m)')
+        if self.rotor_radius + self.eccentricity > self.body_radius * (1 + 1e-12):
+            raise ParameterError(
+                'rotor_radius', self.rotor_radius,
+                f'rotor_radius + eccentricity must be <= body_radius '
+                f'({self.rotor_radius:g} + {self.eccentricity:g} > {self.body_radius:g} m)')
+        if self.supply_pressure <= self.exhaust_pressure:
+            raise ParameterError('supply_pressure', self.supply_pressure,
+                                 f'must be > exhaust_pressure ({self.exhaust_pressure:g} Pa)')
+        v_min = ChamberGeometry(self).minimum_volume()
+        if v_min <= 0.0:
+            raise ParameterError(
+                'sealing_angle', self.sealing_angle,
+                f'with vanes = {self.vanes} this geometry gives a chamber volume of '
+                f'{v_min:.3e} m^3 (must stay > 0)')
+        if self.volume_model == 'fourier':
+            v_min = FourierChambers(self).minimum_volume()
+            if v_min <= 0.0:
+                raise ParameterError(
+                    'fourier_harmonics', self.fourier_harmonics,
+                    f'with this geometry the truncated series (5.1)/(5.2) dip to a chamber '
+                    f'volume of {v_min:.3e} m^3 (Gibbs undershoot at the vane passages; '
+                    f'must stay > 0): use fewer harmonics or volume_model = \'exact\'')

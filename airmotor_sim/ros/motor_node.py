@@ -1,0 +1,390 @@
+"""``motor_node``: the simulated air motor as a ROS 2 node (node name ``air_motor``).
+
+A thin shell around :class:`airmotor_sim.driver.runtime.MotorRuntime`: it declares the
+parameters of :data:`airmotor_sim.physics.params.PARAM_SPECS` and
+:data:`airmotor_sim.driver.node_config.NODE_SPECS`, feeds messages and node-clock readings to
+the runtime and publishes what it returns. Interface (relative names):
+
+- subscribes ``valve_a/command``, ``valve_b/command`` (std_msgs/Float64, signed spool
+  displacement in m) and ``load_torque`` (std_msgs/Float64, N m);
+- publishes ``joint_states`` (sensor_msgs/JointState), ``chamber_a/pressure``,
+  ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
+  (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
+  ``/clock`` (rosgraph_msgs/Clock) at every physics tick;
+- serves ``~/reset`` (std_srvs/Trigger).
+
+The physics loop runs in a thread of its own, paced by a sleep on the monotonic clock
+(:class:`airmotor_sim.driver.pacing.Pacer`); each tick advances the model by the elapsed
+node-clock time, or with ``publish_clock`` by one period of the node's simulated clock
+(``real_time_factor`` sets the pace; ``lockstep`` makes each publication wait for the
+controller's answer). An rclpy timer at 1 kHz costs about a quarter of a core in
+executor overhead alone, the sleep a few per cent. Subscriptions, the service,
+parameter changes and diagnostics stay on the executor; one lock serialises their
+access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
+:func:`main`). See ``docs/sim_time.md`` for the simulated clock.
+
+Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from functools import partial
+from typing import Any, Sequence
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
+
+from airmotor_sim.config_schema import ParameterError, ParamSpec
+from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
+from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
+from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.interfaces import (
+    CHAMBER_A_PRESSURE,
+    CHAMBER_B_PRESSURE,
+    CLOCK,
+    DIAGNOSTICS,
+    JOINT_STATES,
+    RESET_SERVICE,
+)
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+from airmotor_sim.ros.support import declare_from_spec, run_node
+
+NODE_NAME = 'air_motor'
+
+#: Every parameter the node declares: the model's, then its own.
+ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
+#: Default value of every declared parameter (None: optional, declared unset).
+ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
+
+#: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
+#: late joiner gets no stale command. Publishers of the command topics must be
+#: reliable too (the ROS 2 default).
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: /clock as rclcpp's ClockQoS and rclpy's TimeSource: best effort, keep last 1 (a
+#: clock reader wants the newest time, not every one).
+CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+#: Lockstep: until the controller has answered once, the state waiting for an answer
+#: is published again this often (s of wall time), because a controller whose
+#: subscription was still being matched may have missed it (a controller answers a
+#: stamp once, so a repeat it has seen gets no second answer).
+LOCKSTEP_RESEND_PERIOD = 0.1
+#: Lockstep: longest start-up wait (s) for a controller in the graph (discovery of a
+#: process started at the same time takes about a second here), and its poll period.
+LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
+LOCKSTEP_POLL_PERIOD = 0.01
+
+
+def _stamp(nanoseconds: int) -> TimeMsg:
+    return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+class MotorNode(Node):
+    """The simulated air motor: physics loop, topics, diagnostics, reset, parameters.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ``namespace``,
+        ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value at start-up breaks a rule (the node is destroyed first).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._lock = threading.Lock()
+        # Notified when a valve command arrives (the lockstep answer) and at shutdown.
+        self._answered = threading.Condition(self._lock)
+        self._answered_once = False
+        self._stop = threading.Event()
+        self._physics: threading.Thread | None = None
+        try:
+            values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
+                      for spec in ALL_SPECS.values()}
+            self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+            self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+        except ParameterError:
+            self.destroy_node()
+            raise
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+
+        self._subscriptions_by_input = {
+            which: self.create_subscription(Float64, which.value,
+                                            partial(self._on_input, which), QOS)
+            for which in Input}
+        self._runtime = MotorRuntime(
+            self._params, self._config,
+            {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
+        self._joint_states = self.create_publisher(JointState, JOINT_STATES, QOS)
+        self._pressure_a = self.create_publisher(FluidPressure, CHAMBER_A_PRESSURE, QOS)
+        self._pressure_b = self.create_publisher(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
+        self._clock_publisher = (self.create_publisher(Clock, CLOCK, CLOCK_QOS)
+                       if self._config.publish_clock else None)
+        self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
+        # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
+        # the EventsExecutor's timers do not follow /clock).
+        self._diagnostics_timer = self.create_timer(
+            DIAGNOSTICS_PERIOD, self._publish_diagnostics,
+            clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(self._startup_summary())
+        self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
+                                         daemon=True)
+        self._physics.start()
+
+    def destroy_node(self) -> None:
+        """Stop the physics thread, then destroy the node."""
+        self._stop.set()
+        with self._answered:
+            self._answered.notify_all()
+        if self._physics is not None and self._physics is not threading.current_thread():
+            self._physics.join(timeout=5.0)
+        super().destroy_node()
+
+    @property
+    def runtime(self) -> MotorRuntime:
+        """The driver core (for inspection; it is driven by this node's callbacks)."""
+        return self._runtime
+
+    # Parameters ----------------------------------------------------------------------
+
+    def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
+        values = {**self._params.as_dict(), **self._config.as_dict()}
+        values.update({p.name: p.value for p in parameters if p.name in ALL_SPECS})
+        return (MotorParams.from_mapping(values, allowed_extra=NODE_SPECS),
+                NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS))
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(parameters)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        self._params, self._config = self._candidate(parameters)
+        with self._lock:
+            self._runtime.request(self._params, self._config)
+
+    def _startup_summary(self) -> str:
+        p, c = self._params, self._config
+        options = ', '.join(f'{name} = {getattr(p, name)!r}' for name, spec in PARAM_SPECS.items()
+                            if spec.kind is not float)
+        if not c.publish_clock:
+            clock = 'node clock'
+        else:
+            clock = (f'simulated clock on /clock, real_time_factor {c.real_time_factor_text}'
+                     + (f', lockstep (timeout {c.lockstep_timeout:g} s)' if c.lockstep else ''))
+        return (f'air motor ready: {options}, supply {p.supply_pressure:g} Pa, exhaust '
+                f'{p.exhaust_pressure:g} Pa; physics {c.physics_rate:g} Hz, publish '
+                f'{c.publish_rate:g} Hz, max_step {c.max_step:g} s, command_timeout '
+                f'{c.command_timeout:g} s, joint {c.joint_name!r}; {clock}')
+
+    # Callbacks -----------------------------------------------------------------------
+
+    def _now_ns(self) -> int:
+        if self._clock_publisher is not None:
+            return self._runtime.clock_ns
+        return self.get_clock().now().nanoseconds
+
+    def _log_events(self) -> None:
+        # One call site per severity: rclpy's logger refuses to change the severity of
+        # a call site.
+        logger = self.get_logger()
+        for event in self._runtime.drain_events():
+            if event.level == 'error':
+                logger.error(event.text)
+            elif event.level == 'warn':
+                logger.warning(event.text)
+            else:
+                logger.info(event.text)
+
+    def _on_input(self, which: Input, message: Float64) -> None:
+        with self._answered:
+            self._runtime.receive(which, message.data, self._now_ns())
+            self._log_events()
+            if self._config.lockstep and not self._runtime.awaiting_answer:
+                self._answered.notify_all()
+
+    def _set_priority(self) -> None:
+        """Put the physics thread on SCHED_FIFO at ``physics_priority`` (if not 0)."""
+        priority = self._config.physics_priority
+        if priority == 0:
+            return
+        try:
+            # pid 0: the calling thread (Linux schedules threads one by one).
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (PermissionError, AttributeError) as exc:
+            self.get_logger().warning(
+                f'physics_priority = {priority}: SCHED_FIFO refused ({exc}); the physics '
+                'thread runs on normal scheduling (allow it with CAP_SYS_NICE or an rtprio '
+                'limit in /etc/security/limits.conf)')
+        else:
+            self.get_logger().info(f'physics thread on SCHED_FIFO, priority {priority}')
+
+    def _run_physics(self) -> None:
+        self._set_priority()
+        pacer = Pacer()
+        catch_up = 0.0 if self._clock_publisher is None else SIMULATED_CATCH_UP
+        try:
+            if self._config.lockstep:
+                self._wait_for_controller()
+            while not self._stop.is_set():
+                config = self._runtime.config
+                delay = pacer.delay(config.physics_period, config.real_time_factor, catch_up)
+                if delay > 0.0 and self._stop.wait(delay):
+                    return
+                self._on_tick()
+                if config.lockstep:
+                    self._await_answer()
+        except Exception:
+            if self._stop.is_set() or not self.context.ok():
+                return                       # shutting down: the publishers are gone
+            raise
+
+    def _on_tick(self) -> None:
+        with self._lock:
+            if self._clock_publisher is None:
+                sample = self._runtime.tick(self.get_clock().now().nanoseconds)
+            else:
+                sample = self._runtime.tick_simulated()
+            self._log_events()
+        if sample is not None:
+            self._publish(sample)
+        if self._clock_publisher is not None:
+            self._clock_publisher.publish(Clock(clock=_stamp(self._runtime.clock_ns)))
+
+    def _wait_for_controller(self) -> None:
+        """Lockstep start: wait for a controller, matched, before the first state.
+
+        That is: both valve topics have a matched writer, and joint_states has readers,
+        every one the graph shows matched (a recorder that is already there misses no
+        state). At most :data:`LOCKSTEP_DISCOVERY_TIMEOUT`; the first state is then
+        published whether or not the controller is there (its answer is awaited as
+        any other).
+        """
+        valves = [self._subscriptions_by_input[i] for i in (Input.VALVE_A, Input.VALVE_B)]
+        topic = self._joint_states.topic_name
+
+        def matched() -> bool:
+            readers = self._joint_states.get_subscription_count()
+            return (readers > 0 and readers >= self.count_subscribers(topic)
+                    and all(sub.get_publisher_count() > 0 for sub in valves))
+        if matched():
+            return
+        self.get_logger().info(f'lockstep: waiting up to {LOCKSTEP_DISCOVERY_TIMEOUT:g} s for a '
+                               'controller (a reader of joint_states, writers of both valve '
+                               'commands)')
+        deadline = time.monotonic() + LOCKSTEP_DISCOVERY_TIMEOUT
+        while not matched():
+            if time.monotonic() > deadline:
+                self.get_logger().warning('lockstep: no controller in the graph; starting '
+                                          'without one')
+                return
+            if self._stop.wait(LOCKSTEP_POLL_PERIOD):
+                return
+
+    def _await_answer(self) -> None:
+        """Lockstep: hold the physics thread until both valve topics answered the last state."""
+        timeout = self._runtime.config.lockstep_timeout
+        deadline = time.monotonic() + timeout
+        with self._answered:
+            while self._runtime.awaiting_answer and not self._stop.is_set():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    self._runtime.lockstep_timed_out(timeout)
+                    self._log_events()
+                    return
+                if self._answered_once:
+                    self._answered.wait(remaining)
+                elif (not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD))
+                      and self._runtime.awaiting_answer):
+                    # No tick since: the runtime's state is the one that was published.
+                    self._publish(self._runtime.sample(self._runtime.clock_ns))
+            if not self._stop.is_set():
+                self._answered_once = True
+
+    def _publish(self, sample: Sample) -> None:
+        header = Header(stamp=_stamp(sample.stamp_ns))
+        self._joint_states.publish(JointState(
+            header=header, name=[self._runtime.config.joint_name], position=[sample.position],
+            velocity=[sample.velocity], effort=[sample.effort]))
+        self._pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
+                                               variance=0.0))
+        self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
+                                               variance=0.0))
+
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            now = self._now_ns()
+            report = self._runtime.diagnostics(now)
+        status = DiagnosticStatus(
+            level=bytes([int(report.level)]),
+            name=f'{self.get_name()}: simulated air motor',
+            message=report.message,
+            hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
+            values=[KeyValue(key=key, value=value) for key, value in report.values])
+        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
+                                                  status=[status]))
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            state = self._runtime.reset()
+            self._log_events()
+        response.success = True
+        response.message = (f'reset to the initial state, valves closed: phi = {state.phi:g} rad, '
+                            f'omega = {state.omega:g} rad/s, p_a = {state.p_a:g} Pa, '
+                            f'p_b = {state.p_b:g} Pa')
+        return response
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for an invalid parameter or params file (one error line).
+
+    Notes
+    -----
+    The EventsExecutor (``rclpy.experimental``, Jazzy's rclpy 7.1) waits and dispatches
+    in C++ and holds the GIL only while a callback runs, so the physics thread gets it
+    back sooner; the SingleThreadedExecutor rebuilds its wait set in Python for every
+    callback, several hundred microseconds of GIL per message here. Its timers do not
+    follow ``/clock`` (ros2/rclcpp#2457), which is why the node's only timer is on the
+    steady clock.
+    """
+    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

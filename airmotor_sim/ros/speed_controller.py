@@ -1,0 +1,257 @@
+"""``speed_controller``: a PID speed controller for the air motor as a ROS 2 node.
+
+A thin shell around :class:`airmotor_sim.control.speed_loop.SpeedLoop`. Interface (relative
+names, so namespaces and remapping work):
+
+- subscribes ``joint_states`` (sensor_msgs/JointState; the velocity of ``joint_name``,
+  messages without that joint are ignored) and ``speed_setpoint`` (std_msgs/Float64,
+  rad/s);
+- publishes ``valve_a/command`` and ``valve_b/command`` (std_msgs/Float64, m) at
+  ``control_rate``: valve_a = u, valve_b = -u;
+- serves ``~/reset`` (std_srvs/Trigger): clears the integral.
+
+The timer runs on the node clock, so with ``use_sim_time: true`` it follows ``/clock``
+(motor_node's simulated clock with ``publish_clock``). With ``lockstep: true`` there is
+no timer: each joint_states with a new stamp is answered at once with one control
+sample, its stamp as the time; a stamp already answered (motor_node publishing a state
+again while it waits for its first answer) is not answered again, so that the motor
+never takes a second answer for the next state; see ``docs/sim_time.md``.
+
+Parameters (:data:`airmotor_sim.control.speed_loop.CONTROLLER_SPECS`) are declared with
+descriptors and validated before they are set; gains change at run time without a bump
+of the output. Setting ``setpoint`` at run time also sets the current setpoint.
+
+Run it with ``ros2 run airmotor_sim speed_controller --ros-args --params-file
+speed_controller.yaml``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.control.speed_loop import (
+    CONTROLLER_SPECS,
+    NO_FEEDBACK,
+    ControllerConfig,
+    SpeedLoop,
+)
+from airmotor_sim.interfaces import (
+    JOINT_STATES,
+    RESET_SERVICE,
+    SPEED_SETPOINT,
+    VALVE_A_COMMAND,
+    VALVE_B_COMMAND,
+)
+from airmotor_sim.ros.support import declare_from_spec, run_node
+
+NODE_NAME = 'speed_controller'
+
+#: Reliable, keep last 10, like the motor node's topics.
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: A timer call that comes this many periods late or more (the node was busy, or on
+#: simulated time the clock jumped) runs at most this many extra control samples with
+#: the latest measurement, so that the integral keeps pace with the clock.
+MAX_MISSED_PERIODS = 10
+
+#: Seconds between repeats of a warning about bad input.
+WARNING_THROTTLE = 2.0
+
+
+class SpeedController(Node):
+    """PID speed controller: joint_states and setpoint in, valve commands out.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``namespace``,
+        ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value at start-up breaks a rule (the node is destroyed first).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = ControllerConfig().as_dict()
+        try:
+            values = {name: declare_from_spec(self, spec, defaults[name])
+                      for name, spec in CONTROLLER_SPECS.items()}
+            config = ControllerConfig.from_mapping(values)
+        except ParameterError:
+            self.destroy_node()
+            raise
+        self._loop = SpeedLoop(config)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+
+        self._valve_a = self.create_publisher(Float64, VALVE_A_COMMAND, QOS)
+        self._valve_b = self.create_publisher(Float64, VALVE_B_COMMAND, QOS)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, QOS)
+        self.create_subscription(Float64, SPEED_SETPOINT, self._on_setpoint, QOS)
+        self.create_service(Trigger, RESET_SERVICE, self._on_reset)
+        self._timer = (None if config.lockstep
+                       else self.create_timer(1.0 / config.control_rate, self._on_tick))
+        # Lockstep: the stamp (ns) of the last joint_states answered.
+        self._answered_stamp: int | None = None
+        self._last_tick: float | None = None
+        self._status = NO_FEEDBACK
+        self._had_feedback = False
+        self.get_logger().info(
+            f'speed controller ready: kp = {config.kp:g} m/(rad/s), ki = {config.ki:g} m/rad, '
+            f'kd = {config.kd:g} m s^2/rad, T_f = {config.derivative_filter_time:g} s, '
+            f'|u| <= {config.output_limit:g} m at {config.control_rate:g} Hz, setpoint '
+            f'{config.setpoint:g} rad/s' + ('; lockstep: one command per joint_states'
+                                            if config.lockstep else '')
+            + f'; waiting for joint_states of {config.joint_name!r}')
+
+    @property
+    def loop(self) -> SpeedLoop:
+        """The speed loop (for inspection)."""
+        return self._loop
+
+    # Parameters ----------------------------------------------------------------------
+
+    def _candidate(self, parameters: Sequence[Parameter]) -> ControllerConfig:
+        values = self._loop.config.as_dict()
+        values.update({p.name: p.value for p in parameters if p.name in CONTROLLER_SPECS})
+        return ControllerConfig.from_mapping(values)
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(parameters)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        old = self._loop.config
+        config = self._candidate(parameters)
+        self._loop.configure(config)
+        if any(p.name == 'setpoint' for p in parameters):
+            self._loop.set_setpoint(config.setpoint)
+        if not config.lockstep and config.control_rate != old.control_rate:
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
+
+    # Callbacks -----------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_states(self, message: JointState) -> None:
+        name = self._loop.config.joint_name
+        try:
+            index = list(message.name).index(name)
+        except ValueError:
+            return
+        if index >= len(message.velocity):
+            self.get_logger().warning(
+                f'joint_states without a velocity for {name!r}: ignored',
+                throttle_duration_sec=WARNING_THROTTLE)
+            return
+        lockstep = self._loop.config.lockstep
+        if lockstep:
+            stamp = self._new_stamp(message)
+            if stamp is None:
+                return
+            t = stamp * 1e-9
+        else:
+            t = self._now()
+        try:
+            self._loop.measure(float(message.velocity[index]), t)
+        except ValueError as exc:
+            self.get_logger().warning(f'joint_states ignored: {exc}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+        if lockstep:
+            self._control(t)
+
+    def _new_stamp(self, message: JointState) -> int | None:
+        """Lockstep: the stamp in ns of a state not answered yet, None for an old one."""
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
+        if self._answered_stamp is not None and stamp <= self._answered_stamp:
+            return None
+        period = 1.0 / self._loop.config.control_rate
+        if (self._answered_stamp is not None
+                and abs((stamp - self._answered_stamp) * 1e-9 - period) > 1e-3 * period):
+            self.get_logger().warning(
+                f'lockstep: joint_states {(stamp - self._answered_stamp) * 1e-9:g} s apart, '
+                f'but control_rate is {self._loop.config.control_rate:g} Hz: set motor_node\'s '
+                'publish_rate to control_rate', throttle_duration_sec=WARNING_THROTTLE)
+        self._answered_stamp = stamp
+        return stamp
+
+    def _on_setpoint(self, message: Float64) -> None:
+        try:
+            self._loop.set_setpoint(message.data)
+        except ValueError as exc:
+            self.get_logger().warning(f'speed_setpoint ignored: {exc}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+
+    def _on_tick(self) -> None:
+        now = self._now()
+        periods = 1
+        if self._last_tick is not None:
+            elapsed = (now - self._last_tick) * self._loop.config.control_rate
+            periods = min(MAX_MISSED_PERIODS + 1, max(1, round(elapsed)))
+        self._last_tick = now
+        self._control(now, periods)
+
+    def _control(self, t: float, periods: int = 1) -> None:
+        for _ in range(periods):
+            out = self._loop.step(t)
+        self._valve_a.publish(Float64(data=out.valve_a))
+        self._valve_b.publish(Float64(data=out.valve_b))
+        if out.status == self._status:
+            return
+        config = self._loop.config
+        if out.status == NO_FEEDBACK:
+            self.get_logger().warning(
+                f'no joint_states of {config.joint_name!r} for {config.feedback_timeout:g} s: '
+                'valves closed, integral held')
+        elif not self._had_feedback:
+            self._had_feedback = True
+            self.get_logger().info(f'joint_states of {config.joint_name!r} received: controlling')
+        elif self._status == NO_FEEDBACK:
+            self.get_logger().info(f'joint_states of {config.joint_name!r} back: control resumed')
+        self._status = out.status
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        self._loop.reset()
+        response.success = True
+        response.message = 'integral cleared'
+        return response
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for an invalid parameter or params file (one error line).
+    """
+    return run_node(SpeedController, NODE_NAME, CONTROLLER_SPECS, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,259 @@
+"""ROS plumbing shared by the nodes: parameters from specs, start-up checks, main loop.
+
+- :func:`parameter_descriptor` turns a :class:`~airmotor_sim.physics.params.ParamSpec` into a
+  ROS parameter descriptor (description with unit, rule, range);
+- :func:`declare_from_spec` declares a parameter so that a bad value from the command
+  line or a params file gives the spec's message, naming parameter, value and rule;
+- :func:`run_node` is the body of a node's ``main()``: it checks the params files
+  before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
+  exit code 0 and a bad parameter into one error line and exit code 2;
+- :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
+  nodes' ``main()`` and ``record``).
+
+No node imports another: both nodes use these.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import signal
+import sys
+from contextlib import contextmanager
+from typing import Any, Callable, Collection, Iterator, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+)
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_file
+
+_ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+              float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+_INT64 = 2 ** 63 - 1
+#: Longest time in s the executor waits before the main thread looks at signals.
+SIGNAL_POLL_PERIOD = 0.1
+
+
+def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of a parameter spec.
+
+    Parameters
+    ----------
+    spec : ParamSpec
+        Name, type, unit, bounds and read-only flag.
+
+    Returns
+    -------
+    ParameterDescriptor
+        Description with the unit, the rule as ``additional_constraints``, and an
+        integer or floating-point range when the spec has a bound (a missing bound is
+        open-ended; a strict bound is enforced by the on-set validation, since ROS
+        ranges include their ends).
+    """
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    descriptor = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPES[spec.kind].value, description=spec.description + unit,
+        additional_constraints=spec.rule(), read_only=spec.read_only)
+    if spec.low is None and spec.high is None:
+        return descriptor
+    if spec.kind is int:
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.low) if spec.low is not None else -_INT64,
+            to_value=int(spec.high) if spec.high is not None else _INT64, step=1)]
+    elif spec.kind is float:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=spec.low if spec.low is not None else -math.inf,
+            to_value=spec.high if spec.high is not None else math.inf, step=0.0)]
+    return descriptor
+
+
+def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
+    """Declare one parameter; an override from the command line or a file wins.
+
+    A value the descriptor rejects is read back without type or range and checked by
+    the spec, so the error names the rule; an integer for a double is accepted.
+
+    Parameters
+    ----------
+    node : Node
+        The node.
+    spec : ParamSpec
+        The parameter's spec.
+    default : Any
+        Its default value (None: declared with its type and no value).
+
+    Returns
+    -------
+    Any
+        The value the parameter has.
+
+    Raises
+    ------
+    ParameterError
+        If the given value breaks the spec's rule.
+    """
+    value_or_type = _ROS_TYPES[spec.kind] if default is None else default
+    try:
+        return node.declare_parameter(spec.name, value_or_type,
+                                      parameter_descriptor(spec)).value
+    except (InvalidParameterTypeException, InvalidParameterValueException):
+        pass
+    given = node.declare_parameter(spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
+    node.undeclare_parameter(spec.name)
+    checked = spec.check(given)
+    return node.declare_parameter(spec.name, checked, parameter_descriptor(spec),
+                                  ignore_override=True).value
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
+    files, in_ros_args = [], False
+    tokens = iter(argv)
+    for token in tokens:
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token == '--params-file':
+            files.append(next(tokens, ''))
+    return files
+
+
+def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> list[str]:
+    """Return a warning for each name in a params file that looks like a typo of ours.
+
+    A ``/**`` section may hold other nodes' parameters, so unknown names are not errors;
+    only names close to one of ``known`` are reported.
+
+    Parameters
+    ----------
+    path : str
+        The params file.
+    node_name : str
+        The node whose sections are read.
+    known : collection of str
+        The node's parameter names.
+
+    Returns
+    -------
+    list of str
+        One message per suspicious name.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or is not a params file.
+    """
+    warnings = []
+    for name in read_params_file(path, node_name):
+        if name in known:
+            continue
+        close = difflib.get_close_matches(str(name), list(known), 1, cutoff=0.8)
+        if close:
+            warnings.append(f"{path}: unknown parameter '{name}' ignored "
+                            f"(did you mean '{close[0]}'?)")
+    return warnings
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[list[int]]:
+    """For the ``with`` block, let SIGINT and SIGTERM only record a stop request.
+
+    The signal numbers are appended to the yielded list, which the spin loop checks;
+    the previous handlers come back at the end of the block. rclpy's own handlers shut
+    the context down from another thread, and an executor caught between its check of
+    the context and building its wait set then raises RCLError (or a callback fails to
+    publish) instead of stopping cleanly; a KeyboardInterrupt raised inside a callback
+    that the EventsExecutor called from C++ comes out of ``spin_once`` as a pybind11
+    RuntimeError. A Python handler runs only when the main thread leaves the executor's
+    wait: bound the wait (:data:`SIGNAL_POLL_PERIOD`).
+
+    Yields
+    ------
+    list of int
+        The signals received so far.
+    """
+    requests: list[int] = []
+
+    def request_stop(signum: int, _frame: object) -> None:
+        requests.append(signum)
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield requests
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
+             args: Sequence[str] | None = None,
+             executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
+    """Start, spin and stop a node: the body of its ``main()``.
+
+    SIGINT and SIGTERM only set a stop request (:func:`stop_on_signals`), which the
+    spin loop checks after every ``spin_once``; rclpy's own handlers are not installed.
+    The wait is bounded by :data:`SIGNAL_POLL_PERIOD`: a node on simulated time whose
+    ``/clock`` has stopped has no timer that would wake it.
+
+    Parameters
+    ----------
+    factory : callable
+        Builds the node (after ``rclpy.init``); raises ParameterError for a bad
+        parameter, after destroying what it built.
+    node_name : str
+        Name of the node (for its sections of the params files and the log).
+    known : collection of str
+        Names of its parameters (to point out misspelt ones in a params file).
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+    executor_factory : callable, optional
+        Builds the executor that spins the node (after ``rclpy.init``).
+
+    Returns
+    -------
+    int
+        0 after a clean stop (SIGINT or SIGTERM), 2 for an invalid parameter or params
+        file (one error line).
+    """
+    argv = list(sys.argv if args is None else args)
+    with stop_on_signals() as stop_requests:
+        return _spin_node(factory, node_name, known, argv, executor_factory, stop_requests)
+
+
+def _spin_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
+               argv: list[str], executor_factory: Callable[[], Executor],
+               stop_requests: list[int]) -> int:
+    logger = rclpy.logging.get_logger(node_name)
+    node = None
+    try:
+        for path in params_files(argv):
+            for warning in misspelt_parameters(path, node_name, known):
+                logger.warning(warning)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = factory()
+        executor = executor_factory()
+        executor.add_node(node)
+        while not stop_requests:
+            executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
+    except ParameterError as exc:
+        logger.error(str(exc))
+        return 2
+    except _rclpy.RCLError as exc:           # rclpy.init rejected the arguments
+        logger.error(str(exc).splitlines()[0])
+        return 2
+    except ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
