@@ -15,3 +15,9 @@
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]
     joint_name: "rotor_joint"  # joint whose velocity is controlled
     lockstep: false  # one command per new joint_states stamp instead of the timer, for motor_node's lockstep (read-only; docs/sim_time.md)
+    # joint_commands (sensor_msgs/JointState, from ros2_control's JointStateTopicSystem; README "Using it with ros2_control"):
+    position_gain: 5.0  # position loop: speed setpoint per position error [1/s]
+    max_position_speed: 20.0  # position loop: largest |speed setpoint| [rad/s]
+    position_tolerance: 0.01  # position loop: speed setpoint 0 within this of the position setpoint [rad]
+    joint_command_timeout: 0.2  # no joint_commands for this long while the joint is off its command: command lost, motor stopped; 0 disables [s]
+    trigger_joint_command_threshold: 0.001  # the plugin's threshold, as in urdf/airmotor.urdf.xacro (which reads it from here); -1 = the plugin always sends

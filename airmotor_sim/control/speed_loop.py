@@ -36,6 +36,24 @@ CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
               "compute one command per new joint_states stamp, at once, instead of on the "
               "timer: the answer to motor_node's lockstep (its publish_rate must equal "
               "control_rate)", read_only=True),
+    # The position loop cascaded on the speed loop (control/position_loop.py):
+    ParamSpec('position_gain', float, '1/s',
+              'position loop: speed setpoint per position error of a joint_commands position',
+              low=0.0, low_open=True),
+    ParamSpec('max_position_speed', float, 'rad/s',
+              'position loop: largest |speed setpoint| it commands', low=0.0, low_open=True),
+    ParamSpec('position_tolerance', float, 'rad',
+              'position loop: within this of the position setpoint it commands speed 0 '
+              '(stiction then holds the rotor)', low=0.0),
+    # joint_commands from ros2_control's JointStateTopicSystem (control/joint_command.py):
+    ParamSpec('joint_command_timeout', float, 's',
+              'a held joint command counts as lost (the motor is stopped) when no '
+              'joint_commands came for this long while the joint was off the command by '
+              'more than trigger_joint_command_threshold (0 disables)', low=0.0),
+    ParamSpec('trigger_joint_command_threshold', float, '',
+              "the plugin's trigger_joint_command_threshold (URDF): below it the plugin "
+              'sends no command, so the controller expects none (-1: the plugin always sends)',
+              low=-1.0),
 )
 
 _TUNED = PIDGains()
@@ -61,6 +79,11 @@ class ControllerConfig(ConfigTable):
     feedback_timeout: float = 0.2
     joint_name: str = 'rotor_joint'
     lockstep: bool = False
+    position_gain: float = 5.0
+    max_position_speed: float = 20.0
+    position_tolerance: float = 0.01
+    joint_command_timeout: float = 0.2
+    trigger_joint_command_threshold: float = 0.001
 
     def gains(self) -> PIDGains:
         """Return the PID settings, with sample time 1 / control_rate."""
