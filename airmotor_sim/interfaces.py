@@ -16,6 +16,8 @@ CHAMBER_B_PRESSURE = 'chamber_b/pressure'
 VALVE_A_COMMAND = 'valve_a/command'
 VALVE_B_COMMAND = 'valve_b/command'
 SPEED_SETPOINT = 'speed_setpoint'
+#: speed_controller's input from ros2_control (JointStateTopicSystem's joint_commands_topic).
+JOINT_COMMANDS = 'joint_commands'
 LOAD_TORQUE = 'load_torque'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'

@@ -94,8 +94,8 @@ def test_on_command_resets_the_watchdog_and_a_zero_timeout_disables_it() -> None
     follower.receive(JointValues(velocity=10.0), 0.0)
     follower.measure(JointValues(0.0, 10.0, 0.0), 0.15)      # on the command at 0.15 s
     follower.measure(JointValues(0.0, 9.0, 0.0), 0.3)
-    assert follower.speed_setpoint(0.3) == 10.0            # quiet for 0.15 s only
-    assert follower.speed_setpoint(0.36) == 0.0 and follower.lost
+    assert follower.speed_setpoint(0.45) == 10.0           # off since 0.3 s only
+    assert follower.speed_setpoint(0.51) == 0.0 and follower.lost
     disabled = JointCommandFollower(CONFIG.replace(joint_command_timeout=0.0))
     disabled.receive(JointValues(velocity=10.0), 0.0)
     disabled.measure(JointValues(0.0, 9.0, 0.0), 100.0)
@@ -108,15 +108,25 @@ def test_an_unset_interface_makes_every_silence_a_loss() -> None:
     follower = JointCommandFollower(CONFIG)
     follower.receive(JointValues(NAN, 0.0), 0.0)
     assert follower.mode == VELOCITY
-    follower.measure(JointValues(0.0, 0.0, 0.0), 0.25)
-    assert follower.speed_setpoint(0.25) == 0.0 and follower.lost
+    follower.measure(JointValues(0.0, 0.0, 0.0), 0.01)
+    assert follower.speed_setpoint(0.2) == 0.0 and not follower.lost
+    assert follower.speed_setpoint(0.22) == 0.0 and follower.lost
 
 
 def test_threshold_minus_one_expects_a_command_in_every_cycle() -> None:
     follower = JointCommandFollower(CONFIG.replace(trigger_joint_command_threshold=-1.0))
     follower.receive(JointValues(velocity=0.0), 0.0)
-    follower.measure(JointValues(0.0, 0.0, 0.0), 0.25)
-    assert follower.speed_setpoint(0.25) == 0.0 and follower.lost
+    follower.measure(JointValues(0.0, 0.0, 0.0), 0.01)
+    assert follower.speed_setpoint(0.22) == 0.0 and follower.lost
+
+
+def test_without_states_the_watchdog_concludes_nothing() -> None:
+    # Last seen on the command, then the states stop (the feedback watchdog's case):
+    # the silent plugin is not taken for a dead one.
+    follower = JointCommandFollower(CONFIG)
+    follower.receive(JointValues(velocity=0.0), 0.0)
+    follower.measure(JointValues(0.0, 0.0, 0.0), 0.01)
+    assert follower.speed_setpoint(5.0) == 0.0 and not follower.lost
 
 
 def test_position_command_goes_through_the_position_loop() -> None:

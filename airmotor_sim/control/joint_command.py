@@ -32,11 +32,13 @@ How ``speed_controller`` reads a command for its joint (:func:`joint_entry`,
   velocity of a trajectory is its derivative); when neither did, the mode stays;
 - a command holds until replaced: the plugin falls silent while the joint is on its
   command. Silence is only trusted while it is expected: a command counts as lost
-  when no command came for ``joint_command_timeout`` and the joint has been off the
-  command by more than ``trigger_joint_command_threshold`` all that time (a live
-  plugin would then have published). The controller then stops the motor (speed
-  setpoint 0) until the next command. A dead controller_manager is so caught, except
-  when it dies with the joint on its command: the motor then simply stays there.
+  when the joint's states have shown it off the command (the plugin's sum above
+  ``trigger_joint_command_threshold``) for ``joint_command_timeout`` without a command
+  arriving, since a live plugin sends one in its next cycle. The controller then stops
+  the motor (speed setpoint 0) until the next command. Without states nothing is
+  concluded (the feedback watchdog closes the valves then). A dead controller_manager
+  is so caught, except when it dies with the joint on its command: the motor then
+  simply stays there.
 """
 
 from __future__ import annotations
@@ -181,8 +183,9 @@ class JointCommandFollower:
         self._target = 0.0              # the followed command: rad/s or rad
         self._command: JointValues | None = None
         self._state: JointValues | None = None
-        self._last_command_time = -math.inf
-        self._last_on_command_time = -math.inf
+        # Time from which the joint has been off the command with no command since
+        # (None: on it, or not known to be off).
+        self._off_since: float | None = None
         self._lost = False
         self._events: list[tuple[str, str]] = []
 
@@ -216,7 +219,7 @@ class JointCommandFollower:
         t : float
             Time of arrival, s.
         """
-        self._last_command_time = t
+        self._off_since = None
         position, velocity = command.position, command.velocity
         if _finite(position) and _finite(velocity):
             previous = self._command or JointValues()
@@ -258,7 +261,9 @@ class JointCommandFollower:
             return
         difference = command_difference(self._command, self._state)
         if not plugin_publishes(difference, self._config.trigger_joint_command_threshold):
-            self._last_on_command_time = t
+            self._off_since = None
+        elif self._off_since is None:
+            self._off_since = t
 
     def speed_setpoint(self, t: float) -> float | None:
         """Return the speed setpoint for the control sample at ``t``.
@@ -281,8 +286,7 @@ class JointCommandFollower:
             return None
         config = self._config
         timeout = config.joint_command_timeout
-        quiet_since = max(self._last_command_time, self._last_on_command_time)
-        if timeout > 0.0 and t - quiet_since > timeout:
+        if timeout > 0.0 and self._off_since is not None and t - self._off_since > timeout:
             self._lost = True
             self._events.append((
                 'warn', f'joint_commands for {config.joint_name!r} lost: none for '

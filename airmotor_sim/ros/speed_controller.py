@@ -4,8 +4,11 @@ A thin shell around :class:`airmotor_sim.control.speed_loop.SpeedLoop`. Interfac
 names, so namespaces and remapping work):
 
 - subscribes ``joint_states`` (sensor_msgs/JointState; the velocity of ``joint_name``,
-  messages without that joint are ignored) and ``speed_setpoint`` (std_msgs/Float64,
-  rad/s);
+  messages without that joint are ignored), ``speed_setpoint`` (std_msgs/Float64,
+  rad/s) and ``joint_commands`` (sensor_msgs/JointState from ros2_control's
+  JointStateTopicSystem, reliable, depth 1: a velocity or position command for
+  ``joint_name``, :mod:`airmotor_sim.control.joint_command`); the last of the two
+  setpoint sources to send wins;
 - publishes ``valve_a/command`` and ``valve_b/command`` (std_msgs/Float64, m) at
   ``control_rate``: valve_a = u, valve_b = -u;
 - serves ``~/reset`` (std_srvs/Trigger): clears the integral.
@@ -27,6 +30,7 @@ speed_controller.yaml``.
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, Sequence
 
@@ -40,6 +44,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.control.joint_command import EFFORT_REFUSED, JointCommandFollower, joint_entry
 from airmotor_sim.control.speed_loop import (
     CONTROLLER_SPECS,
     NO_FEEDBACK,
@@ -47,6 +52,7 @@ from airmotor_sim.control.speed_loop import (
     SpeedLoop,
 )
 from airmotor_sim.interfaces import (
+    JOINT_COMMANDS,
     JOINT_STATES,
     RESET_SERVICE,
     SPEED_SETPOINT,
@@ -59,6 +65,9 @@ NODE_NAME = 'speed_controller'
 
 #: Reliable, keep last 10, like the motor node's topics.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: joint_commands as JointStateTopicSystem publishes them (rclcpp::QoS(1)): reliable,
+#: keep last 1 (only the newest command matters).
+JOINT_COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
 #: A timer call that comes this many periods late or more (the node was busy, or on
 #: simulated time the clock jumped) runs at most this many extra control samples with
@@ -95,6 +104,7 @@ class SpeedController(Node):
             self.destroy_node()
             raise
         self._loop = SpeedLoop(config)
+        self._joint = JointCommandFollower(config)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 
@@ -102,6 +112,8 @@ class SpeedController(Node):
         self._valve_b = self.create_publisher(Float64, VALVE_B_COMMAND, QOS)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, QOS)
         self.create_subscription(Float64, SPEED_SETPOINT, self._on_setpoint, QOS)
+        self.create_subscription(JointState, JOINT_COMMANDS, self._on_joint_commands,
+                                 JOINT_COMMANDS_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         self._timer = (None if config.lockstep
                        else self.create_timer(1.0 / config.control_rate, self._on_tick))
@@ -141,7 +153,9 @@ class SpeedController(Node):
         old = self._loop.config
         config = self._candidate(parameters)
         self._loop.configure(config)
+        self._joint.configure(config)
         if any(p.name == 'setpoint' for p in parameters):
+            self._joint.release()
             self._loop.set_setpoint(config.setpoint)
         if not config.lockstep and config.control_rate != old.control_rate:
             self.destroy_timer(self._timer)
@@ -154,11 +168,10 @@ class SpeedController(Node):
 
     def _on_joint_states(self, message: JointState) -> None:
         name = self._loop.config.joint_name
-        try:
-            index = list(message.name).index(name)
-        except ValueError:
+        state = joint_entry(message, name)
+        if state is None:
             return
-        if index >= len(message.velocity):
+        if state.velocity is None:
             self.get_logger().warning(
                 f'joint_states without a velocity for {name!r}: ignored',
                 throttle_duration_sec=WARNING_THROTTLE)
@@ -172,10 +185,12 @@ class SpeedController(Node):
         else:
             t = self._now()
         try:
-            self._loop.measure(float(message.velocity[index]), t)
+            self._loop.measure(state.velocity, t)
         except ValueError as exc:
             self.get_logger().warning(f'joint_states ignored: {exc}',
                                       throttle_duration_sec=WARNING_THROTTLE)
+        else:
+            self._joint.measure(state, t)
         if lockstep:
             self._control(t)
 
@@ -200,6 +215,33 @@ class SpeedController(Node):
         except ValueError as exc:
             self.get_logger().warning(f'speed_setpoint ignored: {exc}',
                                       throttle_duration_sec=WARNING_THROTTLE)
+        else:
+            self._joint.release()
+
+    def _on_joint_commands(self, message: JointState) -> None:
+        command = joint_entry(message, self._loop.config.joint_name)
+        if command is None:
+            return
+        if command.effort is not None and math.isfinite(command.effort):
+            self.get_logger().warning(f'joint_commands: {EFFORT_REFUSED}',
+                                      throttle_duration_sec=WARNING_THROTTLE)
+        self._joint.receive(command, self._command_time())
+        self._log_joint_events()
+
+    def _command_time(self) -> float:
+        """Now on the clock of the control samples (lockstep: the last state's stamp)."""
+        if self._loop.config.lockstep:
+            return 0.0 if self._answered_stamp is None else self._answered_stamp * 1e-9
+        return self._now()
+
+    def _log_joint_events(self) -> None:
+        # One call site per severity: rclpy's logger refuses to change the severity of
+        # a call site.
+        for level, text in self._joint.drain_events():
+            if level == 'warn':
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
 
     def _on_tick(self) -> None:
         now = self._now()
@@ -211,6 +253,10 @@ class SpeedController(Node):
         self._control(now, periods)
 
     def _control(self, t: float, periods: int = 1) -> None:
+        setpoint = self._joint.speed_setpoint(t)
+        if setpoint is not None:
+            self._loop.set_setpoint(setpoint)
+            self._log_joint_events()
         for _ in range(periods):
             out = self._loop.step(t)
         self._valve_a.publish(Float64(data=out.valve_a))

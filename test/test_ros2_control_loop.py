@@ -1,0 +1,228 @@
+"""The motor behind ros2_control's topic-based hardware interface, without ros2_control.
+
+The installed motor_node and speed_controller run as processes with the shipped params
+files; ``ros2_control_standin.py`` (a process too) behaves like controller_manager with
+JointStateTopicSystem and forward command controllers at 100 Hz. The test sends the
+controllers' commands (std_msgs/Float64MultiArray, as a user does) and records what the
+motor publishes and what the plugin sends.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.harness.processes import start_loop, stop_process_group
+from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.offline.closed_loop import TARGETS, ClosedLoopResult, step_figures
+
+STANDIN = Path(__file__).resolve().parent / 'ros2_control_standin.py'
+DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+CONTROLLER = ControllerConfig()
+JOINT = CONTROLLER.joint_name
+
+
+def _stamp(message) -> float:
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+class Rig:
+    """The two nodes, the stand-in and a probe node in the test's process."""
+
+    def __init__(self, context, executor, interfaces: list[str], standin_args: list[str],
+                 controller_args: list[str]) -> None:
+        self.executor = executor
+        self._outputs: dict[str, tuple[int, str]] | None = None
+        self.node = Node('probe', context=context)
+        executor.add_node(self.node)
+        self.states: list[JointState] = []
+        self.commands: list[JointState] = []
+        self.node.create_subscription(JointState, 'joint_states', self.states.append, DEEP)
+        self.node.create_subscription(JointState, 'joint_commands', self.commands.append, DEEP)
+        self._controllers = {
+            interface: self.node.create_publisher(
+                Float64MultiArray, f'{interface}_controller/commands', 10)
+            for interface in interfaces}
+        self.load = self.node.create_publisher(Float64, 'load_torque', 10)
+        self.motor, self.controller = start_loop(controller_args=controller_args)
+        self.standin = subprocess.Popen(
+            [sys.executable, '-P', str(STANDIN), '--ros-args',
+             '-p', f'command_interfaces:={interfaces!r}', *standin_args],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True)
+        try:
+            self.spin_until(lambda: len(self.states) > 10 and len(self.commands) > 10
+                            and all(p.get_subscription_count() > 0
+                                    for p in self._controllers.values()), 30.0,
+                            'the motor, the controller and the stand-in')
+        except TimeoutError as exc:
+            raise RuntimeError(f'{exc}: {self.stop()}') from None
+
+    def spin_until(self, condition, timeout: float, what: str) -> None:
+        spin_until(self.executor, condition, timeout, what)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        self.spin_until(lambda: time.monotonic() > deadline, seconds + 5.0, f'{seconds} s')
+
+    def command(self, interface: str, value: float) -> float:
+        """Send a controller command; return the stamp of the first joint command with it."""
+        mark = len(self.commands)
+        self._controllers[interface].publish(Float64MultiArray(data=[value]))
+        found: list[float] = []
+
+        def arrived() -> bool:
+            for message in self.commands[mark:]:
+                values = getattr(message, interface)
+                if values and values[0] == value:
+                    found.append(_stamp(message))
+                    return True
+            return False
+        self.spin_until(arrived, 10.0, f'the plugin to send {interface} {value}')
+        return found[0]
+
+    def wait_for_states_until(self, stamp: float) -> None:
+        self.spin_until(lambda: _stamp(self.states[-1]) >= stamp, 30.0,
+                        f'joint_states up to {stamp:.3f}')
+
+    def result(self) -> ClosedLoopResult:
+        t = np.array([_stamp(m) for m in self.states])
+        phi = np.array([m.position[0] for m in self.states])
+        omega = np.array([m.velocity[0] for m in self.states])
+        zeros = np.zeros_like(t)
+        return ClosedLoopResult(t, zeros, zeros, phi, omega, zeros, vanes=8)
+
+    def stop(self) -> dict[str, tuple[int, str]]:
+        """Stop the processes (once; again returns the same) and the probe."""
+        if self._outputs is None:
+            self._outputs = {'standin': stop_process_group(self.standin)[:2]}
+            for process in (self.motor, self.controller):
+                self._outputs[process.name] = process.stop()
+            self.executor.remove_node(self.node)
+            self.node.destroy_node()
+        return self._outputs
+
+
+def _rig(ros_context, executor, request, interfaces=('velocity', 'position'),
+         standin_args=(), controller_args=()):
+    rig = Rig(ros_context, executor, list(interfaces), list(standin_args),
+              list(controller_args))
+    request.addfinalizer(rig.stop)
+    return rig
+
+
+def test_velocity_commands_reach_and_hold_within_the_speed_controllers_targets(
+        ros_context, executor, request) -> None:
+    # The shipped configuration: velocity and position declared, a velocity controller.
+    threshold = CONTROLLER.trigger_joint_command_threshold
+    rig = _rig(ros_context, executor, request,
+               standin_args=['-p', f'trigger_joint_command_threshold:={threshold}'])
+    rig.spin_for(0.5)
+    steps = []
+    for value in (30.0, -20.0):
+        steps.append((rig.command('velocity', value), value))
+        rig.spin_for(1.5)
+    stop = rig.command('velocity', 0.0)
+    rig.wait_for_states_until(stop + 1.0)
+    result = rig.result()
+    previous = 0.0
+    for (t0, target), t1 in zip(steps, [s for s, _ in steps[1:]] + [stop]):
+        figures = step_figures(result, t0, t1, previous, target)
+        assert figures.settling_time <= TARGETS['settling_time'], (target, figures)
+        assert figures.overshoot <= TARGETS['overshoot'], (target, figures)
+        assert abs(figures.steady_state_error) <= TARGETS['steady_state_error'], figures
+        previous = target
+    late = result.t >= stop + 0.7
+    assert np.max(np.abs(result.omega[late])) < 0.5                   # at rest again
+    # The position interface is declared but unclaimed (NaN): the plugin sends in every
+    # cycle, at rest too.
+    recent = [_stamp(m) for m in rig.commands if _stamp(m) >= stop + 0.5]
+    assert len(recent) >= 30 and all(math.isnan(m.position[0]) for m in rig.commands)
+    outputs = rig.stop()
+    assert all(code == 0 for code, _ in outputs.values()), outputs
+    assert 'following the velocity command' in outputs['speed_controller'][1]
+
+
+def test_position_commands_settle_through_the_cascaded_position_loop(
+        ros_context, executor, request) -> None:
+    rig = _rig(ros_context, executor, request, ['position'])
+    for target in (6.0, 5.0):
+        t0 = rig.command('position', target)
+        rig.wait_for_states_until(t0 + 2.5)
+        result = rig.result()
+        window = result.t >= t0
+        error = result.phi[window] - target
+        times = result.t[window]
+        outside = np.nonzero(np.abs(error) > 0.02)[0]
+        settled = (0.0 if not len(outside) else math.inf if outside[-1] + 1 == len(times)
+                   else times[outside[-1] + 1] - t0)
+        assert settled <= 1.5, (target, settled)
+        assert abs(error[-1]) <= CONTROLLER.position_tolerance + 1e-3
+        assert np.max(np.abs(result.omega[result.t >= t0 + 2.0])) < 0.5
+
+
+def test_a_held_command_with_a_silent_plugin_holds_and_a_push_wakes_the_plugin(
+        ros_context, executor, request) -> None:
+    # Position only, threshold above the position loop's tolerance: once the rotor is
+    # within it, |state - command| <= threshold and the plugin stops sending.
+    threshold = 0.05
+    rig = _rig(ros_context, executor, request, ['position'],
+               ['-p', f'trigger_joint_command_threshold:={threshold}'],
+               ['-p', f'trigger_joint_command_threshold:={threshold}'])
+    t0 = rig.command('position', 3.0)
+    rig.spin_until(lambda: len(rig.commands) > 0 and _stamp(rig.states[-1])
+                   > _stamp(rig.commands[-1]) + 2.0, 20.0, 'the plugin to fall silent')
+    silent_from = _stamp(rig.commands[-1])
+    assert silent_from > t0
+    # Silent for far longer than joint_command_timeout: the command holds.
+    rig.wait_for_states_until(silent_from + 10 * CONTROLLER.joint_command_timeout)
+    held = rig.result()
+    quiet = held.t > silent_from
+    assert np.all(np.abs(held.phi[quiet] - 3.0) <= threshold)
+    assert np.max(np.abs(held.omega[quiet][-50:])) == 0.0                   # stuck
+    # A load beyond stiction pushes the rotor off: the plugin sends again, and the held
+    # command brings the rotor back against the load.
+    mark = len(rig.commands)
+    rig.load.publish(Float64(data=-2.0))
+    rig.spin_until(lambda: len(rig.commands) > mark + 5, 10.0, 'the plugin to send again')
+    rig.spin_for(2.0)
+    pushed = rig.result()
+    assert np.min(pushed.phi) < 3.0 - threshold                              # it moved
+    assert abs(pushed.phi[-1] - 3.0) <= threshold
+    rig.load.publish(Float64(data=0.0))
+    outputs = rig.stop()
+    assert 'lost' not in outputs['speed_controller'][1]
+
+
+def test_a_killed_controller_manager_makes_the_motor_stop(ros_context, executor,
+                                                          request) -> None:
+    rig = _rig(ros_context, executor, request)
+    t0 = rig.command('velocity', 30.0)
+    rig.wait_for_states_until(t0 + 1.0)
+    assert rig.result().omega[-1] > 25.0
+    killed = time.time()
+    rig.standin.send_signal(signal.SIGKILL)
+    rig.standin.wait()
+    rig.wait_for_states_until(killed + 2.5)
+    result = rig.result()
+    # Stopped: less than 0.05 rad travelled in the second from 1.5 s after the kill
+    # (the speed loop holds speed 0; a breakaway blip of the stuck rotor moves it by
+    # a hundredth of that).
+    after = result.t >= killed + 1.5
+    assert np.ptp(result.phi[after]) < 0.05
+    assert result.t[after][-1] - result.t[after][0] > 0.9
+    outputs = rig.stop()
+    log = outputs['speed_controller'][1]
+    assert log.count("joint_commands for 'rotor_joint' lost") == 1, log
