@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'airmotor_sim = airmotor_sim.cli:main',
             'motor_node = airmotor_sim.ros.motor_node:main',
+            'motor_lifecycle_node = airmotor_sim.ros.motor_lifecycle_node:main',
             'speed_controller = airmotor_sim.ros.speed_controller:main',
             'record = airmotor_sim.ros.recorder_node:main',
         ],

@@ -263,6 +263,22 @@ class MotorRuntime:
                     f'last command (valve_a = {command.valve_a:g} m, valve_b = '
                     f'{command.valve_b:g} m) until the controller answers'))
 
+    def hold(self) -> None:
+        """Close both valves and hold the model's time until the next tick.
+
+        For a managed node leaving and entering the active state: the valves close,
+        the watchdog and lockstep forget the last command, and on the node clock the
+        next tick starts the loop timing afresh instead of integrating the time held
+        (on the simulated clock time did not advance). State and load torque stay.
+        """
+        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._last_valve_ns = None
+        self._watchdog_tripped = False
+        self._unanswered.clear()
+        self._running_free = False
+        if not self.config.publish_clock:
+            self._last_tick_ns = None
+
     def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
         throttle = self._throttles.setdefault((which, kind), _Throttle())
         if (throttle.last_ns is not None
@@ -469,6 +485,20 @@ class MotorRuntime:
         self._fault = None
         self._events.append(LogEvent('info', 'reset to the initial state, valves closed'))
         return self.state
+
+    @property
+    def fault(self) -> str | None:
+        """The latched fault (a non-finite state), None until one and after :meth:`reset`."""
+        return self._fault
+
+    def warm_up(self) -> None:
+        """Run the model's kernels once on the current state, which stays as it is.
+
+        With numba this compiles them (or loads them from its cache), so that the first
+        tick is not late by the compile time.
+        """
+        self.integrator.advance(self.state, self.command, self.config.max_step)
+        self.model.outputs(self.state, self.command)
 
     # Outputs -------------------------------------------------------------------------
 

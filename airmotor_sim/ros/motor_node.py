@@ -43,6 +43,7 @@ from rclpy.clock import ClockType
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -113,23 +114,45 @@ class MotorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._init_threading()
+        try:
+            self._read_parameters(self._declare_parameters())
+        except ParameterError:
+            self.destroy_node()
+            raise
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+        self._set_up()
+        self.get_logger().info(self._startup_summary())
+        self._start_physics()
+
+    # Set-up, start and stop: called once here, by transitions in the managed node
+    # (:mod:`airmotor_sim.ros.motor_lifecycle_node`). ---------------------------------
+
+    def _init_threading(self) -> None:
         self._lock = threading.Lock()
         # Notified when a valve command arrives (the lockstep answer) and at shutdown.
         self._answered = threading.Condition(self._lock)
         self._answered_once = False
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
-        try:
-            values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
-                      for spec in ALL_SPECS.values()}
-            self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
-            self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
-        except ParameterError:
-            self.destroy_node()
-            raise
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._accept_parameters)
 
+    def _declare_parameters(self) -> dict[str, Any]:
+        """Declare every parameter; return the values (ParameterError for a bad one)."""
+        return {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
+                for spec in ALL_SPECS.values()}
+
+    def _read_parameters(self, values: dict[str, Any]) -> None:
+        """Validate all values, rules between them too (ParameterError), and keep them."""
+        self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+        self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+
+    def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
+        """Create a publisher of the node's outputs (the managed node's are lifecycle ones)."""
+        return self.create_publisher(message_type, topic, qos)
+
+    def _set_up(self) -> None:
+        """Create the runtime (model, integrator, state) and the topics, service and timer."""
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), QOS)
@@ -137,30 +160,35 @@ class MotorNode(Node):
         self._runtime = MotorRuntime(
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
-        self._joint_states = self.create_publisher(JointState, JOINT_STATES, QOS)
-        self._pressure_a = self.create_publisher(FluidPressure, CHAMBER_A_PRESSURE, QOS)
-        self._pressure_b = self.create_publisher(FluidPressure, CHAMBER_B_PRESSURE, QOS)
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
-        self._clock_publisher = (self.create_publisher(Clock, CLOCK, CLOCK_QOS)
-                       if self._config.publish_clock else None)
+        self._joint_states = self._create_output(JointState, JOINT_STATES, QOS)
+        self._pressure_a = self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS)
+        self._pressure_b = self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
+        self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
+                                 if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
         # the EventsExecutor's timers do not follow /clock).
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(self._startup_summary())
+
+    def _start_physics(self) -> None:
+        self._stop.clear()
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
         self._physics.start()
 
-    def destroy_node(self) -> None:
-        """Stop the physics thread, then destroy the node."""
+    def _stop_physics(self) -> None:
         self._stop.set()
         with self._answered:
             self._answered.notify_all()
         if self._physics is not None and self._physics is not threading.current_thread():
             self._physics.join(timeout=5.0)
+
+    def destroy_node(self) -> None:
+        """Stop the physics thread, then destroy the node."""
+        self._stop_physics()
         super().destroy_node()
 
     @property

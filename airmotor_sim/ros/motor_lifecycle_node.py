@@ -1,0 +1,224 @@
+"""``motor_lifecycle_node``: motor_node as a managed (lifecycle) node, node name ``air_motor``.
+
+The same node as :mod:`airmotor_sim.ros.motor_node` (it is a subclass and calls its
+set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle set
+/air_motor configure`` and so on, or lifecycle_msgs ``~/change_state``/``~/get_state``.
+
+- Constructed (unconfigured): the parameters are declared; a value that breaks its own
+  rule ends the process with exit code 2, as for motor_node. ``ros2 param set`` is
+  checked against each value's own rule only; the rules between values wait for
+  configure.
+- configure: all parameters validated together (a broken rule is logged and the
+  transition fails: the node stays unconfigured), the runtime built (model, integrator,
+  initial state) and its compiled kernels run once; topics, ``~/reset`` and the
+  diagnostics timer created, publishers disabled.
+- activate: commands received while inactive are dropped (valves closed), publishing
+  and the physics loop start.
+- deactivate: the physics loop stops, the valves close and the state is held: time
+  does not run (on the node clock the next activation starts a fresh interval; on the
+  simulated clock it simply did not advance); publishing stops.
+- cleanup: everything configure created is destroyed; shutdown, from any state, too.
+- errors: an exception in a transition (rclpy turns it into ERROR), a non-finite state
+  of the model (motor_node's recovery: valves closed, state reset) or a failure of the
+  physics loop while active take the node through ErrorProcessing, which stops and
+  destroys what configure created, to unconfigured; the process goes on.
+
+Run it with ``ros2 run airmotor_sim motor_lifecycle_node --ros-args --params-file
+motor.yaml``. The plain ``motor_node`` stays the default: most users want the motor
+running at start, as ``ros2 run`` gives it.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
+from rclpy.experimental import EventsExecutor
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
+
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.ros.motor_node import ALL_SPECS, NODE_NAME, MotorNode
+from airmotor_sim.ros.support import run_node
+
+#: Period in s of the check that turns a fault of the active physics loop into
+#: ErrorProcessing (on the steady clock, in the executor's thread).
+SUPERVISION_PERIOD = 0.1
+
+
+class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
+    """The simulated air motor as a managed node (see the module docstring).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value breaks its own rule (the node is destroyed first).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        Node.__init__(self, NODE_NAME, **kwargs)
+        self._init_threading()
+        self._configured = False
+        self._active = False
+        self._error: str | None = None
+        try:
+            self._declare_parameters()
+        except ParameterError:
+            self.destroy_node()
+            raise
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+        LifecycleNodeMixin.__init__(self)
+        self.create_timer(SUPERVISION_PERIOD, self._supervise,
+                          clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+
+    # Parameters: each value's own rule until configure -------------------------------
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        if self._configured:
+            return super()._validate_parameters(parameters)
+        for parameter in parameters:
+            if parameter.name in ALL_SPECS:
+                try:
+                    ALL_SPECS[parameter.name].check(parameter.value)
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        if self._configured:
+            super()._accept_parameters(parameters)
+
+    def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
+        return self.create_lifecycle_publisher(message_type, topic, qos)
+
+    # Transitions -----------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters, build the runtime, compile its kernels, create topics."""
+        try:
+            # get_parameter_or: an optional parameter declared unset reads as None.
+            self._read_parameters({name: self.get_parameter_or(name, Parameter(name)).value
+                                   for name in ALL_SPECS})
+        except ParameterError as exc:
+            self.get_logger().error(f'configure refused: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self._set_up()
+        self._configured = True
+        self._runtime.warm_up()
+        self.get_logger().info(self._startup_summary() + '; configured (inactive)')
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop what came while inactive (valves closed), enable publishing, start the loop."""
+        with self._lock:
+            self._runtime.hold()
+        result = super().on_activate(state)
+        self._error = None
+        self._start_physics()
+        self._active = True
+        self.get_logger().info('active: physics loop running')
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the loop, close the valves, hold the state; ERROR after a fault."""
+        self._halt()
+        result = super().on_deactivate(state)
+        if self._error is not None:
+            return TransitionCallbackReturn.ERROR
+        self.get_logger().info('inactive: valves closed, state held')
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy what configure created."""
+        self._tear_down()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop and destroy everything, from whichever state."""
+        self._halt()
+        self._tear_down()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """ErrorProcessing: stop and destroy what configure created; back to unconfigured."""
+        self.get_logger().error(
+            f'error processing ({self._error or "a transition failed"}): physics stopped, '
+            'topics destroyed; configure and activate to run again')
+        self._halt()
+        self._tear_down()
+        self._error = None
+        return super().on_error(state)
+
+    # Helpers ---------------------------------------------------------------------------
+
+    def _halt(self) -> None:
+        self._active = False
+        self._stop_physics()
+        if self._configured:
+            with self._lock:
+                self._runtime.hold()
+
+    def _tear_down(self) -> None:
+        if not self._configured:
+            return
+        self._configured = False
+        for subscription in self._subscriptions_by_input.values():
+            self.destroy_subscription(subscription)
+        for publisher in (self._joint_states, self._pressure_a, self._pressure_b,
+                          self._diagnostics, self._clock_publisher):
+            if publisher is not None:
+                self.destroy_lifecycle_publisher(publisher)
+        self.destroy_service(self._reset_service)
+        self.destroy_timer(self._diagnostics_timer)
+        self._runtime = None
+
+    def _run_physics(self) -> None:
+        try:
+            super()._run_physics()
+        except Exception as exc:                # reported through ErrorProcessing
+            self._error = f'physics loop failed: {exc!r}'
+
+    def _on_tick(self) -> None:
+        super()._on_tick()
+        fault = self._runtime.fault
+        if fault is not None and self._error is None:
+            self._error = fault
+            self._stop.set()
+
+    def _supervise(self) -> None:
+        if self._active and self._error is not None:
+            self.get_logger().error(f'{self._error}: leaving the active state')
+            self.trigger_deactivate()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the managed node until SIGINT or SIGTERM (see :func:`motor_node.main`).
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for a parameter that breaks its own rule or a bad
+        params file (one error line).
+    """
+    return run_node(MotorLifecycleNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

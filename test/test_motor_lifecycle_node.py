@@ -1,0 +1,147 @@
+"""motor_lifecycle_node as installed: transitions through the lifecycle_msgs services of
+the real process (what ``ros2 lifecycle set /air_motor ...`` calls)."""
+
+from __future__ import annotations
+
+import subprocess
+
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+
+from airmotor_sim.harness.processes import installed_executable, shipped_config
+from node_harness import Probe, spin_until, stamp_seconds, stop
+
+OPEN = 0.003
+
+
+class Lifecycle:
+    """Clients of /air_motor's lifecycle and parameter services."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.probe = probe
+        node = probe.node
+        self._change = node.create_client(ChangeState, '/air_motor/change_state')
+        self._get = node.create_client(GetState, '/air_motor/get_state')
+        self._set = node.create_client(SetParameters, '/air_motor/set_parameters')
+        for client in (self._change, self._get, self._set):
+            spin_until(probe.executor, client.service_is_ready, 30.0, client.srv_name)
+
+    def _call(self, client, request):
+        future = client.call_async(request)
+        spin_until(self.probe.executor, future.done, 30.0, client.srv_name)
+        return future.result()
+
+    def state(self) -> str:
+        return self._call(self._get, GetState.Request()).current_state.label
+
+    def change(self, transition: int) -> bool:
+        return self._call(self._change, ChangeState.Request(
+            transition=Transition(id=transition))).success
+
+    def set(self, **values) -> list:
+        return self._call(self._set, SetParameters.Request(parameters=[
+            Parameter(name, value=value).to_parameter_msg()
+            for name, value in values.items()])).results
+
+
+def _start(*ros_args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(installed_executable('motor_lifecycle_node')), '--ros-args', '--params-file',
+         str(shipped_config('motor.yaml')), *ros_args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def _no_state_for(probe: Probe, seconds: float) -> bool:
+    probe.joint_states.clear()
+    probe.spin_for(seconds)
+    return not probe.joint_states
+
+
+def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
+                                                                   executor) -> None:
+    # publish_rate above physics_rate: each value keeps its own rule, so the node comes
+    # up; the rule between them is configure's.
+    process = _start('-p', 'publish_rate:=2000.0')
+    try:
+        probe = Probe(ros_context, executor)
+        lifecycle = Lifecycle(probe)
+        assert lifecycle.state() == 'unconfigured'
+        assert not lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.state() == 'unconfigured'
+        result, = lifecycle.set(publish_rate=100.0)
+        assert result.successful
+        result, = lifecycle.set(vanes=2)                  # read-only whatever the state
+        assert not result.successful
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.state() == 'inactive'
+        # Configured, its rules between values hold again.
+        result, = lifecycle.set(publish_rate=2000.0)
+        assert not result.successful and 'physics_rate' in result.reason
+        assert _no_state_for(probe, 0.5)
+
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        assert lifecycle.state() == 'active'
+        probe.wait_for_subscribers()
+        probe.hold(OPEN, -OPEN)
+        spin_until(executor, lambda: probe.joint_states
+                   and probe.joint_states[-1].velocity[0] > 20.0, 20.0, 'the motor to run')
+
+        assert lifecycle.change(Transition.TRANSITION_DEACTIVATE)
+        assert lifecycle.state() == 'inactive'
+        probe.spin_for(0.1)                               # the last states in flight
+        last = probe.joint_states[-1]
+        assert _no_state_for(probe, 1.0)
+        # Time does not run while inactive: the first state after activation is the held
+        # one (it was at most a publish period and a physics tick ahead of the last
+        # published), not 1 s further on.
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        spin_until(executor, lambda: probe.joint_states, 10.0, 'states after activation')
+        first = probe.joint_states[0]
+        speed = last.velocity[0]
+        assert 0.0 <= first.position[0] - last.position[0] <= 0.02 * speed
+        assert first.velocity[0] > 0.5 * speed
+        assert stamp_seconds(first) - stamp_seconds(last) > 1.0
+        # The valves were closed and commands stopped: the rotor comes to rest.
+        probe.hold(None)
+        spin_until(executor, lambda: probe.joint_states[-1].velocity[0] == 0.0, 20.0,
+                   'the rotor to stop')
+
+        assert lifecycle.change(Transition.TRANSITION_DEACTIVATE)
+        assert lifecycle.change(Transition.TRANSITION_CLEANUP)
+        assert lifecycle.state() == 'unconfigured'
+        assert lifecycle.change(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert lifecycle.state() == 'finalized'
+    finally:
+        code, output, _ = stop(process)
+    assert code == 0, output
+    assert 'Traceback' not in output
+    assert ("configure refused: parameter 'publish_rate' = 2000.0: must be <= physics_rate"
+            in output)
+    assert output.count('air motor ready') == 1 and 'configured (inactive)' in output
+
+
+def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
+        ros_context, executor) -> None:
+    # A rotor inertia of 1e-12 kg m^2 makes the state blow up at the first opening.
+    process = _start('-p', 'inertia:=1e-12')
+    try:
+        probe = Probe(ros_context, executor)
+        lifecycle = Lifecycle(probe)
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        probe.wait_for_subscribers()
+        probe.hold(OPEN, -OPEN)
+        spin_until(executor, lambda: lifecycle.state() == 'unconfigured', 20.0,
+                   'error processing to end in unconfigured')
+        probe.hold(None)
+        # The process is alive and can be configured again.
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.state() == 'inactive'
+        assert State.PRIMARY_STATE_INACTIVE == 2
+    finally:
+        code, output, _ = stop(process)
+    assert code == 0, output
+    assert 'Traceback' not in output
+    assert 'non-finite' in output and 'error processing' in output
