@@ -25,6 +25,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- The description (urdf/airmotor.urdf.xacro) and the launch file's
+       description:=true / ros2_control:=true. robot_state_publisher and ros2_control
+       (controller_manager, joint_state_topic_hardware_interface and the controllers)
+       are used where they are installed, so they are not dependencies. -->
+  <exec_depend>xacro</exec_depend>
   <!-- rosbags (pure-Python rosbag2 reader/writer) has no rosdep key:
        install it with pip (pinned in requirements.txt; see README.md).
        numba (optional, the compiled fast path) likewise. -->

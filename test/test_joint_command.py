@@ -179,3 +179,14 @@ def test_release_hands_the_setpoint_back() -> None:
     follower.receive(JointValues(velocity=7.0), 0.0)
     follower.release()
     assert follower.mode is None and follower.speed_setpoint(10.0) is None
+
+
+def test_a_late_sample_does_not_conclude_that_commands_are_lost() -> None:
+    # The controller itself was stalled: a command may wait in its queue behind the
+    # late timer call, so only the next punctual sample may conclude.
+    follower = JointCommandFollower(CONFIG)
+    follower.receive(JointValues(velocity=10.0), 0.0)
+    follower.measure(JointValues(0.0, 9.0, 0.0), 0.005)
+    assert follower.speed_setpoint(0.5, punctual=False) == 10.0 and not follower.lost
+    follower.receive(JointValues(velocity=10.0), 0.501)          # it was in the queue
+    assert follower.speed_setpoint(0.505) == 10.0 and not follower.lost

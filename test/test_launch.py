@@ -7,18 +7,29 @@ import ast
 import importlib.util
 import os
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import pytest
+import yaml
+from urdf_parser_py.urdf import URDF
 
 from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.interfaces import JOINT_COMMANDS, JOINT_STATES
 from airmotor_sim.ros.launch_config import (
     CONTROLLER_FILE,
+    CONTROLLER_MANAGER,
     DEFAULT_MOTOR_FILE,
+    HARDWARE_NAMESPACE,
     LAUNCH_ARGUMENTS,
+    ROBOT_STATE_PUBLISHER,
+    ROS2_CONTROLLERS_FILE,
     VANE_FILES,
+    launch_plan,
     launch_values,
     launched_nodes,
     motor_parameters,
+    package_installed,
     recorder_arguments,
     sim_time_parameters,
 )
@@ -79,7 +90,7 @@ def test_launch_file_takes_arguments_and_nodes_from_launch_config() -> None:
     assert not literals & names
     imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
                 and node.module == 'airmotor_sim.ros.launch_config' for alias in node.names}
-    assert {'LAUNCH_ARGUMENTS', 'launched_nodes'} <= imported
+    assert {'LAUNCH_ARGUMENTS', 'launch_plan'} <= imported
 
 
 def test_every_parameter_file_the_launch_can_choose_is_installed_and_right() -> None:
@@ -136,5 +147,64 @@ def test_generate_launch_description_where_launch_is_installed() -> None:
     context.launch_configurations.update(launch_values(given))
     nodes = description.entities[-1].execute(context)
     expected = launched_nodes(given, _share() / 'config')
-    assert len(nodes) == len(expected) and all(isinstance(n, Node) for n in nodes)
+    nodes = [n for n in nodes if isinstance(n, Node)]
+    assert len(nodes) == len(expected)
     assert [n.node_executable for n in nodes] == [e.executable for e in expected]
+
+
+def _everything_installed(_name: str) -> bool:
+    return True
+
+
+def test_description_true_adds_robot_state_publisher_where_it_is_installed() -> None:
+    config = _share() / 'config'
+    plan = launch_plan({'description': 'true', 'namespace': 'left'}, config,
+                       _everything_installed)
+    motor, controller, publisher = plan.nodes
+    assert (publisher.package, publisher.executable) == (ROBOT_STATE_PUBLISHER,) * 2
+    # In the motor's namespace, so that it reads the motor's joint_states.
+    assert motor.namespace == controller.namespace == publisher.namespace == 'left'
+    robot = URDF.from_xml_string(publisher.parameters[0]['robot_description'])
+    assert [j.name for j in robot.joints] == [NodeConfig().joint_name]
+    assert plan.notes == []
+    # Here (no robot_state_publisher) the ament index is asked and says no.
+    here = launch_plan({'description': 'true'}, config)
+    assert len(here.nodes) == 2 + package_installed(ROBOT_STATE_PUBLISHER)
+    missing = launch_plan({'description': 'true'}, config, lambda name: False)
+    assert len(missing.nodes) == 2
+    assert missing.notes == ['description:=true: robot_state_publisher is not installed, so '
+                             'it is not started']
+
+
+def test_ros2_control_true_makes_motor_and_controller_the_plugins_hardware() -> None:
+    config = _share() / 'config'
+    nodes = launched_nodes({'ros2_control': 'true'}, config, _everything_installed)
+    motor, controller, publisher, manager, active, inactive = nodes
+    assert motor.namespace == controller.namespace == HARDWARE_NAMESPACE
+    assert publisher.namespace == manager.namespace == ''       # reads JSB's /joint_states
+    assert (manager.package, manager.executable) == (CONTROLLER_MANAGER, 'ros2_control_node')
+    assert manager.parameters == [str(config / ROS2_CONTROLLERS_FILE)]
+    assert Path(manager.parameters[0]).is_file()
+    assert manager.remappings == [('~/robot_description', '/robot_description')]
+    assert active.arguments[:2] == ['joint_state_broadcaster', 'velocity_controller']
+    assert inactive.arguments[:2] == ['position_controller', '--inactive']
+    controllers = yaml.safe_load(Path(manager.parameters[0]).read_text())
+    declared = set(controllers[CONTROLLER_MANAGER]['ros__parameters']) - {'update_rate'}
+    assert declared == {*active.arguments[:2], inactive.arguments[0]}
+    # The plugin's topics are the ones the two nodes use in their namespace.
+    hardware = ET.fromstring(publisher.parameters[0]['robot_description']).find(
+        'ros2_control/hardware')
+    params = {p.get('name'): p.text for p in hardware.findall('param')}
+    assert params['joint_commands_topic'] == f'/{HARDWARE_NAMESPACE}/{JOINT_COMMANDS}'
+    assert params['joint_states_topic'] == f'/{HARDWARE_NAMESPACE}/{JOINT_STATES}'
+    other = launched_nodes({'ros2_control': 'true', 'namespace': 'm2', 'vanes': '16'},
+                           config, _everything_installed)
+    assert other[0].namespace == 'm2' and other[0].parameters[0].endswith('motor_n16.yaml')
+    assert 'm2/joint_states' in other[2].parameters[0]['robot_description']
+
+
+def test_ros2_control_true_refuses_to_start_without_ros2_control() -> None:
+    with pytest.raises(ParameterError, match="parameter 'ros2_control' = 'true': needs the "
+                                             'packages controller_manager'):
+        launched_nodes({'ros2_control': 'true'}, _share() / 'config',
+                       lambda name: name == ROBOT_STATE_PUBLISHER)

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -24,11 +25,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from airmotor_sim.control.speed_loop import ControllerConfig
-from airmotor_sim.harness.processes import start_loop, stop_process_group
+from airmotor_sim.harness.processes import shipped_config, start_loop, stop_process_group
 from airmotor_sim.harness.scenario import spin_until
 from airmotor_sim.offline.closed_loop import TARGETS, ClosedLoopResult, step_figures
+from airmotor_sim.ros.launch_config import robot_description
 
 STANDIN = Path(__file__).resolve().parent / 'ros2_control_standin.py'
+#: The command interfaces of the shipped description, in its order.
+SHIPPED_INTERFACES = tuple(
+    c.get('name') for c in ET.fromstring(robot_description(
+        shipped_config('motor.yaml').parent, str(shipped_config('motor.yaml')), ''))
+    .findall('ros2_control/joint/command_interface'))
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER = ControllerConfig()
 JOINT = CONTROLLER.joint_name
@@ -115,7 +122,7 @@ class Rig:
         return self._outputs
 
 
-def _rig(ros_context, executor, request, interfaces=('velocity', 'position'),
+def _rig(ros_context, executor, request, interfaces=SHIPPED_INTERFACES,
          standin_args=(), controller_args=()):
     rig = Rig(ros_context, executor, list(interfaces), list(standin_args),
               list(controller_args))
@@ -126,6 +133,7 @@ def _rig(ros_context, executor, request, interfaces=('velocity', 'position'),
 def test_velocity_commands_reach_and_hold_within_the_speed_controllers_targets(
         ros_context, executor, request) -> None:
     # The shipped configuration: velocity and position declared, a velocity controller.
+    assert SHIPPED_INTERFACES == ('velocity', 'position')
     threshold = CONTROLLER.trigger_joint_command_threshold
     rig = _rig(ros_context, executor, request,
                standin_args=['-p', f'trigger_joint_command_threshold:={threshold}'])

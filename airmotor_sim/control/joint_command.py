@@ -265,13 +265,17 @@ class JointCommandFollower:
         elif self._off_since is None:
             self._off_since = t
 
-    def speed_setpoint(self, t: float) -> float | None:
+    def speed_setpoint(self, t: float, punctual: bool = True) -> float | None:
         """Return the speed setpoint for the control sample at ``t``.
 
         Parameters
         ----------
         t : float
             Time of the sample, s.
+        punctual : bool
+            False when this sample comes late (the controller itself did not run for a
+            while): the watchdog then does not conclude, since commands that came
+            meanwhile may still wait in the controller's queue behind this sample.
 
         Returns
         -------
@@ -286,7 +290,8 @@ class JointCommandFollower:
             return None
         config = self._config
         timeout = config.joint_command_timeout
-        if timeout > 0.0 and self._off_since is not None and t - self._off_since > timeout:
+        if (punctual and timeout > 0.0 and self._off_since is not None
+                and t - self._off_since > timeout):
             self._lost = True
             self._events.append((
                 'warn', f'joint_commands for {config.joint_name!r} lost: none for '

@@ -1,16 +1,20 @@
 """Everything ``launch/airmotor.launch.py`` decides, without the ``launch`` package.
 
-The launch file declares :data:`LAUNCH_ARGUMENTS` and starts the nodes
-:func:`launched_nodes` returns; it holds no choice of its own, so this module (testable
-where ``launch`` is not installed) and the tests that run the launch file where it is
-installed read their expectations from the same place.
+The launch file declares :data:`LAUNCH_ARGUMENTS`, starts the nodes of
+:func:`launch_plan` and logs its notes; it holds no choice of its own, so this module
+(testable where ``launch`` is not installed) and the tests that run the launch file
+where it is installed read their expectations from the same place. The robot
+description is ``urdf/airmotor.urdf.xacro`` processed with the ``xacro`` module
+(:func:`robot_description`), as ``xacro`` on the command line does.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
+
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from airmotor_sim.config_schema import ParameterError, parse_value, unknown_name_error
 from airmotor_sim.driver.node_config import NODE_SPECS
@@ -21,8 +25,24 @@ VANE_FILES = {4: 'motor_n4.yaml', 5: 'motor_n5.yaml', 8: 'motor.yaml', 16: 'moto
 #: Parameters of the default motor, the base for any other number of vanes.
 DEFAULT_MOTOR_FILE = 'motor.yaml'
 CONTROLLER_FILE = 'speed_controller.yaml'
+#: The ros2_control controllers (controller_manager's parameters).
+ROS2_CONTROLLERS_FILE = 'ros2_controllers.yaml'
+#: The robot description, in the package's urdf/.
+DESCRIPTION_FILE = 'airmotor.urdf.xacro'
 #: The package whose executables the launch file starts.
 PACKAGE = 'airmotor_sim'
+#: Namespace of motor and controller under ros2_control:=true when none is given (the
+#: default of the xacro's hardware_namespace): their joint_states must not be the
+#: /joint_states of joint_state_broadcaster.
+HARDWARE_NAMESPACE = 'airmotor'
+ROBOT_STATE_PUBLISHER = 'robot_state_publisher'
+CONTROLLER_MANAGER = 'controller_manager'
+#: What ros2_control:=true needs, besides robot_state_publisher.
+ROS2_CONTROL_PACKAGES = (CONTROLLER_MANAGER, 'joint_state_topic_hardware_interface',
+                         'joint_state_broadcaster', 'forward_command_controller')
+#: Controllers of ros2_controllers.yaml the launch spawns: active, then loaded inactive.
+ACTIVE_CONTROLLERS = ('joint_state_broadcaster', 'velocity_controller')
+INACTIVE_CONTROLLERS = ('position_controller',)
 
 
 @dataclass(frozen=True)
@@ -53,6 +73,19 @@ LAUNCH_ARGUMENTS: tuple[LaunchArgument, ...] = (
     LaunchArgument('real_time_factor', '',
                    'run on simulated time at this factor of the wall clock (0: as fast as '
                    'possible); empty: node clock'),
+    LaunchArgument('namespace', '',
+                   f'namespace of the motor, the controller and the recorder (empty: none, '
+                   f'or {HARDWARE_NAMESPACE!r} with ros2_control:=true)'),
+    LaunchArgument('description', 'false',
+                   'also run robot_state_publisher with urdf/airmotor.urdf.xacro, fed by the '
+                   "motor's joint_states (where robot_state_publisher is installed)",
+                   ('true', 'false')),
+    LaunchArgument('ros2_control', 'false',
+                   'the motor and the controller as the hardware of ros2_control: '
+                   'ros2_control_node with the description and ros2_controllers.yaml, '
+                   'robot_state_publisher, joint_state_broadcaster and velocity_controller '
+                   'active, position_controller loaded (needs ros2_control and '
+                   'joint_state_topic_hardware_interface)', ('true', 'false')),
 )
 
 
@@ -63,17 +96,51 @@ class NodeLaunch:
     Attributes
     ----------
     executable, name : str
-        The package's console script and the node name.
+        The package's console script and the node name ('' for the executable's own).
     parameters : list
         Params files and ``{name: value}`` overrides, in order.
     arguments : list of str
         The executable's own command-line arguments.
+    package : str
+        The package of the executable.
+    namespace : str
+        The node's namespace ('' for none).
+    remappings : list of tuple
+        (from, to) topic remappings.
     """
 
     executable: str
     name: str
     parameters: list = field(default_factory=list)
     arguments: list[str] = field(default_factory=list)
+    package: str = PACKAGE
+    namespace: str = ''
+    remappings: list[tuple[str, str]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class LaunchPlan:
+    """What the launch file does for a set of argument values.
+
+    Attributes
+    ----------
+    nodes : list of NodeLaunch
+        The nodes to start, in order.
+    notes : list of str
+        What it could not do and why (a package that is not installed), to log.
+    """
+
+    nodes: list[NodeLaunch]
+    notes: list[str]
+
+
+def package_installed(name: str) -> bool:
+    """Return whether the ament index knows the package ``name``."""
+    try:
+        get_package_share_directory(name)
+    except PackageNotFoundError:
+        return False
+    return True
 
 
 def launch_values(given: Mapping[str, str]) -> dict[str, str]:
@@ -106,42 +173,158 @@ def launch_values(given: Mapping[str, str]) -> dict[str, str]:
     return values
 
 
-def launched_nodes(given: Mapping[str, str], config_dir: str | Path) -> list[NodeLaunch]:
+def launched_nodes(given: Mapping[str, str], config_dir: str | Path,
+                   installed: Callable[[str], bool] = package_installed) -> list[NodeLaunch]:
     """Return the nodes the launch file starts for these argument values.
+
+    Parameters
+    ----------
+    given, config_dir, installed
+        As for :func:`launch_plan`.
+
+    Returns
+    -------
+    list of NodeLaunch
+        ``launch_plan(given, config_dir, installed).nodes``.
+    """
+    return launch_plan(given, config_dir, installed).nodes
+
+
+def launch_plan(given: Mapping[str, str], config_dir: str | Path,
+                installed: Callable[[str], bool] = package_installed) -> LaunchPlan:
+    """Return what the launch file does for these argument values.
 
     Parameters
     ----------
     given : Mapping[str, str]
         Launch argument values (missing ones take their defaults).
     config_dir : str or Path
-        The package's installed ``share/airmotor_sim/config``.
+        The package's installed ``share/airmotor_sim/config`` (its ``urdf/`` is beside).
+    installed : callable, optional
+        Whether a package is installed (default: the ament index says so).
 
     Returns
     -------
-    list of NodeLaunch
-        motor_node (``air_motor``) and speed_controller, then the recorder with
-        ``record:=true``.
+    LaunchPlan
+        motor_node (``air_motor``) and speed_controller in ``namespace``, then the
+        recorder with ``record:=true``; robot_state_publisher with ``description:=true``
+        where it is installed (a note where not); with ``ros2_control:=true``
+        robot_state_publisher, ros2_control_node and the controller spawners, the motor
+        and the controller in ``namespace`` or :data:`HARDWARE_NAMESPACE`.
 
     Raises
     ------
     ParameterError
         For a bad argument value (see :func:`launch_values`, :func:`motor_parameters`,
-        :func:`sim_time_parameters`).
+        :func:`sim_time_parameters`), or ``ros2_control:=true`` where a package it
+        needs is not installed.
     """
     values = launch_values(given)
     config_dir = Path(config_dir)
     factor = values['real_time_factor']
     motor_sim, controller_sim = sim_time_parameters(factor)
+    motor_files = motor_parameters(values['vanes'], config_dir)
+    ros2_control = values['ros2_control'] == 'true'
+    namespace = values['namespace'] or (HARDWARE_NAMESPACE if ros2_control else '')
     nodes = [
-        NodeLaunch('motor_node', 'air_motor',
-                   motor_parameters(values['vanes'], config_dir) + [motor_sim]),
+        NodeLaunch('motor_node', 'air_motor', motor_files + [motor_sim], namespace=namespace),
         NodeLaunch('speed_controller', 'speed_controller',
-                   [str(config_dir / CONTROLLER_FILE), controller_sim]),
+                   [str(config_dir / CONTROLLER_FILE), controller_sim], namespace=namespace),
     ]
     if values['record'] == 'true':
-        nodes.append(NodeLaunch('record', 'airmotor_recorder',
+        nodes.append(NodeLaunch('record', 'airmotor_recorder', namespace=namespace,
                                 arguments=recorder_arguments(values['bag'], factor)))
-    return nodes
+    notes = []
+    if ros2_control:
+        missing = [name for name in (ROBOT_STATE_PUBLISHER, *ROS2_CONTROL_PACKAGES)
+                   if not installed(name)]
+        if missing:
+            raise ParameterError('ros2_control', 'true',
+                                 'needs the packages ' + ', '.join(missing) + ' (not installed)')
+        nodes += ros2_control_nodes(robot_description(config_dir, motor_files[0], namespace),
+                                    config_dir)
+    elif values['description'] == 'true':
+        if installed(ROBOT_STATE_PUBLISHER):
+            nodes.append(robot_state_publisher(
+                robot_description(config_dir, motor_files[0], namespace), namespace))
+        else:
+            notes.append(f'description:=true: {ROBOT_STATE_PUBLISHER} is not installed, so '
+                         'it is not started')
+    return LaunchPlan(nodes, notes)
+
+
+def robot_description(config_dir: str | Path, motor_file: str, hardware_namespace: str,
+                      mock_hardware: bool = False) -> str:
+    """Return urdf/airmotor.urdf.xacro processed by xacro, as URDF text.
+
+    Parameters
+    ----------
+    config_dir : str or Path
+        The package's installed ``share/airmotor_sim/config``.
+    motor_file : str
+        The motor's params file (joint name, inertia, initial state).
+    hardware_namespace : str
+        Namespace of motor_node and speed_controller ('' for none): the topics of the
+        JointStateTopicSystem plugin.
+    mock_hardware : bool
+        mock_components/GenericSystem instead of the plugin.
+
+    Returns
+    -------
+    str
+        The URDF.
+    """
+    import xacro      # ros-jazzy-xacro on a ROS machine, the PyPI package here
+
+    config_dir = Path(config_dir)
+    document = xacro.process_file(
+        str(config_dir.parent / 'urdf' / DESCRIPTION_FILE),
+        mappings={'motor_params': str(motor_file),
+                  'controller_params': str(config_dir / CONTROLLER_FILE),
+                  'hardware_namespace': hardware_namespace,
+                  'mock_hardware': str(mock_hardware).lower()})
+    return document.toxml()
+
+
+def robot_state_publisher(description: str, namespace: str = '') -> NodeLaunch:
+    """Return robot_state_publisher with the description (reads ``joint_states``)."""
+    return NodeLaunch(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER,
+                      [{'robot_description': description}], package=ROBOT_STATE_PUBLISHER,
+                      namespace=namespace)
+
+
+def ros2_control_nodes(description: str, config_dir: str | Path) -> list[NodeLaunch]:
+    """Return ros2_control's side of ``ros2_control:=true``, in the root namespace.
+
+    robot_state_publisher (publishes /robot_description, reads joint_state_broadcaster's
+    /joint_states), ros2_control_node with ros2_controllers.yaml (the description from
+    /robot_description, as Jazzy's controller_manager takes it) and one spawner per
+    controller.
+
+    Parameters
+    ----------
+    description : str
+        The URDF (:func:`robot_description`).
+    config_dir : str or Path
+        The package's installed ``share/airmotor_sim/config``.
+
+    Returns
+    -------
+    list of NodeLaunch
+        The nodes.
+    """
+    manager = '/' + CONTROLLER_MANAGER
+    return [
+        robot_state_publisher(description),
+        NodeLaunch('ros2_control_node', CONTROLLER_MANAGER,
+                   [str(Path(config_dir) / ROS2_CONTROLLERS_FILE)], package=CONTROLLER_MANAGER,
+                   remappings=[('~/robot_description', '/robot_description')]),
+        NodeLaunch('spawner', '', arguments=[*ACTIVE_CONTROLLERS, '--controller-manager', manager],
+                   package=CONTROLLER_MANAGER),
+        NodeLaunch('spawner', '', arguments=[*INACTIVE_CONTROLLERS, '--inactive',
+                                             '--controller-manager', manager],
+                   package=CONTROLLER_MANAGER),
+    ]
 
 
 def motor_parameters(vanes: str, config_dir: str | Path) -> list[str | dict[str, int]]:

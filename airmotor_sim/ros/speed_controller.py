@@ -253,7 +253,7 @@ class SpeedController(Node):
         self._control(now, periods)
 
     def _control(self, t: float, periods: int = 1) -> None:
-        setpoint = self._joint.speed_setpoint(t)
+        setpoint = self._joint.speed_setpoint(t, punctual=periods == 1)
         if setpoint is not None:
             self._loop.set_setpoint(setpoint)
             self._log_joint_events()
