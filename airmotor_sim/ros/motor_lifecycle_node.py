@@ -204,19 +204,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the managed node until SIGINT or SIGTERM (see :func:`motor_node.main`).
-
-    Parameters
-    ----------
-    args : sequence of str, optional
-        Command line (default ``sys.argv``), with ROS arguments after ``--ros-args``.
-
-    Returns
-    -------
-    int
-        0 after a clean stop, 2 for a parameter that breaks its own rule or a bad
-        params file (one error line).
-    """
+    """Run the managed node until SIGINT or SIGTERM: as :func:`motor_node.main
+    <airmotor_sim.ros.motor_node.main>` (the same arguments and exit codes; 2 only for a
+    value that breaks its own rule or a bad params file)."""
     return run_node(MotorLifecycleNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
 
 
