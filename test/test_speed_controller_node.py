@@ -365,3 +365,43 @@ def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         executor.shutdown()
         motor.node.destroy_node()
         controller.destroy_node()
+
+
+def _joint_command(name: str, **arrays) -> JointState:
+    return JointState(name=[name], **{key: [value] for key, value in arrays.items()})
+
+
+def test_joint_commands_set_the_setpoint_and_effort_is_refused_once(rig, capfd) -> None:
+    executor, controller, motor = rig
+    commands = motor.node.create_publisher(
+        JointState, 'joint_commands',
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    spin_until(executor, lambda: commands.get_subscription_count() > 0, 10.0,
+               'the controller to subscribe joint_commands')
+    motor.speed = 0.0
+    # Effort only: refused, the setpoint stays; one warning however many come.
+    for _ in range(20):
+        commands.publish(_joint_command('rotor_joint', effort=0.3))
+        pause_end = time.monotonic() + 0.02
+        spin_until(executor, lambda: time.monotonic() > pause_end, 5.0, '20 ms')
+    assert controller.loop.setpoint == 30.0
+    # Another joint's command is not this controller's.
+    commands.publish(_joint_command('wheel_joint', velocity=-3.0))
+    commands.publish(_joint_command('rotor_joint', velocity=12.5))
+    spin_until(executor, lambda: controller.loop.setpoint == 12.5, 10.0, 'velocity 12.5')
+    # A position: the position loop's speed setpoint (the fake motor stands at 0 rad).
+    commands.publish(_joint_command('rotor_joint', position=1.0, velocity=math.nan))
+    expected = ControllerConfig().position_gain * 1.0
+    spin_until(executor, lambda: controller.loop.setpoint == expected, 10.0,
+               f'the position loop to ask for {expected} rad/s')
+    # speed_setpoint takes over from the joint command.
+    motor.setpoint.publish(Float64(data=-4.0))
+    spin_until(executor, lambda: controller.loop.setpoint == -4.0, 10.0, 'setpoint -4')
+    mark = time.monotonic() + 0.2
+    spin_until(executor, lambda: time.monotonic() > mark, 5.0, '0.2 s')
+    assert controller.loop.setpoint == -4.0
+    log = capfd.readouterr().err
+    assert log.count('effort commands are refused') == 1, log
+    assert 'there is no pressure loop to follow a torque' in log
+    assert "following the velocity command of 'rotor_joint'" in log
+    assert "following the position command of 'rotor_joint'" in log
