@@ -23,7 +23,8 @@ parameter changes and diagnostics stay on the executor; one lock serialises thei
 access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
 :func:`main`). See ``docs/sim_time.md`` for the simulated clock.
 
-Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
+Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
+``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
 """
 
 from __future__ import annotations
@@ -126,8 +127,8 @@ class MotorNode(Node):
         self.get_logger().info(self._startup_summary())
         self._start_physics()
 
-    # Set-up, start and stop: called once here, by transitions in the managed node
-    # (:mod:`airmotor_sim.ros.motor_lifecycle_node`). ---------------------------------
+    # Set-up, start and stop: called once here, and by the transitions of the managed
+    # node (:mod:`airmotor_sim.ros.motor_lifecycle_node`). -----------------------------
 
     def _init_threading(self) -> None:
         self._lock = threading.Lock()
