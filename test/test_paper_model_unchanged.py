@@ -1,0 +1,73 @@
+"""With every physics option at its default the model is bit-for-bit the paper model.
+
+``test/data/paper_model_reference.npz`` holds full trajectories and right-hand sides
+computed by :func:`reference_runs` with the model as it was before any option beyond
+the paper existed (commit 793051d). Every later option defaults to off; these tests
+compare today's model with that record exactly, not within a tolerance.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.model import (AirMotorModel, ValveCommand, derivatives_k,
+                                        motion_direction_k)
+from airmotor_sim.physics.params import MotorParams
+
+REFERENCE = Path(__file__).resolve().parent / 'data' / 'paper_model_reference.npz'
+
+#: (vanes, vane_transition, volume_model) of the recorded runs.
+CASES = [(n, t, 'exact') for n in (4, 5, 8, 16) for t in ('paper', 'conservative')] + [
+    (8, 'paper', 'fourier'), (8, 'conservative', 'fourier')]
+#: Each run: forward with a load, then valves closed (the rotor slows and sticks); and
+#: reverse.
+SEGMENTS = {'forward': (ValveCommand(0.003, -0.003, 0.2), ValveCommand(0.0, 0.0, 0.2)),
+            'reverse': (ValveCommand(-0.002, 0.004, -0.1), ValveCommand(-0.002, 0.0, 0.0))}
+
+
+def reference_runs() -> dict[str, np.ndarray]:
+    """Return the sample rows of every case and segment pair, and right-hand sides."""
+    runs = {}
+    rng = np.random.default_rng(16)
+    for vanes, transition, volumes in CASES:
+        params = MotorParams(vanes=vanes, vane_transition=transition,
+                             volume_model=volumes).validated()
+        model = AirMotorModel(params)
+        integrator = FixedStepIntegrator(model, max_step=1e-4)
+        for name, (first, second) in SEGMENTS.items():
+            rows_1, state = integrator.sample(model.initial_state(), first, 2e-3, 100)
+            rows_2, _ = integrator.sample(state, second, 2e-3, 50)
+            runs[f'{vanes}-{transition}-{volumes}-{name}'] = np.vstack([rows_1, rows_2])
+        states = []
+        for _ in range(50):
+            x = (rng.uniform(-3, 3), rng.uniform(-80, 80), rng.uniform(1.1e5, 6e5),
+                 rng.uniform(1.1e5, 6e5), 1e-4, 1e-4, 0.0, 0.0)
+            a_drives = bool(rng.integers(2))
+            sector = model.chambers.sector_of(x[0], a_drives)
+            valves = rng.uniform(-0.005, 0.005, 2)
+            load = rng.uniform(-1, 1)
+            direction = motion_direction_k(model.constants, x, sector, a_drives, load)
+            dx = derivatives_k(model.constants, x, sector, a_drives, False, direction,
+                               valves[0], valves[1], load)
+            states.append((*x, *dx))
+        runs[f'{vanes}-{transition}-{volumes}-rhs'] = np.array(states)
+    return runs
+
+
+def test_every_trajectory_and_right_hand_side_is_the_recorded_one() -> None:
+    recorded = np.load(REFERENCE)
+    today = reference_runs()
+    assert sorted(recorded.files) == sorted(today)
+    for name, rows in today.items():
+        assert np.array_equal(rows, recorded[name]), name
+
+
+def test_the_comparison_would_see_a_change_in_the_last_bit() -> None:
+    recorded = np.load(REFERENCE)
+    name = f'{CASES[0][0]}-{CASES[0][1]}-{CASES[0][2]}-forward'
+    changed = recorded[name].copy()
+    changed[-1, 2] = np.nextafter(changed[-1, 2], np.inf)
+    assert not np.array_equal(changed, recorded[name])
