@@ -4,12 +4,7 @@ import math
 
 import pytest
 
-from airmotor_sim.physics.flow import (
-    LAMINAR_PRESSURE_RATIO,
-    FlowFunction,
-    Valve,
-    flow_slope,
-)
+from airmotor_sim.physics.flow import FlowFunction, Valve, flow_slope
 from airmotor_sim.physics.params import MotorParams
 
 PARAMS = MotorParams().validated()
@@ -44,7 +39,7 @@ def test_flow_function_is_monotonic_and_zero_at_equal_pressure(f: FlowFunction) 
 
 
 def test_laminar_band_is_linear_and_continuous(f: FlowFunction) -> None:
-    edge = LAMINAR_PRESSURE_RATIO
+    edge = PARAMS.laminar_pressure_ratio
     assert f(edge + 1e-12) == pytest.approx(f(edge), rel=1e-6)
     mid = 0.5 * (edge + 1.0)
     assert f(mid) == pytest.approx(0.5 * f(edge), rel=1e-9)
@@ -55,7 +50,7 @@ def test_laminar_band_is_linear_and_continuous(f: FlowFunction) -> None:
 
 
 def test_mass_flow_directions_and_zero_at_equal_pressure() -> None:
-    valve = Valve(PARAMS, 0.003)
+    valve = Valve(PARAMS, 'a')
     x = 0.002
     assert valve.mass_flow(0.0, 3e5) == 0.0
     assert valve.mass_flow(x, PARAMS.supply_pressure) == 0.0
@@ -67,7 +62,7 @@ def test_mass_flow_directions_and_zero_at_equal_pressure() -> None:
 
 
 def test_choked_flow_matches_3_13_and_ignores_downstream() -> None:
-    valve = Valve(PARAMS, 0.003)
+    valve = Valve(PARAMS, 'a')
     x = 0.002
     expected = 0.8 * 0.0404 * 0.003 * x * PARAMS.supply_pressure / math.sqrt(293.0)
     assert valve.mass_flow(x, 1.5e5) == pytest.approx(expected, rel=1e-12)
@@ -76,15 +71,15 @@ def test_choked_flow_matches_3_13_and_ignores_downstream() -> None:
 
 def test_flow_is_antisymmetric_in_the_pressures() -> None:
     """Swapping upstream and downstream reverses the flow through the same opening."""
-    supply = Valve(PARAMS.replace(supply_pressure=4e5), 0.003)
-    exhaust = Valve(PARAMS.replace(exhaust_pressure=2e5, supply_pressure=5e5), 0.003)
+    supply = Valve(PARAMS.replace(supply_pressure=4e5), 'a')
+    exhaust = Valve(PARAMS.replace(exhaust_pressure=2e5, supply_pressure=5e5), 'a')
     forward = supply.mass_flow(0.002, 2e5)        # 4 bar -> 2 bar chamber
     backward = exhaust.mass_flow(-0.002, 4e5)     # 4 bar chamber -> 2 bar exhaust
     assert forward == pytest.approx(-backward, rel=1e-12)
 
 
 def test_spool_displacement_is_clamped() -> None:
-    valve = Valve(PARAMS, 0.003)
+    valve = Valve(PARAMS, 'a')
     limit = PARAMS.max_spool_displacement
     assert valve.mass_flow(10 * limit, 2e5) == valve.mass_flow(limit, 2e5)
     assert valve.mass_flow(-10 * limit, 3e5) == valve.mass_flow(-limit, 3e5)
@@ -94,7 +89,7 @@ def test_spool_displacement_is_clamped() -> None:
 @pytest.mark.parametrize('spool', [0.002, -0.002, 0.005])
 def test_flow_slope_is_the_derivative_of_the_mass_flow(spool: float) -> None:
     """The integrators' step control uses |dw/dP|; check it against finite differences."""
-    valve = Valve(PARAMS, 0.003)
+    valve = Valve(PARAMS, 'a')
     for pressure in [0.95e5, 1.05e5, 1.5e5, 2.9e5, 3.3e5, 5.0e5, 5.9e5, 5.9999e5, 6.5e5]:
         h = pressure * 1e-7
         numeric = (valve.mass_flow(spool, pressure + h) - valve.mass_flow(spool, pressure - h)) \

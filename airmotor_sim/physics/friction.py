@@ -5,6 +5,18 @@ backwards by M_c. The physical reading implemented here: while omega = 0 the rot
 stays stuck as long as the applied torque (drive plus load) is within the stiction
 level, |M + M_load| <= M_c; once it slides, friction is
 coulomb_ratio * M_c * sign(omega) + M_f * omega, the sliding branch of (3.18)/(3.19).
+
+Two speed-dependent losses beyond the paper, both off by default:
+
+- Stribeck effect (``stribeck_velocity`` omega_s > 0): the dry friction falls from the
+  stiction level M_c at zero speed to the Coulomb level M_C = coulomb_ratio * M_c as
+  the speed grows, in the exponential (Gaussian) form of Armstrong-Helouvry, Dupont and
+  Canudas de Wit (Automatica 30(7), 1994, eq. 2):
+  M_dry = M_C + (M_c - M_C) exp(-(omega / omega_s)^2). At breakaway it equals M_c, so
+  it joins the stiction rule continuously.
+- Vane friction (``vane_friction`` c_v): the vanes' centrifugal force on the stator
+  grows with omega^2, and with it the sliding friction at the vane tips:
+  M_vane = c_v omega^2, opposing the motion.
 """
 
 from __future__ import annotations
@@ -15,7 +27,7 @@ from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.params import MotorParams
 
 #: Layout of the friction constants tuple.
-FR_STICTION, FR_COULOMB, FR_VISCOUS = range(3)
+FR_STICTION, FR_COULOMB, FR_VISCOUS, FR_STRIBECK_VELOCITY, FR_VANE = range(5)
 
 Constants = tuple[float, ...]
 
@@ -35,8 +47,13 @@ def sliding_torque(c: Constants, omega: float, direction: float) -> float:
     integrators stop at omega = 0 and let stiction decide), and at the instant of
     breakaway (omega = 0) it is the direction of the applied torque.
     """
-    # M_c S + M_f omega of (3.18), with the sliding branch of (3.19).
-    return math.copysign(c[FR_COULOMB], direction) + c[FR_VISCOUS] * omega
+    dry = c[FR_COULOMB]
+    if c[FR_STRIBECK_VELOCITY] > 0.0:
+        ratio = omega / c[FR_STRIBECK_VELOCITY]
+        dry += (c[FR_STICTION] - dry) * math.exp(-ratio * ratio)       # Stribeck
+    # M_c S + M_f omega of (3.18), with the sliding branch of (3.19), and vane friction.
+    return (math.copysign(dry, direction) + c[FR_VISCOUS] * omega
+            + direction * c[FR_VANE] * omega * omega)
 
 
 def friction_constants(params: MotorParams) -> Constants:
@@ -45,13 +62,14 @@ def friction_constants(params: MotorParams) -> Constants:
     Parameters
     ----------
     params : MotorParams
-        ``stiction_torque`` (M_c, N m), ``coulomb_ratio`` (the paper's partial_c) and
-        ``viscous_friction`` (M_f, N m s/rad).
+        ``stiction_torque`` (M_c, N m), ``coulomb_ratio`` (the paper's partial_c),
+        ``viscous_friction`` (M_f, N m s/rad), ``stribeck_velocity`` (rad/s, 0: none)
+        and ``vane_friction`` (c_v, N m s^2).
 
     Returns
     -------
     tuple of float
-        (M_c, coulomb_ratio * M_c, M_f).
+        (M_c, coulomb_ratio * M_c, M_f, omega_s, c_v).
     """
     return (params.stiction_torque, params.coulomb_ratio * params.stiction_torque,
-            params.viscous_friction)
+            params.viscous_friction, params.stribeck_velocity, params.vane_friction)

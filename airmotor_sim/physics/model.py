@@ -55,9 +55,13 @@ PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
 Vector = tuple[float, ...]
 
 #: Slots of the model's constants tuple (:attr:`AirMotorModel.constants`): the
-#: geometry, valve A, valve B, friction and thermodynamic tuples, and the Fourier
-#: coefficient array. Plain integers: numba folds them into the compiled code.
-C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES = range(6)
+#: geometry, valve A, valve B, friction and thermodynamic tuples, the Fourier
+#: coefficient array, and the chambers' leakage and dead volumes. Plain integers:
+#: numba folds them into the compiled code.
+C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS = range(7)
+#: Slots of the chambers' tuple (``c[C_CHAMBERS]``): leakage conductances in
+#: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to.
+CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST = range(5)
 #: Slots of the thermodynamic, inertial and model-option tuple (``c[C_THERMO]``).
 TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
 #: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
@@ -159,13 +163,13 @@ class MotorOutputs:
     Attributes
     ----------
     v_a, v_b : float
-        Chamber volumes in m^3.
+        Chamber volumes in m^3 (with the dead volumes).
     dva_dphi : float
         dV_a/dphi in m^3/rad.
     torque : float
         Drive torque M = (P_a - P_b) dV_a/dphi in N m.
     mdot_a, mdot_b : float
-        Mass flows into the chambers in kg/s.
+        Mass flows through the valves into the chambers in kg/s (leakage not included).
     """
 
     v_a: float
@@ -188,12 +192,19 @@ def driving_chamber_k(valve_a: float, valve_b: float, a_drives: bool) -> bool:
 @kernel
 def chamber_volumes_k(c: Constants, phi: float, sector: int,
                       a_drives: bool) -> tuple[float, float, float]:
-    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier)."""
+    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier).
+
+    The dead volumes between valve and chamber are part of V_a and V_b (they add gas
+    capacity, not displacement: dV_a/dphi is the model's).
+    """
     if c[C_THERMO][TH_FOURIER] != 0.0:
-        return fourier.series_volumes(c[C_SERIES], c[C_THERMO][TH_VANES],
-                                      c[C_GEOMETRY][geometry.G_TOTAL_VOLUME],
-                                      phi, a_drives)
-    return geometry.volumes(c[C_GEOMETRY], phi, sector, a_drives)
+        v_a, v_b, slope = fourier.series_volumes(c[C_SERIES], c[C_THERMO][TH_VANES],
+                                                 c[C_GEOMETRY][geometry.G_TOTAL_VOLUME],
+                                                 phi, a_drives)
+    else:
+        v_a, v_b, slope = geometry.volumes(c[C_GEOMETRY], phi, sector, a_drives)
+    chambers = c[C_CHAMBERS]
+    return v_a + chambers[CH_DEAD_A], v_b + chambers[CH_DEAD_B], slope
 
 
 @kernel
@@ -248,10 +259,18 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
         # (3.18) solved for the acceleration, which is (3.21) with friction and load.
         domega = (applied - friction.sliding_torque(c[C_FRICTION], omega, direction)) \
             * th[TH_INV_INERTIA]
+    # Leakage (not in the paper): laminar, w = conductance * pressure difference, from A
+    # to B past the vanes and side plates and from each chamber to the exhaust.
+    chambers = c[C_CHAMBERS]
+    leak_ab = chambers[CH_INTERNAL_LEAKAGE] * (p_a - p_b)
+    leak_a = chambers[CH_EXTERNAL_LEAKAGE] * (p_a - chambers[CH_EXHAUST])
+    leak_b = chambers[CH_EXTERNAL_LEAKAGE] * (p_b - chambers[CH_EXHAUST])
+    into_a = w_a - leak_ab - leak_a
+    into_b = w_b + leak_ab - leak_b
     dva_dt = slope * dphi
     k, krt = th[TH_K], th[TH_KRT]        # from the energy balance (3.15), corrected above
-    dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
-    dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
+    dp_a = (krt * into_a - k * p_a * dva_dt) / v_a       # (3.16)
+    dp_b = (krt * into_b + k * p_b * dva_dt) / v_b       # (3.17), dV_b = -dV_a (3.8)
     supplied = 0.0
     exhausted = 0.0
     if valve_a > 0.0:
@@ -262,7 +281,8 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
         supplied += w_b
     elif valve_b < 0.0:
         exhausted -= w_b
-    return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+    # External leakage ends in the exhaust too (negative if a chamber is below it).
+    return (dphi, domega, dp_a, dp_b, into_a, into_b, supplied, exhausted + leak_a + leak_b)
 
 
 @kernel
@@ -390,8 +410,8 @@ class AirMotorModel:
         #: ``has_sectors`` says whether vane passages exist.
         self.chambers = (self.geometry if params.volume_model == 'exact'
                          else FourierChambers(params))
-        self.valve_a = Valve(params, params.port_width_a)
-        self.valve_b = Valve(params, params.port_width_b)
+        self.valve_a = Valve(params, 'a')
+        self.valve_b = Valve(params, 'b')
         self.conservative = params.vane_transition == 'conservative'
         self._rt = params.gas_constant * params.supply_temperature
         series = self.chambers.has_sectors is False
@@ -399,10 +419,13 @@ class AirMotorModel:
                   1.0 / params.inertia, 1.0 if self.conservative else 0.0,
                   1.0 if series else 0.0, float(params.vanes))
         coefficients = self.chambers.coefficients if series else _NO_SERIES
-        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SERIES.
+        chambers = (params.internal_leakage, params.external_leakage, params.dead_volume_a,
+                    params.dead_volume_b, params.exhaust_pressure)
+        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_CHAMBERS.
         self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
                                      self.valve_b.constants,
-                                     friction.friction_constants(params), thermo, coefficients)
+                                     friction.friction_constants(params), thermo, coefficients,
+                                     chambers)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -421,7 +444,7 @@ class AirMotorModel:
         p = self.params
         a_drives = True
         sector = self.chambers.sector_of(p.initial_angle, a_drives)
-        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
+        v_a, v_b, _ = chamber_volumes_k(self.constants, p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
              p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
@@ -494,7 +517,8 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
+        v_a, v_b, slope = chamber_volumes_k(self.constants, x[PHI], mode.sector,
+                                            mode.a_drives)
         return MotorOutputs(
             v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
             mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),

@@ -23,6 +23,7 @@ from airmotor_sim.physics.geometry import ChamberGeometry
 
 VANE_TRANSITIONS = ('paper', 'conservative')
 VOLUME_MODELS = ('exact', 'fourier')
+FLOW_MODELS = ('paper', 'iso6358')
 
 
 #: Specification of every model parameter, by name, in declaration order.
@@ -88,6 +89,42 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('initial_pressure_b', float, 'Pa',
               'chamber B pressure at start (default: exhaust_pressure)',
               low=0.0, low_open=True, optional=True),
+    # The options of a real motor beyond the paper (docs/model.md, "Beyond the paper").
+    # Each one's default leaves the paper model exactly as it is.
+    ParamSpec('flow_model', str, '',
+              "valve flow law: 'paper' is (3.13)/(3.14) with port widths, 'iso6358' the "
+              "sonic conductance and critical pressure ratio of ISO 6358",
+              choices=FLOW_MODELS),
+    ParamSpec('sonic_conductance_a', float, 'm^3/(s Pa)',
+              "ISO 6358 sonic conductance C of valve A at full opening (flow_model "
+              "'iso6358')", low=0.0, high=1e-5, low_open=True),
+    ParamSpec('sonic_conductance_b', float, 'm^3/(s Pa)',
+              "ISO 6358 sonic conductance C of valve B at full opening (flow_model "
+              "'iso6358')", low=0.0, high=1e-5, low_open=True),
+    ParamSpec('laminar_pressure_ratio', float, '1',
+              'pressure ratio above which the flow falls linearly to zero at 1 (both flow '
+              'laws)', low=0.9, high=1.0, high_open=True),
+    ParamSpec('valve_dead_band', float, 'm',
+              'spool overlap d: no flow while |X| <= d, opening |X| - d beyond it',
+              low=0.0, high=0.05),
+    ParamSpec('internal_leakage', float, 'kg/(s Pa)',
+              'laminar leakage conductance from chamber A to B past vane tips and side '
+              'plates', low=0.0, high=1e-6),
+    ParamSpec('external_leakage', float, 'kg/(s Pa)',
+              'laminar leakage conductance from each chamber to the exhaust',
+              low=0.0, high=1e-6),
+    ParamSpec('dead_volume_a', float, 'm^3',
+              'volume between valve A and chamber A (port drillings, hose), added to V_a',
+              low=0.0, high=1e-3),
+    ParamSpec('dead_volume_b', float, 'm^3',
+              'volume between valve B and chamber B (port drillings, hose), added to V_b',
+              low=0.0, high=1e-3),
+    ParamSpec('vane_friction', float, 'N m s^2',
+              'vane-tip friction c_v omega^2 from the centrifugal force of the vanes',
+              low=0.0, high=1.0),
+    ParamSpec('stribeck_velocity', float, 'rad/s',
+              'speed over which dry friction falls from stiction_torque to the Coulomb '
+              'level (0: no Stribeck effect)', low=0.0, high=1000.0),
 )
 
 
@@ -129,6 +166,19 @@ class MotorParams(ConfigTable):
     initial_velocity: float = 0.0
     initial_pressure_a: float | None = None
     initial_pressure_b: float | None = None
+    flow_model: str = 'paper'
+    # The paper valve's choked flow at full opening: C_d C_0 A X_max / sqrt(T_s) =
+    # C rho_0 sqrt(T_0 / T_s) (flow.py) gives C = 2.39e-8 m^3/(s Pa).
+    sonic_conductance_a: float = 2.39e-8
+    sonic_conductance_b: float = 2.39e-8
+    laminar_pressure_ratio: float = 0.999
+    valve_dead_band: float = 0.0
+    internal_leakage: float = 0.0
+    external_leakage: float = 0.0
+    dead_volume_a: float = 0.0
+    dead_volume_b: float = 0.0
+    vane_friction: float = 0.0
+    stribeck_velocity: float = 0.0
 
     @property
     def start_pressure_a(self) -> float:
@@ -164,6 +214,11 @@ class MotorParams(ConfigTable):
         if self.supply_pressure <= self.exhaust_pressure:
             raise ParameterError('supply_pressure', self.supply_pressure,
                                  f'must be > exhaust_pressure ({self.exhaust_pressure:g} Pa)')
+        if self.valve_dead_band >= self.max_spool_displacement:
+            raise ParameterError(
+                'valve_dead_band', self.valve_dead_band,
+                f'must be < max_spool_displacement ({self.max_spool_displacement:g} m): '
+                'the valve would never open')
         v_min = ChamberGeometry(self).minimum_volume()
         if v_min <= 0.0:
             raise ParameterError(
