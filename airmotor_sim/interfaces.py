@@ -13,6 +13,9 @@ from __future__ import annotations
 JOINT_STATES = 'joint_states'
 CHAMBER_A_PRESSURE = 'chamber_a/pressure'
 CHAMBER_B_PRESSURE = 'chamber_b/pressure'
+#: Published only with ``thermal_model: energy``.
+CHAMBER_A_TEMPERATURE = 'chamber_a/temperature'
+CHAMBER_B_TEMPERATURE = 'chamber_b/temperature'
 VALVE_A_COMMAND = 'valve_a/command'
 VALVE_B_COMMAND = 'valve_b/command'
 SPEED_SETPOINT = 'speed_setpoint'
@@ -29,6 +32,8 @@ TOPIC_TYPES: dict[str, str] = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     CHAMBER_A_PRESSURE: 'sensor_msgs/msg/FluidPressure',
     CHAMBER_B_PRESSURE: 'sensor_msgs/msg/FluidPressure',
+    CHAMBER_A_TEMPERATURE: 'sensor_msgs/msg/Temperature',
+    CHAMBER_B_TEMPERATURE: 'sensor_msgs/msg/Temperature',
     VALVE_A_COMMAND: 'std_msgs/msg/Float64',
     VALVE_B_COMMAND: 'std_msgs/msg/Float64',
     SPEED_SETPOINT: 'std_msgs/msg/Float64',

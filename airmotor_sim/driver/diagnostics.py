@@ -196,6 +196,9 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('velocity [rad/s]', f'{state.omega:.6f}'),
         ('pressure A [Pa]', f'{state.p_a:.1f}'),
         ('pressure B [Pa]', f'{state.p_b:.1f}'),
+        *((('temperature A [K]', f'{out.temperature_a:.2f}'),
+           ('temperature B [K]', f'{out.temperature_b:.2f}'))
+          if inputs.params.thermal_model == 'energy' else ()),
         ('volume A [m^3]', f'{out.v_a:.6e}'),
         ('volume B [m^3]', f'{out.v_b:.6e}'),
         ('mass flow A [kg/s]', f'{out.mdot_a:.6e}'),

@@ -111,6 +111,8 @@ class Sample:
         Drive torque (P_a - P_b) dV_a/dphi in N m (friction and load not included).
     pressure_a, pressure_b : float
         Absolute chamber pressures in Pa.
+    temperature_a, temperature_b : float
+        Chamber gas temperatures in K (published with ``thermal_model: energy``).
     """
 
     stamp_ns: int
@@ -119,6 +121,8 @@ class Sample:
     effort: float
     pressure_a: float
     pressure_b: float
+    temperature_a: float
+    temperature_b: float
 
 
 @dataclass
@@ -475,8 +479,9 @@ class MotorRuntime:
     def sample(self, stamp_ns: int) -> Sample:
         """Return the current state's outputs stamped ``stamp_ns``."""
         state = self.state
-        return Sample(stamp_ns, state.phi, state.omega,
-                      self.model.outputs(state, self.command).torque, state.p_a, state.p_b)
+        out = self.model.outputs(state, self.command)
+        return Sample(stamp_ns, state.phi, state.omega, out.torque, state.p_a, state.p_b,
+                      out.temperature_a, out.temperature_b)
 
     def air_consumed(self) -> tuple[float, float]:
         """Return the air drawn from supply and given to exhaust since start, in kg."""

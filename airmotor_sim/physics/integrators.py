@@ -29,12 +29,9 @@ from typing import Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from airmotor_sim.physics import flow
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
     BREAKAWAY,
-    C_VALVE_A,
-    C_VALVE_B,
     M_A,
     M_B,
     M_EXHAUSTED,
@@ -62,6 +59,7 @@ from airmotor_sim.physics.model import (
     guard,
     motion_direction_k,
     pressure_stiffness_k,
+    valve_flows_k,
 )
 
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
@@ -226,8 +224,7 @@ def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: in
     v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
     row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
-    row[8] = flow.mass_flow(c[C_VALVE_A], valve_a, x[P_A])
-    row[9] = flow.mass_flow(c[C_VALVE_B], valve_b, x[P_B])
+    row[8], row[9] = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
     row[10], row[11], row[12], row[13] = x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED]
 
 

@@ -63,7 +63,8 @@ C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS = r
 #: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to.
 CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST = range(5)
 #: Slots of the thermodynamic, inertial and model-option tuple (``c[C_THERMO]``).
-TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
+(TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES, TH_ENERGY,
+ TH_GAS_CONSTANT, TH_SUPPLY_TEMPERATURE, TH_HEAT_TRANSFER, TH_WALL_TEMPERATURE) = range(11)
 #: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
 #: and the Fourier coefficient array of :class:`~airmotor_sim.physics.fourier.FourierChambers`.
 Constants = tuple
@@ -170,6 +171,8 @@ class MotorOutputs:
         Drive torque M = (P_a - P_b) dV_a/dphi in N m.
     mdot_a, mdot_b : float
         Mass flows through the valves into the chambers in kg/s (leakage not included).
+    temperature_a, temperature_b : float
+        Gas temperatures P V / (m R) in K (see :func:`chamber_temperatures_k`).
     """
 
     v_a: float
@@ -178,6 +181,8 @@ class MotorOutputs:
     torque: float
     mdot_a: float
     mdot_b: float
+    temperature_a: float
+    temperature_b: float
 
 
 @kernel
@@ -241,6 +246,46 @@ def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: f
 
 
 @kernel
+def chamber_temperatures_k(c: Constants, x: Vector, v_a: float,
+                           v_b: float) -> tuple[float, float]:
+    """Return the gas temperatures T = P V / (m R) of chambers A and B in K.
+
+    Exact in the energy model, where the masses are part of the dynamics; in the
+    paper's model (fixed T_s in the pressure equations) they are what the masses imply.
+    """
+    r = c[C_THERMO][TH_GAS_CONSTANT]
+    return x[P_A] * v_a / (x[M_A] * r), x[P_B] * v_b / (x[M_B] * r)
+
+
+@kernel
+def valve_flows_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
+                  valve_b: float) -> tuple[float, float]:
+    """Return the mass flows through valves A and B into their chambers, kg/s.
+
+    (3.13) or ISO 6358 with the supply temperature upstream; in the energy model a
+    chamber that is upstream (flow out) sets the temperature: the conductance scales
+    with 1 / sqrt(T_upstream).
+    """
+    w_a = flow.mass_flow(c[C_VALVE_A], valve_a, x[P_A])                # (3.12)
+    w_b = flow.mass_flow(c[C_VALVE_B], valve_b, x[P_B])
+    th = c[C_THERMO]
+    if th[TH_ENERGY] != 0.0 and (w_a < 0.0 or w_b < 0.0):
+        t_a, t_b = chamber_temperatures_k(c, x, v_a, v_b)
+        if w_a < 0.0:
+            w_a *= math.sqrt(th[TH_SUPPLY_TEMPERATURE] / t_a)
+        if w_b < 0.0:
+            w_b *= math.sqrt(th[TH_SUPPLY_TEMPERATURE] / t_b)
+    return w_a, w_b
+
+
+@kernel
+def _enthalpy_flow(flow_in: float, own_temperature: float, other_temperature: float) -> float:
+    """Return T w of a flow into a chamber: the other side's temperature when it comes
+    in (flow_in > 0), the chamber's own when it leaves."""
+    return flow_in * (other_temperature if flow_in > 0.0 else own_temperature)
+
+
+@kernel
 def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
                   direction: float, valve_a: float, valve_b: float,
                   load_torque: float) -> Vector:
@@ -248,8 +293,7 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     th = c[C_THERMO]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
     v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
-    w_a = flow.mass_flow(c[C_VALVE_A], valve_a, p_a)                # (3.12)
-    w_b = flow.mass_flow(c[C_VALVE_B], valve_b, p_b)
+    w_a, w_b = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
     if stuck:
         dphi = 0.0
         domega = 0.0
@@ -269,8 +313,22 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     into_b = w_b + leak_ab - leak_b
     dva_dt = slope * dphi
     k, krt = th[TH_K], th[TH_KRT]        # from the energy balance (3.15), corrected above
-    dp_a = (krt * into_a - k * p_a * dva_dt) / v_a       # (3.16)
-    dp_b = (krt * into_b + k * p_b * dva_dt) / v_b       # (3.17), dV_b = -dV_a (3.8)
+    if th[TH_ENERGY] != 0.0:
+        # The energy balance of each chamber with the enthalpy of every flow at its
+        # upstream temperature and wall heat transfer (docs/model.md, "Gas
+        # temperature"): dU/dt = c_p sum(T w) + Q - P dV/dt with U = P V / (k - 1).
+        t_a, t_b = chamber_temperatures_k(c, x, v_a, v_b)
+        t_s, t_w = th[TH_SUPPLY_TEMPERATURE], th[TH_WALL_TEMPERATURE]
+        enthalpy_a = (_enthalpy_flow(w_a, t_a, t_s) - _enthalpy_flow(leak_ab, t_b, t_a)
+                      - _enthalpy_flow(leak_a, t_s, t_a))
+        enthalpy_b = (_enthalpy_flow(w_b, t_b, t_s) + _enthalpy_flow(leak_ab, t_b, t_a)
+                      - _enthalpy_flow(leak_b, t_s, t_b))
+        kr, heat = k * th[TH_GAS_CONSTANT], th[TH_HEAT_TRANSFER] * (k - 1.0)
+        dp_a = (kr * enthalpy_a + heat * (t_w - t_a) - k * p_a * dva_dt) / v_a
+        dp_b = (kr * enthalpy_b + heat * (t_w - t_b) + k * p_b * dva_dt) / v_b
+    else:
+        dp_a = (krt * into_a - k * p_a * dva_dt) / v_a   # (3.16)
+        dp_b = (krt * into_b + k * p_b * dva_dt) / v_b   # (3.17), dV_b = -dV_a (3.8)
     supplied = 0.0
     exhausted = 0.0
     if valve_a > 0.0:
@@ -314,9 +372,18 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
 @kernel
 def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
                          valve_b: float) -> float:
-    """Return k R T_s |dw/dP| / V, the larger pressure eigenvalue magnitude, in 1/s."""
-    return c[C_THERMO][TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
-                                     flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+    """Return the fastest rate of the chamber gas in 1/s.
+
+    k R T_s |dw/dP| / V of the valve flow, and in the energy model the wall heat
+    exchange's h A (k - 1) / (m R) too (the temperature relaxes at that rate).
+    """
+    th = c[C_THERMO]
+    rate = th[TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
+                            flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+    if th[TH_ENERGY] != 0.0:
+        heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / th[TH_GAS_CONSTANT]
+        rate = max(rate, heat / x[M_A], heat / x[M_B])
+    return rate
 
 
 @kernel
@@ -417,7 +484,10 @@ class AirMotorModel:
         series = self.chambers.has_sectors is False
         thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
                   1.0 / params.inertia, 1.0 if self.conservative else 0.0,
-                  1.0 if series else 0.0, float(params.vanes))
+                  1.0 if series else 0.0, float(params.vanes),
+                  1.0 if params.thermal_model == 'energy' else 0.0, params.gas_constant,
+                  params.supply_temperature, params.heat_transfer,
+                  params.wall_temperature or params.supply_temperature)
         coefficients = self.chambers.coefficients if series else _NO_SERIES
         chambers = (params.internal_leakage, params.external_leakage, params.dead_volume_a,
                     params.dead_volume_b, params.exhaust_pressure)
@@ -519,10 +589,12 @@ class AirMotorModel:
         x, mode = state.x, state.mode
         v_a, v_b, slope = chamber_volumes_k(self.constants, x[PHI], mode.sector,
                                             mode.a_drives)
-        return MotorOutputs(
-            v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
-            mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
-            mdot_b=self.valve_b.mass_flow(command.valve_b, x[P_B]))
+        mdot_a, mdot_b = valve_flows_k(self.constants, x, v_a, v_b, command.valve_a,
+                                       command.valve_b)
+        t_a, t_b = chamber_temperatures_k(self.constants, x, v_a, v_b)
+        return MotorOutputs(v_a=v_a, v_b=v_b, dva_dphi=slope,
+                            torque=(x[P_A] - x[P_B]) * slope, mdot_a=mdot_a, mdot_b=mdot_b,
+                            temperature_a=t_a, temperature_b=t_b)
 
     def volume_jump(self, x: Vector, old: Mode, new: Mode) -> Vector:
         """Apply the jump of V_a, V_b when the volumes change from ``old`` to ``new``.

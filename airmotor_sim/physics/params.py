@@ -24,6 +24,7 @@ from airmotor_sim.physics.geometry import ChamberGeometry
 VANE_TRANSITIONS = ('paper', 'conservative')
 VOLUME_MODELS = ('exact', 'fourier')
 FLOW_MODELS = ('paper', 'iso6358')
+THERMAL_MODELS = ('paper', 'energy')
 
 
 #: Specification of every model parameter, by name, in declaration order.
@@ -125,6 +126,17 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('stribeck_velocity', float, 'rad/s',
               'speed over which dry friction falls from stiction_torque to the Coulomb '
               'level (0: no Stribeck effect)', low=0.0, high=1000.0),
+    ParamSpec('thermal_model', str, '',
+              "chamber gas temperature: 'paper' keeps T_s in the pressure equations "
+              "(3.16)/(3.17); 'energy' has each chamber's temperature from its mass and "
+              'energy balance, with the enthalpy of every flow and wall heat transfer',
+              choices=THERMAL_MODELS, read_only=True),
+    ParamSpec('heat_transfer', float, 'W/K',
+              "heat transfer coefficient times area, chamber gas to wall, each chamber "
+              "(thermal_model 'energy'; 0: adiabatic)", low=0.0, high=1000.0),
+    ParamSpec('wall_temperature', float, 'K',
+              'temperature of the chamber walls (0: the supply temperature)',
+              low=0.0, high=1000.0),
 )
 
 
@@ -179,6 +191,9 @@ class MotorParams(ConfigTable):
     dead_volume_b: float = 0.0
     vane_friction: float = 0.0
     stribeck_velocity: float = 0.0
+    thermal_model: str = 'paper'
+    heat_transfer: float = 0.0
+    wall_temperature: float = 0.0
 
     @property
     def start_pressure_a(self) -> float:

@@ -45,7 +45,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
@@ -55,7 +55,9 @@ from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
+    CHAMBER_A_TEMPERATURE,
     CHAMBER_B_PRESSURE,
+    CHAMBER_B_TEMPERATURE,
     CLOCK,
     DIAGNOSTICS,
     JOINT_STATES,
@@ -140,6 +142,11 @@ class MotorNode(Node):
         self._joint_states = self.create_publisher(JointState, JOINT_STATES, QOS)
         self._pressure_a = self.create_publisher(FluidPressure, CHAMBER_A_PRESSURE, QOS)
         self._pressure_b = self.create_publisher(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        # thermal_model is read-only: the temperature topics exist for the node's life.
+        self._temperatures = (
+            (self.create_publisher(Temperature, CHAMBER_A_TEMPERATURE, QOS),
+             self.create_publisher(Temperature, CHAMBER_B_TEMPERATURE, QOS))
+            if self._params.thermal_model == 'energy' else None)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self.create_publisher(Clock, CLOCK, CLOCK_QOS)
                        if self._config.publish_clock else None)
@@ -335,6 +342,11 @@ class MotorNode(Node):
                                                variance=0.0))
         self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
                                                variance=0.0))
+        if self._temperatures is not None:
+            for publisher, value in zip(self._temperatures,
+                                        (sample.temperature_a, sample.temperature_b)):
+                publisher.publish(Temperature(header=header, temperature=value - 273.15,
+                                              variance=0.0))
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
