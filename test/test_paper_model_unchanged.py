@@ -13,8 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from airmotor_sim.physics.integrators import FixedStepIntegrator
-from airmotor_sim.physics.model import (AirMotorModel, ValveCommand, derivatives_k,
-                                        motion_direction_k)
+from airmotor_sim.physics.model import (
+    AirMotorModel,
+    ValveCommand,
+    derivatives_k,
+    motion_direction_k,
+)
 from airmotor_sim.physics.params import MotorParams
 
 REFERENCE = Path(__file__).resolve().parent / 'data' / 'paper_model_reference.npz'
