@@ -48,6 +48,10 @@
     critical_pressure_ratio: 0.3  # b of that valve class (spool valves: 0.2-0.4)
     laminar_pressure_ratio: 0.999  # linear laminar band near equal pressures
     valve_dead_band: 0.0001  # spool overlap, 2 % of the 5 mm stroke (a nearly zero-lap spool) [m]
+    # Proportional spool valves of this size class have a small-signal -3 dB bandwidth of
+    # 50-150 Hz with a position-controlled spool, tuned to a damping ratio near 0.7.
+    valve_bandwidth: 80.0  # natural frequency of the spool [Hz]
+    valve_damping: 0.7  # damping ratio of the spool (second order)
     # Laminar leakage through a vane-tip clearance h = 15 um, vane length w = 44.5 mm, tip
     # thickness l = 3 mm, air at about 4 bar (rho = 5 kg/m^3, mu = 1.8e-5 Pa s), two sealing
     # vanes in series counted as one path plus the side plates:

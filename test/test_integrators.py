@@ -84,7 +84,8 @@ def test_breakaway_whose_torque_reverses_inside_a_step_does_not_hang() -> None:
     model = AirMotorModel(MotorParams().validated())
     state = MotorState(558.1766734708152, (
         202.87346399175516, 0.008442925790414522, 119255.75731071379, 600065.7499472863,
-        0.29611411827190903, 0.22618276485733185, 1.0583471434079887, 0.5360967531170268),
+        0.29611411827190903, 0.22618276485733185, 1.0583471434079887, 0.5360967531170268,
+        0.0, 0.0, 0.0, 0.0),
         Mode(258, False, False))
     command = ValveCommand(0.0023338544459365783, -0.004571039126420994, 5.580498059424276)
     end = FixedStepIntegrator(model, 1e-4).advance(state, command, 0.05505779843056006)

@@ -59,7 +59,7 @@ def test_rhs_is_energy_consistent() -> None:
         a_drives = rng.random() < 0.5
         mode = Mode(model.geometry.sector_of(phi, a_drives), a_drives, False)
         x = (phi, rng.uniform(-80, 80), rng.uniform(1.1e5, 6e5), rng.uniform(1.1e5, 6e5),
-             1e-4, 1e-4, 0.0, 0.0)
+             1e-4, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         u = ValveCommand(rng.uniform(-0.005, 0.005), rng.uniform(-0.005, 0.005),
                          rng.uniform(-1, 1))
         dx = model.derivatives(x, mode, u)
@@ -124,7 +124,7 @@ def test_mass_balance_closes_and_masses_stay_bounded(transition: str) -> None:
 @pytest.mark.parametrize('transition', ['paper', 'conservative'])
 def test_vane_passage_moves_the_cell_gas(transition: str) -> None:
     model = model_with(vane_transition=transition)
-    x = (0.5, 50.0, 5e5, 1.2e5, 1e-4, 2e-5, 0.0, 0.0)
+    x = (0.5, 50.0, 5e5, 1.2e5, 1e-4, 2e-5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     before, after = Mode(0, True, False), Mode(1, True, False)
     _, high = model.geometry.sector_bounds(0, True)
     x = (high,) + x[1:]

@@ -251,3 +251,61 @@ def test_vane_friction_lowers_the_free_speed_and_the_motor_still_starts() -> Non
 
     ideal, worn = free_speed(), free_speed(vane_friction=1e-4, stribeck_velocity=1.0)
     assert 0.0 < worn < ideal
+
+
+def _spool_response(bandwidth: float, damping: float, step: float, interval: float,
+                    count: int) -> np.ndarray:
+    params = MotorParams(valve_bandwidth=bandwidth, valve_damping=damping,
+                         stiction_torque=100.0).validated()
+    model = AirMotorModel(params)
+    rows, _ = FixedStepIntegrator(model, max_step=1e-5).sample(
+        model.initial_state(), ValveCommand(step, -step), interval, count)
+    return rows
+
+
+def test_first_order_spool_reaches_63_percent_at_its_time_constant() -> None:
+    bandwidth, step = 50.0, 0.004
+    tau = 1.0 / (2.0 * math.pi * bandwidth)
+    rows = _spool_response(bandwidth, 0.0, step, tau / 10, 50)
+    x_a, x_b = rows[:, 14], rows[:, 15]
+    assert x_a[0] == 0.0
+    assert x_a[10] == pytest.approx(step * (1.0 - math.exp(-1.0)), rel=1e-6)
+    np.testing.assert_allclose(x_a, step * (1.0 - np.exp(-rows[:, 0] / tau)), rtol=1e-6,
+                               atol=1e-12)
+    np.testing.assert_allclose(x_b, -x_a, rtol=1e-12)
+    assert np.all(np.diff(x_a) > 0.0)                  # a lag never overshoots
+
+
+@pytest.mark.parametrize('damping', [0.2, 0.5, 0.7])
+def test_second_order_spool_overshoots_as_its_damping_says(damping: float) -> None:
+    bandwidth, step = 100.0, 0.002
+    rows = _spool_response(bandwidth, damping, step, 2e-5, 10000)
+    overshoot = rows[:, 14].max() / step - 1.0
+    assert overshoot == pytest.approx(math.exp(-math.pi * damping / math.sqrt(1 - damping ** 2)),
+                                      rel=2e-3)
+    assert rows[-1, 14] == pytest.approx(step, rel=1e-3)
+
+
+def test_spool_follows_a_command_beyond_its_stroke_only_to_the_stroke() -> None:
+    rows = _spool_response(200.0, 0.0, 0.02, 1e-3, 40)
+    assert rows[-1, 14] == pytest.approx(MotorParams().max_spool_displacement, rel=1e-9)
+
+
+def test_slow_spool_delays_the_flow_and_the_dead_band_holds_it_back() -> None:
+    command = ValveCommand(0.004, -0.004)
+
+    def supplied_after(seconds: float, **changes) -> float:
+        model = AirMotorModel(MotorParams(stiction_torque=100.0, **changes).validated())
+        state = FixedStepIntegrator(model).advance(model.initial_state(), command, seconds)
+        return state.x[M_SUPPLIED]
+
+    assert 0.0 < supplied_after(0.005, valve_bandwidth=20.0) < supplied_after(0.005)
+    # With the band, the spool must travel 1 mm before air flows: tau ln(4/3) = 2.3 ms.
+    banded = dict(valve_bandwidth=20.0, valve_dead_band=0.001)
+    assert supplied_after(0.002, **banded) == 0.0
+    assert supplied_after(0.004, **banded) > 0.0
+
+
+def test_a_state_of_the_wrong_length_is_refused() -> None:
+    with pytest.raises(ValueError, match='12 continuous values'):
+        MotorState(0.0, (0.0,) * 8, AirMotorModel(MotorParams().validated()).initial_state().mode)

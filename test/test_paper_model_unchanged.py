@@ -3,7 +3,9 @@
 ``test/data/paper_model_reference.npz`` holds full trajectories and right-hand sides
 computed by :func:`reference_runs` with the model as it was before any option beyond
 the paper existed (commit 793051d). Every later option defaults to off; these tests
-compare today's model with that record exactly, not within a tolerance.
+compare today's model with that record exactly, not within a tolerance. States and
+sample columns added since (the valve spools) are not part of the record: the paper's
+eight states and fourteen columns are.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ REFERENCE = Path(__file__).resolve().parent / 'data' / 'paper_model_reference.np
 #: (vanes, vane_transition, volume_model) of the recorded runs.
 CASES = [(n, t, 'exact') for n in (4, 5, 8, 16) for t in ('paper', 'conservative')] + [
     (8, 'paper', 'fourier'), (8, 'conservative', 'fourier')]
+#: The paper's states and sample columns, the part of today's the record holds.
+PAPER_STATES, PAPER_COLUMNS = 8, 14
 #: Each run: forward with a load, then valves closed (the rotor slows and sticks); and
 #: reverse.
 SEGMENTS = {'forward': (ValveCommand(0.003, -0.003, 0.2), ValveCommand(0.0, 0.0, 0.2)),
@@ -44,11 +48,12 @@ def reference_runs() -> dict[str, np.ndarray]:
         for name, (first, second) in SEGMENTS.items():
             rows_1, state = integrator.sample(model.initial_state(), first, 2e-3, 100)
             rows_2, _ = integrator.sample(state, second, 2e-3, 50)
-            runs[f'{vanes}-{transition}-{volumes}-{name}'] = np.vstack([rows_1, rows_2])
+            runs[f'{vanes}-{transition}-{volumes}-{name}'] = np.vstack(
+                [rows_1, rows_2])[:, :PAPER_COLUMNS]
         states = []
         for _ in range(50):
             x = (rng.uniform(-3, 3), rng.uniform(-80, 80), rng.uniform(1.1e5, 6e5),
-                 rng.uniform(1.1e5, 6e5), 1e-4, 1e-4, 0.0, 0.0)
+                 rng.uniform(1.1e5, 6e5), 1e-4, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             a_drives = bool(rng.integers(2))
             sector = model.chambers.sector_of(x[0], a_drives)
             valves = rng.uniform(-0.005, 0.005, 2)
@@ -56,7 +61,7 @@ def reference_runs() -> dict[str, np.ndarray]:
             direction = motion_direction_k(model.constants, x, sector, a_drives, load)
             dx = derivatives_k(model.constants, x, sector, a_drives, False, direction,
                                valves[0], valves[1], load)
-            states.append((*x, *dx))
+            states.append((*x[:PAPER_STATES], *dx[:PAPER_STATES]))
         runs[f'{vanes}-{transition}-{volumes}-rhs'] = np.array(states)
     return runs
 

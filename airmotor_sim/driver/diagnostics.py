@@ -192,6 +192,8 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('valve_a [m]', f'{command.valve_a:g}'),
         ('valve_b [m]', f'{command.valve_b:g}'),
         ('load torque [N m]', f'{command.load_torque:g}'),
+        *((('spool A [m]', f'{out.spool_a:.6g}'), ('spool B [m]', f'{out.spool_b:.6g}'))
+          if inputs.params.valve_bandwidth > 0.0 else ()),
         ('position [rad]', f'{state.phi:.6f}'),
         ('velocity [rad/s]', f'{state.omega:.6f}'),
         ('pressure A [Pa]', f'{state.p_a:.1f}'),

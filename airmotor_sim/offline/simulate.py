@@ -14,7 +14,7 @@ from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
 #: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
-CSV_COLUMNS = SAMPLE_COLUMNS[:10]
+CSV_COLUMNS = SAMPLE_COLUMNS[:10] + ('x_a', 'x_b')
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,10 @@ from airmotor_sim.physics.model import (
     PASSAGE_DOWN,
     PASSAGE_UP,
     PHI,
+    SPOOL_A,
+    SPOOL_A_RATE,
+    SPOOL_B,
+    SPOOL_B_RATE,
     ZERO_SPEED,
     AirMotorModel,
     Constants,
@@ -59,6 +63,7 @@ from airmotor_sim.physics.model import (
     guard,
     motion_direction_k,
     pressure_stiffness_k,
+    spool_positions_k,
     valve_flows_k,
 )
 
@@ -78,7 +83,8 @@ class NonFiniteStateError(FloatingPointError):
 @kernel
 def _axpy(x: Vector, h: float, k: Vector) -> Vector:
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
-            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7])
+            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7],
+            x[8] + h * k[8], x[9] + h * k[9], x[10] + h * k[10], x[11] + h * k[11])
 
 
 @kernel
@@ -104,13 +110,18 @@ def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
             x[4] + s * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
             x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
             x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]))
+            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+            x[8] + s * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+            x[9] + s * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+            x[10] + s * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
+            x[11] + s * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11]))
 
 
 @kernel
 def _finite(x: Vector) -> bool:
     return (math.isfinite(x[PHI] + x[OMEGA] + x[P_A] + x[P_B] + x[M_A] + x[M_B] + x[M_SUPPLIED]
-                          + x[M_EXHAUSTED])
+                          + x[M_EXHAUSTED] + x[SPOOL_A] + x[SPOOL_A_RATE] + x[SPOOL_B]
+                          + x[SPOOL_B_RATE])
             and x[P_A] > 0.0 and x[P_B] > 0.0)
 
 
@@ -215,7 +226,7 @@ def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
 
 #: Columns of the sample rows written by :meth:`FixedStepIntegrator.sample`.
 SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a',
-                  'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted')
+                  'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted', 'x_a', 'x_b')
 
 
 @kernel
@@ -224,8 +235,10 @@ def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: in
     v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
     row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
-    row[8], row[9] = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
+    spool_a, spool_b = spool_positions_k(c, x, valve_a, valve_b)
+    row[8], row[9] = valve_flows_k(c, x, v_a, v_b, spool_a, spool_b)
     row[10], row[11], row[12], row[13] = x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED]
+    row[14], row[15] = spool_a, spool_b
 
 
 @kernel
@@ -372,8 +385,10 @@ class AdaptiveIntegrator:
         p = self.model.params
         mass = p.supply_pressure * self.model.geometry.total_volume / (
             p.gas_constant * p.supply_temperature)
+        stroke = p.max_spool_displacement
+        speed = 2.0 * np.pi * max(p.valve_bandwidth, 1.0) * stroke
         scale = np.array([1.0, 100.0, p.supply_pressure, p.supply_pressure,
-                          mass, mass, mass, mass])
+                          mass, mass, mass, mass, stroke, speed, stroke, speed])
         return self.rtol * scale
 
     def advance(self, state: MotorState, command: ValveCommand,

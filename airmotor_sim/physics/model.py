@@ -1,13 +1,18 @@
 """The air motor as a hybrid dynamical system: state, inputs, right-hand side, jumps.
 
-Continuous state (the paper's x1..x4 plus mass bookkeeping), in this order:
+Continuous state (the paper's x1..x4, mass bookkeeping, the valve spools), in this order:
 
-    phi, omega, p_a, p_b, m_a, m_b, m_supplied, m_exhausted
+    phi, omega, p_a, p_b, m_a, m_b, m_supplied, m_exhausted,
+    spool_a, spool_a_rate, spool_b, spool_b_rate
 
 - x1 = phi (rad), x2 = omega (rad/s), x3 = P_a, x4 = P_b (absolute Pa).
 - m_a, m_b: gas mass in each chamber (kg), integrated from the mass flows, and the
   mass drawn from the supply and given to the exhaust (kg). They do not feed back into
-  the paper's dynamics; they make air consumption and the mass balance observable.
+  the paper's dynamics; they make air consumption and the mass balance observable (in
+  the energy model, ``thermal_model: energy``, the chamber masses set the temperatures).
+- the spool displacements (m) and velocities (m/s) of valves A and B: with ideal valves
+  (``valve_bandwidth: 0``, the paper) they are the commands, with spool dynamics they
+  follow them.
 
 Discrete state (:class:`Mode`): the sector index j of (3.5), which chamber drives
 (the one whose valve is on supply; unchanged when neither or both are) and whether the
@@ -51,6 +56,10 @@ from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.params import MotorParams
 
 PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
+#: The valve spools' positions (m) and velocities (m/s), after the paper's states.
+SPOOL_A, SPOOL_A_RATE, SPOOL_B, SPOOL_B_RATE = range(8, 12)
+#: Length of the continuous state.
+STATE_SIZE = 12
 
 Vector = tuple[float, ...]
 
@@ -58,7 +67,12 @@ Vector = tuple[float, ...]
 #: geometry, valve A, valve B, friction and thermodynamic tuples, the Fourier
 #: coefficient array, and the chambers' leakage and dead volumes. Plain integers:
 #: numba folds them into the compiled code.
-C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS = range(7)
+C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS, C_SPOOLS = \
+    range(8)
+#: Slots of the spools' tuple (``c[C_SPOOLS]``): the spool's natural angular frequency
+#: 2 pi f in rad/s (0: ideal valves), its damping ratio (0: first order) and the stroke
+#: limit in m.
+SP_OMEGA, SP_DAMPING, SP_LIMIT = range(3)
 #: Slots of the chambers' tuple (``c[C_CHAMBERS]``): leakage conductances in
 #: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to.
 CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST = range(5)
@@ -122,7 +136,7 @@ class MotorState:
     t : float
         Simulated time in s.
     x : tuple of float
-        Continuous state, ordered as the module constants PHI ... M_EXHAUSTED.
+        Continuous state, ordered as the module constants PHI ... SPOOL_B_RATE.
     mode : Mode
         Discrete state.
     """
@@ -130,6 +144,11 @@ class MotorState:
     t: float
     x: Vector
     mode: Mode
+
+    def __post_init__(self) -> None:
+        if len(self.x) != STATE_SIZE:
+            raise ValueError(f'a motor state has {STATE_SIZE} continuous values '
+                             f'(PHI ... SPOOL_B_RATE), not {len(self.x)}')
 
     @property
     def phi(self) -> float:
@@ -173,6 +192,8 @@ class MotorOutputs:
         Mass flows through the valves into the chambers in kg/s (leakage not included).
     temperature_a, temperature_b : float
         Gas temperatures P V / (m R) in K (see :func:`chamber_temperatures_k`).
+    spool_a, spool_b : float
+        Spool displacements in m (the commands with ideal valves).
     """
 
     v_a: float
@@ -183,6 +204,8 @@ class MotorOutputs:
     mdot_b: float
     temperature_a: float
     temperature_b: float
+    spool_a: float
+    spool_b: float
 
 
 @kernel
@@ -279,6 +302,16 @@ def valve_flows_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: floa
 
 
 @kernel
+def spool_positions_k(c: Constants, x: Vector, valve_a: float,
+                      valve_b: float) -> tuple[float, float]:
+    """Return the spool displacements the flow sees: the commands of ideal valves, the
+    spool states with spool dynamics (``valve_bandwidth`` > 0)."""
+    if c[C_SPOOLS][SP_OMEGA] > 0.0:
+        return x[SPOOL_A], x[SPOOL_B]
+    return valve_a, valve_b
+
+
+@kernel
 def _enthalpy_flow(flow_in: float, own_temperature: float, other_temperature: float) -> float:
     """Return T w of a flow into a chamber: the other side's temperature when it comes
     in (flow_in > 0), the chamber's own when it leaves."""
@@ -293,6 +326,23 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     th = c[C_THERMO]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
     v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
+    spools = c[C_SPOOLS]
+    rate_a = rate_b = accel_a = accel_b = 0.0
+    if spools[SP_OMEGA] > 0.0:
+        # Spool dynamics (not in the paper): the spool follows the command, clamped to
+        # its stroke, through a first-order lag of bandwidth omega or, with a damping
+        # ratio zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x'.
+        omega_n, limit = spools[SP_OMEGA], spools[SP_LIMIT]
+        error_a = min(max(valve_a, -limit), limit) - x[SPOOL_A]
+        error_b = min(max(valve_b, -limit), limit) - x[SPOOL_B]
+        if spools[SP_DAMPING] > 0.0:
+            rate_a, rate_b = x[SPOOL_A_RATE], x[SPOOL_B_RATE]
+            damping = 2.0 * spools[SP_DAMPING] * omega_n
+            accel_a = omega_n * omega_n * error_a - damping * rate_a
+            accel_b = omega_n * omega_n * error_b - damping * rate_b
+        else:
+            rate_a, rate_b = omega_n * error_a, omega_n * error_b
+    valve_a, valve_b = spool_positions_k(c, x, valve_a, valve_b)
     w_a, w_b = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
     if stuck:
         dphi = 0.0
@@ -340,7 +390,8 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     elif valve_b < 0.0:
         exhausted -= w_b
     # External leakage ends in the exhaust too (negative if a chamber is below it).
-    return (dphi, domega, dp_a, dp_b, into_a, into_b, supplied, exhausted + leak_a + leak_b)
+    return (dphi, domega, dp_a, dp_b, into_a, into_b, supplied, exhausted + leak_a + leak_b,
+            rate_a, accel_a, rate_b, accel_b)
 
 
 @kernel
@@ -366,7 +417,8 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
         m_a, m_b = m_a + moved, m_b - moved
         if conservative:
             p_a = (p_a * v_a0 + p_b * cell) / v_a1
-    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED], x[SPOOL_A],
+            x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE])
 
 
 @kernel
@@ -432,7 +484,8 @@ def apply_event_k(c: Constants, kind: int, x: Vector, sector: int, a_drives: boo
         new_sector = sector + 1 if kind == PASSAGE_UP else sector - 1
         return volume_jump_k(c, x, sector, a_drives, new_sector, a_drives), new_sector, False
     if kind == ZERO_SPEED:
-        x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED])
+        x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED],
+             x[SPOOL_A], x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE])
         return x, sector, stuck_k(c, x, sector, a_drives, load)
     return x, sector, False
 
@@ -445,8 +498,11 @@ def apply_command_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck:
 
     A change of driving chamber changes the volume functions at fixed phi (the isolated
     cells change owner); it is applied as a volume jump. Stiction is re-evaluated for
-    the new drive and load torque.
+    the new drive and load torque. Ideal valves (no spool dynamics) take the command at
+    once: their spool states jump to it.
     """
+    if c[C_SPOOLS][SP_OMEGA] == 0.0:
+        x = x[:SPOOL_A] + (valve_a, 0.0, valve_b, 0.0)
     new_a_drives = driving_chamber_k(valve_a, valve_b, a_drives)
     if new_a_drives != a_drives:
         new_sector = chamber_sector_k(c, x[PHI], new_a_drives)
@@ -491,11 +547,13 @@ class AirMotorModel:
         coefficients = self.chambers.coefficients if series else _NO_SERIES
         chambers = (params.internal_leakage, params.external_leakage, params.dead_volume_a,
                     params.dead_volume_b, params.exhaust_pressure)
-        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_CHAMBERS.
+        spools = (2.0 * math.pi * params.valve_bandwidth, params.valve_damping,
+                  params.max_spool_displacement)
+        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SPOOLS.
         self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
                                      self.valve_b.constants,
                                      friction.friction_constants(params), thermo, coefficients,
-                                     chambers)
+                                     chambers, spools)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -517,7 +575,7 @@ class AirMotorModel:
         v_a, v_b, _ = chamber_volumes_k(self.constants, p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
-             p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
+             p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         mode = Mode(sector, a_drives, stuck=False)
         return MotorState(t, x, self.settle_mode(x, mode, ValveCommand()))
 
@@ -589,12 +647,14 @@ class AirMotorModel:
         x, mode = state.x, state.mode
         v_a, v_b, slope = chamber_volumes_k(self.constants, x[PHI], mode.sector,
                                             mode.a_drives)
-        mdot_a, mdot_b = valve_flows_k(self.constants, x, v_a, v_b, command.valve_a,
-                                       command.valve_b)
+        spool_a, spool_b = spool_positions_k(self.constants, x, command.valve_a,
+                                             command.valve_b)
+        mdot_a, mdot_b = valve_flows_k(self.constants, x, v_a, v_b, spool_a, spool_b)
         t_a, t_b = chamber_temperatures_k(self.constants, x, v_a, v_b)
         return MotorOutputs(v_a=v_a, v_b=v_b, dva_dphi=slope,
                             torque=(x[P_A] - x[P_B]) * slope, mdot_a=mdot_a, mdot_b=mdot_b,
-                            temperature_a=t_a, temperature_b=t_b)
+                            temperature_a=t_a, temperature_b=t_b, spool_a=spool_a,
+                            spool_b=spool_b)
 
     def volume_jump(self, x: Vector, old: Mode, new: Mode) -> Vector:
         """Apply the jump of V_a, V_b when the volumes change from ``old`` to ``new``.

@@ -105,6 +105,13 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('laminar_pressure_ratio', float, '1',
               'pressure ratio above which the flow falls linearly to zero at 1 (both flow '
               'laws)', low=0.9, high=1.0, high_open=True),
+    ParamSpec('valve_bandwidth', float, 'Hz',
+              'spool dynamics: the spool follows the command with this -3 dB bandwidth '
+              '(first order) or natural frequency (second order); 0: ideal valves',
+              low=0.0, high=10000.0),
+    ParamSpec('valve_damping', float, '1',
+              'damping ratio of the spool (0: first-order lag; > 0: second order)',
+              low=0.0, high=10.0),
     ParamSpec('valve_dead_band', float, 'm',
               'spool overlap d: no flow while |X| <= d, opening |X| - d beyond it',
               low=0.0, high=0.05),
@@ -184,6 +191,8 @@ class MotorParams(ConfigTable):
     sonic_conductance_a: float = 2.39e-8
     sonic_conductance_b: float = 2.39e-8
     laminar_pressure_ratio: float = 0.999
+    valve_bandwidth: float = 0.0
+    valve_damping: float = 0.0
     valve_dead_band: float = 0.0
     internal_leakage: float = 0.0
     external_leakage: float = 0.0
