@@ -41,8 +41,9 @@ def test_the_profile_turns_every_option_on() -> None:
     params, paper = _realistic(), MotorParams().validated()
     assert (params.flow_model, params.thermal_model, params.vane_transition) == (
         'iso6358', 'energy', 'conservative')
-    for name in ('valve_bandwidth', 'valve_damping', 'valve_dead_band', 'internal_leakage', 'external_leakage', 'dead_volume_a',
-                 'dead_volume_b', 'vane_friction', 'stribeck_velocity', 'heat_transfer'):
+    for name in ('valve_bandwidth', 'valve_damping', 'valve_dead_band', 'internal_leakage',
+                 'external_leakage', 'dead_volume_a', 'dead_volume_b', 'vane_friction',
+                 'stribeck_velocity', 'heat_transfer'):
         assert getattr(params, name) > 0.0 == getattr(paper, name), name
     # The paper's geometry.
     for name in ('vanes', 'body_radius', 'eccentricity', 'rotor_radius', 'vane_length',
