@@ -1,13 +1,18 @@
 """The air motor as a hybrid dynamical system: state, inputs, right-hand side, jumps.
 
-Continuous state (the paper's x1..x4 plus mass bookkeeping), in this order:
+Continuous state (the paper's x1..x4, mass bookkeeping, the valve spools), in this order:
 
-    phi, omega, p_a, p_b, m_a, m_b, m_supplied, m_exhausted
+    phi, omega, p_a, p_b, m_a, m_b, m_supplied, m_exhausted,
+    spool_a, spool_a_rate, spool_b, spool_b_rate
 
 - x1 = phi (rad), x2 = omega (rad/s), x3 = P_a, x4 = P_b (absolute Pa).
 - m_a, m_b: gas mass in each chamber (kg), integrated from the mass flows, and the
   mass drawn from the supply and given to the exhaust (kg). They do not feed back into
-  the paper's dynamics; they make air consumption and the mass balance observable.
+  the paper's dynamics; they make air consumption and the mass balance observable (in
+  the energy model, ``thermal_model: energy``, the chamber masses set the temperatures).
+- the spool displacements (m) and velocities (m/s) of valves A and B: with ideal valves
+  (``valve_bandwidth: 0``, the paper) they are the commands, with spool dynamics they
+  follow them.
 
 Discrete state (:class:`Mode`): the sector index j of (3.5), which chamber drives
 (the one whose valve is on supply; unchanged when neither or both are) and whether the
@@ -51,15 +56,29 @@ from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.params import MotorParams
 
 PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
+#: The valve spools' positions (m) and velocities (m/s), after the paper's states.
+SPOOL_A, SPOOL_A_RATE, SPOOL_B, SPOOL_B_RATE = range(8, 12)
+#: Length of the continuous state.
+STATE_SIZE = 12
 
 Vector = tuple[float, ...]
 
 #: Slots of the model's constants tuple (:attr:`AirMotorModel.constants`): the
-#: geometry, valve A, valve B, friction and thermodynamic tuples, and the Fourier
-#: coefficient array. Plain integers: numba folds them into the compiled code.
-C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES = range(6)
+#: geometry, valve A, valve B, friction and thermodynamic tuples, the Fourier
+#: coefficient array, and the chambers' leakage and dead volumes. Plain integers:
+#: numba folds them into the compiled code.
+C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS, C_SPOOLS = \
+    range(8)
+#: Slots of the spools' tuple (``c[C_SPOOLS]``): the spool's natural angular frequency
+#: 2 pi f in rad/s (0: ideal valves), its damping ratio (0: first order) and the stroke
+#: limit in m.
+SP_OMEGA, SP_DAMPING, SP_LIMIT = range(3)
+#: Slots of the chambers' tuple (``c[C_CHAMBERS]``): leakage conductances in
+#: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to.
+CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST = range(5)
 #: Slots of the thermodynamic, inertial and model-option tuple (``c[C_THERMO]``).
-TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES = range(6)
+(TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES, TH_ENERGY,
+ TH_GAS_CONSTANT, TH_SUPPLY_TEMPERATURE, TH_HEAT_TRANSFER, TH_WALL_TEMPERATURE) = range(11)
 #: The model's constants: (geometry, valve A, valve B, friction, thermodynamics) tuples
 #: and the Fourier coefficient array of :class:`~airmotor_sim.physics.fourier.FourierChambers`.
 Constants = tuple
@@ -117,7 +136,7 @@ class MotorState:
     t : float
         Simulated time in s.
     x : tuple of float
-        Continuous state, ordered as the module constants PHI ... M_EXHAUSTED.
+        Continuous state, ordered as the module constants PHI ... SPOOL_B_RATE.
     mode : Mode
         Discrete state.
     """
@@ -125,6 +144,11 @@ class MotorState:
     t: float
     x: Vector
     mode: Mode
+
+    def __post_init__(self) -> None:
+        if len(self.x) != STATE_SIZE:
+            raise ValueError(f'a motor state has {STATE_SIZE} continuous values '
+                             f'(PHI ... SPOOL_B_RATE), not {len(self.x)}')
 
     @property
     def phi(self) -> float:
@@ -159,13 +183,17 @@ class MotorOutputs:
     Attributes
     ----------
     v_a, v_b : float
-        Chamber volumes in m^3.
+        Chamber volumes in m^3 (with the dead volumes).
     dva_dphi : float
         dV_a/dphi in m^3/rad.
     torque : float
         Drive torque M = (P_a - P_b) dV_a/dphi in N m.
     mdot_a, mdot_b : float
-        Mass flows into the chambers in kg/s.
+        Mass flows through the valves into the chambers in kg/s (leakage not included).
+    temperature_a, temperature_b : float
+        Gas temperatures P V / (m R) in K (see :func:`chamber_temperatures_k`).
+    spool_a, spool_b : float
+        Spool displacements in m (the commands with ideal valves).
     """
 
     v_a: float
@@ -174,6 +202,10 @@ class MotorOutputs:
     torque: float
     mdot_a: float
     mdot_b: float
+    temperature_a: float
+    temperature_b: float
+    spool_a: float
+    spool_b: float
 
 
 @kernel
@@ -188,12 +220,19 @@ def driving_chamber_k(valve_a: float, valve_b: float, a_drives: bool) -> bool:
 @kernel
 def chamber_volumes_k(c: Constants, phi: float, sector: int,
                       a_drives: bool) -> tuple[float, float, float]:
-    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier)."""
+    """Return V_a, V_b, dV_a/dphi of the selected volume model (exact or Fourier).
+
+    The dead volumes between valve and chamber are part of V_a and V_b (they add gas
+    capacity, not displacement: dV_a/dphi is the model's).
+    """
     if c[C_THERMO][TH_FOURIER] != 0.0:
-        return fourier.series_volumes(c[C_SERIES], c[C_THERMO][TH_VANES],
-                                      c[C_GEOMETRY][geometry.G_TOTAL_VOLUME],
-                                      phi, a_drives)
-    return geometry.volumes(c[C_GEOMETRY], phi, sector, a_drives)
+        v_a, v_b, slope = fourier.series_volumes(c[C_SERIES], c[C_THERMO][TH_VANES],
+                                                 c[C_GEOMETRY][geometry.G_TOTAL_VOLUME],
+                                                 phi, a_drives)
+    else:
+        v_a, v_b, slope = geometry.volumes(c[C_GEOMETRY], phi, sector, a_drives)
+    chambers = c[C_CHAMBERS]
+    return v_a + chambers[CH_DEAD_A], v_b + chambers[CH_DEAD_B], slope
 
 
 @kernel
@@ -230,6 +269,56 @@ def stuck_k(c: Constants, x: Vector, sector: int, a_drives: bool, load_torque: f
 
 
 @kernel
+def chamber_temperatures_k(c: Constants, x: Vector, v_a: float,
+                           v_b: float) -> tuple[float, float]:
+    """Return the gas temperatures T = P V / (m R) of chambers A and B in K.
+
+    Exact in the energy model, where the masses are part of the dynamics; in the
+    paper's model (fixed T_s in the pressure equations) they are what the masses imply.
+    """
+    r = c[C_THERMO][TH_GAS_CONSTANT]
+    return x[P_A] * v_a / (x[M_A] * r), x[P_B] * v_b / (x[M_B] * r)
+
+
+@kernel
+def valve_flows_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
+                  valve_b: float) -> tuple[float, float]:
+    """Return the mass flows through valves A and B into their chambers, kg/s.
+
+    (3.13) or ISO 6358 with the supply temperature upstream; in the energy model a
+    chamber that is upstream (flow out) sets the temperature: the conductance scales
+    with 1 / sqrt(T_upstream).
+    """
+    w_a = flow.mass_flow(c[C_VALVE_A], valve_a, x[P_A])                # (3.12)
+    w_b = flow.mass_flow(c[C_VALVE_B], valve_b, x[P_B])
+    th = c[C_THERMO]
+    if th[TH_ENERGY] != 0.0 and (w_a < 0.0 or w_b < 0.0):
+        t_a, t_b = chamber_temperatures_k(c, x, v_a, v_b)
+        if w_a < 0.0:
+            w_a *= math.sqrt(th[TH_SUPPLY_TEMPERATURE] / t_a)
+        if w_b < 0.0:
+            w_b *= math.sqrt(th[TH_SUPPLY_TEMPERATURE] / t_b)
+    return w_a, w_b
+
+
+@kernel
+def spool_positions_k(c: Constants, x: Vector, valve_a: float,
+                      valve_b: float) -> tuple[float, float]:
+    """Return the spool displacements the flow sees: the commands of ideal valves, the
+    spool states with spool dynamics (``valve_bandwidth`` > 0)."""
+    if c[C_SPOOLS][SP_OMEGA] > 0.0:
+        return x[SPOOL_A], x[SPOOL_B]
+    return valve_a, valve_b
+
+
+@kernel
+def _enthalpy_flow(flow_in: float, own_temperature: float, other_temperature: float) -> float:
+    """Return T w of a flow into a chamber: the other side's temperature when it comes
+    in (flow_in > 0), the chamber's own when it leaves."""
+    return flow_in * (other_temperature if flow_in > 0.0 else own_temperature)
+
+
+@kernel
 def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
                   direction: float, valve_a: float, valve_b: float,
                   load_torque: float) -> Vector:
@@ -237,8 +326,24 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     th = c[C_THERMO]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
     v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
-    w_a = flow.mass_flow(c[C_VALVE_A], valve_a, p_a)                # (3.12)
-    w_b = flow.mass_flow(c[C_VALVE_B], valve_b, p_b)
+    spools = c[C_SPOOLS]
+    rate_a = rate_b = accel_a = accel_b = 0.0
+    if spools[SP_OMEGA] > 0.0:
+        # Spool dynamics (not in the paper): the spool follows the command, clamped to
+        # its stroke, through a first-order lag of bandwidth omega or, with a damping
+        # ratio zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x'.
+        omega_n, limit = spools[SP_OMEGA], spools[SP_LIMIT]
+        error_a = min(max(valve_a, -limit), limit) - x[SPOOL_A]
+        error_b = min(max(valve_b, -limit), limit) - x[SPOOL_B]
+        if spools[SP_DAMPING] > 0.0:
+            rate_a, rate_b = x[SPOOL_A_RATE], x[SPOOL_B_RATE]
+            damping = 2.0 * spools[SP_DAMPING] * omega_n
+            accel_a = omega_n * omega_n * error_a - damping * rate_a
+            accel_b = omega_n * omega_n * error_b - damping * rate_b
+        else:
+            rate_a, rate_b = omega_n * error_a, omega_n * error_b
+    valve_a, valve_b = spool_positions_k(c, x, valve_a, valve_b)
+    w_a, w_b = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
     if stuck:
         dphi = 0.0
         domega = 0.0
@@ -248,10 +353,32 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
         # (3.18) solved for the acceleration, which is (3.21) with friction and load.
         domega = (applied - friction.sliding_torque(c[C_FRICTION], omega, direction)) \
             * th[TH_INV_INERTIA]
+    # Leakage (not in the paper): laminar, w = conductance * pressure difference, from A
+    # to B past the vanes and side plates and from each chamber to the exhaust.
+    chambers = c[C_CHAMBERS]
+    leak_ab = chambers[CH_INTERNAL_LEAKAGE] * (p_a - p_b)
+    leak_a = chambers[CH_EXTERNAL_LEAKAGE] * (p_a - chambers[CH_EXHAUST])
+    leak_b = chambers[CH_EXTERNAL_LEAKAGE] * (p_b - chambers[CH_EXHAUST])
+    into_a = w_a - leak_ab - leak_a
+    into_b = w_b + leak_ab - leak_b
     dva_dt = slope * dphi
     k, krt = th[TH_K], th[TH_KRT]        # from the energy balance (3.15), corrected above
-    dp_a = (krt * w_a - k * p_a * dva_dt) / v_a          # (3.16)
-    dp_b = (krt * w_b + k * p_b * dva_dt) / v_b          # (3.17), dV_b = -dV_a (3.8)
+    if th[TH_ENERGY] != 0.0:
+        # The energy balance of each chamber with the enthalpy of every flow at its
+        # upstream temperature and wall heat transfer (docs/model.md, "Gas
+        # temperature"): dU/dt = c_p sum(T w) + Q - P dV/dt with U = P V / (k - 1).
+        t_a, t_b = chamber_temperatures_k(c, x, v_a, v_b)
+        t_s, t_w = th[TH_SUPPLY_TEMPERATURE], th[TH_WALL_TEMPERATURE]
+        enthalpy_a = (_enthalpy_flow(w_a, t_a, t_s) - _enthalpy_flow(leak_ab, t_b, t_a)
+                      - _enthalpy_flow(leak_a, t_s, t_a))
+        enthalpy_b = (_enthalpy_flow(w_b, t_b, t_s) + _enthalpy_flow(leak_ab, t_b, t_a)
+                      - _enthalpy_flow(leak_b, t_s, t_b))
+        kr, heat = k * th[TH_GAS_CONSTANT], th[TH_HEAT_TRANSFER] * (k - 1.0)
+        dp_a = (kr * enthalpy_a + heat * (t_w - t_a) - k * p_a * dva_dt) / v_a
+        dp_b = (kr * enthalpy_b + heat * (t_w - t_b) + k * p_b * dva_dt) / v_b
+    else:
+        dp_a = (krt * into_a - k * p_a * dva_dt) / v_a   # (3.16)
+        dp_b = (krt * into_b + k * p_b * dva_dt) / v_b   # (3.17), dV_b = -dV_a (3.8)
     supplied = 0.0
     exhausted = 0.0
     if valve_a > 0.0:
@@ -262,7 +389,9 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
         supplied += w_b
     elif valve_b < 0.0:
         exhausted -= w_b
-    return (dphi, domega, dp_a, dp_b, w_a, w_b, supplied, exhausted)
+    # External leakage ends in the exhaust too (negative if a chamber is below it).
+    return (dphi, domega, dp_a, dp_b, into_a, into_b, supplied, exhausted + leak_a + leak_b,
+            rate_a, accel_a, rate_b, accel_b)
 
 
 @kernel
@@ -288,15 +417,25 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
         m_a, m_b = m_a + moved, m_b - moved
         if conservative:
             p_a = (p_a * v_a0 + p_b * cell) / v_a1
-    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED])
+    return (phi, x[OMEGA], p_a, p_b, m_a, m_b, x[M_SUPPLIED], x[M_EXHAUSTED], x[SPOOL_A],
+            x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE])
 
 
 @kernel
 def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
                          valve_b: float) -> float:
-    """Return k R T_s |dw/dP| / V, the larger pressure eigenvalue magnitude, in 1/s."""
-    return c[C_THERMO][TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
-                                     flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+    """Return the fastest rate of the chamber gas in 1/s.
+
+    k R T_s |dw/dP| / V of the valve flow, and in the energy model the wall heat
+    exchange's h A (k - 1) / (m R) too (the temperature relaxes at that rate).
+    """
+    th = c[C_THERMO]
+    rate = th[TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
+                            flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+    if th[TH_ENERGY] != 0.0:
+        heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / th[TH_GAS_CONSTANT]
+        rate = max(rate, heat / x[M_A], heat / x[M_B])
+    return rate
 
 
 @kernel
@@ -345,7 +484,8 @@ def apply_event_k(c: Constants, kind: int, x: Vector, sector: int, a_drives: boo
         new_sector = sector + 1 if kind == PASSAGE_UP else sector - 1
         return volume_jump_k(c, x, sector, a_drives, new_sector, a_drives), new_sector, False
     if kind == ZERO_SPEED:
-        x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED])
+        x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED],
+             x[SPOOL_A], x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE])
         return x, sector, stuck_k(c, x, sector, a_drives, load)
     return x, sector, False
 
@@ -358,8 +498,11 @@ def apply_command_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck:
 
     A change of driving chamber changes the volume functions at fixed phi (the isolated
     cells change owner); it is applied as a volume jump. Stiction is re-evaluated for
-    the new drive and load torque.
+    the new drive and load torque. Ideal valves (no spool dynamics) take the command at
+    once: their spool states jump to it.
     """
+    if c[C_SPOOLS][SP_OMEGA] == 0.0:
+        x = x[:SPOOL_A] + (valve_a, 0.0, valve_b, 0.0)
     new_a_drives = driving_chamber_k(valve_a, valve_b, a_drives)
     if new_a_drives != a_drives:
         new_sector = chamber_sector_k(c, x[PHI], new_a_drives)
@@ -390,19 +533,27 @@ class AirMotorModel:
         #: ``has_sectors`` says whether vane passages exist.
         self.chambers = (self.geometry if params.volume_model == 'exact'
                          else FourierChambers(params))
-        self.valve_a = Valve(params, params.port_width_a)
-        self.valve_b = Valve(params, params.port_width_b)
+        self.valve_a = Valve(params, 'a')
+        self.valve_b = Valve(params, 'b')
         self.conservative = params.vane_transition == 'conservative'
         self._rt = params.gas_constant * params.supply_temperature
         series = self.chambers.has_sectors is False
         thermo = (params.heat_capacity_ratio, params.heat_capacity_ratio * self._rt,
                   1.0 / params.inertia, 1.0 if self.conservative else 0.0,
-                  1.0 if series else 0.0, float(params.vanes))
+                  1.0 if series else 0.0, float(params.vanes),
+                  1.0 if params.thermal_model == 'energy' else 0.0, params.gas_constant,
+                  params.supply_temperature, params.heat_transfer,
+                  params.wall_temperature or params.supply_temperature)
         coefficients = self.chambers.coefficients if series else _NO_SERIES
-        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SERIES.
+        chambers = (params.internal_leakage, params.external_leakage, params.dead_volume_a,
+                    params.dead_volume_b, params.exhaust_pressure)
+        spools = (2.0 * math.pi * params.valve_bandwidth, params.valve_damping,
+                  params.max_spool_displacement)
+        #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SPOOLS.
         self.constants: Constants = (self.geometry.constants, self.valve_a.constants,
                                      self.valve_b.constants,
-                                     friction.friction_constants(params), thermo, coefficients)
+                                     friction.friction_constants(params), thermo, coefficients,
+                                     chambers, spools)
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
@@ -421,10 +572,10 @@ class AirMotorModel:
         p = self.params
         a_drives = True
         sector = self.chambers.sector_of(p.initial_angle, a_drives)
-        v_a, v_b, _ = self.chambers.volumes(p.initial_angle, sector, a_drives)
+        v_a, v_b, _ = chamber_volumes_k(self.constants, p.initial_angle, sector, a_drives)
         p_a, p_b = p.start_pressure_a, p.start_pressure_b
         x = (p.initial_angle, p.initial_velocity, p_a, p_b,
-             p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0)
+             p_a * v_a / self._rt, p_b * v_b / self._rt, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         mode = Mode(sector, a_drives, stuck=False)
         return MotorState(t, x, self.settle_mode(x, mode, ValveCommand()))
 
@@ -494,11 +645,16 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = self.chambers.volumes(x[PHI], mode.sector, mode.a_drives)
-        return MotorOutputs(
-            v_a=v_a, v_b=v_b, dva_dphi=slope, torque=(x[P_A] - x[P_B]) * slope,
-            mdot_a=self.valve_a.mass_flow(command.valve_a, x[P_A]),
-            mdot_b=self.valve_b.mass_flow(command.valve_b, x[P_B]))
+        v_a, v_b, slope = chamber_volumes_k(self.constants, x[PHI], mode.sector,
+                                            mode.a_drives)
+        spool_a, spool_b = spool_positions_k(self.constants, x, command.valve_a,
+                                             command.valve_b)
+        mdot_a, mdot_b = valve_flows_k(self.constants, x, v_a, v_b, spool_a, spool_b)
+        t_a, t_b = chamber_temperatures_k(self.constants, x, v_a, v_b)
+        return MotorOutputs(v_a=v_a, v_b=v_b, dva_dphi=slope,
+                            torque=(x[P_A] - x[P_B]) * slope, mdot_a=mdot_a, mdot_b=mdot_b,
+                            temperature_a=t_a, temperature_b=t_b, spool_a=spool_a,
+                            spool_b=spool_b)
 
     def volume_jump(self, x: Vector, old: Mode, new: Mode) -> Vector:
         """Apply the jump of V_a, V_b when the volumes change from ``old`` to ``new``.

@@ -47,7 +47,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
@@ -57,7 +57,9 @@ from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
+    CHAMBER_A_TEMPERATURE,
     CHAMBER_B_PRESSURE,
+    CHAMBER_B_TEMPERATURE,
     CLOCK,
     DIAGNOSTICS,
     JOINT_STATES,
@@ -164,6 +166,11 @@ class MotorNode(Node):
         self._joint_states = self._create_output(JointState, JOINT_STATES, QOS)
         self._pressure_a = self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS)
         self._pressure_b = self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        # thermal_model is read-only: the temperature topics exist for the node's life.
+        self._temperatures = (
+            (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
+             self._create_output(Temperature, CHAMBER_B_TEMPERATURE, QOS))
+            if self._params.thermal_model == 'energy' else None)
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
@@ -364,6 +371,11 @@ class MotorNode(Node):
                                                variance=0.0))
         self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
                                                variance=0.0))
+        if self._temperatures is not None:
+            for publisher, value in zip(self._temperatures,
+                                        (sample.temperature_a, sample.temperature_b)):
+                publisher.publish(Temperature(header=header, temperature=value - 273.15,
+                                              variance=0.0))
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
