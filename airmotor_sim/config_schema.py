@@ -61,7 +61,6 @@ class ParamSpec:
     high_open: bool = False
     choices: tuple[str, ...] = ()
     read_only: bool = False
-    optional: bool = False
 
     def rule(self) -> str:
         """Return the rule of this parameter in words, for error messages."""
@@ -97,8 +96,6 @@ class ParamSpec:
         ParameterError
             If the value has the wrong type or is out of range.
         """
-        if value is None and self.optional:
-            return None
         if self.kind is str:
             if (not isinstance(value, str) or not value
                     or (self.choices and value not in self.choices)):

@@ -2,7 +2,7 @@
 # Parameters of the air motor model (airmotor_sim). SI units, absolute pressures.
 # Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE
 #      python -m airmotor_sim simulate --params THIS_FILE ...
-# initial_pressure_a / initial_pressure_b default to exhaust_pressure when absent.
+# initial_pressure_a / initial_pressure_b: 0 (the default) = start at exhaust_pressure.
 /**:
   ros__parameters:
     vanes: 4  # number of vanes N
@@ -31,6 +31,8 @@
     fourier_harmonics: 10  # number of harmonics kept in the series when volume_model is 'fourier'
     initial_angle: 0.0  # rotor angle phi at start and after reset [rad]
     initial_velocity: 0.0  # rotor speed at start and after reset [rad/s]
+    initial_pressure_a: 0.0  # absolute chamber A pressure at start and after reset; 0 = exhaust_pressure [Pa]
+    initial_pressure_b: 0.0  # absolute chamber B pressure at start and after reset; 0 = exhaust_pressure [Pa]
     # motor_node's own parameters (the offline simulator ignores them):
     physics_rate: 1000.0  # rate of the physics loop; each tick integrates the elapsed node-clock time [Hz]
     publish_rate: 100.0  # rate of joint_states and chamber pressures, at most physics_rate [Hz]

@@ -3,6 +3,8 @@ checks its values with the same rules."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from airmotor_sim.config_schema import ConfigTable, ParameterError, ParamSpec, specs_table
@@ -63,3 +65,16 @@ def test_the_controller_gains_are_the_pid_defaults_and_validated_once() -> None:
         config.kp, config.ki, config.kd, config.output_limit)
     assert gains.sample_time == pytest.approx(1.0 / config.control_rate)
     assert gains == PIDGains().validated()
+
+
+@pytest.mark.parametrize('table', [MotorParams, NodeConfig, ControllerConfig])
+def test_every_numeric_ros_parameter_has_a_finite_range_holding_its_default(
+        table: type[ConfigTable]) -> None:
+    # The ROS descriptors publish these bounds: a GUI slider cannot span infinity.
+    defaults = table().as_dict()
+    for name, spec in table.SPECS.items():
+        if spec.kind in (int, float):
+            assert spec.low is not None and spec.high is not None, name
+            assert math.isfinite(spec.low) and math.isfinite(spec.high), name
+            assert spec.check(defaults[name]) == defaults[name], name
+        assert defaults[name] is not None, name          # every parameter has a value

@@ -182,11 +182,11 @@ def test_invalid_parameter_at_construction_raises_parameter_error(ros_context) -
         MotorNode(context=ros_context, cli_args=['--ros-args', '-p', 'vanes:=2'])
 
 
-def test_optional_initial_pressures_are_declared_unset_and_take_integers(ros_context) -> None:
+def test_initial_pressures_default_to_zero_for_exhaust_and_take_integers(ros_context) -> None:
     node = MotorNode(context=ros_context,
                      cli_args=['--ros-args', '-p', 'initial_pressure_b:=250000'])
     try:
-        assert node.get_parameter_or('initial_pressure_a').value is None
+        assert node.get_parameter('initial_pressure_a').value == 0.0      # set: 0 = exhaust
         assert node.describe_parameter('initial_pressure_a').type == Parameter.Type.DOUBLE.value
         assert node.get_parameter('initial_pressure_b').value == 250000.0   # int accepted
         assert node.runtime.state.p_a == 101325.0 and node.runtime.state.p_b == 250000.0

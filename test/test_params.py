@@ -120,3 +120,18 @@ def test_a_bool_spec_takes_true_or_false_only() -> None:
     for bad in (1, 0, 'true', None):
         with pytest.raises(ParameterError, match=r"parameter 'flag' = .*: must be true or false"):
             spec.check(bad)
+
+
+def test_zero_initial_pressure_is_the_exhaust_pressure_bit_for_bit() -> None:
+    from airmotor_sim.physics.model import AirMotorModel
+    default = MotorParams().validated()
+    assert (default.initial_pressure_a, default.initial_pressure_b) == (0.0, 0.0)
+    explicit = default.replace(initial_pressure_a=default.exhaust_pressure,
+                               initial_pressure_b=default.exhaust_pressure)
+    assert AirMotorModel(default).initial_state().x == AirMotorModel(explicit).initial_state().x
+    lower = default.replace(exhaust_pressure=90000.0)
+    assert AirMotorModel(lower).initial_state().p_a == 90000.0       # follows the exhaust
+    assert default.replace(initial_pressure_b=2e5).start_pressure_b == 2e5
+    with pytest.raises(ParameterError, match="'initial_pressure_a' = -1.0: must be a finite "
+                                             'number >= 0 and <= 1e'):
+        default.replace(initial_pressure_a=-1.0)

@@ -275,7 +275,7 @@ def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
     assert kp.description.endswith('[m/(rad/s)]')
     assert kp.additional_constraints == 'must be a finite number >= 0'
     assert (kp.floating_point_range[0].from_value, kp.floating_point_range[0].to_value) == \
-        (0.0, math.inf)
+        (0.0, 1e-3)
     assert (rate.floating_point_range[0].from_value,
             rate.floating_point_range[0].to_value) == (1.0, 2000.0)
     assert joint.type == Parameter.Type.STRING.value and not joint.floating_point_range

@@ -13,24 +13,31 @@ This is the core of the ``speed_controller`` node and of the offline closed loop
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar, Mapping
 
 from airmotor_sim.config_schema import ConfigTable, ParamSpec, specs_table
 from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
+#: Upper bounds of the PID settings for this motor (u in m, speed in rad/s): the generic
+#: PID's specs with a finite range, as every floating-point ROS parameter has, far above
+#: the tuned values (kp 8e-6, ki 5e-4, kd 1e-7, T_f 0.01 s).
+_GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
+
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
 CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
-    *(PID_SPECS[name] for name in ('kp', 'ki', 'kd', 'derivative_filter_time')),
+    *(replace(PID_SPECS[name], high=high) for name, high in _GAIN_LIMITS.items()),
     ParamSpec('output_limit', float, 'm',
               'largest valve opening |u| the controller commands (+-output_limit)',
               low=0.0, high=0.05, low_open=True),
     ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
               low=1.0, high=2000.0),
-    ParamSpec('setpoint', float, 'rad/s', 'speed setpoint until one arrives on speed_setpoint'),
+    ParamSpec('setpoint', float, 'rad/s',
+              'speed setpoint in force: set it here, or publish it on speed_setpoint (the '
+              'parameter follows)', low=-1e4, high=1e4),
     ParamSpec('feedback_timeout', float, 's',
               'with no joint_states for this long the valves close and the integral is held',
-              low=0.0, low_open=True),
+              low=0.0, high=60.0, low_open=True),
     ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
     ParamSpec('lockstep', bool, '',
               "compute one command per new joint_states stamp, at once, instead of on the "

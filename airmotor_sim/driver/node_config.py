@@ -16,8 +16,8 @@ Rules:
   is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
   tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
   vane passage at full speed.
-- ``command_timeout`` >= 0 s, 0 disables the watchdog (on the node's clock: simulated
-  seconds with ``publish_clock``).
+- ``command_timeout`` in [0, 3600] s, 0 disables the watchdog (on the node's clock:
+  simulated seconds with ``publish_clock``); the node warns at start-up when it is off.
 - ``publish_clock`` (read-only): the node keeps its own simulated clock, publishes it
   on ``/clock`` at every tick and stamps everything with it; see ``docs/sim_time.md``.
 - ``real_time_factor`` in [0, 1000], 0 = as fast as possible. Anything but 1 needs
@@ -25,7 +25,7 @@ Rules:
   then run ahead of or behind.
 - ``lockstep`` (read-only) needs ``publish_clock``: simulated time waits for the
   controller, so it cannot be the wall clock.
-- ``lockstep_timeout`` > 0 s of wall time.
+- ``lockstep_timeout`` in (0, 3600] s of wall time.
 - ``physics_priority`` (read-only) in [0, 99]: 0 leaves the physics thread on normal
   scheduling; 1 to 99 asks for SCHED_FIFO at that priority, as ros2_control's
   ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
@@ -45,6 +45,9 @@ from airmotor_sim.config_schema import (
     specs_table,
 )
 
+#: Upper bound of the timeouts in s (every floating-point parameter has a finite range).
+MAX_TIMEOUT = 3600.0
+
 #: Specification of every parameter of motor_node that is not a model parameter.
 NODE_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('physics_rate', float, 'Hz',
@@ -57,7 +60,7 @@ NODE_SPECS: dict[str, ParamSpec] = specs_table(
               low=0.0, high=1e-3, low_open=True),
     ParamSpec('command_timeout', float, 's',
               'both valves close when no valve command came for this long (0 disables)',
-              low=0.0),
+              low=0.0, high=MAX_TIMEOUT),
     ParamSpec('joint_name', str, '', 'name of the rotor joint in joint_states',
               read_only=True),
     ParamSpec('publish_clock', bool, '',
@@ -71,7 +74,7 @@ NODE_SPECS: dict[str, ParamSpec] = specs_table(
               'the last joint_states (needs publish_clock)', read_only=True),
     ParamSpec('lockstep_timeout', float, 's',
               'wall time to wait for the answer in lockstep before carrying on with the last '
-              'command', low=0.0, low_open=True),
+              'command', low=0.0, high=MAX_TIMEOUT, low_open=True),
     ParamSpec('physics_priority', int, '',
               'SCHED_FIFO priority of the physics thread, 1-99 (0: normal scheduling)',
               low=0, high=99, read_only=True),

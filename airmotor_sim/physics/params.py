@@ -4,6 +4,14 @@ The same names are used by the YAML files in ``config/``, the ROS parameters of
 ``motor_node`` and the ``--set NAME=VALUE`` options of the command line. Defaults are
 the values of Section IV of Luo, Wang et al. (WCE 2008). All values are SI (REP 103):
 lengths in m, angles in rad, pressures absolute in Pa, temperatures in K.
+
+Every floating-point parameter has a finite range, so that the ROS descriptors publish
+finite bounds (a GUI slider cannot span infinity). The bounds are generous limits of
+what a vane air motor can be, not the paper's values: up to 1 m of bore, 100 bar
+(1e7 Pa) of absolute pressure, 1000 K, 100 kg m^2 of inertia, 1e4 rad/s.
+Every parameter has a value, so that a client that gets all parameters in one request
+(``ros2 param dump``, rqt_reconfigure) gets them all: ``initial_pressure_a`` and
+``initial_pressure_b`` use 0 for "the exhaust pressure" (:data:`EXHAUST`).
 """
 
 from __future__ import annotations
@@ -24,51 +32,60 @@ from airmotor_sim.physics.geometry import ChamberGeometry
 VANE_TRANSITIONS = ('paper', 'conservative')
 VOLUME_MODELS = ('exact', 'fourier')
 
+#: ``initial_pressure_a``/``initial_pressure_b`` value meaning "start at exhaust_pressure".
+EXHAUST = 0.0
+#: Upper bounds shared by several parameters (see the module docstring).
+MAX_LENGTH = 1.0                # m
+MAX_PRESSURE = 1e7              # Pa, absolute
+MAX_SPEED = 1e4                 # rad/s
+MAX_ANGLE = 1e4                 # rad (unwrapped)
+
 
 #: Specification of every model parameter, by name, in declaration order.
 PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('vanes', int, '1', 'number of vanes N', low=3, high=256, read_only=True),
     ParamSpec('body_radius', float, 'm', 'radius B of the motor body (stator bore)',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_LENGTH, low_open=True),
     ParamSpec('eccentricity', float, 'm', 'eccentricity e between rotor and body centres',
-              low=0.0, low_open=True),
-    ParamSpec('rotor_radius', float, 'm', 'rotor radius r', low=0.0, low_open=True),
+              low=0.0, high=MAX_LENGTH, low_open=True),
+    ParamSpec('rotor_radius', float, 'm', 'rotor radius r', low=0.0, high=MAX_LENGTH,
+              low_open=True),
     ParamSpec('vane_length', float, 'm', 'active vane length L along the axis',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_LENGTH, low_open=True),
     ParamSpec('sealing_angle', float, 'rad', 'sealing angle alpha of the isolating region',
               low=0.0, high=math.pi / 2, low_open=True, high_open=True),
     ParamSpec('inertia', float, 'kg m^2', 'rotor and load inertia J',
-              low=0.0, low_open=True),
+              low=0.0, high=100.0, low_open=True),
     ParamSpec('stiction_torque', float, 'N m', 'stiction torque M_c (breakaway level)',
-              low=0.0),
+              low=0.0, high=1000.0),
     ParamSpec('coulomb_ratio', float, '1',
               'sliding (Coulomb) friction as a fraction of M_c, the paper\'s partial_c',
               low=0.0, high=1.0),
     ParamSpec('viscous_friction', float, 'N m s/rad', 'viscous friction coefficient M_f',
-              low=0.0),
+              low=0.0, high=100.0),
     ParamSpec('supply_pressure', float, 'Pa', 'absolute supply pressure P_s',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_PRESSURE, low_open=True),
     ParamSpec('exhaust_pressure', float, 'Pa', 'absolute exhaust pressure P_e',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_PRESSURE, low_open=True),
     ParamSpec('supply_temperature', float, 'K', 'supply temperature T_s',
-              low=0.0, low_open=True),
+              low=0.0, high=1000.0, low_open=True),
     ParamSpec('heat_capacity_ratio', float, '1', 'ratio of specific heats k',
               low=1.0, high=2.0, low_open=True),
-    ParamSpec('gas_constant', float, 'J/(kg K)', 'specific gas constant R',
-              low=0.0, low_open=True),
+    ParamSpec('gas_constant', float, 'J/(kg K)', 'specific gas constant R (hydrogen: 4124)',
+              low=0.0, high=10000.0, low_open=True),
     ParamSpec('discharge_coefficient', float, '1', 'valve discharge coefficient C_d',
               low=0.0, high=1.0, low_open=True),
     ParamSpec('flow_constant', float, 's K^0.5/m', 'orifice flow constant C_0',
-              low=0.0, low_open=True),
+              low=0.0, high=1.0, low_open=True),
     ParamSpec('critical_pressure_ratio', float, '1', 'critical pressure ratio C_r',
               low=0.0, high=1.0, low_open=True, high_open=True),
     ParamSpec('port_width_a', float, 'm', 'effective port width A_a of valve A',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_LENGTH, low_open=True),
     ParamSpec('port_width_b', float, 'm', 'effective port width A_b of valve B',
-              low=0.0, low_open=True),
+              low=0.0, high=MAX_LENGTH, low_open=True),
     ParamSpec('max_spool_displacement', float, 'm',
               'largest |X| of a valve spool; commands beyond it are clamped',
-              low=0.0, low_open=True),
+              low=0.0, high=0.1, low_open=True),
     ParamSpec('vane_transition', str, '',
               "pressures at a vane passage: 'paper' keeps both continuous (the paper), "
               "'conservative' moves the passing cell's gas and conserves mass and energy",
@@ -80,14 +97,16 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('fourier_harmonics', int, '1',
               "number of harmonics kept in the series when volume_model is 'fourier'",
               low=1, high=1000),
-    ParamSpec('initial_angle', float, 'rad', 'rotor angle phi at start and after reset'),
-    ParamSpec('initial_velocity', float, 'rad/s', 'rotor speed at start and after reset'),
+    ParamSpec('initial_angle', float, 'rad', 'rotor angle phi at start and after reset',
+              low=-MAX_ANGLE, high=MAX_ANGLE),
+    ParamSpec('initial_velocity', float, 'rad/s', 'rotor speed at start and after reset',
+              low=-MAX_SPEED, high=MAX_SPEED),
     ParamSpec('initial_pressure_a', float, 'Pa',
-              'chamber A pressure at start (default: exhaust_pressure)',
-              low=0.0, low_open=True, optional=True),
+              'absolute chamber A pressure at start and after reset; 0 = exhaust_pressure',
+              low=0.0, high=MAX_PRESSURE),
     ParamSpec('initial_pressure_b', float, 'Pa',
-              'chamber B pressure at start (default: exhaust_pressure)',
-              low=0.0, low_open=True, optional=True),
+              'absolute chamber B pressure at start and after reset; 0 = exhaust_pressure',
+              low=0.0, high=MAX_PRESSURE),
 )
 
 
@@ -127,20 +146,20 @@ class MotorParams(ConfigTable):
     fourier_harmonics: int = 10
     initial_angle: float = 0.0
     initial_velocity: float = 0.0
-    initial_pressure_a: float | None = None
-    initial_pressure_b: float | None = None
+    initial_pressure_a: float = EXHAUST
+    initial_pressure_b: float = EXHAUST
 
     @property
     def start_pressure_a(self) -> float:
-        """Chamber A pressure at start in Pa (``initial_pressure_a`` or exhaust)."""
-        if self.initial_pressure_a is None:
+        """Chamber A pressure at start in Pa (``initial_pressure_a``, 0: exhaust)."""
+        if self.initial_pressure_a == EXHAUST:
             return self.exhaust_pressure
         return self.initial_pressure_a
 
     @property
     def start_pressure_b(self) -> float:
-        """Chamber B pressure at start in Pa (``initial_pressure_b`` or exhaust)."""
-        if self.initial_pressure_b is None:
+        """Chamber B pressure at start in Pa (``initial_pressure_b``, 0: exhaust)."""
+        if self.initial_pressure_b == EXHAUST:
             return self.exhaust_pressure
         return self.initial_pressure_b
 

@@ -62,13 +62,13 @@ from airmotor_sim.interfaces import (
     RESET_SERVICE,
 )
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
-from airmotor_sim.ros.support import declare_from_spec, run_node
+from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = 'air_motor'
 
 #: Every parameter the node declares: the model's, then its own.
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
-#: Default value of every declared parameter (None: optional, declared unset).
+#: Default value of every declared parameter (every parameter has one).
 ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
 
 #: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
@@ -127,6 +127,7 @@ class MotorNode(Node):
         except ParameterError:
             self.destroy_node()
             raise
+        accept_exponent_doubles(self, ALL_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 

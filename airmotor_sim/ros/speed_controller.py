@@ -53,7 +53,7 @@ from airmotor_sim.interfaces import (
     VALVE_A_COMMAND,
     VALVE_B_COMMAND,
 )
-from airmotor_sim.ros.support import declare_from_spec, run_node
+from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = 'speed_controller'
 
@@ -95,6 +95,7 @@ class SpeedController(Node):
             self.destroy_node()
             raise
         self._loop = SpeedLoop(config)
+        accept_exponent_doubles(self, CONTROLLER_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 

@@ -4,6 +4,8 @@
   ROS parameter descriptor (description with unit, rule, range);
 - :func:`declare_from_spec` declares a parameter so that a bad value from the command
   line or a params file gives the spec's message, naming parameter, value and rule;
+- :func:`accept_exponent_doubles` lets ``ros2 param load`` and ``ros2 param set`` give a
+  double in exponent notation (``1e-07``), which they send as a string;
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
   exit code 0 and a bad parameter into one error line and exit code 2;
@@ -17,10 +19,11 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import signal
 import sys
 from contextlib import contextmanager
-from typing import Any, Callable, Collection, Iterator, Sequence
+from typing import Any, Callable, Collection, Iterator, Mapping, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -89,7 +92,7 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
     spec : ParamSpec
         The parameter's spec.
     default : Any
-        Its default value (None: declared with its type and no value).
+        Its default value.
 
     Returns
     -------
@@ -101,10 +104,8 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
     ParameterError
         If the given value breaks the spec's rule.
     """
-    value_or_type = _ROS_TYPES[spec.kind] if default is None else default
     try:
-        return node.declare_parameter(spec.name, value_or_type,
-                                      parameter_descriptor(spec)).value
+        return node.declare_parameter(spec.name, default, parameter_descriptor(spec)).value
     except (InvalidParameterTypeException, InvalidParameterValueException):
         pass
     given = node.declare_parameter(spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
@@ -112,6 +113,35 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
     checked = spec.check(given)
     return node.declare_parameter(spec.name, checked, parameter_descriptor(spec),
                                   ignore_override=True).value
+
+
+#: A number in exponent notation without a decimal point or with it (``1e-07``, ``5.0E+6``).
+_EXPONENT_NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+')
+
+
+def accept_exponent_doubles(node: Node, specs: Mapping[str, ParamSpec]) -> None:
+    """Take a string in exponent notation for a double parameter as that double.
+
+    ``ros2 param load`` and ``ros2 param set`` guess a value's type with PyYAML, which
+    follows YAML 1.1 and reads ``1e-07`` as a string (ros2/rclpy#1672, ros2/ros2cli#834):
+    the dump of ``kd: 1.0e-07`` would not load back, and ``ros2 param set ... kd 1e-07``
+    would be refused for its type. A pre-set callback (run before the type check)
+    turns such a string into the double it spells, for the double parameters of
+    ``specs`` only; any other string is left to be refused as usual.
+
+    Parameters
+    ----------
+    node : Node
+        The node whose parameters are set.
+    specs : Mapping[str, ParamSpec]
+        Its parameters' specs.
+    """
+    def convert(parameters: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if (p.type_ == Parameter.Type.STRING and p.name in specs
+                    and specs[p.name].kind is float and _EXPONENT_NUMBER.fullmatch(p.value))
+                else p for p in parameters]
+    node.add_pre_set_parameters_callback(convert)
 
 
 def params_files(argv: Sequence[str]) -> list[str]:
