@@ -167,7 +167,7 @@ def test_parameters_are_validated_and_gains_change_at_run_time(rig) -> None:
                                ('output_limit', 0.0, "'output_limit' = 0.0: must be"),
                                ('control_rate', 0.5, 'control_rate out of range'),
                                ('feedback_timeout', math.nan, 'feedback_timeout out of range'),
-                               ('setpoint', math.inf, "'setpoint' = inf: must be"),
+                               ('setpoint', math.inf, 'setpoint out of range'),
                                ('joint_name', '', "'joint_name' = '': must be")]:
         result, = _set(executor, node, **{name: value})
         assert not result.successful
@@ -181,6 +181,17 @@ def test_parameters_are_validated_and_gains_change_at_run_time(rig) -> None:
     t0 = time.monotonic()
     spin_until(executor, lambda: time.monotonic() - t0 > 1.0, 5.0, '1 s')
     assert 50.0 < (len(motor.valve_a) - mark) / (time.monotonic() - t0) < 130.0
+
+
+def test_a_double_in_exponent_notation_sent_as_a_string_is_taken_as_that_double(rig) -> None:
+    # As `ros2 param set /speed_controller kd 1e-07` and `ros2 param load` send it.
+    executor, controller, motor = rig
+    accepted, refused = _set(executor, motor.node, kd='1e-07', ki='5e-4x')
+    assert accepted.successful, accepted.reason
+    assert controller.get_parameter('kd').type_ == Parameter.Type.DOUBLE
+    assert controller.loop.config.kd == 1e-07
+    assert not refused.successful and 'type' in refused.reason
+    assert controller.loop.config.ki == ControllerConfig().ki
 
 
 def test_reset_service_clears_the_integral(rig) -> None:
@@ -273,7 +284,7 @@ def test_parameters_are_declared_with_unit_rule_and_range(rig) -> None:
     _, controller, _ = rig
     kp, rate, joint = controller.describe_parameters(['kp', 'control_rate', 'joint_name'])
     assert kp.description.endswith('[m/(rad/s)]')
-    assert kp.additional_constraints == 'must be a finite number >= 0'
+    assert kp.additional_constraints == 'must be a finite number >= 0 and <= 0.001'
     assert (kp.floating_point_range[0].from_value, kp.floating_point_range[0].to_value) == \
         (0.0, 1e-3)
     assert (rate.floating_point_range[0].from_value,
