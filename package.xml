@@ -12,6 +12,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
@@ -25,11 +26,15 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- ros2 launch, which runs launch/airmotor.launch.py -->
+  <exec_depend>ros2launch</exec_depend>
   <!-- rosbags (pure-Python rosbag2 reader/writer) has no rosdep key:
        install it with pip (pinned in requirements.txt; see README.md).
        numba (optional, the compiled fast path) likewise. -->
 
   <test_depend>python3-pytest</test_depend>
+  <!-- pytest.ini sets a per-test timeout -->
+  <test_depend>python3-pytest-timeout</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
