@@ -109,7 +109,8 @@ def test_writer_output_reads_back_with_metadata(tmp_path: Path) -> None:
         bag.write('/x', 2000, _float64(0))
     bag.close()  # a second close does nothing
 
-    assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == ['b.mcap', 'metadata.yaml']
+    # As rosbag2 names them: <bag>_0.mcap for the first file.
+    assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == ['b_0.mcap', 'metadata.yaml']
     with Reader(tmp_path / 'b') as reader:
         read = [(c.topic, t, TYPESTORE.deserialize_cdr(raw, c.msgtype).data)
                 for c, t, raw in reader.messages()]
@@ -120,6 +121,12 @@ def test_writer_output_reads_back_with_metadata(tmp_path: Path) -> None:
     info = info['rosbag2_bagfile_information']
     assert info['version'] == BAG_VERSION == 8
     assert info['storage_identifier'] == 'mcap' and info['message_count'] == 6
+    assert info['ros_distro'] == 'jazzy'
+    assert info['relative_file_paths'] == ['b_0.mcap']
+    assert [f['path'] for f in info['files']] == ['b_0.mcap']
+    # The rosbag2 metadata record at the end of the MCAP file says the same.
+    embedded = (tmp_path / 'b' / 'b_0.mcap').read_bytes()
+    assert b'ros_distro: jazzy' in embedded and b'ros_distro: rosbags' not in embedded
     assert info['starting_time']['nanoseconds_since_epoch'] == 1000
     assert info['duration']['nanoseconds'] == 40
     x = info['topics_with_message_count'][0]
@@ -184,6 +191,8 @@ def test_recover_reads_what_was_flushed_before_the_writer_died(tmp_path: Path) -
     assert [r for r in rows if r[0] == '/a'] == [('/a', 1000 + i, float(i)) for i in range(15)]
     assert [r for r in rows if r[0] == '/b'] == [('/b', 1000 + i, -float(i))
                                                  for i in range(10, 15)]
+    assert sorted(p.name for p in (tmp_path / 'recovered').iterdir()) == [
+        'metadata.yaml', 'recovered_0.mcap']
     # A closed bag recovers whole (its summary records are skipped).
     assert recover(tmp_path / 'live', tmp_path / 'again') == {'/a': 16, '/b': 5}
 

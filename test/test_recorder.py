@@ -142,8 +142,8 @@ def test_default_topics_recorded_completely_until_sigint(tmp_path: Path, ros_con
 
     info = read_metadata(bag)
     assert info['version'] == 8 and info['storage_identifier'] == 'mcap'
-    assert info['relative_file_paths'] == ['run.mcap']
-    assert (bag / 'run.mcap').is_file()
+    assert info['relative_file_paths'] == ['run_0.mcap'] and info['ros_distro'] == 'jazzy'
+    assert (bag / 'run_0.mcap').is_file()
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in info['topics_with_message_count']}
     assert counts == {topic: len(entry['messages']) for topic, entry in topics.items()}

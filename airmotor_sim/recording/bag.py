@@ -13,6 +13,8 @@ import struct
 from pathlib import Path
 from typing import Callable, Iterator, NamedTuple, Sequence
 
+import yaml
+
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -22,8 +24,8 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import decompress, get_qos
+from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter, decompress, get_qos
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -33,6 +35,10 @@ from airmotor_sim.interfaces import TOPIC_TYPES
 #: topic's offered QoS profiles as a YAML string; version 9 (a YAML list) is newer than
 #: Jazzy and its reader would reject the list.
 BAG_VERSION = 8
+
+#: The ROS distribution of the messages and of the nodes that made them, for
+#: ``ros_distro`` of the metadata (rosbags writes its own name there).
+ROS_DISTRO = 'jazzy'
 
 #: History depth of the recorder's subscriptions: deep enough to hold a few seconds of
 #: every topic if writing falls behind on a loaded machine (depth does not affect QoS
@@ -187,6 +193,41 @@ def prepare_output(path: Path, overwrite: bool) -> None:
     shutil.rmtree(path)
 
 
+def _with_distro(metadata_text: str, section: str | None = None) -> str:
+    """Return rosbag2 metadata YAML with ``ros_distro`` set to :data:`ROS_DISTRO`."""
+    metadata = yaml.safe_load(metadata_text)
+    (metadata[section] if section else metadata)['ros_distro'] = ROS_DISTRO
+    return yaml.safe_dump(metadata, default_flow_style=False, sort_keys=False)
+
+
+class _JazzyMcapStorage(McapWriter):
+    """rosbags' MCAP storage writer with rosbag2's file name and distribution.
+
+    rosbag2 names the first (here the only) file of a bag ``<bag>_0.mcap``; rosbags
+    names it ``<bag>.mcap``. The file, just created in the new bag directory, is renamed
+    before anything refers to its name. The rosbag2 metadata record that ends the file
+    gets ``ros_distro: jazzy`` like ``metadata.yaml``.
+    """
+
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        super().__init__(path, compression)
+        self.path = self.path.rename(path / f'{path.name}_0.mcap')
+
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _with_distro(metadata).strip())
+
+
+class _JazzyWriter(Writer):
+    """rosbags' bag writer, writing what ROS 2 Jazzy's rosbag2 writes (see above)."""
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _JazzyMcapStorage}
+
+    def close(self) -> None:
+        super().close()
+        self.metapath.write_text(_with_distro(self.metapath.read_text(),
+                                              'rosbag2_bagfile_information'))
+
+
 class BagWriter:
     """A rosbag2 bag being written: MCAP storage, metadata version :data:`BAG_VERSION`.
 
@@ -200,7 +241,8 @@ class BagWriter:
     Parameters
     ----------
     path : str or Path
-        Bag directory to create; it holds ``<name>.mcap`` and ``metadata.yaml``.
+        Bag directory to create; it holds ``<name>_0.mcap`` and ``metadata.yaml``
+        (``ros_distro: jazzy``), as rosbag2 writes them.
     overwrite : bool
         Replace an existing bag at ``path`` (see :func:`prepare_output`).
     typestore : Typestore, optional
@@ -217,8 +259,8 @@ class BagWriter:
         self.path = Path(path)
         prepare_output(self.path, overwrite)
         self.typestore = typestore or get_typestore(Stores.ROS2_JAZZY)
-        self._writer: Writer | None = Writer(self.path, version=BAG_VERSION,
-                                             storage_plugin=StoragePlugin.MCAP)
+        self._writer: Writer | None = _JazzyWriter(self.path, version=BAG_VERSION,
+                                                   storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections: dict[str, Connection] = {}
         self._counts: dict[str, int] = {}
