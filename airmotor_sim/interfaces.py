@@ -23,6 +23,26 @@ CLOCK = '/clock'
 #: The private reset service of both nodes (std_srvs/srv/Trigger).
 RESET_SERVICE = '~/reset'
 
+#: motor_node's node name (``-r __node:=NAME`` renames it).
+MOTOR_NODE = 'air_motor'
+#: The task of motor_node's diagnostic status, named ``<node FQN>: <task>``.
+MOTOR_DIAGNOSTIC_TASK = 'simulated air motor'
+
+
+def fully_qualified_name(namespace: str, name: str) -> str:
+    """Return the fully qualified name of node ``name`` in ``namespace`` (``/left/air_motor``)."""
+    return '/' + '/'.join(part for part in (*namespace.split('/'), name) if part)
+
+
+def motor_status_name(node_fqn: str) -> str:
+    """Return the name of motor_node's diagnostic status for the node ``node_fqn``.
+
+    The fully qualified name tells motors in different namespaces apart in diagnostic
+    tools (``/left/air_motor: simulated air motor``); ``config/diagnostic_aggregator.yaml``
+    groups the statuses by it.
+    """
+    return f'{node_fqn}: {MOTOR_DIAGNOSTIC_TASK}'
+
 #: Every topic of motor_node and speed_controller with its message type: what the
 #: recorder records by default.
 TOPIC_TYPES: dict[str, str] = {

@@ -19,7 +19,7 @@ from std_msgs.msg import Float64
 
 from airmotor_sim.driver.runtime import MAX_CATCH_UP
 from airmotor_sim.harness.processes import installed_executable, stop_process_group
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.scenario import motor_status_beside, spin_until
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Deep queues on the probe's side, so a slow test loop does not drop 1 kHz samples.
@@ -120,13 +120,14 @@ class Probe:
         return float(np.diff(positions)[kept].sum() / np.diff(stamps)[kept].sum())
 
     def latest_diagnostics(self, condition: Callable, timeout: float, what: str):
-        """Spin until a /diagnostics status of air_motor satisfies ``condition``; return it."""
+        """Spin until a /diagnostics status of the motor satisfies ``condition``; return it."""
         found = []
+        name = motor_status_beside(self.node)
 
         def check() -> bool:
             for array in self.diagnostics:
                 for status in array.status:
-                    if status.name.startswith('air_motor') and condition(status):
+                    if status.name == name and condition(status):
                         found.append(status)
                         return True
             self.diagnostics.clear()

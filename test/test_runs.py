@@ -92,7 +92,7 @@ def bag_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
                 'diagnostic_msgs/msg/DiagnosticArray', header=_header(t), status=[
                     status(level=0, name='other node', message='', hardware_id='',
                            values=[kv(key='air supplied [kg]', value='bad')]),
-                    status(level=0, name='air_motor: simulated air motor', message='ok',
+                    status(level=0, name='/air_motor: simulated air motor', message='ok',
                            hardware_id='', values=[
                                kv(key='air supplied [kg]', value=repr(1e-3 * t)),
                                kv(key='vanes', value='8')])]))
@@ -137,7 +137,7 @@ def test_air_consumption_from_diagnostics(bag_dir: Path) -> None:
     air = air_consumption(load_run(bag_dir))
     assert air.mass == pytest.approx(1e-3) and air.rate == pytest.approx(1e-3)
     assert (air.start, air.end) == pytest.approx((0.5, 1.5))
-    assert "'air_motor: simulated air motor'" in air.source
+    assert "'/air_motor: simulated air motor'" in air.source
 
 
 def test_window_cuts_every_series_and_topic(bag_dir: Path) -> None:
@@ -165,7 +165,7 @@ def test_summary_command_prints_the_figures(bag_dir: Path, capsys) -> None:
     row = lines[lines.index(next(line for line in lines if 'per setpoint step' in line)) + 3]
     assert [float(x) for x in row.split()[:3]] == pytest.approx([0.999, 1.99, 40.0], abs=1e-4)
     assert ('air consumption: 1.0000 g over 0.500 s .. 1.500 s, mean 1.0000 g/s '
-            "(from /diagnostics 'air_motor: simulated air motor'") in out
+            "(from /diagnostics '/air_motor: simulated air motor'") in out
 
 
 def _labels(fig) -> list[str]:

@@ -16,6 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from airmotor_sim.harness.scenario import motor_status_beside
 from airmotor_sim.interfaces import DIAGNOSTICS, VALVE_A_COMMAND, VALVE_B_COMMAND
 
 #: Valve openings held during the quiet window and the flood, m.
@@ -28,6 +29,7 @@ class Flooder:
     def __init__(self, context: Context) -> None:
         self.node = Node('flood_bench', context=context)
         self.reports: list[dict[str, str]] = []
+        self._motor_status = motor_status_beside(self.node)
         self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_report, 10)
         self.valves = [self.node.create_publisher(Float64, topic, 10)
                        for topic in (VALVE_A_COMMAND, VALVE_B_COMMAND)]
@@ -39,7 +41,7 @@ class Flooder:
 
     def _on_report(self, message: DiagnosticArray) -> None:
         self.reports.extend({kv.key: kv.value for kv in s.values} for s in message.status
-                            if s.name.startswith('air_motor'))
+                            if s.name == self._motor_status)
 
     def publish(self) -> None:
         for valve, message in zip(self.valves, self.messages):

@@ -36,9 +36,12 @@ from airmotor_sim.interfaces import (
     DIAGNOSTICS,
     JOINT_STATES,
     LOAD_TORQUE,
+    MOTOR_NODE,
     SPEED_SETPOINT,
     VALVE_A_COMMAND,
     VALVE_B_COMMAND,
+    fully_qualified_name,
+    motor_status_name,
 )
 from airmotor_sim.offline.closed_loop import ClosedLoopResult, Scenario
 
@@ -77,6 +80,15 @@ def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float
         executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
 
 
+def motor_status_beside(node: Node) -> str:
+    """Return the diagnostic status name of the motor_node in the namespace of ``node``.
+
+    The harness's nodes and the motor they talk to share a namespace (all their topic
+    names are relative); the motor's status is named after its fully qualified name.
+    """
+    return motor_status_name(fully_qualified_name(node.get_namespace(), MOTOR_NODE))
+
+
 class ScenarioDriver:
     """A node that drives the loop's inputs and records its outputs.
 
@@ -103,6 +115,7 @@ class ScenarioDriver:
         self.samples: list[tuple[float, float, float]] = []     # stamp, position, velocity
         self.commands: list[tuple[float, float]] = []           # receive time, valve_a
         self.diagnostics: dict[str, str] = {}                   # motor_node's latest
+        self._motor_status = motor_status_beside(self.node)
         self._setpoint_pub = self.node.create_publisher(Float64, SPEED_SETPOINT, 10)
         self._load_pub = self.node.create_publisher(Float64, LOAD_TORQUE, 10)
         self.node.create_subscription(JointState, JOINT_STATES, self._on_joint_states,
@@ -132,7 +145,7 @@ class ScenarioDriver:
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         for status in message.status:
-            if status.name.startswith('air_motor'):
+            if status.name == self._motor_status:
                 self.diagnostics = {kv.key: kv.value for kv in status.values}
 
     def _publish(self) -> None:

@@ -59,12 +59,14 @@ from airmotor_sim.interfaces import (
     CLOCK,
     DIAGNOSTICS,
     JOINT_STATES,
+    MOTOR_NODE,
     RESET_SERVICE,
+    motor_status_name,
 )
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
-NODE_NAME = 'air_motor'
+NODE_NAME = MOTOR_NODE
 
 #: Every parameter the node declares: the model's, then its own.
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
@@ -343,7 +345,7 @@ class MotorNode(Node):
             report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),
-            name=f'{self.get_name()}: simulated air motor',
+            name=motor_status_name(self.get_fully_qualified_name()),
             message=report.message,
             hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
             values=[KeyValue(key=key, value=value) for key, value in report.values])

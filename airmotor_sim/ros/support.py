@@ -8,7 +8,9 @@
   double in exponent notation (``1e-07``), which they send as a string;
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
-  exit code 0 and a bad parameter into one error line and exit code 2;
+  exit code 0 and a bad parameter into one error line and exit code 2, logged under the
+  node's own logger name (:func:`remapped_name`), so that two nodes failing in one launch
+  can be told apart;
 - :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
   nodes' ``main()`` and ``record``).
 
@@ -38,6 +40,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_file
+from airmotor_sim.interfaces import fully_qualified_name
 
 _ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
               float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
@@ -158,6 +161,46 @@ def params_files(argv: Sequence[str]) -> list[str]:
     return files
 
 
+def remapped_name(argv: Sequence[str], node_name: str) -> str:
+    """Return the fully qualified name a node will get from the remap rules of ``argv``.
+
+    Reads ``-r``/``--remap`` rules ``__ns:=NS`` and ``__node:=NAME`` (or ``__name``),
+    global or for this node (``NODE:__ns:=NS``), the first matching rule winning as in
+    rcl; the node does not exist yet when a start-up error is logged.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line, with ROS arguments after ``--ros-args``.
+    node_name : str
+        The node's own name (the one node-specific rules address).
+
+    Returns
+    -------
+    str
+        For example ``/left/air_motor`` for ``--ros-args -r __ns:=/left``.
+    """
+    found: dict[str, str] = {}
+    in_ros_args = False
+    tokens = iter(argv)
+    for token in tokens:
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token in ('-r', '--remap'):
+            source, separator, replacement = next(tokens, '').partition(':=')
+            node, _, key = source.rpartition(':')
+            if separator and node in ('', node_name) and key in ('__ns', '__node', '__name'):
+                found.setdefault('__ns' if key == '__ns' else '__node', replacement)
+    return fully_qualified_name(found.get('__ns', '/'), found.get('__node', node_name))
+
+
+def logger_name(node_fqn: str) -> str:
+    """Return the logger name ROS 2 gives the node ``node_fqn`` (``left.air_motor``)."""
+    return node_fqn.lstrip('/').replace('/', '.')
+
+
 def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> list[str]:
     """Return a warning for each name in a params file that looks like a typo of ours.
 
@@ -262,7 +305,7 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
 def _spin_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
                argv: list[str], executor_factory: Callable[[], Executor],
                stop_requests: list[int]) -> int:
-    logger = rclpy.logging.get_logger(node_name)
+    logger = rclpy.logging.get_logger(logger_name(remapped_name(argv, node_name)))
     node = None
     try:
         for path in params_files(argv):
