@@ -15,10 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -192,6 +194,38 @@ def test_a_double_in_exponent_notation_sent_as_a_string_is_taken_as_that_double(
     assert controller.loop.config.kd == 1e-07
     assert not refused.successful and 'type' in refused.reason
     assert controller.loop.config.ki == ControllerConfig().ki
+
+
+def test_the_setpoint_parameter_follows_the_setpoint_topic(rig, capfd) -> None:
+    # What `ros2 param get /speed_controller setpoint` and parameter events show.
+    executor, controller, motor = rig
+    client = AsyncParameterClient(motor.node, 'speed_controller')
+    assert client.wait_for_services(timeout_sec=10.0)
+    events = []
+    motor.node.create_subscription(ParameterEvent, '/parameter_events', events.append, QOS)
+
+    def remote_setpoint() -> float:
+        future = client.get_parameters(['setpoint'])
+        spin_until(executor, future.done, 10.0, 'get_parameters')
+        return future.result().values[0].double_value
+
+    assert remote_setpoint() == 30.0
+    motor.setpoint.publish(Float64(data=-12.5))
+    spin_until(executor, lambda: controller.loop.setpoint == -12.5, 10.0, 'setpoint -12.5')
+    assert remote_setpoint() == -12.5
+    spin_until(executor, lambda: any(p.name == 'setpoint' and p.value.double_value == -12.5
+                                     for e in events for p in e.changed_parameters),
+               10.0, 'the parameter event of the new setpoint')
+    for bad in (math.nan, 1e6):                 # refused by the parameter: ignored
+        motor.setpoint.publish(Float64(data=bad))
+    motor.setpoint.publish(Float64(data=7.0))
+    spin_until(executor, lambda: controller.loop.setpoint == 7.0, 10.0, 'setpoint 7')
+    assert remote_setpoint() == 7.0
+    err = capfd.readouterr().err
+    assert 'speed_setpoint ignored' in err and 'setpoint out of range' in err
+    # And the other way round, as before: setting the parameter sets the setpoint.
+    (result,) = _set(executor, motor.node, setpoint=3.0)
+    assert result.successful and controller.loop.setpoint == 3.0
 
 
 def test_reset_service_clears_the_integral(rig) -> None:

@@ -19,7 +19,10 @@ never takes a second answer for the next state; see ``docs/sim_time.md``.
 
 Parameters (:data:`airmotor_sim.control.speed_loop.CONTROLLER_SPECS`) are declared with
 descriptors and validated before they are set; gains change at run time without a bump
-of the output. Setting ``setpoint`` at run time also sets the current setpoint.
+of the output. The ``setpoint`` parameter is the setpoint in force: setting it sets the
+setpoint, and a setpoint that arrives on ``speed_setpoint`` is set as the parameter (so
+``ros2 param get`` and parameter events show it); one the parameter refuses (NaN, out of
+range) is ignored with a warning.
 
 Run it with ``ros2 run airmotor_sim speed_controller --ros-args --params-file
 speed_controller.yaml``.
@@ -196,10 +199,13 @@ class SpeedController(Node):
         return stamp
 
     def _on_setpoint(self, message: Float64) -> None:
-        try:
-            self._loop.set_setpoint(message.data)
-        except ValueError as exc:
-            self.get_logger().warning(f'speed_setpoint ignored: {exc}',
+        if message.data == self._loop.setpoint:
+            return                         # a script repeating it: no parameter event
+        # Through the parameter, whose callbacks validate it and set the loop's setpoint.
+        (result,) = self.set_parameters([Parameter('setpoint', Parameter.Type.DOUBLE,
+                                                   message.data)])
+        if not result.successful:
+            self.get_logger().warning(f'speed_setpoint ignored: {result.reason}',
                                       throttle_duration_sec=WARNING_THROTTLE)
 
     def _on_tick(self) -> None:
