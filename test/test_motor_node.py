@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import os
+import re
+from pathlib import Path
 from typing import Iterator
 
 import pytest
 from node_harness import (
+    QOS,
     Probe,
     diagnostic_values,
     installed_executable,
@@ -16,6 +19,7 @@ from node_harness import (
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
@@ -141,6 +145,61 @@ def test_watchdog_closes_the_valves_and_a_command_resumes(rig: Rig) -> None:
     probe.hold(*FORWARD)
     spin_until(rig.executor, lambda: probe.joint_states[-1].velocity[0] > 30.0, 5.0,
                'the rotor to spin again after a new command')
+
+
+#: A `ros2 topic pub` line of the README for a Float64 topic: rate (or --once), topic, value.
+TOPIC_PUB = re.compile(r'ros2 topic pub (-r \d+|--once) (\S+) std_msgs/msg/Float64 '
+                       r'"\{data: ([-+0-9.e]+)\}"')
+
+
+def readme_commands() -> list[tuple[float, str, float]]:
+    """The `ros2 topic pub` lines of the README's "Commanding it by hand": rate, topic, value."""
+    text = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    section = text[text.index('### Commanding it by hand'):text.index('### Parameters')]
+    return [(float(rate.removeprefix('-r ')), topic, float(value))
+            for rate, topic, value in TOPIC_PUB.findall(section)]
+
+
+def publish_like_topic_pub(rig: Rig, once: bool) -> list:
+    """Publish the README's lines as `ros2 topic pub` would: at their rate, or once each."""
+    node = rig.probe.node
+    timers = []
+    for rate, topic, value in readme_commands():
+        publisher = node.create_publisher(Float64, topic, QOS)
+        spin_until(rig.executor, lambda p=publisher: p.get_subscription_count() > 0, 10.0,
+                   f'the motor to subscribe {topic}')
+        message = Float64(data=value)
+        publisher.publish(message)
+        if not once:
+            timers.append(node.create_timer(1.0 / rate, lambda p=publisher, m=message:
+                                            p.publish(m)))
+    return timers
+
+
+def test_the_readmes_topic_pub_lines_turn_the_motor_until_they_stop(rig: Rig) -> None:
+    commands = readme_commands()
+    assert {(topic, value) for _, topic, value in commands} == {
+        ('/valve_a/command', FORWARD[0]), ('/valve_b/command', FORWARD[1])}
+    timers = publish_like_topic_pub(rig, once=False)
+    probe = rig.probe
+    probe.wait_for_samples(0.5)
+    # Well past command_timeout (0.5 s): still turning at the offline speed.
+    assert probe.mean_speed(1.0) == pytest.approx(offline_speed(FORWARD), rel=0.02)
+    for timer in timers:                              # Ctrl-C on both
+        rig.probe.node.destroy_timer(timer)
+    spin_until(rig.executor, lambda: probe.joint_states[-1].velocity[0] == 0.0, 5.0,
+               'the watchdog to close the valves and the rotor to stop')
+
+
+@pytest.mark.parametrize('rig', [('command_timeout:=0.0',)], indirect=True)
+def test_without_the_watchdog_one_command_each_holds_and_the_node_warns(
+        capfd, rig: Rig) -> None:                      # capfd first: it sees the start-up
+    assert ('command_timeout = 0: the valve watchdog is off'
+            in capfd.readouterr().err)                       # at start-up
+    publish_like_topic_pub(rig, once=True)
+    probe = rig.probe
+    probe.wait_for_samples(1.5)                              # 3 default timeouts
+    assert probe.mean_speed(0.5) == pytest.approx(offline_speed(FORWARD), rel=0.02)
 
 
 def set_parameter(rig: Rig, name: str, value: object):

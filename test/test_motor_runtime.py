@@ -341,3 +341,17 @@ def test_watchdog_runs_on_the_simulated_clock() -> None:
     assert runtime.command.valve_a == 0.002
     runtime.tick_simulated()                          # 51 ms of simulated time
     assert runtime.command.valve_a == 0.0
+
+
+def test_a_watchdog_turned_off_is_warned_about_at_start_and_when_set() -> None:
+    off = make_runtime(NodeConfig(command_timeout=0.0))
+    (event,) = off.drain_events()
+    assert event.level == 'warn' and event.text.startswith(
+        'command_timeout = 0: the valve watchdog is off')
+    on = make_runtime()
+    assert on.drain_events() == []
+    on.request(on.params, on.config.replace(command_timeout=0.0))
+    on.tick(0)
+    applied, warning = on.drain_events()
+    assert applied.text == 'parameters applied: command_timeout = 0.0 s'
+    assert warning == event

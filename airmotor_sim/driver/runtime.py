@@ -95,6 +95,13 @@ class LogEvent:
     text: str
 
 
+#: Logged at start-up and when ``command_timeout`` is set to 0.
+_WATCHDOG_OFF = LogEvent(
+    'warn', 'command_timeout = 0: the valve watchdog is off, the valves keep the last '
+            'command however old it is (for manual experiments; a controller should '
+            'publish at a steady rate with the watchdog on)')
+
+
 @dataclass(frozen=True)
 class Sample:
     """The published outputs of one state.
@@ -178,6 +185,8 @@ class MotorRuntime:
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
         self._report_mark: ReportMark | None = None
+        if config.command_timeout <= 0.0:
+            self._events.append(_WATCHDOG_OFF)
 
     # Inputs -------------------------------------------------------------------------
 
@@ -299,10 +308,13 @@ class MotorRuntime:
             self.params = params
             self.model = AirMotorModel(params)
             self.state = self._rebase(self.state)
+        watchdog_turned_off = config.command_timeout <= 0.0 < self.config.command_timeout
         self.config = config
         self.integrator = FixedStepIntegrator(self.model, config.max_step)
         if changes:
             self._events.append(LogEvent('info', 'parameters applied: ' + ', '.join(changes)))
+        if watchdog_turned_off:
+            self._events.append(_WATCHDOG_OFF)
 
     def _rebase(self, state: MotorState) -> MotorState:
         """Carry a state over to a new model: continuous state kept, mode re-derived.

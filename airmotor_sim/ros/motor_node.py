@@ -153,6 +153,7 @@ class MotorNode(Node):
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self._startup_summary())
+        self._log_events()                   # what the runtime says at start (watchdog off)
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
         self._physics.start()
