@@ -87,9 +87,17 @@ def test_diagnostics_report_the_99th_percentile_tick_interval_of_the_window() ->
     assert dict(runtime.diagnostics(now).values)['tick interval p99 [s]'] == '0.001000'
 
 
+def stalled_runtime(config: NodeConfig = NodeConfig()) -> tuple[MotorRuntime, list[int]]:
+    """A runtime whose wall clock the test moves (a stall moves it with the node clock)."""
+    wall = [0]
+    return MotorRuntime(MotorParams().validated(), config.validated(),
+                        wall_clock=lambda: wall[0]), wall
+
+
 def test_an_interval_beyond_the_catch_up_bound_is_cut_and_counted_as_dropped() -> None:
-    runtime = make_runtime()
+    runtime, wall = stalled_runtime()
     runtime.tick(0)
+    wall[0] = 1000 * MS                  # the process was stopped for 1 s of wall time
     runtime.tick(1000 * MS)
     assert runtime.state.t == pytest.approx(MAX_CATCH_UP)
     assert runtime.stats.dropped == pytest.approx(1.0 - MAX_CATCH_UP)
@@ -233,9 +241,9 @@ def test_publish_rate_change_applies_on_the_next_tick() -> None:
 
 
 def test_clock_jumping_back_restarts_the_timing_without_integrating() -> None:
-    runtime = make_runtime()
+    runtime = make_runtime(NodeConfig(command_timeout=0.2))
     command(runtime, FORWARD, 0)
-    run(runtime, 0, 100 * MS)
+    run(runtime, 0, 100 * MS, inputs=FORWARD)
     before = runtime.state
     assert runtime.tick(50 * MS) is not None            # publishes the unchanged state
     assert runtime.state is before
@@ -243,6 +251,51 @@ def test_clock_jumping_back_restarts_the_timing_without_integrating() -> None:
     assert event.level == 'warn' and 'jumped back by 0.050000 s' in event.text
     runtime.tick(51 * MS)
     assert runtime.state.t == pytest.approx(before.t + 1e-3)
+    # The watchdog counts from the last command on the new time line: it trips 0.2 s
+    # after it, not 0.2 s after the old time line's last command came round again.
+    run(runtime, 52 * MS, 240 * MS, step_ns=2 * MS)
+    assert runtime.command.valve_a == FORWARD[Input.VALVE_A]
+    run(runtime, 242 * MS, 260 * MS, step_ns=2 * MS)
+    assert runtime.command.valve_a == 0.0
+
+
+@pytest.mark.parametrize('jump_s', [5000.0, 1.8e9, 0.3])
+def test_a_forward_clock_jump_beyond_the_catch_up_bound_restarts_the_timing(jump_s) -> None:
+    # An external /clock starting at 5000 s, use_sim_time switched off (to ~1.8e9 s):
+    # the node clock moves on, the wall clock does not. Nothing late, nothing dropped.
+    runtime, wall = stalled_runtime(NodeConfig(command_timeout=0.5))
+    run(runtime, 0, 100 * MS, inputs=FORWARD)           # wall time stands still: 0.1 s
+    runtime.diagnostics(100 * MS)
+    runtime.drain_events()
+    stats = (runtime.stats.late_ticks, runtime.stats.lateness, runtime.stats.dropped)
+    before = runtime.state
+    jumped = 100 * MS + round(jump_s * 1e9)
+    sample = runtime.tick(jumped)
+    assert sample is not None and sample.stamp_ns == jumped       # the grid restarts here
+    assert runtime.state is before                                 # not integrated
+    (event,) = runtime.drain_events()
+    assert event == LogEvent('warn', f'node clock jumped forward by {jump_s:.6f} s; '
+                                     'restarting the loop timing')
+    samples = run(runtime, jumped + MS, jumped + 300 * MS, inputs=FORWARD)
+    assert [s.stamp_ns - jumped for s in samples] == [k * 10 * MS for k in range(1, 31)]
+    assert runtime.state.t == pytest.approx(before.t + 0.3)
+    assert (runtime.stats.late_ticks, runtime.stats.lateness, runtime.stats.dropped) == stats
+    assert runtime.command.valve_a == FORWARD[Input.VALVE_A]       # watchdog not tripped
+    values = dict(runtime.diagnostics(jumped + 300 * MS).values)
+    assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.01)
+    assert runtime.drain_events() == []
+
+
+def test_a_jump_the_node_is_told_of_restarts_the_timing_with_its_cause() -> None:
+    runtime = make_runtime()
+    run(runtime, 0, 10 * MS)
+    runtime.restart_timing(5 * MS, 'use_sim_time on: the node clock follows /clock')
+    (event,) = runtime.drain_events()
+    assert event.text == ('node clock jumped back by 0.005000 s (use_sim_time on: the node '
+                          'clock follows /clock); restarting the loop timing')
+    before = runtime.state.t
+    runtime.tick(6 * MS)
+    assert runtime.state.t == pytest.approx(before + 1e-3)
 
 
 def sim_runtime(wall_ns: list[int] | None = None, **config: object) -> MotorRuntime:

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import re
 import signal
+import threading
 import time
 
 import numpy as np
 import pytest
 from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from recording_helpers import read_bag, recorder_running, wait_until
@@ -203,3 +207,79 @@ def test_a_controller_on_a_stopped_simulated_clock_still_stops_on_sigint(
     finally:
         code, output = controller.stop(signal.SIGINT, timeout=5.0)
     assert code == 0, output
+
+
+class ExternalClock:
+    """A simulator's /clock from the test: from ``start`` s, advancing with the wall clock."""
+
+    def __init__(self, context, start: float, period: float = 0.002) -> None:
+        self.node = Node('simulator', context=context)
+        self._publisher = self.node.create_publisher(Clock, '/clock', 10)
+        self._start, self._period = start, period
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        wall_start = time.monotonic()
+        while not self._stop.wait(self._period):
+            now = self._start + time.monotonic() - wall_start
+            self._publisher.publish(Clock(clock=Time(nanoseconds=round(now * NS)).to_msg()))
+
+    def __enter__(self) -> ExternalClock:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def test_an_external_clock_from_5000_s_and_a_use_sim_time_switch_are_jumps_not_lateness(
+        ros_context, executor) -> None:
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
+                                       '-p', 'use_sim_time:=true'])
+    try:
+        probe = Probe(ros_context, executor)
+        # Before any /clock the node clock reads 0: the motor has ticked at 0 (and
+        # published its initial state there, before the probe was matched).
+        probe.latest_diagnostics(
+            lambda s: diagnostic_values(s)['clock time of the state [s]'] == '0.000000',
+            30.0, 'a report of the motor at clock time 0')
+        with ExternalClock(ros_context, start=5000.0):
+            spin_until(executor, lambda: probe.joint_states
+                       and _stamp_ns(probe.joint_states[-1]) > 5001 * NS,
+                       20.0, '1 s of joint_states on the external clock')
+            on_sim = diagnostic_values(probe.latest_diagnostics(
+                lambda s: float(diagnostic_values(s)['clock time of the state [s]']) > 5001.0,
+                10.0, 'a report on the external clock'))
+            # Back to the system clock at run time, as `ros2 param set` would.
+            client = AsyncParameterClient(probe.node, 'air_motor')
+            assert client.wait_for_services(timeout_sec=10.0)
+            future = client.set_parameters([Parameter('use_sim_time', value=False)])
+            spin_until(executor, future.done, 10.0, 'use_sim_time false')
+            assert future.result().results[0].successful
+        system_now = time.time()
+        spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) > system_now * NS,
+                   20.0, 'joint_states on the system clock')
+        on_system = diagnostic_values(probe.latest_diagnostics(
+            lambda s: float(diagnostic_values(s)['clock time of the state [s]']) > 1e9,
+            10.0, 'a report on the system clock'))
+    finally:
+        output = _stop_cleanly(motor)
+    # Counters as on any clock, not 5000 s or 1.8e9 s: the lateness of the integrated
+    # intervals is less than the time integrated (a 2 ms /clock makes every other tick
+    # late, by design), and nothing was dropped.
+    for values in (on_sim, on_system):
+        assert float(values['lateness [s]']) < float(values['simulated time [s]']), values
+        assert float(values['dropped time [s]']) < 0.25, values
+    # One line per jump, with its cause; log lines stamped with the system clock.
+    jumps = [line for line in output.splitlines() if 'node clock jumped' in line]
+    assert len(jumps) == 2, output
+    assert re.search(r'jumped forward by 500\d\.\d+ s \(/clock jumped\)', jumps[0])
+    assert re.search(r'jumped forward by 1\d{9}\.\d+ s \(use_sim_time off: the node clock '
+                     r'is the system clock\)', jumps[1])
+    stamp = float(re.search(r'\[WARN\] \[([0-9.]+)\]', jumps[0]).group(1))
+    assert abs(stamp - system_now) < 120.0
+    # Published on throughout: the states stamped on the external clock come every 10 ms.
+    sim = [_stamp_ns(m) for m in probe.joint_states if 5000 * NS <= _stamp_ns(m) < 1e9 * NS]
+    assert len(sim) > 50 and max(np.diff(sim)) < 0.25 * NS

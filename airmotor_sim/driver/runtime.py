@@ -20,6 +20,16 @@ an interval longer than :data:`MAX_CATCH_UP` (the process was suspended, or the
 machine is overloaded) is cut to that bound; the rest is counted as dropped time, by
 which simulated time then lags the clock.
 
+A clock that jumps is not a late tick: when the node clock goes back, or goes forward by
+more than :data:`MAX_CATCH_UP` beyond the wall (monotonic) time elapsed since the last
+tick (an external ``/clock`` that starts at 5000 s, ``use_sim_time`` switched, the
+system clock set), the runtime restarts its timing at the new time: one warning, the
+jump is neither integrated nor counted as late or dropped, and the times it keeps (last
+valve command, warning throttles, the diagnostics window) move with the clock.
+:meth:`MotorRuntime.restart_timing` does the same for a jump the node is told of
+(rclpy's jump callbacks, with the cause). A stall moves both clocks alike and stays
+dropped time.
+
 On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
 runtime is its own clock: each tick advances it, and the state, by exactly one physics
 period, so simulated time never drops and nothing is late in simulated time; how fast
@@ -37,7 +47,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Callable, Mapping
 
 from airmotor_sim.driver.diagnostics import (
@@ -173,6 +183,7 @@ class MotorRuntime:
         self._fault: str | None = None
         self._pending: tuple[MotorParams, NodeConfig] | None = None
         self._last_tick_ns: int | None = None
+        self._last_tick_wall_ns = 0
         self._next_publish_ns: int | None = None
         self._events: list[LogEvent] = []
         self._wall_clock = wall_clock
@@ -349,20 +360,20 @@ class MotorRuntime:
         """
         if self._pending is not None:
             self._apply_pending()
-        if self._last_tick_ns is None or now_ns < self._last_tick_ns:
-            if self._last_tick_ns is not None:
-                self._events.append(LogEvent('warn', 'node clock jumped back by '
-                                          f'{(self._last_tick_ns - now_ns) / _NS:.6f} s; '
-                                          'restarting the loop timing'))
-                self._next_publish_ns = None
-            self._last_tick_ns = now_ns
+        wall_ns = self._wall_clock()
+        if self._last_tick_ns is None:
+            self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
             if self._report_mark is None:
                 self._report_mark = self._mark(now_ns)
+            return self._publication(now_ns)
+        if (now_ns < self._last_tick_ns or (now_ns - self._last_tick_ns)
+                - (wall_ns - self._last_tick_wall_ns) > MAX_CATCH_UP * _NS):
+            self.restart_timing(now_ns)
             return self._publication(now_ns)
         interval = (now_ns - self._last_tick_ns) / _NS
         if interval == 0.0:
             return None
-        self._last_tick_ns = now_ns
+        self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
         stats = self.stats
         stats.ticks += 1
         stats.longest_interval = max(stats.longest_interval, interval)
@@ -376,6 +387,40 @@ class MotorRuntime:
         self._run_watchdog(now_ns)
         self.advance(duration)
         return self._publication(now_ns)
+
+    def restart_timing(self, now_ns: int, cause: str = '') -> None:
+        """Take a jump of the node clock to ``now_ns``: restart the timing there.
+
+        The time since the last tick is not integrated and not counted as late or
+        dropped; the publish grid restarts; the clock times the runtime keeps move by
+        the jump. One warning says by how much the clock jumped (and why, if given).
+        Called by :meth:`tick` for a jump it sees, and by the node for one rclpy
+        reports (a change of time source is seen even when the times are close).
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time after the jump, ns.
+        cause : str
+            What made the clock jump, for the message (empty: unknown).
+        """
+        if self._last_tick_ns is None:           # no timing yet: the first tick starts it
+            return
+        jump = now_ns - self._last_tick_ns
+        direction = 'forward' if jump >= 0 else 'back'
+        self._events.append(LogEvent(
+            'warn', f'node clock jumped {direction} by {abs(jump) / _NS:.6f} s'
+                    + (f' ({cause})' if cause else '') + '; restarting the loop timing'))
+        self._last_tick_ns, self._last_tick_wall_ns = now_ns, self._wall_clock()
+        self._next_publish_ns = None
+        if self._last_valve_ns is not None:
+            self._last_valve_ns += jump
+        for throttle in self._throttles.values():
+            if throttle.last_ns is not None:
+                throttle.last_ns += jump
+        if self._report_mark is not None:
+            self._report_mark = replace(self._report_mark,
+                                        clock_ns=self._report_mark.clock_ns + jump)
 
     @property
     def clock_ns(self) -> int:

@@ -39,7 +39,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
-from rclpy.clock import ClockType
+from rclpy.clock import ClockChange, ClockType, JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -52,7 +53,7 @@ from std_srvs.srv import Trigger
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_B_PRESSURE,
@@ -92,6 +93,15 @@ LOCKSTEP_RESEND_PERIOD = 0.1
 #: process started at the same time takes about a second here), and its poll period.
 LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
+#: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
+#: any amount, and every change of time source (use_sim_time switched at run time).
+CLOCK_JUMP = JumpThreshold(min_forward=Duration(nanoseconds=round(MAX_CATCH_UP * 1e9)),
+                           min_backward=Duration(nanoseconds=-1), on_clock_change=True)
+_CLOCK_JUMP_CAUSES = {
+    ClockChange.ROS_TIME_ACTIVATED: 'use_sim_time on: the node clock follows /clock',
+    ClockChange.ROS_TIME_DEACTIVATED: 'use_sim_time off: the node clock is the system clock',
+    ClockChange.ROS_TIME_NO_CHANGE: '/clock jumped',
+}
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -121,6 +131,7 @@ class MotorNode(Node):
         self._answered_once = False
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
+        self._clock_jumps: JumpHandle | None = None
         try:
             values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
                       for spec in ALL_SPECS.values()}
@@ -152,6 +163,12 @@ class MotorNode(Node):
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        # The lock is held from just before a jump of the node clock until the runtime
+        # has restarted its timing after it, so that no tick integrates across the jump.
+        self._clock_jumps = (None if self._config.publish_clock else
+                             self.get_clock().create_jump_callback(
+                                 CLOCK_JUMP, pre_callback=self._before_clock_jump,
+                                 post_callback=self._after_clock_jump))
         self.get_logger().info(self._startup_summary())
         self._log_events()                   # what the runtime says at start (watchdog off)
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
@@ -160,6 +177,8 @@ class MotorNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the physics thread, then destroy the node."""
+        if self._clock_jumps is not None:
+            self._clock_jumps.unregister()
         self._stop.set()
         with self._answered:
             self._answered.notify_all()
@@ -212,6 +231,17 @@ class MotorNode(Node):
         if self._clock_publisher is not None:
             return self._runtime.clock_ns
         return self.get_clock().now().nanoseconds
+
+    def _before_clock_jump(self) -> None:
+        self._lock.acquire()
+
+    def _after_clock_jump(self, jump: TimeJump) -> None:
+        try:
+            self._runtime.restart_timing(self.get_clock().now().nanoseconds,
+                                         _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
+            self._log_events()
+        finally:
+            self._lock.release()
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
