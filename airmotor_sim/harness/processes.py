@@ -13,7 +13,7 @@ import subprocess
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
@@ -70,16 +70,19 @@ class NodeProcess:
         Arguments after ``--ros-args``.
     args : sequence of str
         The executable's own arguments, before ``--ros-args`` (``record -o DIR``).
+    env : mapping of str to str, optional
+        Environment variables to set for it, over this process's environment.
     """
 
     def __init__(self, executable: str, ros_args: Sequence[str] = (),
-                 args: Sequence[str] = ()) -> None:
+                 args: Sequence[str] = (), env: Mapping[str, str] | None = None) -> None:
         self.name = executable
         self._log = tempfile.TemporaryFile(mode='w+')
         self._output: str | None = None
         self.process = subprocess.Popen(
             [str(installed_executable(executable)), *args, '--ros-args', *ros_args],
-            stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+            stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+            env={**os.environ, **env} if env else None)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str]:
         """Send ``sig`` to the process group, wait (kill after ``timeout`` s).

@@ -54,6 +54,7 @@ from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
+from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_B_PRESSURE,
@@ -64,6 +65,7 @@ from airmotor_sim.interfaces import (
     RESET_SERVICE,
     motor_status_name,
 )
+from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
@@ -132,14 +134,18 @@ class MotorNode(Node):
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         self._clock_jumps: JumpHandle | None = None
-        try:
-            values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
-                      for spec in ALL_SPECS.values()}
-            self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
-            self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
-        except ParameterError:
-            self.destroy_node()
-            raise
+        # Validating the parameters calls the first kernels: watch for compilations from here.
+        with on_first_compile(self._log_compiling):
+            try:
+                values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
+                          for spec in ALL_SPECS.values()}
+                self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+                self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+            except ParameterError:
+                self.destroy_node()
+                raise
+            # Before anything goes live: the loop must never stop to compile a kernel.
+            warm_up(self._params, self._config)
         accept_exponent_doubles(self, ALL_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
@@ -231,6 +237,12 @@ class MotorNode(Node):
         if self._clock_publisher is not None:
             return self._runtime.clock_ns
         return self.get_clock().now().nanoseconds
+
+    def _log_compiling(self, cache_directory: str | None) -> None:
+        when = (f'first start only (cached in {cache_directory})' if cache_directory else
+                'at every start (no writable cache directory: set NUMBA_CACHE_DIR)')
+        self.get_logger().info(f'compiling the physics kernels, {when}; this takes several '
+                               'seconds')
 
     def _before_clock_jump(self) -> None:
         self._lock.acquire()
