@@ -28,6 +28,10 @@ from rclpy.context import Context
 from airmotor_sim.harness.startup import measure_start
 from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
 
+COLD = 'cold (empty kernel cache)'
+WARM = 'warm (cached kernels)'
+PLAIN = 'plain Python (NUMBA_DISABLE_JIT=1)'
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,14 +41,13 @@ def main() -> None:
     print(f'machine: {machine()}')
     context = Context()
     rclpy.init(context=context)
-    runs: dict[str, list] = {'cold (empty kernel cache)': [], 'warm (cached kernels)': [],
-                             'plain Python (NUMBA_DISABLE_JIT=1)': []}
+    runs: dict[str, list] = {COLD: [], WARM: [], PLAIN: []}
     try:
         for _ in range(options.repeat):
             with tempfile.TemporaryDirectory() as cache:
-                for label in list(runs)[:2]:
+                for label in (COLD, WARM):      # the same directory: filled, then read
                     runs[label].append(measure_start(context, env={'NUMBA_CACHE_DIR': cache}))
-            runs[list(runs)[2]].append(measure_start(context, env={'NUMBA_DISABLE_JIT': '1'}))
+            runs[PLAIN].append(measure_start(context, env={'NUMBA_DISABLE_JIT': '1'}))
     finally:
         rclpy.shutdown(context=context)
     header = ['start', 'runs', 'first joint_states median [s]', 'min [s]', 'max [s]',

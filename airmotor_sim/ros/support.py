@@ -147,18 +147,23 @@ def accept_exponent_doubles(node: Node, specs: Mapping[str, ParamSpec]) -> None:
     node.add_pre_set_parameters_callback(convert)
 
 
-def params_files(argv: Sequence[str]) -> list[str]:
-    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
-    files, in_ros_args = [], False
+def _ros_argument_values(argv: Sequence[str], flags: Collection[str]) -> list[str]:
+    """Return the value after each of ``flags`` in the ROS arguments of ``argv``, in order."""
+    values, in_ros_args = [], False
     tokens = iter(argv)
     for token in tokens:
         if token == '--ros-args':
             in_ros_args = True
         elif token == '--':
             in_ros_args = False
-        elif in_ros_args and token == '--params-file':
-            files.append(next(tokens, ''))
-    return files
+        elif in_ros_args and token in flags:
+            values.append(next(tokens, ''))
+    return values
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
+    return _ros_argument_values(argv, ('--params-file',))
 
 
 def remapped_name(argv: Sequence[str], node_name: str) -> str:
@@ -181,18 +186,11 @@ def remapped_name(argv: Sequence[str], node_name: str) -> str:
         For example ``/left/air_motor`` for ``--ros-args -r __ns:=/left``.
     """
     found: dict[str, str] = {}
-    in_ros_args = False
-    tokens = iter(argv)
-    for token in tokens:
-        if token == '--ros-args':
-            in_ros_args = True
-        elif token == '--':
-            in_ros_args = False
-        elif in_ros_args and token in ('-r', '--remap'):
-            source, separator, replacement = next(tokens, '').partition(':=')
-            node, _, key = source.rpartition(':')
-            if separator and node in ('', node_name) and key in ('__ns', '__node', '__name'):
-                found.setdefault('__ns' if key == '__ns' else '__node', replacement)
+    for rule in _ros_argument_values(argv, ('-r', '--remap')):
+        source, separator, replacement = rule.partition(':=')
+        node, _, key = source.rpartition(':')
+        if separator and node in ('', node_name) and key in ('__ns', '__node', '__name'):
+            found.setdefault('__ns' if key == '__ns' else '__node', replacement)
     return fully_qualified_name(found.get('__ns', '/'), found.get('__node', node_name))
 
 
