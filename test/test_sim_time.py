@@ -210,7 +210,11 @@ def test_a_controller_on_a_stopped_simulated_clock_still_stops_on_sigint(
 
 
 class ExternalClock:
-    """A simulator's /clock from the test: from ``start`` s, advancing with the wall clock."""
+    """A simulator's /clock from the test: from ``start`` s, ``period`` s per message.
+
+    Sent about every ``period`` s of wall time; a late message (a loaded machine) makes
+    the clock run slow, never jump, as a simulator's clock does.
+    """
 
     def __init__(self, context, start: float, period: float = 0.002) -> None:
         self.node = Node('simulator', context=context)
@@ -220,10 +224,10 @@ class ExternalClock:
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
-        wall_start = time.monotonic()
+        now = round(self._start * NS)
         while not self._stop.wait(self._period):
-            now = self._start + time.monotonic() - wall_start
-            self._publisher.publish(Clock(clock=Time(nanoseconds=round(now * NS)).to_msg()))
+            now += round(self._period * NS)
+            self._publisher.publish(Clock(clock=Time(nanoseconds=now).to_msg()))
 
     def __enter__(self) -> ExternalClock:
         self._thread.start()

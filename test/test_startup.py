@@ -19,8 +19,11 @@ import airmotor_sim
 from airmotor_sim.harness.startup import measure_start
 from airmotor_sim.physics.jit import COMPILED
 
-#: Publish period at the defaults (config/motor.yaml), s.
-PUBLISH_PERIOD = 0.01
+#: Publish rate of the test: 3 periods (150 ms) are far below a compile (seconds) and
+#: above what a tick waits for its core on a loaded 2-core machine (up to some 40 ms).
+PUBLISH_RATE = 20.0
+PUBLISH_PERIOD = 1.0 / PUBLISH_RATE
+RATE = ['-p', f'publish_rate:={PUBLISH_RATE}']
 COMPILING = 'compiling the physics kernels, first start only'
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason='the physics runs as plain Python: '
@@ -30,17 +33,17 @@ pytestmark = pytest.mark.skipif(not COMPILED, reason='the physics runs as plain 
 def test_a_cold_start_compiles_first_then_publishes_without_a_gap(
         ros_context, tmp_path: Path) -> None:
     cache = {'NUMBA_CACHE_DIR': str(tmp_path / 'numba')}
-    cold = measure_start(ros_context, env=cache)
+    cold = measure_start(ros_context, RATE, env=cache)
     lines = cold.output.splitlines()
     compiling = [i for i, line in enumerate(lines) if COMPILING in line]
     ready = [i for i, line in enumerate(lines) if 'air motor ready' in line]
     assert len(compiling) == 1 and ready and compiling[0] < ready[0], cold.output
     assert f'(cached in {tmp_path / "numba"}' in lines[compiling[0]]
     assert any((tmp_path / 'numba').rglob('*.nbi'))            # the cache was written
-    assert cold.states > 100
+    assert cold.states > PUBLISH_RATE          # 2 s watched
     assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
     # The next start loads them: no compilation, no gap either.
-    warm = measure_start(ros_context, env=cache)
+    warm = measure_start(ros_context, RATE, env=cache)
     assert COMPILING not in warm.output
     assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
 

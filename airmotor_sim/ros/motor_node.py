@@ -23,6 +23,12 @@ parameter changes and diagnostics stay on the executor; one lock serialises thei
 access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
 :func:`main`). See ``docs/sim_time.md`` for the simulated clock.
 
+Before it goes live (subscriptions, publishers, the loop) the node runs its loop once on
+a throwaway runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads
+every kernel then. rclpy's jump callbacks report jumps of the node clock and changes of
+its time source; the runtime restarts its timing at each
+(:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`).
+
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
 """
 
