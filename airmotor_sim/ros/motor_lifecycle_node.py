@@ -44,6 +44,8 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.driver.warmup import warm_up
+from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.ros.motor_node import ALL_SPECS, NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
 
@@ -114,9 +116,10 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
+        with on_first_compile(self._log_compiling):
+            warm_up(self._params, self._config)
         self._set_up()
         self._configured = True
-        self._runtime.warm_up()
         self.get_logger().info(self._startup_summary() + '; configured (inactive)')
         return super().on_configure(state)
 
@@ -174,10 +177,12 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         if not self._configured:
             return
         self._configured = False
+        self._unregister_clock_jumps()
         for subscription in self._subscriptions_by_input.values():
             self.destroy_subscription(subscription)
         for publisher in (self._joint_states, self._pressure_a, self._pressure_b,
-                          self._diagnostics, self._clock_publisher):
+                          *(self._temperatures or ()), self._diagnostics,
+                          self._clock_publisher):
             if publisher is not None:
                 self.destroy_lifecycle_publisher(publisher)
         self.destroy_service(self._reset_service)

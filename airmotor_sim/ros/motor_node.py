@@ -23,6 +23,12 @@ parameter changes and diagnostics stay on the executor; one lock serialises thei
 access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
 :func:`main`). See ``docs/sim_time.md`` for the simulated clock.
 
+Before it goes live (subscriptions, publishers, the loop) the node runs its loop once on
+a throwaway runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads
+every kernel then. rclpy's jump callbacks report jumps of the node clock and changes of
+its time source; the runtime restarts its timing at each
+(:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`).
+
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
 ``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
 """
@@ -40,7 +46,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
-from rclpy.clock import ClockType
+from rclpy.clock import ClockChange, ClockType, JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -54,7 +61,8 @@ from std_srvs.srv import Trigger
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
+from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
@@ -63,16 +71,19 @@ from airmotor_sim.interfaces import (
     CLOCK,
     DIAGNOSTICS,
     JOINT_STATES,
+    MOTOR_NODE,
     RESET_SERVICE,
+    motor_status_name,
 )
+from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
-from airmotor_sim.ros.support import declare_from_spec, run_node
+from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
-NODE_NAME = 'air_motor'
+NODE_NAME = MOTOR_NODE
 
 #: Every parameter the node declares: the model's, then its own.
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
-#: Default value of every declared parameter (None: optional, declared unset).
+#: Default value of every declared parameter (every parameter has one).
 ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
 
 #: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
@@ -94,6 +105,15 @@ LOCKSTEP_RESEND_PERIOD = 0.1
 #: process started at the same time takes about a second here), and its poll period.
 LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
+#: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
+#: any amount, and every change of time source (use_sim_time switched at run time).
+CLOCK_JUMP = JumpThreshold(min_forward=Duration(nanoseconds=round(MAX_CATCH_UP * 1e9)),
+                           min_backward=Duration(nanoseconds=-1), on_clock_change=True)
+_CLOCK_JUMP_CAUSES = {
+    ClockChange.ROS_TIME_ACTIVATED: 'use_sim_time on: the node clock follows /clock',
+    ClockChange.ROS_TIME_DEACTIVATED: 'use_sim_time off: the node clock is the system clock',
+    ClockChange.ROS_TIME_NO_CHANGE: '/clock jumped',
+}
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -118,15 +138,21 @@ class MotorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._init_threading()
-        try:
-            self._read_parameters(self._declare_parameters())
-        except ParameterError:
-            self.destroy_node()
-            raise
+        # Validating the parameters calls the first kernels: watch for compilations from here.
+        with on_first_compile(self._log_compiling):
+            try:
+                self._read_parameters(self._declare_parameters())
+            except ParameterError:
+                self.destroy_node()
+                raise
+            # Before anything goes live: the loop must never stop to compile a kernel.
+            warm_up(self._params, self._config)
+        accept_exponent_doubles(self, ALL_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
         self._set_up()
         self.get_logger().info(self._startup_summary())
+        self._log_events()                   # what the runtime says at start (watchdog off)
         self._start_physics()
 
     # Set-up, start and stop: called once here, and by the transitions of the managed
@@ -139,6 +165,7 @@ class MotorNode(Node):
         self._answered_once = False
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
+        self._clock_jumps: JumpHandle | None = None
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
@@ -180,6 +207,17 @@ class MotorNode(Node):
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        # The lock is held from just before a jump of the node clock until the runtime
+        # has restarted its timing after it, so that no tick integrates across the jump.
+        self._clock_jumps = (None if self._config.publish_clock else
+                             self.get_clock().create_jump_callback(
+                                 CLOCK_JUMP, pre_callback=self._before_clock_jump,
+                                 post_callback=self._after_clock_jump))
+
+    def _unregister_clock_jumps(self) -> None:
+        if self._clock_jumps is not None:
+            self._clock_jumps.unregister()
+            self._clock_jumps = None
 
     def _start_physics(self) -> None:
         self._stop.clear()
@@ -196,6 +234,7 @@ class MotorNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the physics thread, then destroy the node."""
+        self._unregister_clock_jumps()
         self._stop_physics()
         super().destroy_node()
 
@@ -244,6 +283,25 @@ class MotorNode(Node):
         if self._clock_publisher is not None:
             return self._runtime.clock_ns
         return self.get_clock().now().nanoseconds
+
+    def _log_compiling(self, cache_directory: str | None) -> None:
+        when = (f'first start only (cached in {cache_directory})' if cache_directory else
+                'at every start (no writable cache directory: set NUMBA_CACHE_DIR)')
+        self.get_logger().info(f'compiling the physics kernels, {when}; this takes several '
+                               'seconds')
+
+    def _before_clock_jump(self) -> None:
+        self._lock.acquire()
+
+    def _after_clock_jump(self, jump: TimeJump) -> None:
+        try:
+            if self._runtime is None:            # a managed node between cleanup and configure
+                return
+            self._runtime.restart_timing(self.get_clock().now().nanoseconds,
+                                         _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
+            self._log_events()
+        finally:
+            self._lock.release()
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
@@ -383,7 +441,7 @@ class MotorNode(Node):
             report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),
-            name=f'{self.get_name()}: simulated air motor',
+            name=motor_status_name(self.get_fully_qualified_name()),
             message=report.message,
             hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
             values=[KeyValue(key=key, value=value) for key, value in report.values])

@@ -22,7 +22,10 @@ never takes a second answer for the next state; see ``docs/sim_time.md``.
 
 Parameters (:data:`airmotor_sim.control.speed_loop.CONTROLLER_SPECS`) are declared with
 descriptors and validated before they are set; gains change at run time without a bump
-of the output. Setting ``setpoint`` at run time also sets the current setpoint.
+of the output. The ``setpoint`` parameter is the setpoint in force: setting it sets the
+setpoint, and a setpoint that arrives on ``speed_setpoint`` is set as the parameter (so
+``ros2 param get`` and parameter events show it); one the parameter refuses (NaN, out of
+range) is ignored with a warning.
 
 Run it with ``ros2 run airmotor_sim speed_controller --ros-args --params-file
 speed_controller.yaml``.
@@ -59,7 +62,7 @@ from airmotor_sim.interfaces import (
     VALVE_A_COMMAND,
     VALVE_B_COMMAND,
 )
-from airmotor_sim.ros.support import declare_from_spec, run_node
+from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = 'speed_controller'
 
@@ -105,6 +108,7 @@ class SpeedController(Node):
             raise
         self._loop = SpeedLoop(config)
         self._joint = JointCommandFollower(config)
+        accept_exponent_doubles(self, CONTROLLER_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 
@@ -210,10 +214,17 @@ class SpeedController(Node):
         return stamp
 
     def _on_setpoint(self, message: Float64) -> None:
-        try:
+        if message.data == self._loop.config.setpoint:
+            # A script repeating it: no parameter event, but it is the newest setpoint
+            # source again (a joint command may have taken over in between).
+            self._joint.release()
             self._loop.set_setpoint(message.data)
-        except ValueError as exc:
-            self.get_logger().warning(f'speed_setpoint ignored: {exc}',
+            return
+        # Through the parameter, whose callbacks validate it and set the loop's setpoint.
+        (result,) = self.set_parameters([Parameter('setpoint', Parameter.Type.DOUBLE,
+                                                   message.data)])
+        if not result.successful:
+            self.get_logger().warning(f'speed_setpoint ignored: {result.reason}',
                                       throttle_duration_sec=WARNING_THROTTLE)
         else:
             self._joint.release()
