@@ -26,7 +26,6 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <!-- The description (urdf/airmotor.urdf.xacro) and the launch file's
        description:=true / ros2_control:=true. robot_state_publisher and ros2_control
        (controller_manager, joint_state_topic_hardware_interface and the controllers)
@@ -41,6 +40,10 @@
   <test_depend>python3-pytest</test_depend>
   <!-- pytest.ini sets a per-test timeout -->
   <test_depend>python3-pytest-timeout</test_depend>
+  <!-- The tests drive the managed node's lifecycle_msgs services and parse the processed
+       description with urdf_parser_py (rosdep key urdfdom_py). -->
+  <test_depend>lifecycle_msgs</test_depend>
+  <test_depend>urdfdom_py</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -25,7 +25,7 @@ SHARE = Path(get_package_share_directory(PACKAGE))
 #: import name is its key).
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy',
                'matplotlib': 'python3-matplotlib', 'yaml': 'python3-yaml',
-               'pytest': 'python3-pytest'}
+               'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py'}
 #: No rosdep key: installed with pip (requirements.txt pins them; the README says so).
 PIP_ONLY = {'rosbags', 'numba'}
 #: Used without an import: `ros2 launch` runs the shipped launch file, pytest.ini's

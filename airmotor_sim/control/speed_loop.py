@@ -46,21 +46,22 @@ CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
     # The position loop cascaded on the speed loop (control/position_loop.py):
     ParamSpec('position_gain', float, '1/s',
               'position loop: speed setpoint per position error of a joint_commands position',
-              low=0.0, low_open=True),
+              low=0.0, high=1000.0, low_open=True),
     ParamSpec('max_position_speed', float, 'rad/s',
-              'position loop: largest |speed setpoint| it commands', low=0.0, low_open=True),
+              'position loop: largest |speed setpoint| it commands', low=0.0, high=1e4,
+              low_open=True),
     ParamSpec('position_tolerance', float, 'rad',
               'position loop: within this of the position setpoint it commands speed 0 '
-              '(stiction then holds the rotor)', low=0.0),
+              '(stiction then holds the rotor)', low=0.0, high=10.0),
     # joint_commands from ros2_control's JointStateTopicSystem (control/joint_command.py):
     ParamSpec('joint_command_timeout', float, 's',
               'a held joint command counts as lost (the motor is stopped) when no '
               'joint_commands came for this long while the joint was off the command by '
-              'more than trigger_joint_command_threshold (0 disables)', low=0.0),
+              'more than trigger_joint_command_threshold (0 disables)', low=0.0, high=60.0),
     ParamSpec('trigger_joint_command_threshold', float, '',
               "the plugin's trigger_joint_command_threshold (URDF): below it the plugin "
               'sends no command, so the controller expects none (-1: the plugin always sends)',
-              low=-1.0),
+              low=-1.0, high=1e4),
 )
 
 _TUNED = PIDGains()
