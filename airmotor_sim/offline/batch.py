@@ -11,10 +11,10 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from airmotor_sim.config_schema import ParameterError
-from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
+from airmotor_sim.offline.simulate import SimulationResult, SolverConfig, simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
@@ -34,31 +34,46 @@ class Case:
     command: ValveCommand
 
 
-def run_batch(cases: Sequence[Case], duration: float, solver: SolverConfig = SolverConfig(),
-              workers: int | None = None) -> list[dict[str, float]]:
-    """Simulate every case from rest and return its steady-state summary.
+def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
+              solver: SolverConfig = SolverConfig(), workers: int | None = None,
+              summary: Callable[[SimulationResult], Any] = summarize,
+              progress: Callable[[], None] | None = None) -> list[Any]:
+    """Simulate every case from its initial state and return its summary.
 
     Parameters
     ----------
     cases : sequence of Case
         The motors.
-    duration : float
-        Simulated time of each motor in s.
+    duration : float or sequence of float
+        Simulated time of each motor in s: one for all, or one per case.
     solver : SolverConfig
         Step size and sample interval (the summary uses the samples).
     workers : int, optional
         Worker threads; default: the number of CPUs.
+    summary : callable, optional
+        What is kept of each run (the run itself is dropped once summarised); default
+        :func:`airmotor_sim.offline.simulate.summarize`, the steady-state figures.
+    progress : callable, optional
+        Called without arguments after each case, from the worker threads.
 
     Returns
     -------
-    list of dict
-        One :func:`airmotor_sim.offline.simulate.summarize` dictionary per case, in order.
+    list
+        One ``summary`` of each case, in order.
     """
-    def one(case: Case) -> dict[str, float]:
-        return summarize(simulate(case.params, case.command, duration, solver))
+    durations = ([float(duration)] * len(cases) if isinstance(duration, (int, float))
+                 else list(duration))
+    if len(durations) != len(cases):
+        raise ValueError(f'{len(durations)} durations for {len(cases)} cases')
+
+    def one(case: Case, case_duration: float) -> Any:
+        kept = summary(simulate(case.params, case.command, case_duration, solver))
+        if progress is not None:
+            progress()
+        return kept
 
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        return list(pool.map(one, cases))
+        return list(pool.map(one, cases, durations))
 
 
 def grid(base: MotorParams, base_command: ValveCommand,
