@@ -1,0 +1,866 @@
+"""Catalogue-style characteristics: torque, power and air consumption against speed.
+
+The model is measured the way a motor is on a test stand (docs/characteristics.md):
+
+- **Operating points.** Valve A at the opening on supply, valve B on exhaust, a constant
+  load torque braking the rotor. The load points are fractions 0, 1/(K-1), ..., 1 of the
+  stall torque of that supply pressure, so that a curve spans free speed to stall. Each
+  point is simulated by the batch API until its speed has settled: the mean speed over
+  whole revolutions at the end of the run differs from the mean over as many
+  revolutions just before by at most ``Settling.tolerance``; a run that has not settled
+  is repeated with twice the simulated time. A point whose rotor is at rest (stuck by
+  stiction) over the last quarter of its run is *stalled*. A loaded point starts near its
+  expected state (speed and chamber pressures interpolated between the free-speed run
+  and the held rotor), as a motor braked down from running does: started from rest, a
+  motor loaded above its minimum starting torque would never turn.
+- **Starting torque.** The rotor held (stiction far above any torque) at angles
+  spread over one vane pitch, valves as above: once the chamber pressures have settled,
+  the static torque (P_a - P_b) dV_a/dphi at each angle. Its minimum is what catalogues
+  call the minimum starting torque, its mean the torque at standstill averaged over the
+  rotor position. The supply flow with the rotor held is the air consumption at
+  standstill (the leakage).
+- **Stall torque.** The torque at zero speed of the torque-speed curve: the mean static
+  torque less the dry friction as the speed tends to zero (``stiction_torque`` with the
+  Stribeck effect, the Coulomb level ``coulomb_ratio * stiction_torque`` without it).
+- **Air consumption.** The mean mass flow drawn from the supply, also as a normal
+  volume flow at the ANR reference atmosphere (20 C, 1.01325 bar).
+- **Efficiency.** Shaft power over the isentropic expansion power of the air consumed:
+  ``mdot c_p T_s (1 - (P_e/P_s)^((k-1)/k))``, the power of that air expanding
+  reversibly and adiabatically from the supply pressure and temperature to the exhaust
+  pressure.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.offline.batch import Case, run_batch
+from airmotor_sim.offline.simulate import SimulationResult, SolverConfig
+from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.physics.flow import ISO_REFERENCE_TEMPERATURE
+from airmotor_sim.physics.friction import friction_constants, sliding_torque
+from airmotor_sim.physics.geometry import ChamberGeometry
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
+
+#: Pressure of the ANR reference atmosphere of normal volumes (1.01325 bar); its
+#: temperature is ISO 8778's 20 C (:data:`NORMAL_TEMPERATURE`).
+NORMAL_PRESSURE = 101325.0
+#: Temperature of the ANR reference atmosphere, 293.15 K.
+NORMAL_TEMPERATURE = ISO_REFERENCE_TEMPERATURE
+#: A stiction torque that holds the rotor against any gas torque (N m).
+HOLDING_TORQUE = 1e9
+
+RUNNING, STALLED, UNSETTLED = 'running', 'stalled', 'unsettled'
+
+#: Progress callback: (runs done, runs planned so far).
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class Settling:
+    """When a simulated operating point counts as steady.
+
+    Attributes
+    ----------
+    tolerance : float
+        Largest relative difference between the mean speeds of the last two windows.
+    window : float
+        Shortest averaging window in s; a window is a whole number of revolutions.
+    first_duration : float
+        Simulated time of the free-speed run from rest in s (doubled until settled).
+    longest_duration : float
+        Longest simulated time of a run in s; a point not settled by then is reported
+        as unsettled.
+    held_duration : float
+        Simulated time of a held-rotor run in s (doubled until the torque has settled).
+    """
+
+    tolerance: float = 1e-3
+    window: float = 0.1
+    first_duration: float = 1.0
+    longest_duration: float = 64.0
+    held_duration: float = 0.1
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """One steady operating point of a motor.
+
+    Attributes
+    ----------
+    load_fraction : float
+        Load torque as a fraction of the stall torque.
+    torque : float
+        Torque the motor delivers against the load in N m (the braking load, >= 0).
+    status : str
+        RUNNING, STALLED or UNSETTLED.
+    speed : float
+        Mean speed over the last whole revolutions in rad/s (0 when stalled).
+    air_consumption : float
+        Mean mass flow drawn from the supply over the same window in kg/s.
+    p_a, p_b : float
+        Mean chamber pressures over the window in Pa.
+    revolutions : int
+        Revolutions in the averaging window (0 when stalled).
+    duration : float
+        Simulated time of the run in s.
+    """
+
+    load_fraction: float
+    torque: float
+    status: str
+    speed: float
+    air_consumption: float
+    p_a: float
+    p_b: float
+    revolutions: int
+    duration: float
+
+    @property
+    def power(self) -> float:
+        """Shaft power torque x speed in W."""
+        return self.torque * self.speed
+
+
+@dataclass(frozen=True)
+class StartingTorque:
+    """The static torque with the rotor held at angles over one vane pitch.
+
+    Attributes
+    ----------
+    angles : numpy.ndarray
+        Rotor angles in rad, from a vane passage on over one pitch 2 pi / N.
+    torques : numpy.ndarray
+        Static torque (P_a - P_b) dV_a/dphi at each angle once the pressures settled, N m.
+    p_a, p_b : numpy.ndarray
+        The settled chamber pressures at each angle in Pa.
+    air_consumption : float
+        Mean supply mass flow with the rotor held (leakage) in kg/s.
+    settled : bool
+        True if every held run's torque settled within the tolerance.
+    """
+
+    angles: np.ndarray
+    torques: np.ndarray
+    p_a: np.ndarray
+    p_b: np.ndarray
+    air_consumption: float
+    settled: bool
+
+    @property
+    def minimum(self) -> float:
+        """Minimum starting torque over the pitch in N m."""
+        return float(np.min(self.torques))
+
+    @property
+    def mean(self) -> float:
+        """Mean static torque over the pitch in N m."""
+        return float(np.mean(self.torques))
+
+
+@dataclass(frozen=True)
+class Summary:
+    """The figures of a datasheet at one supply pressure (NaN where there are none).
+
+    Attributes
+    ----------
+    supply_pressure, exhaust_pressure : float
+        Absolute pressures in Pa.
+    free_speed : float
+        Mean speed without load in rad/s (0 if the motor does not run).
+    stall_torque : float
+        Mean static torque less the dry friction at zero speed, N m.
+    starting_torque_min, starting_torque_mean : float
+        Minimum and mean static torque over one pitch, N m.
+    max_power, speed_at_max_power, torque_at_max_power : float
+        The maximum of the power curve (a parabola through the three highest points) in
+        W, and the speed (rad/s) and torque (N m) at it.
+    air_at_max_power, air_at_free_speed, air_at_standstill : float
+        Supply mass flows in kg/s.
+    efficiency_at_max_power : float
+        Shaft power over the isentropic expansion power of the air consumed, there.
+    """
+
+    supply_pressure: float
+    exhaust_pressure: float
+    free_speed: float
+    stall_torque: float
+    starting_torque_min: float
+    starting_torque_mean: float
+    max_power: float
+    speed_at_max_power: float
+    torque_at_max_power: float
+    air_at_max_power: float
+    air_at_free_speed: float
+    air_at_standstill: float
+    efficiency_at_max_power: float
+
+
+@dataclass(frozen=True)
+class Characteristic:
+    """The measured characteristic of a motor at one supply pressure.
+
+    Attributes
+    ----------
+    params : MotorParams
+        The parameters, with this supply pressure.
+    opening : float
+        Spool displacement of both valves in m (A on supply, B on exhaust).
+    starting : StartingTorque
+        The held-rotor measurement.
+    points : list of OperatingPoint
+        The operating points by increasing load, the free-speed point first.
+    summary : Summary
+        The figures of a datasheet.
+    """
+
+    params: MotorParams
+    opening: float
+    starting: StartingTorque
+    points: list[OperatingPoint]
+    summary: Summary
+
+
+def normal_density(gas_constant: float) -> float:
+    """Return the density of the gas at the ANR reference atmosphere in kg/m^3.
+
+    Parameters
+    ----------
+    gas_constant : float
+        Specific gas constant R in J/(kg K).
+
+    Returns
+    -------
+    float
+        NORMAL_PRESSURE / (R NORMAL_TEMPERATURE): 1.2043 kg/m^3 for air (R = 287).
+    """
+    return NORMAL_PRESSURE / (gas_constant * NORMAL_TEMPERATURE)
+
+
+def normal_litres_per_minute(mass_flow: float, gas_constant: float) -> float:
+    """Return a mass flow in kg/s as normal litres per minute (ANR, 20 C, 1.01325 bar)."""
+    return mass_flow / normal_density(gas_constant) * 60e3
+
+
+def isentropic_power(params: MotorParams, mass_flow: float) -> float:
+    """Return the isentropic expansion power of a mass flow in W.
+
+    Parameters
+    ----------
+    params : MotorParams
+        Supply pressure and temperature, exhaust pressure, k and R.
+    mass_flow : float
+        Mass flow in kg/s.
+
+    Returns
+    -------
+    float
+        mdot c_p T_s (1 - (P_e/P_s)^((k-1)/k)), c_p = k R / (k - 1): the power of the
+        air expanding reversibly and adiabatically from supply to exhaust pressure.
+    """
+    k = params.heat_capacity_ratio
+    c_p = k * params.gas_constant / (k - 1.0)
+    ratio = params.exhaust_pressure / params.supply_pressure
+    return mass_flow * c_p * params.supply_temperature * (1.0 - ratio ** ((k - 1.0) / k))
+
+
+def efficiency(params: MotorParams, power: float, mass_flow: float) -> float:
+    """Return shaft power over the isentropic expansion power of the air (0 at no power)."""
+    if power <= 0.0:
+        return 0.0
+    return power / isentropic_power(params, mass_flow)
+
+
+def zero_speed_friction(params: MotorParams) -> float:
+    """Return the dry friction torque as the speed tends to zero from above, N m."""
+    return float(sliding_torque(friction_constants(params), 0.0, 1.0))
+
+
+def _crossing_time(t: np.ndarray, phi: np.ndarray, level: float) -> float:
+    """Return the time of the last upward crossing of phi = level (linear interpolation)."""
+    below = np.flatnonzero(phi < level)
+    i = int(below[-1])
+    return float(t[i] + (level - phi[i]) / (phi[i + 1] - phi[i]) * (t[i + 1] - t[i]))
+
+
+def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, float, float,
+                                                                       float, float, int]:
+    """Detect the steady state of a run and measure it.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run with constant inputs.
+    settling : Settling
+        The tolerance and the shortest window.
+
+    Returns
+    -------
+    tuple
+        (status, mean speed in rad/s, mean supply flow in kg/s, mean P_a, mean P_b in Pa,
+        revolutions in the window). Stalled: the rotor at rest over the last quarter
+        (speed 0, flow and pressures over that quarter). Running: the mean speed over the
+        last n whole revolutions, n the fewest that span ``settling.window``, differs
+        from the mean over the n revolutions before by at most the tolerance. Otherwise
+        unsettled, with the last window's figures (NaN if not even one revolution).
+    """
+    t, phi, omega = result['t'], result['phi'], result['omega']
+    supplied = result['m_supplied']
+    tail = t >= 0.75 * t[-1]
+    if not np.any(omega[tail]):
+        span = t[-1] - t[tail][0]
+        air = (supplied[-1] - supplied[tail][0]) / span if span > 0.0 else 0.0
+        return (STALLED, 0.0, float(air), float(np.mean(result['p_a'][tail])),
+                float(np.mean(result['p_b'][tail])), 0)
+    revolution = 2.0 * math.pi
+    available = math.floor((phi[-1] - np.min(phi)) / revolution)
+    if available < 1:
+        return UNSETTLED, math.nan, math.nan, math.nan, math.nan, 0
+    t_end = float(t[-1])
+    last = t_end - _crossing_time(t, phi, phi[-1] - revolution)
+    count = max(1, math.ceil(settling.window / last))
+    status = UNSETTLED
+    if available >= 2 * count:
+        start = _crossing_time(t, phi, phi[-1] - count * revolution)
+        before = _crossing_time(t, phi, phi[-1] - 2 * count * revolution)
+        speed = count * revolution / (t_end - start)
+        speed_before = count * revolution / (start - before)
+        if abs(speed - speed_before) <= settling.tolerance * abs(speed):
+            status = RUNNING
+    else:
+        count = available
+        start = _crossing_time(t, phi, phi[-1] - count * revolution)
+        speed = count * revolution / (t_end - start)
+    air = (supplied[-1] - np.interp(start, t, supplied)) / (t_end - start)
+    window = t >= start
+    return (status, float(speed), float(air), float(np.mean(result['p_a'][window])),
+            float(np.mean(result['p_b'][window])), count)
+
+
+def _held_torque(result: SimulationResult, settling: Settling) -> tuple[str, float, float,
+                                                                       float, float]:
+    """Return (STALLED or UNSETTLED, torque, supply flow, P_a, P_b) at the end of a
+    held-rotor run: settled if the torque changed by at most the tolerance over the last
+    quarter of the run."""
+    t, torque, supplied = result['t'], result['torque'], result['m_supplied']
+    i = int(np.searchsorted(t, 0.75 * t[-1]))
+    settled = abs(torque[-1] - torque[i]) <= settling.tolerance * abs(torque[-1])
+    air = (supplied[-1] - supplied[i]) / (t[-1] - t[i])
+    return (STALLED if settled else UNSETTLED, float(torque[-1]), float(air),
+            float(result['p_a'][-1]), float(result['p_b'][-1]))
+
+
+class _Counter:
+    """Counts finished runs against planned ones and reports both (thread-safe)."""
+
+    def __init__(self, progress: Progress | None) -> None:
+        self.progress = progress
+        self.done = 0
+        self.planned = 0
+        self.lock = threading.Lock()
+
+    def plan(self, count: int) -> None:
+        with self.lock:
+            self.planned += count
+
+    def __call__(self) -> None:
+        with self.lock:
+            self.done += 1
+            done, planned = self.done, self.planned
+        if self.progress is not None:
+            self.progress(done, planned)
+
+
+def _run_until_settled(cases: list[Case], durations: list[float],
+                       measure: Callable[[SimulationResult], tuple],
+                       settling: Settling, solver: SolverConfig, workers: int | None,
+                       counter: _Counter) -> list[tuple[tuple, float]]:
+    """Run every case; repeat the unsettled ones with twice the time, up to the longest.
+
+    ``measure`` returns a tuple whose first item is a status (UNSETTLED: run again).
+    Returns (measurement, duration) per case.
+    """
+    results: list[tuple[tuple, float]] = [((), 0.0)] * len(cases)
+    durations = list(durations)
+    pending = list(range(len(cases)))
+    while pending:
+        counter.plan(len(pending))
+        measured = run_batch([cases[i] for i in pending], [durations[i] for i in pending],
+                             solver, workers, summary=measure, progress=counter)
+        retry = []
+        for i, measurement in zip(pending, measured):
+            results[i] = (measurement, durations[i])
+            if measurement[0] == UNSETTLED and \
+                    2.0 * durations[i] <= settling.longest_duration:
+                durations[i] *= 2.0
+                retry.append(i)
+        pending = retry
+    return results
+
+
+def _operating_point(fraction: float, torque: float,
+                     measured: tuple[tuple, float]) -> OperatingPoint:
+    (status, speed, air, p_a, p_b, revolutions), duration = measured
+    return OperatingPoint(fraction, torque, status, speed, air, p_a, p_b, revolutions,
+                          duration)
+
+
+def _pitch_angles(params: MotorParams, angles: int) -> np.ndarray:
+    """Return ``angles`` rotor angles over one pitch from a vane passage (A driving)."""
+    pitch = 2.0 * math.pi / params.vanes
+    low = ChamberGeometry(params).sector_bounds(0, True)[0]
+    return low + pitch * np.arange(angles) / angles
+
+
+def _free_and_held(params_list: Sequence[MotorParams], opening: float, angles: int,
+                   settling: Settling, solver: SolverConfig, workers: int | None,
+                   counter: _Counter) -> list[tuple[OperatingPoint, StartingTorque]]:
+    """Run the free-speed point from rest and the held rotor at the pitch angles."""
+    command = ValveCommand(opening, -opening, 0.0)
+    cases, durations, angle_sets = [], [], []
+    for params in params_list:
+        cases.append(Case(params, command))
+        durations.append(settling.first_duration)
+        pitch_angles = _pitch_angles(params, angles)
+        angle_sets.append(pitch_angles)
+        for angle in pitch_angles:
+            held = params.replace(stiction_torque=HOLDING_TORQUE, initial_angle=float(angle),
+                                  initial_velocity=0.0,
+                                  initial_pressure_a=params.supply_pressure,
+                                  initial_pressure_b=params.exhaust_pressure)
+            cases.append(Case(held, command))
+            durations.append(settling.held_duration)
+
+    def measure(result: SimulationResult) -> tuple:
+        if result.params.stiction_torque == HOLDING_TORQUE:
+            return _held_torque(result, settling)
+        return steady_state(result, settling)
+
+    measured = _run_until_settled(cases, durations, measure, settling, solver, workers,
+                                  counter)
+    out = []
+    per_params = 1 + angles
+    for n in range(len(params_list)):
+        block = measured[n * per_params:(n + 1) * per_params]
+        free = _operating_point(0.0, 0.0, block[0])
+        held = [m for m, _ in block[1:]]
+        starting = StartingTorque(
+            angles=angle_sets[n], torques=np.array([h[1] for h in held]),
+            p_a=np.array([h[3] for h in held]), p_b=np.array([h[4] for h in held]),
+            air_consumption=float(np.mean([h[2] for h in held])),
+            settled=all(h[0] == STALLED for h in held))
+        out.append((free, starting))
+    return out
+
+
+def stall_torque(params: MotorParams, starting: StartingTorque) -> float:
+    """Return the stall torque: mean static torque less the zero-speed dry friction, N m."""
+    return starting.mean - zero_speed_friction(params)
+
+
+def _loaded_points(params_list: Sequence[MotorParams], opening: float,
+                   bases: Sequence[tuple[OperatingPoint, StartingTorque]],
+                   fractions: Sequence[Sequence[float]], settling: Settling,
+                   solver: SolverConfig, workers: int | None,
+                   counter: _Counter) -> list[list[OperatingPoint]]:
+    """Run the loaded points of each motor, each started near its expected state."""
+    cases, durations, where = [], [], []
+    for n, (params, (free, starting), wanted) in enumerate(zip(params_list, bases,
+                                                               fractions)):
+        stall = stall_torque(params, starting)
+        free_speed = free.speed if free.status != STALLED else 0.0
+        for fraction in wanted:
+            load = fraction * stall
+            # Expected state: linear between free speed and the held rotor.
+            speed = max(free_speed * (1.0 - fraction), 0.0)
+            p_a = free.p_a + fraction * (float(np.mean(starting.p_a)) - free.p_a)
+            p_b = free.p_b + fraction * (float(np.mean(starting.p_b)) - free.p_b)
+            start = params.replace(initial_velocity=speed, initial_pressure_a=p_a,
+                                   initial_pressure_b=p_b)
+            cases.append(Case(start, ValveCommand(opening, -opening, -load)))
+            slowest = max(speed, 0.05 * free_speed, 1e-3)
+            revolution = 2.0 * math.pi / slowest
+            settle = max(0.2, 10.0 * params.inertia * free_speed / max(stall, 1e-9))
+            durations.append(min(settle + 2.0 * (max(settling.window, revolution)
+                                                  + revolution),
+                                 settling.longest_duration))
+            where.append((n, fraction, load))
+    measured = _run_until_settled(cases, durations, lambda r: steady_state(r, settling),
+                                  settling, solver, workers, counter)
+    out: list[list[OperatingPoint]] = [[] for _ in params_list]
+    for (n, fraction, load), result in zip(where, measured):
+        out[n].append(_operating_point(fraction, load, result))
+    return out
+
+
+def _parabola_vertex(x: Sequence[float], y: Sequence[float]) -> tuple[float, np.ndarray]:
+    """Return the abscissa of the vertex of the parabola through three points, and the
+    Lagrange weights that interpolate any quantity at it."""
+    x0, x1, x2 = x
+    y0, y1, y2 = y
+    denominator = (x0 - x1) * (x0 - x2) * (x1 - x2)
+    a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / denominator
+    b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / denominator
+    vertex = -b / (2.0 * a) if a < 0.0 else x1
+    vertex = min(max(vertex, x0), x2)
+    weights = np.array([(vertex - x1) * (vertex - x2) / ((x0 - x1) * (x0 - x2)),
+                        (vertex - x0) * (vertex - x2) / ((x1 - x0) * (x1 - x2)),
+                        (vertex - x0) * (vertex - x1) / ((x2 - x0) * (x2 - x1))])
+    return vertex, weights
+
+
+def max_power_point(points: Sequence[OperatingPoint]) -> tuple[float, float, float, float]:
+    """Return (power, speed, torque, air consumption) at the maximum of the power curve.
+
+    Parameters
+    ----------
+    points : sequence of OperatingPoint
+        Consecutive points of one curve's load grid by increasing load.
+
+    Returns
+    -------
+    tuple of float
+        The vertex of the parabola through the running point of highest power and its
+        two neighbours (power against load torque), with the speed and air consumption
+        interpolated there through the same three points; the point itself if it lacks a
+        running neighbour on either side; NaN if no point runs.
+    """
+    best = _best_running(points)
+    if best is None:
+        return math.nan, math.nan, math.nan, math.nan
+    if 0 < best < len(points) - 1 and all(points[i].status == RUNNING
+                                          for i in (best - 1, best + 1)):
+        trio = points[best - 1:best + 2]
+        torque, weights = _parabola_vertex([p.torque for p in trio], [p.power for p in trio])
+        speed = float(weights @ [p.speed for p in trio])
+        air = float(weights @ [p.air_consumption for p in trio])
+        return torque * speed, speed, torque, air
+    p = points[best]
+    return p.power, p.speed, p.torque, p.air_consumption
+
+
+def summarize_characteristic(params: MotorParams, starting: StartingTorque,
+                             free: OperatingPoint,
+                             curve: Sequence[OperatingPoint]) -> Summary:
+    """Return the datasheet figures of one curve.
+
+    Parameters
+    ----------
+    params : MotorParams
+        The parameters of the curve.
+    starting : StartingTorque
+        The held-rotor measurement.
+    free : OperatingPoint
+        The free-speed point.
+    curve : sequence of OperatingPoint
+        Consecutive points of the load grid by increasing load that bracket the maximum
+        power (the free-speed point first if the grid's first loaded point is in it).
+
+    Returns
+    -------
+    Summary
+        The figures.
+    """
+    power, speed, torque, air = max_power_point(curve)
+    return Summary(
+        supply_pressure=params.supply_pressure, exhaust_pressure=params.exhaust_pressure,
+        free_speed=free.speed, stall_torque=stall_torque(params, starting),
+        starting_torque_min=starting.minimum, starting_torque_mean=starting.mean,
+        max_power=power, speed_at_max_power=speed, torque_at_max_power=torque,
+        air_at_max_power=air, air_at_free_speed=free.air_consumption,
+        air_at_standstill=starting.air_consumption,
+        efficiency_at_max_power=(efficiency(params, power, air) if math.isfinite(power)
+                                 else math.nan))
+
+
+def check_opening(params: MotorParams, opening: float) -> float:
+    """Return the opening if the valves pass air at it, else raise ParameterError."""
+    if not (math.isfinite(opening) and params.valve_dead_band < opening
+            <= params.max_spool_displacement):
+        raise ParameterError(
+            '--opening', opening,
+            f'must be > valve_dead_band ({params.valve_dead_band:g} m) and <= '
+            f'max_spool_displacement ({params.max_spool_displacement:g} m)')
+    return float(opening)
+
+
+def load_fractions(points: int) -> np.ndarray:
+    """Return the load grid 0, 1/(K-1), ..., 1 of K points (fractions of stall torque)."""
+    if points < 3:
+        raise ParameterError('--points', points, 'must be an integer >= 3')
+    return np.linspace(0.0, 1.0, points)
+
+
+def _runs(params: MotorParams, free: OperatingPoint, starting: StartingTorque) -> bool:
+    """True if the motor has a curve: it runs free and its static torque beats friction."""
+    return free.status != STALLED and stall_torque(params, starting) > 0.0
+
+
+def _check(params_list: Sequence[MotorParams], opening: float, points: int,
+           angles: int) -> np.ndarray:
+    grid = load_fractions(points)
+    if angles < 1:
+        raise ParameterError('angles', angles, 'must be an integer >= 1')
+    for params in params_list:
+        check_opening(params, opening)
+    return grid
+
+
+def _best_running(curve: Sequence[OperatingPoint]) -> int | None:
+    running = [i for i, p in enumerate(curve) if p.status == RUNNING]
+    return max(running, key=lambda i: curve[i].power) if running else None
+
+
+def rated_figures(params_list: Sequence[MotorParams], opening: float,
+                  guesses: Sequence[int] | None = None, points: int = 20, angles: int = 24,
+                  settling: Settling = Settling(), solver: SolverConfig = SolverConfig(),
+                  workers: int | None = None) -> tuple[list[Summary], list[int]]:
+    """Measure only what the datasheet figures need, for many motors in the same batches.
+
+    The free-speed point, the held rotor, and the points of the load grid around the
+    maximum power: three points centred on the guess, extended one point at a time
+    until the most powerful running point has a measured neighbour on each side. The
+    figures are those :func:`characteristics` gives with the same grid.
+
+    Parameters
+    ----------
+    params_list : sequence of MotorParams
+        The motors.
+    opening : float
+        Spool displacement of both valves in m.
+    guesses : sequence of int, optional
+        Grid index of the expected maximum power per motor; default the middle.
+    points, angles, settling, solver, workers
+        See :func:`characteristics`.
+
+    Returns
+    -------
+    summaries : list of Summary
+        The figures of each motor.
+    best : list of int
+        The grid index of each motor's most powerful point (a guess for the next call).
+    """
+    grid = _check(params_list, opening, points, angles)
+    counter = _Counter(None)
+    bases = _free_and_held(params_list, opening, angles, settling, solver, workers, counter)
+    middle = (points - 1) // 2
+    guesses = [middle] * len(params_list) if guesses is None else list(guesses)
+    wanted = [set(range(max(1, g - 1), min(points - 1, g + 1) + 1)) if _runs(p, *base)
+              else set() for g, p, base in zip(guesses, params_list, bases)]
+    measured: list[dict[int, OperatingPoint]] = [{} for _ in params_list]
+    while True:
+        todo = [sorted(w - set(m)) for w, m in zip(wanted, measured)]
+        if not any(todo):
+            break
+        loaded = _loaded_points(params_list, opening, bases,
+                                [[float(grid[i]) for i in t] for t in todo], settling,
+                                solver, workers, counter)
+        for n, (indices, results) in enumerate(zip(todo, loaded)):
+            measured[n].update(zip(indices, results))
+            if not measured[n]:
+                continue
+            low, high = min(measured[n]), max(measured[n])
+            curve = [measured[n][i] for i in range(low, high + 1)]
+            best = _best_running(curve)
+            if best == 0 and low > 1:
+                wanted[n].add(low - 1)
+            elif best == len(curve) - 1 and high < points - 1:
+                wanted[n].add(high + 1)
+    summaries, best_indices = [], []
+    for n, (params, (free, starting)) in enumerate(zip(params_list, bases)):
+        if measured[n]:
+            low, high = min(measured[n]), max(measured[n])
+            curve = ([free] if low == 1 else []) + [measured[n][i]
+                                                    for i in range(low, high + 1)]
+            best = _best_running(curve)
+            best_index = guesses[n] if best is None else low - (low == 1) + best
+        else:
+            curve, best_index = [], guesses[n]
+        summaries.append(summarize_characteristic(params, starting, free, curve))
+        best_indices.append(max(1, best_index))
+    return summaries, best_indices
+
+
+def characteristics(params: MotorParams, supply_pressures: Sequence[float] | None = None,
+                    opening: float | None = None, points: int = 20, angles: int = 24,
+                    settling: Settling = Settling(), solver: SolverConfig = SolverConfig(),
+                    workers: int | None = None,
+                    progress: Progress | None = None) -> list[Characteristic]:
+    """Measure the catalogue characteristics of a motor at each supply pressure.
+
+    Parameters
+    ----------
+    params : MotorParams
+        The motor.
+    supply_pressures : sequence of float, optional
+        Absolute supply pressures in Pa; default: ``params.supply_pressure``.
+    opening : float, optional
+        Spool displacement of valve A (supply) and valve B (exhaust) in m; default
+        ``params.max_spool_displacement``.
+    points : int
+        K, points per curve from free speed (load 0) to the stall torque (load 1).
+    angles : int
+        Held-rotor angles over one vane pitch for the starting torque.
+    settling, solver, workers, progress
+        How steady state is detected (:class:`Settling`), how runs are integrated,
+        worker threads, and a callback ``progress(runs done, runs planned)``.
+
+    Returns
+    -------
+    list of Characteristic
+        One per supply pressure, in the given order.
+
+    Raises
+    ------
+    ParameterError
+        For a supply pressure not above the exhaust pressure, an opening the valves pass
+        no air at, fewer than 3 points.
+    """
+    pressures = [params.supply_pressure] if supply_pressures is None else supply_pressures
+    if not pressures:
+        raise ParameterError('--supply-pressure', '', 'must list at least one pressure')
+    params_list = [params.replace(supply_pressure=float(p)) for p in pressures]
+    opening = params.max_spool_displacement if opening is None else opening
+    grid = _check(params_list, opening, points, angles)
+    counter = _Counter(progress)
+    bases = _free_and_held(params_list, opening, angles, settling, solver, workers, counter)
+    # A motor that does not run free, or whose static torque does not overcome its
+    # friction, has no curve: its free-speed point (stalled) is all there is.
+    loaded = _loaded_points(params_list, opening, bases,
+                            [list(grid[1:]) if _runs(p, *base) else []
+                             for p, base in zip(params_list, bases)],
+                            settling, solver, workers, counter)
+    out = []
+    for motor, (free, starting), loaded_curve in zip(params_list, bases, loaded):
+        curve = [free, *loaded_curve]
+        out.append(Characteristic(motor, opening, starting, curve,
+                                  summarize_characteristic(motor, starting, free, curve)))
+    return out
+
+
+#: Columns of characteristics.csv: one row per supply pressure and load point.
+POINT_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_gauge', 'load_fraction',
+                 'status', 'speed_rad_s', 'speed_rpm', 'torque_nm', 'power_w',
+                 'air_consumption_g_s', 'air_consumption_nl_min', 'efficiency',
+                 'revolutions', 'simulated_s')
+#: Columns of summary.csv: one row per supply pressure.
+SUMMARY_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_abs',
+                   'supply_pressure_bar_gauge', 'free_speed_rad_s', 'free_speed_rpm',
+                   'stall_torque_nm', 'starting_torque_min_nm', 'starting_torque_mean_nm',
+                   'max_power_w', 'speed_at_max_power_rad_s', 'speed_at_max_power_rpm',
+                   'torque_at_max_power_nm', 'air_at_max_power_g_s', 'air_at_max_power_nl_min',
+                   'air_at_free_speed_g_s', 'air_at_free_speed_nl_min',
+                   'air_at_standstill_g_s', 'air_at_standstill_nl_min',
+                   'specific_air_nl_per_kj', 'efficiency_at_max_power')
+
+RPM_PER_RAD_S = 30.0 / math.pi
+
+
+def gauge_bar(params: MotorParams) -> float:
+    """Return the supply pressure in bar above the exhaust (ambient) pressure."""
+    return (params.supply_pressure - params.exhaust_pressure) / 1e5
+
+
+def point_rows(curves: Sequence[Characteristic]) -> list[list]:
+    """Return the rows of characteristics.csv (:data:`POINT_COLUMNS`)."""
+    rows = []
+    for curve in curves:
+        params = curve.params
+        for p in curve.points:
+            rows.append([
+                params.supply_pressure, gauge_bar(params), p.load_fraction, p.status,
+                p.speed, p.speed * RPM_PER_RAD_S, p.torque, p.power,
+                p.air_consumption * 1e3,
+                normal_litres_per_minute(p.air_consumption, params.gas_constant),
+                efficiency(params, p.power, p.air_consumption), p.revolutions, p.duration])
+    return rows
+
+
+def summary_row(curve: Characteristic) -> list[float]:
+    """Return the row of summary.csv (:data:`SUMMARY_COLUMNS`) of one curve."""
+    s, params = curve.summary, curve.params
+    r = params.gas_constant
+
+    def nl_min(mass_flow: float) -> float:
+        return normal_litres_per_minute(mass_flow, r)
+
+    return [s.supply_pressure, s.supply_pressure / 1e5, gauge_bar(params), s.free_speed,
+            s.free_speed * RPM_PER_RAD_S, s.stall_torque, s.starting_torque_min,
+            s.starting_torque_mean, s.max_power, s.speed_at_max_power,
+            s.speed_at_max_power * RPM_PER_RAD_S, s.torque_at_max_power,
+            s.air_at_max_power * 1e3, nl_min(s.air_at_max_power), s.air_at_free_speed * 1e3,
+            nl_min(s.air_at_free_speed), s.air_at_standstill * 1e3,
+            nl_min(s.air_at_standstill),
+            (nl_min(s.air_at_max_power) / 60.0 / (s.max_power / 1e3) if s.max_power > 0.0
+             else math.nan),
+            s.efficiency_at_max_power]
+
+
+#: Rows of the printed table: label, unit, summary.csv column, scale, format.
+_TABLE_ROWS = (
+    ('supply pressure, absolute', 'bar', 'supply_pressure_bar_abs', 1.0, '.2f'),
+    ('supply pressure, gauge', 'bar', 'supply_pressure_bar_gauge', 1.0, '.2f'),
+    ('free speed', 'rpm', 'free_speed_rpm', 1.0, '.0f'),
+    ('stall torque', 'N m', 'stall_torque_nm', 1.0, '.3f'),
+    ('starting torque, minimum', 'N m', 'starting_torque_min_nm', 1.0, '.3f'),
+    ('starting torque, mean', 'N m', 'starting_torque_mean_nm', 1.0, '.3f'),
+    ('maximum power', 'W', 'max_power_w', 1.0, '.1f'),
+    ('speed at maximum power', 'rpm', 'speed_at_max_power_rpm', 1.0, '.0f'),
+    ('torque at maximum power', 'N m', 'torque_at_max_power_nm', 1.0, '.3f'),
+    ('air at maximum power', 'g/s', 'air_at_max_power_g_s', 1.0, '.3f'),
+    ('air at maximum power', 'Nl/min', 'air_at_max_power_nl_min', 1.0, '.1f'),
+    ('air at free speed', 'g/s', 'air_at_free_speed_g_s', 1.0, '.3f'),
+    ('air at free speed', 'Nl/min', 'air_at_free_speed_nl_min', 1.0, '.1f'),
+    ('air at standstill', 'Nl/min', 'air_at_standstill_nl_min', 1.0, '.2f'),
+    ('specific air consumption', 'Nl/kJ', 'specific_air_nl_per_kj', 1.0, '.2f'),
+    ('efficiency at maximum power', '%', 'efficiency_at_max_power', 100.0, '.1f'),
+)
+
+
+def format_summary_table(curves: Sequence[Characteristic]) -> str:
+    """Return the datasheet figures as a text table, one column per supply pressure.
+
+    A figure the curve does not have (no running point) shows as ``-``.
+    """
+    rows = [dict(zip(SUMMARY_COLUMNS, summary_row(c))) for c in curves]
+    header = f"{'':<29s}{'unit':<8s}" + ''.join(
+        f"{f'{c.params.supply_pressure / 1e5:g} bar':>12s}" for c in curves)
+    lines = [header, '-' * len(header)]
+    for label, unit, column, scale, spec in _TABLE_ROWS:
+        cells = (format(row[column] * scale, spec) if math.isfinite(row[column]) else '-'
+                 for row in rows)
+        lines.append(f'{label:<29s}{unit:<8s}' + ''.join(f'{c:>12s}' for c in cells))
+    return '\n'.join(lines)
+
+
+def write_characteristics(curves: Sequence[Characteristic], directory: str | Path) -> list[Path]:
+    """Write characteristics.csv, summary.csv and characteristics.png into a directory.
+
+    Parameters
+    ----------
+    curves : sequence of Characteristic
+        The curves of one motor at its supply pressures.
+    directory : str or Path
+        Output directory, created if needed.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from airmotor_sim.offline.plotting import plot_characteristics
+    directory = Path(directory)
+    written = [write_table_csv(directory / 'characteristics.csv', POINT_COLUMNS,
+                               point_rows(curves)),
+               write_table_csv(directory / 'summary.csv', SUMMARY_COLUMNS,
+                               [summary_row(c) for c in curves])]
+    plot_characteristics(curves, directory / 'characteristics.png')
+    return [*written, directory / 'characteristics.png']
