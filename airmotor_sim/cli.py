@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
@@ -16,6 +17,7 @@ from airmotor_sim.offline.simulate import (
     summarize,
     write_csv,
 )
+from airmotor_sim.physics.integrators import NonFiniteStateError
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
@@ -70,12 +72,16 @@ def _positive(text: str) -> float:
     return value
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--params``, ``--set``, the inputs and the solver options to a sub-command."""
+def _add_params_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE.yaml',
                         help='parameter file (ROS 2 params file or flat mapping)')
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='NAME=VALUE', help='override one parameter (repeatable)')
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--params``, ``--set``, the inputs and the solver options to a sub-command."""
+    _add_params_arguments(parser)
     parser.add_argument('--duration', type=_positive, required=True, metavar='S',
                         help='simulated time in s')
     parser.add_argument('--valve-a', type=_finite, default=0.0, metavar='X',
@@ -200,6 +206,114 @@ def _run_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pressure_list(text: str) -> list[float]:
+    try:
+        values = [float(item) for item in text.split(',')]
+    except ValueError:
+        values = []
+    if not values or not all(math.isfinite(v) and v > 0.0 for v in values):
+        raise argparse.ArgumentTypeError(
+            f'{text!r} must be a comma-separated list of absolute pressures in Pa > 0, '
+            'e.g. 400000,600000')
+    return values
+
+
+def _count(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+
+
+class _ProgressLine:
+    """Reports runs done on stderr, once a second after the first second."""
+
+    def __init__(self, label: str) -> None:
+        import time
+        self.label = label
+        self.clock = time.monotonic
+        self.start = self.last = self.clock()
+        self.shown = False
+
+    def __call__(self, done: int, planned: int) -> None:
+        now = self.clock()
+        if now - self.start >= 1.0 and now - self.last >= 1.0:
+            self.last = now
+            self.shown = True
+            print(f'{self.label}: {done}/{planned} runs, {now - self.start:.0f} s',
+                  file=sys.stderr, flush=True)
+
+
+def _run_characteristics(args: argparse.Namespace) -> int:
+    import time
+
+    from airmotor_sim.offline.characteristics import (
+        characteristics,
+        format_summary_table,
+        normal_density,
+        write_characteristics,
+    )
+    params = load_params(args.params, args.overrides)
+    start = time.perf_counter()
+    curves = characteristics(params, args.supply_pressure, args.opening, args.points,
+                             workers=args.workers,
+                             progress=_ProgressLine('characteristics'))
+    wall = time.perf_counter() - start
+    written = write_characteristics(curves, args.output)
+    print(f'N = {params.vanes}, valve A on supply and B on exhaust at '
+          f'{curves[0].opening * 1e3:g} mm; {len(curves)} supply pressures x '
+          f'{args.points} load points measured in {wall:.1f} s')
+    print(format_summary_table(curves))
+    print(f'normal litres: ANR, 20 C and 1.01325 bar (density '
+          f'{normal_density(params.gas_constant):.4f} kg/m^3); efficiency: shaft power over '
+          f'the isentropic expansion power of the air consumed, from the supply to the '
+          f'exhaust pressure at the supply temperature')
+    print('wrote ' + ', '.join(str(path) for path in written))
+    return 0
+
+
+def _shipped_realistic_profile() -> str:
+    """Return the installed config/motor_realistic.yaml (where ``ros2 pkg prefix`` finds it)."""
+    from ament_index_python.packages import get_package_share_directory
+    try:
+        share = get_package_share_directory('airmotor_sim')
+    except (LookupError, OSError):
+        raise ParameterError('--base', None, 'not given, and the shipped '
+                             'config/motor_realistic.yaml was not found (is the package '
+                             'installed and sourced?): give --base FILE') from None
+    return str(Path(share) / 'config' / 'motor_realistic.yaml')
+
+
+def _run_calibrate(args: argparse.Namespace) -> int:
+    import time
+
+    from airmotor_sim.offline.calibration import (
+        calibrate,
+        format_changes,
+        format_residuals,
+        node_parameters,
+        read_datasheet,
+        write_params_file,
+    )
+    base_file = args.base or _shipped_realistic_profile()
+    base = load_params(base_file, [])
+    sheet = read_datasheet(args.datasheet, base)
+    start = time.perf_counter()
+    result = calibrate(sheet, base, workers=args.workers)
+    wall = time.perf_counter() - start
+    path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
+                             node_parameters(base_file))
+    print(f'calibrated {args.datasheet} from {base_file} in {wall:.1f} s '
+          f'({result.evaluations} parameter sets measured); at '
+          f"{sheet.given['supply_pressure']}, valves at full opening:")
+    print('\n'.join(format_residuals(result, sheet)))
+    print('adjusted (base -> calibrated):')
+    print('\n'.join('  ' + line for line in format_changes(result)))
+    print(f'wrote {path}; run it with\n  ros2 run airmotor_sim motor_node --ros-args '
+          f'--params-file {path}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -250,6 +364,40 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument('--plot', metavar='compare.png',
                      help='write exact and approximate volumes, pressures and speed')
     cmp.set_defaults(run=_run_compare)
+    chars = commands.add_parser(
+        'characteristics', help="a motor's catalogue curves and datasheet figures",
+        description='Measure torque, power and air consumption against speed at constant '
+                    'supply pressures (load points from free speed to stall), the starting '
+                    'torque with the rotor held over one vane pitch, and the figures of a '
+                    'datasheet; write characteristics.csv, summary.csv and '
+                    'characteristics.png (docs/characteristics.md).')
+    _add_params_arguments(chars)
+    chars.add_argument('--supply-pressure', type=_pressure_list, metavar='P1,P2,...',
+                       help='absolute supply pressures in Pa (default: the parameter)')
+    chars.add_argument('--opening', type=_finite, metavar='X',
+                       help='spool displacement of both valves in m, A on supply and B on '
+                            'exhaust (default: max_spool_displacement)')
+    chars.add_argument('--points', type=_count, default=20, metavar='K',
+                       help='load points per curve, free speed to stall (default 20)')
+    chars.add_argument('--output', required=True, metavar='DIR', help='directory to write')
+    chars.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='worker threads (default: number of CPUs)')
+    chars.set_defaults(run=_run_characteristics)
+    cal = commands.add_parser(
+        'calibrate', help="fit the model to a motor's datasheet",
+        description='Adjust the size, ports, friction and leakage of a base params file so '
+                    "that the model reproduces a datasheet's figures within 2 %, and write "
+                    'a complete motor_node params file (docs/characteristics.md).')
+    cal.add_argument('datasheet', metavar='DATASHEET.yaml',
+                     help='figures at the rated supply pressure, each with its unit')
+    cal.add_argument('--output', required=True, metavar='motor.yaml',
+                     help='params file to write')
+    cal.add_argument('--base', metavar='FILE.yaml',
+                     help='params file to start from (default: the shipped '
+                          'config/motor_realistic.yaml)')
+    cal.add_argument('--workers', type=int, default=None, metavar='N',
+                     help='worker threads (default: number of CPUs)')
+    cal.set_defaults(run=_run_calibrate)
     return parser
 
 
@@ -258,7 +406,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ParameterError, ValueError) as exc:
+    except (ParameterError, ValueError, NonFiniteStateError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
 

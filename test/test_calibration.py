@@ -1,0 +1,205 @@
+"""Calibration to a datasheet (issue 17): a round trip through ``python -m airmotor_sim
+calibrate`` (run in process: the command's own code, without a second interpreter's
+start-up), datasheets no parameter set can meet, bad datasheets refused with one line,
+and motor_node running the calibrated file."""
+
+from __future__ import annotations
+
+import math
+import signal
+from pathlib import Path
+
+import pytest
+import yaml
+from node_harness import Probe, start_motor_node, stop
+
+from airmotor_sim.cli import load_params, main
+from airmotor_sim.config_schema import read_params_file
+from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.offline.calibration import (
+    TOLERANCE,
+    CalibrationError,
+    calibrate,
+    read_datasheet,
+)
+from airmotor_sim.offline.characteristics import (
+    RPM_PER_RAD_S,
+    characteristics,
+    normal_density,
+    rated_figures,
+)
+from airmotor_sim.physics.params import MotorParams
+
+REALISTIC = str(shipped_config('motor_realistic.yaml'))
+EXAMPLE = str(shipped_config('example_datasheet.yaml'))
+RATED = 6.3e5 + 101325.0
+
+
+@pytest.fixture(scope='module')
+def known():
+    """A motor unlike the shipped profile (longer, bigger ports, other losses) and its
+    datasheet figures at 6.3 bar gauge."""
+    params = load_params(REALISTIC, []).replace(
+        supply_pressure=RATED, vane_length=0.052, sonic_conductance_a=3.5e-8,
+        sonic_conductance_b=3.5e-8, viscous_friction=0.006, vane_friction=5e-6,
+        internal_leakage=2.5e-9)
+    summary = rated_figures([params], params.max_spool_displacement)[0][0]
+    return params, summary
+
+
+def _datasheet(summary, path: Path) -> Path:
+    # Mixed units, as datasheets give them.
+    density = normal_density(287.0)
+    path.write_text(
+        'name: round trip\n'
+        'supply_pressure: 6.3 bar gauge\n'
+        f'free_speed: {summary.free_speed * RPM_PER_RAD_S:.6f} rpm\n'
+        f'max_power: {summary.max_power / 1e3:.8f} kW\n'
+        f'speed_at_max_power: {summary.speed_at_max_power:.6f} rad/s\n'
+        f'air_consumption_at_max_power: {summary.air_at_max_power * 1e3:.6f} g/s\n'
+        f'air_consumption_at_free_speed: '
+        f'{summary.air_at_free_speed / density * 60e3:.5f} Nl/min\n'
+        'vanes: 8\n')
+    return path
+
+
+def test_round_trip_reproduces_every_figure(known, tmp_path: Path, capsys) -> None:
+    params, figures = known
+    # The base (the shipped profile) is another motor: off by far more than 2 %.
+    base = load_params(REALISTIC, []).replace(supply_pressure=RATED)
+    base_figures = rated_figures([base], base.max_spool_displacement)[0][0]
+    assert abs(base_figures.max_power / figures.max_power - 1.0) > 0.1
+    sheet = _datasheet(figures, tmp_path / 'sheet.yaml')
+    assert main(['calibrate', str(sheet), '--output', str(tmp_path / 'motor.yaml')]) == 0
+    out = capsys.readouterr().out
+    assert 'free_speed' in out and 'residual' in out and 'ros2 run airmotor_sim' in out
+    # A complete motor_node params file: every model and node parameter, in the layout of
+    # config/motor*.yaml, read back as the node and the offline tools read it.
+    text = (tmp_path / 'motor.yaml').read_text()
+    assert '/**:\n  ros__parameters:\n' in text
+    values = read_params_file(tmp_path / 'motor.yaml')
+    calibrated = MotorParams.from_mapping(
+        {k: v for k, v in values.items() if k not in NODE_SPECS})
+    NodeConfig.from_mapping({k: v for k, v in values.items() if k in NODE_SPECS})
+    assert set(values) >= {n for n, v in calibrated.as_dict().items() if v is not None}
+    assert set(NODE_SPECS) <= set(values)
+    assert calibrated.supply_pressure == RATED
+    # The characteristic of the written file gives the datasheet's figures.
+    model = characteristics(calibrated)[0].summary
+    for name in ('free_speed', 'max_power', 'speed_at_max_power', 'air_at_max_power',
+                 'air_at_free_speed'):
+        assert getattr(model, name) == pytest.approx(getattr(figures, name), rel=TOLERANCE), \
+            name
+
+
+def test_figures_no_parameter_set_meets_are_refused_naming_them(known, tmp_path) -> None:
+    _, figures = known
+    base = load_params(REALISTIC, [])
+    # Consumption falling with speed, to a third at free speed: the model's consumption
+    # grows with speed, whatever its size, ports, friction and leakage.
+    sheet_path = tmp_path / 'sheet.yaml'
+    sheet_path.write_text(
+        'supply_pressure: 6.3 bar gauge\n'
+        f'free_speed: {figures.free_speed:.4f} rad/s\n'
+        f'max_power: {figures.max_power:.4f} W\n'
+        f'stall_torque: {figures.stall_torque:.4f} N m\n'
+        f'air_consumption_at_max_power: {figures.air_at_max_power * 1e3:.4f} g/s\n'
+        f'air_consumption_at_free_speed: {figures.air_at_max_power * 1e3 / 3:.4f} g/s\n')
+    with pytest.raises(CalibrationError) as error:
+        calibrate(read_datasheet(sheet_path, base), base)
+    message = str(error.value)
+    assert message.startswith('no parameter set reproduces the datasheet within 2%')
+    assert 'air_consumption_at_free_speed' in message and '\n' not in message
+
+
+@pytest.mark.parametrize('figures, named', [
+    ({'speed_at_max_power': '2000 rpm'}, ('speed_at_max_power', 'free_speed')),
+    ({'stall_torque': '2 N m', 'speed_at_max_power': None},
+     ('max_power', 'stall_torque x free_speed')),
+    ({'air_consumption_at_max_power': '2 l/s'},
+     ('max_power', 'isentropic expansion power', 'efficiency above 1')),
+    ({'supply_pressure': '0.5 bar absolute'}, ('supply_pressure',)),
+])
+def test_contradicting_figures_are_refused_at_once(tmp_path: Path, capsys, figures: dict,
+                                                   named: tuple) -> None:
+    lines = {'supply_pressure': '6.3 bar gauge', 'free_speed': '1800 rpm',
+             'max_power': '400 W', 'speed_at_max_power': '900 rpm',
+             'air_consumption_at_max_power': '9.5 l/s', **figures}
+    (tmp_path / 'sheet.yaml').write_text(
+        ''.join(f'{k}: {v}\n' for k, v in lines.items() if v is not None))
+    assert main(['calibrate', str(tmp_path / 'sheet.yaml'), '--output',
+                 str(tmp_path / 'm.yaml'), '--base', REALISTIC]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('error: ')
+    for text in named:
+        assert text in err[0]
+    assert not (tmp_path / 'm.yaml').exists()
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'free_speed': None}, "the field 'free_speed' is missing"),
+    ({'speed_at_max_power': None}, 'needs speed_at_max_power or stall_torque'),
+    ({'free_speed': '1800'}, "'free_speed' = '1800': must be a number and a unit"),
+    ({'free_speed': 1800}, "'free_speed' = 1800: must be a number and a unit"),
+    ({'free_speed': '1800 furlongs'}, "unknown unit 'furlongs'"),
+    ({'max_power': '400 rpm'}, "'max_power' = '400 rpm': unknown unit 'rpm'"),
+    ({'free_speed': '-1800 rpm'}, "'free_speed' = '-1800 rpm': must be > 0"),
+    ({'air_consumption_at_max_power': '0 l/s'}, 'must be > 0'),
+    ({'supply_pressure': '6.3 bar'}, "'supply_pressure' = '6.3 bar': must say gauge or "
+                                     'absolute'),
+    ({'fre_speed': '1800 rpm'}, "'fre_speed': is not a known field (did you mean "
+                                "'free_speed'?)"),
+    ({'vanes': 2}, "'vanes' = 2: must be an integer >= 3"),
+    ({'dimensions': {'bore': '70 mm'}}, "'dimensions.bore': is not a known dimension"),
+    ({'dimensions': {'vane_length': '-4 mm'}}, "'dimensions.vane_length' = '-4 mm': must "
+                                               'be > 0'),
+])
+def test_bad_datasheet_is_one_error_line(tmp_path: Path, capsys, change: dict,
+                                         message: str) -> None:
+    fields = {'supply_pressure': '6.3 bar gauge', 'free_speed': '1800 rpm',
+              'max_power': '400 W', 'speed_at_max_power': '900 rpm',
+              'air_consumption_at_max_power': '9.5 l/s'}
+    fields.update(change)
+    (tmp_path / 'sheet.yaml').write_text(
+        yaml.safe_dump({k: v for k, v in fields.items() if v is not None}))
+    assert main(['calibrate', str(tmp_path / 'sheet.yaml'), '--output',
+                 str(tmp_path / 'm.yaml'), '--base', REALISTIC]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('error: ') and message in err[0], err
+
+
+@pytest.mark.parametrize('text, message', [
+    (None, 'cannot be read'),
+    ('free_speed: [1800\n', 'is not valid YAML at line'),
+    ('- 1800 rpm\n', 'must be a mapping of fields'),
+])
+def test_unreadable_datasheet_is_one_error_line(tmp_path: Path, capsys, text, message) -> None:
+    path = tmp_path / 'sheet.yaml'
+    if text is not None:
+        path.write_text(text)
+    assert main(['calibrate', str(path), '--output', str(tmp_path / 'm.yaml'), '--base',
+                 REALISTIC]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_example_datasheet_is_calibrated_and_runs_in_motor_node(tmp_path: Path,
+                                                                ros_context,
+                                                                executor) -> None:
+    # The README's worked example, end to end: calibrate, then motor_node on the file.
+    assert main(['calibrate', EXAMPLE, '--output', str(tmp_path / 'motor.yaml')]) == 0
+    sheet = read_datasheet(EXAMPLE, load_params(REALISTIC, []))
+    process = start_motor_node('--params-file', str(tmp_path / 'motor.yaml'))
+    try:
+        probe = Probe(ros_context, executor)
+        probe.wait_for_subscribers(timeout=20.0)
+        probe.hold(0.005, -0.005)
+        probe.wait_for_samples(1.5)
+        speed = probe.mean_speed(1.0)
+    finally:
+        rc, _, err = stop(process, signal.SIGINT)
+    assert rc == 0, err
+    # The node integrates with its own 0.1 ms step on the wall clock: within 3 %.
+    assert speed == pytest.approx(sheet.figures['free_speed'], rel=0.03)
+    assert math.isfinite(speed)
