@@ -251,15 +251,18 @@ def _run_characteristics(args: argparse.Namespace) -> int:
         characteristics,
         format_summary_table,
         normal_density,
-        write_characteristics,
+        write_tables,
     )
+    from airmotor_sim.offline.plotting import plot_characteristics
     params = load_params(args.params, args.overrides)
     start = time.perf_counter()
     curves = characteristics(params, args.supply_pressure, args.opening, args.points,
                              workers=args.workers,
                              progress=_ProgressLine('characteristics'))
     wall = time.perf_counter() - start
-    written = write_characteristics(curves, args.output)
+    written = write_tables(curves, args.output)
+    written.append(Path(args.output) / 'characteristics.png')
+    plot_characteristics(curves, written[-1])
     print(f'N = {params.vanes}, valve A on supply and B on exhaust at '
           f'{curves[0].opening * 1e3:g} mm; {len(curves)} supply pressures x '
           f'{args.points} load points measured in {wall:.1f} s')

@@ -83,6 +83,16 @@ def test_free_speed_and_stall_are_detected(realistic_curve) -> None:
     assert speeds == sorted(speeds, reverse=True)
 
 
+def test_a_rotor_rocking_at_the_stall_torque_is_stalled() -> None:
+    # At 7 bar gauge the realistic profile's rotor, braked by its stall torque, rocks
+    # about an angle for good (the Stribeck friction falls with speed: negative damping
+    # against the gas spring of the chambers) without turning: stalled, not unsettled.
+    params = load_params(REALISTIC, ['supply_pressure=801325.0'])
+    stall = characteristics(params, points=3)[0].points[-1]
+    assert stall.status == STALLED and stall.speed == 0.0
+    assert stall.duration < Settling().longest_duration
+
+
 def test_steady_state_needs_two_equal_windows_and_a_stuck_rotor_is_stalled() -> None:
     params = load_params(REALISTIC, [])
     x = params.max_spool_displacement

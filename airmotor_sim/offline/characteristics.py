@@ -8,8 +8,9 @@ The model is measured the way a motor is on a test stand (docs/characteristics.m
   point is simulated by the batch API until its speed has settled: the mean speed over
   whole revolutions at the end of the run differs from the mean over as many
   revolutions just before by at most ``Settling.tolerance``; a run that has not settled
-  is repeated with twice the simulated time. A point whose rotor is at rest (stuck by
-  stiction) over the last quarter of its run is *stalled*. A loaded point starts near its
+  is repeated with twice the simulated time. A point whose rotor stays within one vane
+  pitch over the last half of its run (at rest, or rocking about an angle) is *stalled*.
+  A loaded point starts near its
   expected state (speed and chamber pressures interpolated between the free-speed run
   and the held rotor), as a motor braked down from running does: started from rest, a
   motor loaded above its minimum starting torque would never turn.
@@ -306,16 +307,18 @@ def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, flo
     -------
     tuple
         (status, mean speed in rad/s, mean supply flow in kg/s, mean P_a, mean P_b in Pa,
-        revolutions in the window). Stalled: the rotor at rest over the last quarter
-        (speed 0, flow and pressures over that quarter). Running: the mean speed over the
-        last n whole revolutions, n the fewest that span ``settling.window``, differs
+        revolutions in the window). Stalled: over the last half of the run the rotor
+        stays within one vane pitch, at rest or rocking about an angle (the Stribeck
+        friction's fall with speed can keep it rocking against the chambers' gas spring);
+        speed 0, flow and pressures over the last quarter. Running: the mean speed over
+        the last n whole revolutions, n the fewest that span ``settling.window``, differs
         from the mean over the n revolutions before by at most the tolerance. Otherwise
         unsettled, with the last window's figures (NaN if not even one revolution).
     """
-    t, phi, omega = result['t'], result['phi'], result['omega']
+    t, phi = result['t'], result['phi']
     supplied = result['m_supplied']
     tail = t >= 0.75 * t[-1]
-    if not np.any(omega[tail]):
+    if np.ptp(phi[t >= 0.5 * t[-1]]) < 2.0 * math.pi / result.params.vanes:
         span = t[-1] - t[tail][0]
         air = (supplied[-1] - supplied[tail][0]) / span if span > 0.0 else 0.0
         return (STALLED, 0.0, float(air), float(np.mean(result['p_a'][tail])),
@@ -832,7 +835,7 @@ def format_summary_table(curves: Sequence[Characteristic]) -> str:
     """
     rows = [dict(zip(SUMMARY_COLUMNS, summary_row(c))) for c in curves]
     header = f"{'':<29s}{'unit':<8s}" + ''.join(
-        f"{f'{c.params.supply_pressure / 1e5:g} bar':>12s}" for c in curves)
+        f"{f'{c.params.supply_pressure / 1e5:.3g} bar':>12s}" for c in curves)
     lines = [header, '-' * len(header)]
     for label, unit, column, scale, spec in _TABLE_ROWS:
         cells = (format(row[column] * scale, spec) if math.isfinite(row[column]) else '-'
@@ -841,8 +844,8 @@ def format_summary_table(curves: Sequence[Characteristic]) -> str:
     return '\n'.join(lines)
 
 
-def write_characteristics(curves: Sequence[Characteristic], directory: str | Path) -> list[Path]:
-    """Write characteristics.csv, summary.csv and characteristics.png into a directory.
+def write_tables(curves: Sequence[Characteristic], directory: str | Path) -> list[Path]:
+    """Write characteristics.csv and summary.csv into a directory.
 
     Parameters
     ----------
@@ -856,11 +859,8 @@ def write_characteristics(curves: Sequence[Characteristic], directory: str | Pat
     list of Path
         The files written.
     """
-    from airmotor_sim.offline.plotting import plot_characteristics
     directory = Path(directory)
-    written = [write_table_csv(directory / 'characteristics.csv', POINT_COLUMNS,
-                               point_rows(curves)),
-               write_table_csv(directory / 'summary.csv', SUMMARY_COLUMNS,
-                               [summary_row(c) for c in curves])]
-    plot_characteristics(curves, directory / 'characteristics.png')
-    return [*written, directory / 'characteristics.png']
+    return [write_table_csv(directory / 'characteristics.csv', POINT_COLUMNS,
+                            point_rows(curves)),
+            write_table_csv(directory / 'summary.csv', SUMMARY_COLUMNS,
+                            [summary_row(c) for c in curves])]

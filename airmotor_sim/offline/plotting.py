@@ -139,7 +139,7 @@ def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
     curves : sequence of Characteristic
         The result of :func:`airmotor_sim.offline.characteristics.characteristics`.
     path : str or Path
-        Output PNG file (100 dpi); its directory is created if needed.
+        Output PNG file (90 dpi); its directory is created if needed.
     title : str
         Figure title; by default it names N, the opening and the models.
     """
@@ -159,13 +159,14 @@ def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
                   (ax_q, [normal_litres_per_minute(p.air_consumption, r)
                           for p in curve.points]))
         runs = np.array([p.status == RUNNING for p in curve.points])
+        label = (f'{curve.params.supply_pressure / 1e5:.3g} bar abs '
+                 f'({gauge_bar(curve.params):.2f} bar g)')
         for ax, values in panels:
             values = np.array(values)
-            ax.plot(rpm, values, '-', color=color, lw=1.2)
+            ax.plot(rpm, values, '-', color=color, lw=1.2,
+                    label=label if ax is ax_m else None)
             ax.plot(rpm[runs], values[runs], 'o', color=color, ms=3)
             ax.plot(rpm[~runs], values[~runs], 'x', color=color, ms=6)
-        ax_m.lines[-3].set_label(f'{curve.params.supply_pressure / 1e5:g} bar abs '
-                                 f'({gauge_bar(curve.params):.2f} bar g)')
         ax_q.plot([0.0], [normal_litres_per_minute(curve.summary.air_at_standstill, r)], 's',
                   color=color, ms=5, mfc='none')
     top_speed = max(p.speed for c in curves for p in c.points) * RPM_PER_RAD_S
@@ -184,4 +185,4 @@ def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100, pil_kwargs={'optimize': True})
+    fig.savefig(path, dpi=90, pil_kwargs={'optimize': True})
