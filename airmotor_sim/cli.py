@@ -72,6 +72,11 @@ def _positive(text: str) -> float:
     return value
 
 
+def _add_workers_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--workers', type=int, default=None, metavar='N',
+                        help='worker threads (default: number of CPUs)')
+
+
 def _add_params_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE.yaml',
                         help='parameter file (ROS 2 params file or flat mapping)')
@@ -352,8 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
                             '(repeatable; the grid is their product)')
     sweep.add_argument('--output', default='sweep.csv', metavar='sweep.csv',
                        help='CSV file to write (default sweep.csv)')
-    sweep.add_argument('--workers', type=int, default=None, metavar='N',
-                       help='worker threads (default: number of CPUs)')
+    _add_workers_argument(sweep)
     sweep.set_defaults(run=_run_sweep)
     cmp = commands.add_parser(
         'compare', help='compare the Fourier volume model with the exact one',
@@ -383,8 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     chars.add_argument('--points', type=_count, default=20, metavar='K',
                        help='load points per curve, free speed to stall (default 20)')
     chars.add_argument('--output', required=True, metavar='DIR', help='directory to write')
-    chars.add_argument('--workers', type=int, default=None, metavar='N',
-                       help='worker threads (default: number of CPUs)')
+    _add_workers_argument(chars)
     chars.set_defaults(run=_run_characteristics)
     cal = commands.add_parser(
         'calibrate', help="fit the model to a motor's datasheet",
@@ -398,8 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument('--base', metavar='FILE.yaml',
                      help='params file to start from (default: the shipped '
                           'config/motor_realistic.yaml)')
-    cal.add_argument('--workers', type=int, default=None, metavar='N',
-                     help='worker threads (default: number of CPUs)')
+    _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     return parser
 

@@ -65,7 +65,7 @@ def _datasheet(summary, path: Path) -> Path:
 
 
 def test_round_trip_reproduces_every_figure(known, tmp_path: Path, capsys) -> None:
-    params, figures = known
+    _, figures = known
     # The base (the shipped profile) is another motor: off by far more than 2 %.
     base = load_params(REALISTIC, []).replace(supply_pressure=RATED)
     base_figures = rated_figures([base], base.max_spool_displacement)[0][0]
