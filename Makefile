@@ -78,6 +78,7 @@ bench: build
 	python -P bench/offline.py --output out/bench/offline.csv && \
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
+	python -P bench/characteristics.py --output out/bench/characteristics.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
 	python -P bench/closed_loop.py --ros --output out/bench/closed_loop.csv && \
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
