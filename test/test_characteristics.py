@@ -98,13 +98,15 @@ def test_steady_state_needs_two_equal_windows_and_a_stuck_rotor_is_stalled() -> 
     x = params.max_spool_displacement
     settling = Settling()
     # 0.1 s from rest: still accelerating, not settled.
-    assert steady_state(simulate(params, ValveCommand(x, -x), 0.1), settling)[0] == UNSETTLED
+    assert steady_state(simulate(params, ValveCommand(x, -x), 0.1), settling).status == \
+        UNSETTLED
     running = steady_state(simulate(params, ValveCommand(x, -x), 1.0), settling)
-    assert running[0] == RUNNING and running[5] >= 1
+    assert running.status == RUNNING and running.revolutions >= 1
     # A rotor that stiction holds against the gas torque.
     held = steady_state(simulate(params.replace(stiction_torque=100.0), ValveCommand(x, -x),
                                  0.5), settling)
-    assert held[:2] == (STALLED, 0.0) and held[2] > 0.0      # the leakage
+    assert (held.status, held.speed) == (STALLED, 0.0)
+    assert held.air_consumption > 0.0                       # the leakage
 
 
 def test_a_motor_that_cannot_turn_has_no_curve() -> None:

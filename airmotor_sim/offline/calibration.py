@@ -15,25 +15,25 @@ number with its unit::
       vane_length: 44.5 mm
 
 Starting from a base params file, :func:`calibrate` sets the rated supply pressure, the
-number of vanes and the known dimensions, then adjusts a fixed subset of parameters
-(:data:`ADJUSTED`) with :func:`scipy.optimize.least_squares` (bounded trust region) until
-the figures :func:`~airmotor_sim.offline.characteristics.rated_figures` measures at full
-valve opening match the datasheet's:
+number of vanes and the known dimensions, then fits five factors (:data:`ADJUSTED`) with
+:func:`scipy.optimize.least_squares` (bounded trust region) until the figures
+:func:`~airmotor_sim.offline.characteristics.rated_figures` measures at full valve opening
+match the datasheet's:
 
-- ``vane_length``: the displacement, so the torque (kept if the datasheet gives it);
-- ``sonic_conductance_a`` and ``_b`` together (``port_width_a``/``_b`` with the paper's
-  flow law): the flow capacity of the motor's ports and valves, so the free speed;
+- size: ``vane_length`` (the displacement, so the torque; kept if the datasheet gives it)
+  and the losses that grow with the motor's length (:data:`WITH_LENGTH`);
+- ports: ``sonic_conductance_a`` and ``_b`` together (``port_width_a``/``_b`` with the
+  paper's flow law), the motor's ports and valves at full opening, so the free speed;
 - ``viscous_friction`` and ``vane_friction``: the losses that grow with speed, so the
   shape of the curve (the speed at maximum power against the free speed);
 - ``internal_leakage``: the air that passes the vanes, so the consumption.
 
-Among the parameter sets that reproduce the figures, a small penalty on each change
-(relative for the first two, in units of the datasheet motor's own torque, speed and
-flow for the others) picks the one closest to the base. Every given figure must be met
-within :data:`TOLERANCE`; figures that contradict each other (a speed at maximum power
-above the free speed, more power than stall torque times speed allows, an efficiency
-above the isentropic limit) or that no parameter set within the bounds can meet are
-refused with one error naming them.
+The residuals are the logarithms of model figure over datasheet figure; a small penalty
+on each log factor picks, among parameter sets that reproduce the figures equally well,
+one close to the base. Every given figure must be met within :data:`TOLERANCE`; figures
+that contradict each other (a speed at maximum power above the free speed, more power
+than stall torque times speed allows, an efficiency above the isentropic limit) or that
+no parameter set within the bounds can meet are refused with one error naming them.
 """
 
 from __future__ import annotations
@@ -439,7 +439,7 @@ class _Stop(Exception):
 
 
 class _Problem:
-    """The least-squares problem: variables -> parameters -> relative figure errors."""
+    """The least-squares problem: log factors -> parameters -> log figure ratios."""
 
     def __init__(self, start: MotorParams, sheet: Datasheet, adjusted: list[Adjusted],
                  workers: int | None) -> None:

@@ -37,7 +37,7 @@ import math
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -292,8 +292,29 @@ def _crossing_time(t: np.ndarray, phi: np.ndarray, level: float) -> float:
     return float(t[i] + (level - phi[i]) / (phi[i + 1] - phi[i]) * (t[i + 1] - t[i]))
 
 
-def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, float, float,
-                                                                       float, float, int]:
+class SteadyState(NamedTuple):
+    """What :func:`steady_state` finds in a run (speed rad/s, flow kg/s, pressures Pa)."""
+
+    status: str
+    speed: float
+    air_consumption: float
+    p_a: float
+    p_b: float
+    revolutions: int
+
+
+class HeldState(NamedTuple):
+    """The end of a held-rotor run: STALLED (settled) or UNSETTLED, the static torque in
+    N m, the supply flow in kg/s, the chamber pressures in Pa."""
+
+    status: str
+    torque: float
+    air_consumption: float
+    p_a: float
+    p_b: float
+
+
+def steady_state(result: SimulationResult, settling: Settling) -> SteadyState:
     """Detect the steady state of a run and measure it.
 
     Parameters
@@ -305,9 +326,9 @@ def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, flo
 
     Returns
     -------
-    tuple
-        (status, mean speed in rad/s, mean supply flow in kg/s, mean P_a, mean P_b in Pa,
-        revolutions in the window). Stalled: over the last half of the run the rotor
+    SteadyState
+        The status, the mean speed, supply flow and chamber pressures, the revolutions
+        in the window. Stalled: over the last half of the run the rotor
         stays within one vane pitch, at rest or rocking about an angle (the Stribeck
         friction's fall with speed can keep it rocking against the chambers' gas spring);
         speed 0, flow and pressures over the last quarter. Running: the mean speed over
@@ -321,12 +342,12 @@ def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, flo
     if np.ptp(phi[t >= 0.5 * t[-1]]) < 2.0 * math.pi / result.params.vanes:
         span = t[-1] - t[tail][0]
         air = (supplied[-1] - supplied[tail][0]) / span if span > 0.0 else 0.0
-        return (STALLED, 0.0, float(air), float(np.mean(result['p_a'][tail])),
-                float(np.mean(result['p_b'][tail])), 0)
+        return SteadyState(STALLED, 0.0, float(air), float(np.mean(result['p_a'][tail])),
+                           float(np.mean(result['p_b'][tail])), 0)
     revolution = 2.0 * math.pi
     available = math.floor((phi[-1] - np.min(phi)) / revolution)
     if available < 1:
-        return UNSETTLED, math.nan, math.nan, math.nan, math.nan, 0
+        return SteadyState(UNSETTLED, math.nan, math.nan, math.nan, math.nan, 0)
     t_end = float(t[-1])
     last = t_end - _crossing_time(t, phi, phi[-1] - revolution)
     count = max(1, math.ceil(settling.window / last))
@@ -344,21 +365,20 @@ def steady_state(result: SimulationResult, settling: Settling) -> tuple[str, flo
         speed = count * revolution / (t_end - start)
     air = (supplied[-1] - np.interp(start, t, supplied)) / (t_end - start)
     window = t >= start
-    return (status, float(speed), float(air), float(np.mean(result['p_a'][window])),
-            float(np.mean(result['p_b'][window])), count)
+    return SteadyState(status, float(speed), float(air),
+                       float(np.mean(result['p_a'][window])),
+                       float(np.mean(result['p_b'][window])), count)
 
 
-def _held_torque(result: SimulationResult, settling: Settling) -> tuple[str, float, float,
-                                                                       float, float]:
-    """Return (STALLED or UNSETTLED, torque, supply flow, P_a, P_b) at the end of a
-    held-rotor run: settled if the torque changed by at most the tolerance over the last
-    quarter of the run."""
+def _held_torque(result: SimulationResult, settling: Settling) -> HeldState:
+    """Return the end of a held-rotor run: settled if the torque changed by at most the
+    tolerance over the last quarter of the run."""
     t, torque, supplied = result['t'], result['torque'], result['m_supplied']
     i = int(np.searchsorted(t, 0.75 * t[-1]))
     settled = abs(torque[-1] - torque[i]) <= settling.tolerance * abs(torque[-1])
     air = (supplied[-1] - supplied[i]) / (t[-1] - t[i])
-    return (STALLED if settled else UNSETTLED, float(torque[-1]), float(air),
-            float(result['p_a'][-1]), float(result['p_b'][-1]))
+    return HeldState(STALLED if settled else UNSETTLED, float(torque[-1]), float(air),
+                     float(result['p_a'][-1]), float(result['p_b'][-1]))
 
 
 class _Counter:
@@ -383,15 +403,14 @@ class _Counter:
 
 
 def _run_until_settled(cases: list[Case], durations: list[float],
-                       measure: Callable[[SimulationResult], tuple],
+                       measure: Callable[[SimulationResult], SteadyState | HeldState],
                        settling: Settling, solver: SolverConfig, workers: int | None,
-                       counter: _Counter) -> list[tuple[tuple, float]]:
+                       counter: _Counter) -> list[tuple[SteadyState | HeldState, float]]:
     """Run every case; repeat the unsettled ones with twice the time, up to the longest.
 
-    ``measure`` returns a tuple whose first item is a status (UNSETTLED: run again).
-    Returns (measurement, duration) per case.
+    Returns (measurement, simulated duration) per case.
     """
-    results: list[tuple[tuple, float]] = [((), 0.0)] * len(cases)
+    results: list = [None] * len(cases)
     durations = list(durations)
     pending = list(range(len(cases)))
     while pending:
@@ -401,7 +420,7 @@ def _run_until_settled(cases: list[Case], durations: list[float],
         retry = []
         for i, measurement in zip(pending, measured):
             results[i] = (measurement, durations[i])
-            if measurement[0] == UNSETTLED and \
+            if measurement.status == UNSETTLED and \
                     2.0 * durations[i] <= settling.longest_duration:
                 durations[i] *= 2.0
                 retry.append(i)
@@ -410,9 +429,10 @@ def _run_until_settled(cases: list[Case], durations: list[float],
 
 
 def _operating_point(fraction: float, torque: float,
-                     measured: tuple[tuple, float]) -> OperatingPoint:
-    (status, speed, air, p_a, p_b, revolutions), duration = measured
-    return OperatingPoint(fraction, torque, status, speed, air, p_a, p_b, revolutions,
+                     measured: tuple[SteadyState, float]) -> OperatingPoint:
+    state, duration = measured
+    return OperatingPoint(fraction, torque, state.status, state.speed,
+                          state.air_consumption, state.p_a, state.p_b, state.revolutions,
                           duration)
 
 
@@ -442,7 +462,7 @@ def _free_and_held(params_list: Sequence[MotorParams], opening: float, angles: i
             cases.append(Case(held, command))
             durations.append(settling.held_duration)
 
-    def measure(result: SimulationResult) -> tuple:
+    def measure(result: SimulationResult) -> SteadyState | HeldState:
         if result.params.stiction_torque == HOLDING_TORQUE:
             return _held_torque(result, settling)
         return steady_state(result, settling)
@@ -456,10 +476,10 @@ def _free_and_held(params_list: Sequence[MotorParams], opening: float, angles: i
         free = _operating_point(0.0, 0.0, block[0])
         held = [m for m, _ in block[1:]]
         starting = StartingTorque(
-            angles=angle_sets[n], torques=np.array([h[1] for h in held]),
-            p_a=np.array([h[3] for h in held]), p_b=np.array([h[4] for h in held]),
-            air_consumption=float(np.mean([h[2] for h in held])),
-            settled=all(h[0] == STALLED for h in held))
+            angles=angle_sets[n], torques=np.array([h.torque for h in held]),
+            p_a=np.array([h.p_a for h in held]), p_b=np.array([h.p_b for h in held]),
+            air_consumption=float(np.mean([h.air_consumption for h in held])),
+            settled=all(h.status == STALLED for h in held))
         out.append((free, starting))
     return out
 
