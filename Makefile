@@ -50,6 +50,10 @@ build: $(STAMP)
 	  env -u PYTHONDONTWRITEBYTECODE $(VENV)/bin/colcon --log-base log build \
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
+	@# numba's cache checks only the source file of each cached function, not the files
+	@# of the kernels it calls: after an edit, compiled code of an unchanged file would
+	@# keep the old kernels of a changed one. Every build starts with an empty cache.
+	find $(INSTALL) \( -name '*.nbi' -o -name '*.nbc' \) -delete
 
 # Starts motor_node and drives it open loop for a few seconds (airmotor_sim/harness/demo.py).
 demo: build

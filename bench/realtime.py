@@ -30,7 +30,6 @@ Usage (after ``make build``, in the environment of ``make env``):
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import threading
 import time
@@ -48,7 +47,12 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from airmotor_sim.harness.processes import stop_process_group
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.offline.benchmarking import (
+    machine,
+    print_table,
+    process_cpu_seconds,
+    write_csv,
+)
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -66,11 +70,6 @@ def start_motor(namespace: str, extra: list[str]) -> subprocess.Popen:
         [str(executable), '--ros-args', '--params-file', str(params), '-r',
          f'__ns:={namespace}', *extra], start_new_session=True, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL)
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def peak_rss_mib(pid: int) -> float:
@@ -161,11 +160,11 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
     time.sleep(2.0)
     link.reports.clear()
     probe.wait(lambda: link.reports, 5.0)
-    cpu0, wall0 = cpu_seconds(pid), time.monotonic()
+    cpu0, wall0 = process_cpu_seconds(pid), time.monotonic()
     first = link.reports[-1]
     received0 = len(link.joint_times)
     time.sleep(seconds)
-    cpu = (cpu_seconds(pid) - cpu0) / (time.monotonic() - wall0)
+    cpu = (process_cpu_seconds(pid) - cpu0) / (time.monotonic() - wall0)
     received = [t for t in link.joint_times[received0:] if t >= wall0]
     probe.wait(lambda: link.reports[-1][0] > first[0] + seconds * 0.9e9, 5.0)
     last = link.reports[-1]

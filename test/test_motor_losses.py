@@ -254,11 +254,11 @@ def test_vane_friction_lowers_the_free_speed_and_the_motor_still_starts() -> Non
 
 
 def _spool_response(bandwidth: float, damping: float, step: float, interval: float,
-                    count: int) -> np.ndarray:
+                    count: int, max_step: float = 1e-5) -> np.ndarray:
     params = MotorParams(valve_bandwidth=bandwidth, valve_damping=damping,
                          stiction_torque=100.0).validated()
     model = AirMotorModel(params)
-    rows, _ = FixedStepIntegrator(model, max_step=1e-5).sample(
+    rows, _ = FixedStepIntegrator(model, max_step=max_step).sample(
         model.initial_state(), ValveCommand(step, -step), interval, count)
     return rows
 
@@ -309,3 +309,12 @@ def test_slow_spool_delays_the_flow_and_the_dead_band_holds_it_back() -> None:
 def test_a_state_of_the_wrong_length_is_refused() -> None:
     with pytest.raises(ValueError, match='12 continuous values'):
         MotorState(0.0, (0.0,) * 8, AirMotorModel(MotorParams().validated()).initial_state().mode)
+
+
+@pytest.mark.parametrize('bandwidth, damping', [(5000.0, 0.0), (10000.0, 0.7), (2000.0, 5.0)])
+def test_a_fast_spool_is_integrated_stably_at_the_nodes_step(bandwidth: float,
+                                                             damping: float) -> None:
+    # 2 pi f far beyond RK4's limit at the node's 0.1 ms step: the step is cut to it.
+    rows = _spool_response(bandwidth, damping, 0.003, 1e-3, 20, max_step=1e-4)
+    assert np.all(np.isfinite(rows))
+    assert rows[-1, 14] == pytest.approx(0.003, rel=1e-6)

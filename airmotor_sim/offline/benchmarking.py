@@ -53,6 +53,12 @@ def adaptive_run(params: MotorParams, command: ValveCommand, times: np.ndarray,
     return np.array([(s.t, s.omega, s.p_a) for s in states])
 
 
+def process_cpu_seconds(pid: int) -> float:
+    """Return the user + system CPU time of a process in s, from /proc (Linux)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def peak_rss_mib() -> float:
     """Return the peak resident set size of this process in MiB."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

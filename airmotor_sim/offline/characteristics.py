@@ -49,15 +49,16 @@ from airmotor_sim.physics.flow import ISO_REFERENCE_TEMPERATURE
 from airmotor_sim.physics.friction import friction_constants, sliding_torque
 from airmotor_sim.physics.geometry import ChamberGeometry
 from airmotor_sim.physics.model import ValveCommand
-from airmotor_sim.physics.params import MotorParams
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 #: Pressure of the ANR reference atmosphere of normal volumes (1.01325 bar); its
 #: temperature is ISO 8778's 20 C (:data:`NORMAL_TEMPERATURE`).
 NORMAL_PRESSURE = 101325.0
 #: Temperature of the ANR reference atmosphere, 293.15 K.
 NORMAL_TEMPERATURE = ISO_REFERENCE_TEMPERATURE
-#: A stiction torque that holds the rotor against any gas torque (N m).
-HOLDING_TORQUE = 1e9
+#: A stiction torque that holds the rotor against any gas torque: the largest the
+#: parameter allows (N m), thousands of times a vane motor's stall torque.
+HOLDING_TORQUE = PARAM_SPECS['stiction_torque'].high
 
 RUNNING, STALLED, UNSETTLED = 'running', 'stalled', 'unsettled'
 

@@ -426,8 +426,8 @@ def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_
                          valve_b: float) -> float:
     """Return the fastest rate of the chamber gas in 1/s.
 
-    k R T_s |dw/dP| / V of the valve flow, and in the energy model the wall heat
-    exchange's h A (k - 1) / (m R) too (the temperature relaxes at that rate).
+    k R T_s |dw/dP| / V of the valve flow, in the energy model the wall heat exchange's
+    h A (k - 1) / (m R) too (the temperature relaxes at that rate), and the spools'.
     """
     th = c[C_THERMO]
     rate = th[TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
@@ -435,7 +435,10 @@ def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_
     if th[TH_ENERGY] != 0.0:
         heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / th[TH_GAS_CONSTANT]
         rate = max(rate, heat / x[M_A], heat / x[M_B])
-    return rate
+    spools = c[C_SPOOLS]
+    # A spool's fastest eigenvalue: 2 pi f (first order, or second order up to critical
+    # damping), about 2 zeta 2 pi f when overdamped.
+    return max(rate, spools[SP_OMEGA] * max(1.0, 2.0 * spools[SP_DAMPING]))
 
 
 @kernel
