@@ -88,7 +88,8 @@ bench: build
 	python -P bench/closed_loop.py --ros --output out/bench/closed_loop.csv && \
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
 	python -P bench/flood.py --output out/bench/flood.csv && \
-	python -P bench/soak.py
+	python -P bench/soak.py && \
+	python -P bench/realistic.py --output out/bench/realistic.csv
 
 clean:
 	rm -rf build install log out
