@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from node_harness import Probe, diagnostic_values, spin_until, start_motor_node, stop
 from rclpy.node import Node
@@ -136,3 +137,19 @@ def test_the_paper_motor_has_no_temperature_topics(ros_context, executor) -> Non
     finally:
         rc, _, err = stop(process, signal.SIGINT)
     assert rc == 0, err
+
+
+@pytest.mark.parametrize('vanes', [3, 4, 16])
+@pytest.mark.parametrize('transition', ['paper', 'conservative'])
+@pytest.mark.parametrize('volumes', ['exact', 'fourier'])
+def test_every_option_runs_for_any_vane_count_transition_and_volume_model(
+        vanes: int, transition: str, volumes: str) -> None:
+    params = _realistic().replace(vanes=vanes, vane_transition=transition,
+                                  volume_model=volumes, fourier_harmonics=4)
+    result = simulate(params, ValveCommand(0.004, -0.004, 0.2), 0.3,
+                      SolverConfig(max_step=1e-4))
+    assert all(np.all(np.isfinite(result[name])) for name in result.columns)
+    assert result['omega'][-1] > 10.0
+    stored = (result['m_a'][-1] + result['m_b'][-1]) - (result['m_a'][0] + result['m_b'][0])
+    assert stored == pytest.approx(result['m_supplied'][-1] - result['m_exhausted'][-1],
+                                   rel=1e-6, abs=1e-12)
