@@ -21,36 +21,21 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from airmotor_sim.offline.benchmarking import (
     BASELINE_RTOL,
+    BENCH_COMMAND,
+    BENCH_DURATION,
+    BENCH_TIMES,
     REFERENCE_RTOL,
     adaptive_run,
     best_time,
+    fixed_run,
     machine,
     print_table,
+    run_errors,
     write_csv,
 )
-from airmotor_sim.offline.simulate import SolverConfig, simulate
-from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
-
-COMMAND = ValveCommand(0.002, -0.002)
-DURATION = 1.0
-TIMES = np.arange(1, 1001) * 1e-3
-
-
-def fixed_run(params: MotorParams, max_step: float) -> np.ndarray:
-    result = simulate(params, COMMAND, DURATION, SolverConfig(max_step=max_step))
-    return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
-
-
-def errors(run: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    half = run[:, 0] >= DURATION / 2
-    mean_ref = reference[half, 1].mean()
-    return (float(abs(run[half, 1].mean() - mean_ref) / abs(mean_ref)),
-            float(np.max(np.abs(run[:, 2] - reference[:, 2]))))
 
 
 def main() -> None:
@@ -66,16 +51,17 @@ def main() -> None:
     for vanes in (4, 8, 16):
         for transition in ('paper', 'conservative'):
             params = MotorParams(vanes=vanes, vane_transition=transition).validated()
-            reference = adaptive_run(params, COMMAND, TIMES, REFERENCE_RTOL)
+            reference = adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, REFERENCE_RTOL)
             t_base, baseline = best_time(
-                lambda: adaptive_run(params, COMMAND, TIMES, BASELINE_RTOL), args.repeat)
+                lambda: adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, BASELINE_RTOL),
+                args.repeat)
             runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
             for max_step in (1e-4, 1e-3):
                 wall, run = best_time(lambda: fixed_run(params, max_step), args.repeat)
                 runs.append((f'RK4 {max_step:g}', wall, run))
             for solver, wall, run in runs:
-                rows.append((vanes, transition, solver, wall / DURATION * 1e3, t_base / wall,
-                             *errors(run, reference)))
+                rows.append((vanes, transition, solver, wall / BENCH_DURATION * 1e3, t_base / wall,
+                             *run_errors(run, reference)))
     print_table(header, [(str(r[0]), r[1], r[2], f'{r[3]:.2f}', f'{r[4]:.1f}x', f'{r[5]:.1e}',
                           f'{r[6]:.1f}') for r in rows])
     write_csv(args.output, header, rows)

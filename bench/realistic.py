@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -34,33 +33,22 @@ from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.interfaces import VALVE_A_COMMAND, VALVE_B_COMMAND
 from airmotor_sim.offline.benchmarking import (
     BASELINE_RTOL,
+    BENCH_COMMAND,
+    BENCH_DURATION,
+    BENCH_TIMES,
     REFERENCE_RTOL,
     adaptive_run,
     best_time,
+    fixed_run,
     machine,
     print_table,
     process_cpu_seconds,
+    run_errors,
     write_csv,
 )
-from airmotor_sim.offline.simulate import SolverConfig, simulate
-from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.offline.simulate import SolverConfig
 
-COMMAND = ValveCommand(0.002, -0.002)
-DURATION = 1.0
-TIMES = np.arange(1, 1001) * 1e-3
 PROFILES = ('motor.yaml', 'motor_realistic.yaml')
-
-
-def fixed_run(params, max_step: float) -> np.ndarray:
-    result = simulate(params, COMMAND, DURATION, SolverConfig(max_step=max_step))
-    return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
-
-
-def errors(run: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    half = run[:, 0] >= DURATION / 2
-    mean_ref = reference[half, 1].mean()
-    return (float(abs(run[half, 1].mean() - mean_ref) / abs(mean_ref)),
-            float(np.max(np.abs(run[:, 2] - reference[:, 2]))))
 
 
 def offline_rows(repeat: int) -> list[tuple]:
@@ -68,15 +56,15 @@ def offline_rows(repeat: int) -> list[tuple]:
     for name in PROFILES:
         params = load_params(str(shipped_config(name)), [])
         fixed_run(params, 1e-3)                              # compile outside the timing
-        reference = adaptive_run(params, COMMAND, TIMES, REFERENCE_RTOL)
+        reference = adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, REFERENCE_RTOL)
         t_base, baseline = best_time(
-            lambda: adaptive_run(params, COMMAND, TIMES, BASELINE_RTOL), repeat)
+            lambda: adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, BASELINE_RTOL), repeat)
         runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
         for max_step in (SolverConfig().max_step, 1e-4):
             wall, run = best_time(lambda: fixed_run(params, max_step), repeat)
             runs.append((f'RK4 {max_step:g}', wall, run))
-        rows += [(name, solver, wall / DURATION * 1e3, t_base / wall, *errors(run, reference))
-                 for solver, wall, run in runs]
+        rows += [(name, solver, wall / BENCH_DURATION * 1e3, t_base / wall,
+                  *run_errors(run, reference)) for solver, wall, run in runs]
     return rows
 
 
@@ -92,7 +80,7 @@ def node_cpu(name: str, seconds: float) -> float:
               for topic in (VALVE_A_COMMAND, VALVE_B_COMMAND)]
 
     def hold() -> None:
-        for publisher, value in zip(valves, (COMMAND.valve_a, COMMAND.valve_b)):
+        for publisher, value in zip(valves, (BENCH_COMMAND.valve_a, BENCH_COMMAND.valve_b)):
             publisher.publish(Float64(data=value))
     node.create_timer(0.02, hold)
     try:

@@ -15,6 +15,7 @@ from typing import Callable, Sequence, TypeVar
 
 import numpy as np
 
+from airmotor_sim.offline.simulate import SolverConfig, simulate
 from airmotor_sim.offline.tables import write_table_csv
 from airmotor_sim.physics import jit
 from airmotor_sim.physics.integrators import AdaptiveIntegrator
@@ -51,6 +52,26 @@ def adaptive_run(params: MotorParams, command: ValveCommand, times: np.ndarray,
     states = AdaptiveIntegrator(model, method='LSODA', rtol=rtol).trajectory(
         model.initial_state(), command, times)
     return np.array([(s.t, s.omega, s.p_a) for s in states])
+
+
+#: The offline benchmarks' run: 1 s from rest, valve A at +2 mm and B at -2 mm, 1 ms samples.
+BENCH_COMMAND = ValveCommand(0.002, -0.002)
+BENCH_DURATION = 1.0
+BENCH_TIMES = np.arange(1, 1001) * 1e-3
+
+
+def fixed_run(params: MotorParams, max_step: float) -> np.ndarray:
+    """Run the package's simulator over the benchmark run; rows (t, omega, p_a)."""
+    result = simulate(params, BENCH_COMMAND, BENCH_DURATION, SolverConfig(max_step=max_step))
+    return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
+
+
+def run_errors(run: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """Return the relative mean-speed error over the second half and max |p_a error| (Pa)."""
+    half = run[:, 0] >= BENCH_DURATION / 2
+    mean_ref = reference[half, 1].mean()
+    return (float(abs(run[half, 1].mean() - mean_ref) / abs(mean_ref)),
+            float(np.max(np.abs(run[:, 2] - reference[:, 2]))))
 
 
 def process_cpu_seconds(pid: int) -> float:
