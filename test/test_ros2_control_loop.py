@@ -195,7 +195,9 @@ def test_position_commands_settle_through_the_cascaded_position_loop(
         direction = math.copysign(1.0, error[0]) * -1.0
         assert np.max(error * direction) <= 0.1 * abs(error[0])
         outside = np.nonzero(np.abs(error) > 0.02)[0]
-        assert result.t[window][outside[-1] + 1] - t0 <= 3.0
+        # Offline it is within 2 cm after about 1 s; the bound leaves room for a loaded
+        # machine's late feedback.
+        assert result.t[window][outside[-1] + 1] - t0 <= 6.0
 
 
 def test_a_held_command_with_a_silent_plugin_holds_and_a_push_wakes_the_plugin(

@@ -8,6 +8,7 @@ without a gap. No time is asserted but the gap rule; bench/startup.py has the fi
 from __future__ import annotations
 
 import os
+import stat
 import subprocess
 import sys
 import tempfile
@@ -105,6 +106,21 @@ def test_an_install_the_user_cannot_write_caches_in_the_user_wide_directory() ->
     # __pycache__, so numba caches in $XDG_CACHE_HOME/numba, once.
     package = Path(airmotor_sim.__file__).parent
     assert package.stat().st_uid == 0 and not package.stat().st_mode & 0o002
+    # nobody must reach the install and the venv: a checkout made with mktemp -d (mode
+    # 700) is not, so its folders get o+x (search only, no read or write) for the test.
+    opened = list(dict.fromkeys(folder for path in (package, Path(sys.prefix))
+              for folder in (path, *path.parents)
+              if not folder.stat().st_mode & stat.S_IXOTH))
+    for folder in opened:
+        folder.chmod(folder.stat().st_mode | stat.S_IXOTH)
+    try:
+        _run_as_nobody_twice()
+    finally:
+        for folder in opened:
+            folder.chmod(folder.stat().st_mode & ~stat.S_IXOTH)
+
+
+def _run_as_nobody_twice() -> None:
     with tempfile.TemporaryDirectory() as home:
         os.chmod(home, 0o777)
         env = {key: value for key, value in os.environ.items() if key != 'NUMBA_CACHE_DIR'}
