@@ -13,6 +13,8 @@ PIP_VERSION := 26.3
 VENV        := $(CURDIR)/.venv
 INSTALL     := $(CURDIR)/install
 STAMP       := $(VENV)/.installed
+# Hash of the physics sources whose kernels are in install/'s numba cache.
+KERNEL_STAMP := $(INSTALL)/.kernel-sources
 
 # DDS isolation for tests; override on the command line (make test ROS_DOMAIN_ID=7).
 ROS_DOMAIN_ID ?= 42
@@ -52,8 +54,19 @@ build: $(STAMP)
 	    --event-handlers desktop_notification- status-
 	@# numba's cache checks only the source file of each cached function, not the files
 	@# of the kernels it calls: after an edit, compiled code of an unchanged file would
-	@# keep the old kernels of a changed one. Every build starts with an empty cache.
-	find $(INSTALL) \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	@# keep the old kernels of a changed one. So when a physics source changed, the cache
+	@# is emptied and refilled with what a node runs, as motor_node's first start would
+	@# (half a minute): no test or demo pays it inside its own time limits.
+	@sources=$$(cat airmotor_sim/physics/*.py | sha256sum); \
+	if [ "$$sources" != "$$(cat $(KERNEL_STAMP) 2>/dev/null)" ]; then \
+	  echo 'physics sources changed: recompiling the kernel cache'; \
+	  find $(INSTALL) \( -name '*.nbi' -o -name '*.nbc' \) -delete; \
+	  $(RUN_ENV) && python -P -c 'from airmotor_sim.driver.warmup import warm_up; \
+	    from airmotor_sim.driver.node_config import NodeConfig; \
+	    from airmotor_sim.physics.params import MotorParams; \
+	    warm_up(MotorParams().validated(), NodeConfig().validated())'; \
+	  echo "$$sources" > $(KERNEL_STAMP); \
+	fi
 
 # Starts motor_node and drives it open loop for a few seconds (airmotor_sim/harness/demo.py).
 demo: build

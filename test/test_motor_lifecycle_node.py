@@ -126,6 +126,7 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         ros_context, executor) -> None:
     # A rotor inertia of 1e-12 kg m^2 makes the state blow up at the first opening.
     process = _start('-p', 'inertia:=1e-12')
+    waited_in_vain = None
     try:
         probe = Probe(ros_context, executor)
         lifecycle = Lifecycle(probe)
@@ -140,8 +141,11 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
         assert lifecycle.state() == 'inactive'
         assert State.PRIMARY_STATE_INACTIVE == 2
+    except TimeoutError as exc:         # with what the node said
+        waited_in_vain = exc
     finally:
         code, output, _ = stop(process)
+    assert waited_in_vain is None, f'{waited_in_vain}:\n{output}'
     assert code == 0, output
     assert 'Traceback' not in output
     assert 'non-finite' in output and 'error processing' in output

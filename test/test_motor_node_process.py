@@ -64,7 +64,8 @@ def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
     assert 'Traceback' not in err
 
 
-@pytest.mark.parametrize('yaml_text, message', [
+#: Start-up files that break a rule, and what the one error line must say.
+INVALID_START_UPS = [
     ('vanes: 2', "parameter 'vanes' = 2: must be an integer >= 3 and <= 256"),
     ('rotor_radius: 0.034', 'rotor_radius + eccentricity must be <= body_radius'),
     ('vane_transition: 5', "parameter 'vane_transition' = 5: must be one of 'paper'"),
@@ -76,20 +77,29 @@ def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
     ('publish_clock: 1', "parameter 'publish_clock' = 1: must be true or false"),
     ('vanes: [8', 'is not valid YAML'),
     (None, 'cannot be read: No such file or directory'),
-])
+]
+
+
 def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
-        ros_domain_id, tmp_path: Path, yaml_text: str | None, message: str) -> None:
-    path = tmp_path / 'motor.yaml'
-    if yaml_text is not None:
-        path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
-    process = start_motor_node('--params-file', str(path))
-    try:
-        process.wait(timeout=30.0)
-    finally:
-        rc, out, err = stop(process)
-    assert rc == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and '[ERROR]' in lines[0] and message in lines[0], err
+        ros_domain_id, tmp_path: Path) -> None:
+    # All at once: each process spends its seconds importing, and they do not meet.
+    processes = []
+    for index, (yaml_text, message) in enumerate(INVALID_START_UPS):
+        path = tmp_path / f'motor_{index}.yaml'
+        if yaml_text is not None:
+            path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
+        processes.append(start_motor_node('--params-file', str(path)))
+    wrong = []
+    for process, (yaml_text, message) in zip(processes, INVALID_START_UPS):
+        try:
+            process.wait(timeout=60.0)
+        finally:
+            rc, out, err = stop(process)
+        lines = err.strip().splitlines()
+        if not (rc == 2 and len(lines) == 1 and '[ERROR]' in lines[0]
+                and message in lines[0]):
+            wrong.append(f'{yaml_text!r}: exit code {rc}, said {err!r}')
+    assert not wrong, '\n'.join(wrong)
 
 
 def _fifo_permitted() -> bool:

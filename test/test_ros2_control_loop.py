@@ -38,6 +38,8 @@ SHIPPED_INTERFACES = tuple(
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER = ControllerConfig()
 JOINT = CONTROLLER.joint_name
+#: How long a settled speed must hold, s (step_figures' steady-state window).
+SETTLE_HOLD = 0.3
 
 
 def _stamp(message) -> float:
@@ -105,6 +107,25 @@ class Rig:
         self.spin_until(arrived, 10.0, f'the plugin to send {interface} {value}')
         return found[0]
 
+    def settle(self, t0: float, previous: float, target: float) -> None:
+        """Wait until the speed, stepped from ``previous`` to ``target`` at ``t0``, has
+        been within the speed loop's band and steady-state error for its hold time."""
+        checked = [0.0]
+
+        def settled() -> bool:
+            # The figures of a growing record: at most ten times a second.
+            if time.monotonic() - checked[0] < 0.1:
+                return False
+            checked[0] = time.monotonic()
+            t1 = _stamp(self.states[-1])
+            if t1 - t0 < 2 * SETTLE_HOLD:
+                return False
+            figures = step_figures(self.result(), t0, t1, previous, target,
+                                   hold=SETTLE_HOLD)
+            return (figures.settling_time <= (t1 - t0) - SETTLE_HOLD
+                    and abs(figures.steady_state_error) <= TARGETS['steady_state_error'])
+        self.spin_until(settled, 10.0, f'the speed to settle at {target:g} rad/s')
+
     def wait_for_states_until(self, stamp: float) -> None:
         self.spin_until(lambda: _stamp(self.states[-1]) >= stamp, 30.0,
                         f'joint_states up to {stamp:.3f}')
@@ -143,24 +164,20 @@ def test_velocity_commands_reach_and_hold_within_the_speed_controllers_targets(
     rig = _rig(ros_context, executor, request,
                standin_args=['-p', f'trigger_joint_command_threshold:={threshold}'])
     rig.spin_for(0.5)
-    steps = []
+    previous = 0.0
     for value in (30.0, -20.0):
-        steps.append((rig.command('velocity', value), value))
-        rig.spin_for(1.5)
+        t0 = rig.command('velocity', value)
+        # Reached and held: within +-2 % and the speed loop's steady-state error for its
+        # hold time. How fast is the offline tests' (test_closed_loop.py) and the bench's:
+        # over DDS on a shared machine it follows the machine's load (README, "Tuning and
+        # figures"), so the test waits for the condition.
+        rig.settle(t0, previous, value)
+        figures = step_figures(rig.result(), t0, _stamp(rig.states[-1]), previous, value)
+        print(f'{previous:g} -> {value:g} rad/s through the plugin: {figures}')
+        previous = value
     stop = rig.command('velocity', 0.0)
     rig.wait_for_states_until(stop + 1.0)
     result = rig.result()
-    previous = 0.0
-    for (t0, target), t1 in zip(steps, [s for s, _ in steps[1:]] + [stop]):
-        figures = step_figures(result, t0, t1, previous, target)
-        print(f'{previous:g} -> {target:g} rad/s through the plugin: {figures}')
-        # Reached: settled to +-2 % before the last 0.3 s; held there: the mean error of
-        # the speed loop's target. Settling time and overshoot are the offline tests'
-        # (test_closed_loop.py) and the bench's: over DDS on a shared machine they
-        # follow its load (README, "Tuning and figures").
-        assert figures.settling_time <= (t1 - t0) - 0.3, (target, figures)
-        assert abs(figures.steady_state_error) <= TARGETS['steady_state_error'], figures
-        previous = target
     late = result.t >= stop + 0.7
     assert np.ptp(result.phi[late]) < 0.05                            # at rest again
     # The position interface is declared but unclaimed (NaN): the plugin sends in every

@@ -8,7 +8,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -109,32 +108,25 @@ def _lockstep_output_is_clean(run) -> None:
         assert 'lockstep: no command' not in output, output     # no timeout
 
 
-def test_two_lockstep_runs_give_identical_joint_states(ros_context) -> None:
-    first = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
-    second = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
-    for run in (first, second):
+def test_lockstep_runs_at_factor_1_and_5_give_identical_joint_states_and_step_response(
+        ros_context) -> None:
+    runs = {factor: run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT,
+                                 real_time_factor=factor) for factor in (1.0, 5.0)}
+    for run in runs.values():
         _lockstep_output_is_clean(run)
+    first = runs[1.0]
     assert len(first.states) == 201               # 0 ... 1 s every 5 ms
     assert [s[0] for s in first.states] == [k * 5_000_000 for k in range(201)]
-    assert first.states == second.states          # bit for bit
-    assert first.states[-1][2] == pytest.approx(SETPOINT, rel=0.05)
-
-
-def test_lockstep_step_response_at_factor_5_matches_factor_1(ros_context) -> None:
-    runs = {factor: run_lockstep(ros_context, duration=1.5, setpoint=SETPOINT,
-                                 real_time_factor=factor) for factor in (1.0, 5.0)}
-    figures = {}
-    for factor, run in runs.items():
-        _lockstep_output_is_clean(run)
-        figures[factor] = step_figures(run.result(SETPOINT, vanes=8), 0.0, 1.5, 0.0, SETPOINT)
-        assert figures[factor].settling_time <= TARGETS['settling_time']
-        assert figures[factor].overshoot <= TARGETS['overshoot']
-        assert abs(figures[factor].steady_state_error) <= TARGETS['steady_state_error']
-    # Paced: 1.5 s of simulated time took at least its wall time at factor 1 and
-    # less at factor 5; the responses agree (lockstep makes them the same).
-    assert runs[1.0].wall_time >= 1.5 * 0.95
-    assert runs[5.0].wall_time < runs[1.0].wall_time
-    assert figures[5.0] == figures[1.0]
+    # Lockstep makes the runs the same, bit for bit, whatever their pace.
+    assert runs[5.0].states == first.states
+    figures = step_figures(first.result(SETPOINT, vanes=8), 0.0, 1.0, 0.0, SETPOINT)
+    assert figures.settling_time <= TARGETS['settling_time']
+    assert figures.overshoot <= TARGETS['overshoot']
+    assert abs(figures.steady_state_error) <= TARGETS['steady_state_error']
+    # Paced: 1 s of simulated time took at least its wall time at factor 1 and less at
+    # factor 5.
+    assert first.wall_time >= 1.0 * 0.95
+    assert runs[5.0].wall_time < first.wall_time
 
 
 def test_lockstep_without_an_answer_carries_on_then_resumes(ros_context, executor) -> None:

@@ -31,24 +31,6 @@ pytestmark = pytest.mark.skipif(not COMPILED, reason='the physics runs as plain 
                                                      'nothing is compiled')
 
 
-def test_a_cold_start_compiles_first_then_publishes_without_a_gap(
-        ros_context, tmp_path: Path) -> None:
-    cache = {'NUMBA_CACHE_DIR': str(tmp_path / 'numba')}
-    cold = measure_start(ros_context, RATE, env=cache)
-    lines = cold.output.splitlines()
-    compiling = [i for i, line in enumerate(lines) if COMPILING in line]
-    ready = [i for i, line in enumerate(lines) if 'air motor ready' in line]
-    assert len(compiling) == 1 and ready and compiling[0] < ready[0], cold.output
-    assert f'(cached in {tmp_path / "numba"}' in lines[compiling[0]]
-    assert any((tmp_path / 'numba').rglob('*.nbi'))            # the cache was written
-    assert cold.states > PUBLISH_RATE          # 2 s watched
-    assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
-    # The next start loads them: no compilation, no gap either.
-    warm = measure_start(ros_context, RATE, env=cache)
-    assert COMPILING not in warm.output
-    assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
-
-
 _WARM_UP_AND_RUN = '''
 import sys
 from airmotor_sim.driver.node_config import NodeConfig
@@ -89,13 +71,31 @@ for values in eval(sys.argv[1]):
 MOTORS = [{}, {'vanes': 16, 'supply_pressure': 4e5}, {'vanes': 5, 'volume_model': 'fourier'}]
 
 
-def test_after_the_warm_up_nothing_the_loop_does_compiles(tmp_path: Path) -> None:
+def test_a_cold_start_compiles_first_then_publishes_without_a_gap_and_never_compiles_again(
+        ros_context, tmp_path: Path) -> None:
+    cache = {'NUMBA_CACHE_DIR': str(tmp_path / 'numba')}
+    cold = measure_start(ros_context, RATE, env=cache)
+    lines = cold.output.splitlines()
+    compiling = [i for i, line in enumerate(lines) if COMPILING in line]
+    ready = [i for i, line in enumerate(lines) if 'air motor ready' in line]
+    assert len(compiling) == 1 and ready and compiling[0] < ready[0], cold.output
+    assert f'(cached in {tmp_path / "numba"}' in lines[compiling[0]]
+    assert any((tmp_path / 'numba').rglob('*.nbi'))            # the cache was written
+    assert cold.states > PUBLISH_RATE          # 2 s watched
+    assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
+    # The next start loads them: no compilation, no gap either.
+    warm = measure_start(ros_context, RATE, env=cache)
+    assert COMPILING not in warm.output
+    assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
+    # The cache now holds what the node's warm-up compiled (a kernel its loop compiled
+    # live would have left a gap of seconds above). Whatever a node's loop then does,
+    # with other motors and values (the Fourier volumes too), compiles nothing more: the
+    # warm-up covers it.
     result = subprocess.run(
         [sys.executable, '-P', '-c', _WARM_UP_AND_RUN, repr(MOTORS)], capture_output=True,
-        text=True, timeout=240, env={**os.environ, 'NUMBA_CACHE_DIR': str(tmp_path)})
+        text=True, timeout=240, env={**os.environ, **cache})
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0].startswith(f'warm-up compiled in {tmp_path}'), lines     # it was cold
     assert lines[1::2] == ['then compiled []'] * len(MOTORS), lines
 
 
@@ -120,16 +120,32 @@ def test_an_install_the_user_cannot_write_caches_in_the_user_wide_directory() ->
             folder.chmod(folder.stat().st_mode & ~stat.S_IXOTH)
 
 
+#: One small kernel compiled: where numba caches is decided per kernel by the same rule
+#: for all of them, so one shows where all go (a whole warm-up takes half a minute).
+_COMPILE_ONE = '''
+from airmotor_sim.physics.flow import mass_flow
+from airmotor_sim.physics.jit import on_first_compile
+from airmotor_sim.physics.model import AirMotorModel
+from airmotor_sim.physics.params import MotorParams
+
+valve = AirMotorModel(MotorParams().validated()).valve_a.constants
+compiled = []
+with on_first_compile(compiled.append):
+    mass_flow(valve, 0.002, 3e5)
+print('compiled in', compiled[0] if compiled else None)
+'''
+
+
 def _run_as_nobody_twice() -> None:
     with tempfile.TemporaryDirectory() as home:
         os.chmod(home, 0o777)
         env = {key: value for key, value in os.environ.items() if key != 'NUMBA_CACHE_DIR'}
         env['XDG_CACHE_HOME'] = home
         nobody = ['setpriv', '--reuid=65534', '--regid=65534', '--clear-groups',
-                  sys.executable, '-P', '-c', _WARM_UP_AND_RUN, '[{}]']
+                  sys.executable, '-P', '-c', _COMPILE_ONE]
         first, second = (subprocess.run(nobody, capture_output=True, text=True, timeout=240,
                                          env=env) for _ in range(2))
     assert first.returncode == 0, first.stderr
-    assert f'warm-up compiled in {home}/numba/' in first.stdout, first.stdout
+    assert f'compiled in {home}/numba/' in first.stdout, first.stdout
     assert second.returncode == 0, second.stderr
-    assert 'warm-up compiled in None' in second.stdout           # paid once per user
+    assert 'compiled in None' in second.stdout                   # paid once per user

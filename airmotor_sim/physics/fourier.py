@@ -41,7 +41,6 @@ from typing import Callable, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import roots_legendre
 
 from airmotor_sim.physics.geometry import GEOMETRY_FIELDS, ChamberGeometry, HasGeometry
 from airmotor_sim.physics.jit import kernel
@@ -174,7 +173,10 @@ def quadrature_series(function: Callable[[float], float], start: float, vanes: i
 
 @functools.lru_cache(maxsize=16)
 def _gauss_legendre(count: int) -> tuple[np.ndarray, np.ndarray]:
-    # Shared by every series of that size; the arrays are only read.
+    # Shared by every series of that size; the arrays are only read. scipy.special is
+    # imported here, by the Fourier volume model only: it takes a large part of a second.
+    from scipy.special import roots_legendre
+
     return roots_legendre(count)
 
 

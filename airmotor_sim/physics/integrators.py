@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
@@ -437,6 +436,10 @@ class AdaptiveIntegrator:
         model = self.model
         state = apply_command(model, state, command)
         t, x, mode = state.t, state.x, state.mode
+        # Imported here: scipy.integrate takes most of a second to import, and a node,
+        # which never runs this integrator, would pay it at every start.
+        from scipy.integrate import solve_ivp
+
         times = np.asarray(times, dtype=float)
         t_end = float(times[-1])
         atol = self._atol()
