@@ -35,7 +35,8 @@
   <exec_depend>ros2launch</exec_depend>
   <!-- rosbags (pure-Python rosbag2 reader/writer) has no rosdep key:
        install it with pip (pinned in requirements.txt; see README.md).
-       numba (optional, the compiled fast path) likewise. -->
+       numba (optional, the compiled fast path) likewise, and foxglove-sdk (optional,
+       the Foxglove WebSocket server of live_view: pip install foxglove-sdk==0.30.3). -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- pytest.ini sets a per-test timeout -->
@@ -44,6 +45,8 @@
        description with urdf_parser_py (rosdep key urdfdom_py). -->
   <test_depend>lifecycle_msgs</test_depend>
   <test_depend>urdfdom_py</test_depend>
+  <!-- The WebSocket client that talks to live_view as the Foxglove app does. -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
         ('share/' + package_name + '/urdf', glob('urdf/*.xacro')),
+        ('share/' + package_name + '/layouts', glob('layouts/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -31,6 +32,7 @@ setup(
             'motor_lifecycle_node = airmotor_sim.ros.motor_lifecycle_node:main',
             'speed_controller = airmotor_sim.ros.speed_controller:main',
             'record = airmotor_sim.ros.recorder_node:main',
+            'live_view = airmotor_sim.ros.live_view:main',
         ],
     },
 )

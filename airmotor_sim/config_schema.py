@@ -47,7 +47,8 @@ class ParamSpec:
     ``low``/``high`` bound the value; ``low_open``/``high_open`` make a bound strict.
     ``choices`` lists the allowed strings of a string parameter; without choices any
     non-empty string is allowed. A ``bool`` parameter takes true or false only (not 0
-    or 1: YAML and ROS both spell booleans out).
+    or 1: YAML and ROS both spell booleans out). A ``list`` parameter is a list of
+    non-empty strings (a ROS string array), normalised to a tuple.
     ``read_only`` marks parameters a running node cannot change.
     """
 
@@ -68,6 +69,8 @@ class ParamSpec:
             return 'must be one of ' + ', '.join(repr(c) for c in self.choices)
         if self.kind is str:
             return 'must be a non-empty string'
+        if self.kind is list:
+            return 'must be a list of non-empty strings'
         if self.kind is bool:
             return 'must be true or false'
         parts = []
@@ -101,6 +104,11 @@ class ParamSpec:
                     or (self.choices and value not in self.choices)):
                 raise ParameterError(self.name, value, self.rule())
             return value
+        if self.kind is list:
+            if (not isinstance(value, (list, tuple))
+                    or not all(isinstance(item, str) and item.strip() for item in value)):
+                raise ParameterError(self.name, value, self.rule())
+            return tuple(value)
         if self.kind is bool:
             if not isinstance(value, bool):
                 raise ParameterError(self.name, value, self.rule())

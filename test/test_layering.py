@@ -12,7 +12,8 @@ The layers, lowest first (a module imports only from its own layer or below):
 
 Checked twice: statically over every module's imports (including those inside
 functions), and by importing modules in a fresh interpreter with rclpy (and, for the
-physics, rosbags and matplotlib) made unimportable.
+physics, rosbags and matplotlib) made unimportable. Only live_view imports the optional
+foxglove-sdk.
 """
 
 from __future__ import annotations
@@ -192,10 +193,18 @@ def _import_without(blocked: set[str], modules: list[str],
                           timeout=120, env={**os.environ, 'NUMBA_DISABLE_JIT': '1'})
 
 
-def test_everything_outside_ros_and_harness_imports_without_rclpy() -> None:
+def test_everything_outside_ros_and_harness_imports_without_rclpy_and_foxglove() -> None:
     modules = [m for m in _modules() if _part(m) not in ('ros', 'harness', '__main__')]
-    result = _import_without({'rclpy'}, modules)
+    result = _import_without({'rclpy', 'foxglove'}, modules)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_only_live_view_imports_the_optional_foxglove_sdk() -> None:
+    # Without foxglove-sdk everything works but live_view, which says how to get it
+    # (test_live_view.py runs it so).
+    importers = {name for name, path in _modules().items()
+                 if any(imported.split('.')[0] == 'foxglove' for imported in _imports(path, name))}
+    assert importers == {'airmotor_sim.ros.live_view'}
 
 
 def test_physics_imports_without_rclpy_rosbags_and_matplotlib() -> None:

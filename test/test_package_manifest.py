@@ -2,7 +2,7 @@
 
 rosdep installs what package.xml lists and nothing else, so every module the installed
 package, its launch file and its tests import must be a dependency there (or be one of
-the two pip-only packages that package.xml names in a comment), and every dependency
+the pip-only packages that package.xml names in a comment), and every dependency
 listed must be used.
 """
 
@@ -25,9 +25,11 @@ SHARE = Path(get_package_share_directory(PACKAGE))
 #: import name is its key).
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy',
                'matplotlib': 'python3-matplotlib', 'yaml': 'python3-yaml',
-               'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py'}
-#: No rosdep key: installed with pip (requirements.txt pins them; the README says so).
-PIP_ONLY = {'rosbags', 'numba'}
+               'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py',
+               'websockets': 'python3-websockets'}
+#: No rosdep key: installed with pip (requirements.txt pins them; the README says so), by
+#: import name and distribution name.
+PIP_ONLY = {'rosbags': 'rosbags', 'numba': 'numba', 'foxglove': 'foxglove-sdk'}
 #: Used without an import: `ros2 launch` runs the shipped launch file, pytest.ini's
 #: `timeout` needs the pytest-timeout plugin.
 RUN_BY_TOOLS = {'ros2launch': 'exec_depend', 'python3-pytest-timeout': 'test_depend'}
@@ -102,5 +104,5 @@ def test_the_pip_only_packages_are_named_in_package_xml_and_pinned() -> None:
     text = (SHARE / 'package.xml').read_text()
     pins = {line.split('==')[0].lower() for line in
             (SOURCE / 'requirements.txt').read_text().splitlines() if '==' in line}
-    for name in PIP_ONLY:
-        assert name in text and name in pins, name
+    for distribution in PIP_ONLY.values():
+        assert distribution in text and distribution in pins, distribution

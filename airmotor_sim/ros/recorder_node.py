@@ -14,18 +14,17 @@ recorder killed with SIGKILL leaves a bag that :func:`airmotor_sim.recording.bag
 from __future__ import annotations
 
 import argparse
-import importlib
 import shutil
 import signal
 import sys
 import time
 from datetime import datetime
+from functools import partial
 from typing import Sequence
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -55,7 +54,12 @@ from airmotor_sim.recording.bag import (
     plan_topics,
     requested_qos,
 )
-from airmotor_sim.ros.support import SIGNAL_POLL_PERIOD, stop_on_signals
+from airmotor_sim.ros.support import (
+    SIGNAL_POLL_PERIOD,
+    message_class,
+    resolve_topic,
+    stop_on_signals,
+)
 
 #: Period of the ROS graph check (new topics to discover, publishers with other QoS).
 GRAPH_POLL_PERIOD = 0.2
@@ -87,15 +91,6 @@ def _to_rclpy_qos(qos: Qos) -> QoSProfile:
                       liveliness=LivelinessPolicy(qos.liveliness.value))
 
 
-def _message_class(msgtype: str) -> type:
-    """Import the Python class of ``pkg/msg/Name``; raise ValueError if there is none."""
-    package, _, name = msgtype.rpartition('/')
-    try:
-        return getattr(importlib.import_module(package.replace('/', '.')), name)
-    except (ImportError, AttributeError, ValueError):
-        raise ValueError(f'no Python message class for {msgtype!r}') from None
-
-
 class Recorder(Node):
     """Subscribe to the planned topics and write every message into a bag.
 
@@ -114,7 +109,7 @@ class Recorder(Node):
                  **kwargs: object) -> None:
         super().__init__('airmotor_recorder', **kwargs)
         self._bag = bag
-        self._plan = plan_topics(topics, self._resolve)
+        self._plan = plan_topics(topics, partial(resolve_topic, self))
         self._subscriptions_by_topic: dict[str, tuple[Subscription, Qos]] = {}
         self._types: dict[str, str] = {}
         self._warned: set[str] = set()
@@ -128,13 +123,6 @@ class Recorder(Node):
         self.get_logger().info(
             f'recording {len(self._plan)} topics to {bag.path}: '
             + ', '.join(t.name for t in self._plan))
-
-    def _resolve(self, name: str) -> str:
-        try:
-            return self.resolve_topic_name(name)
-        except _rclpy.RCLError as exc:
-            reason = str(exc).split(', at ')[0].removeprefix('failed to resolve name: ')
-            raise ValueError(f'invalid topic name {name!r}: {reason}') from None
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -152,7 +140,7 @@ class Recorder(Node):
                                    'store of the bag writer; not recorded')
             return
         try:
-            msg_class = _message_class(msgtype)
+            msg_class = message_class(msgtype)
         except ValueError as exc:
             self._warn_once(topic, f'{topic}: {exc}; not recorded')
             return

@@ -13,6 +13,9 @@
   can be told apart;
 - :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
   nodes' ``main()`` and ``record``).
+- :func:`message_class` and :func:`resolve_topic`: a message type's Python class and a
+  topic's fully qualified name, for the nodes that take topics by name (``record``,
+  ``live_view``).
 
 No node imports another: both nodes use these.
 """
@@ -20,6 +23,7 @@ No node imports another: both nodes use these.
 from __future__ import annotations
 
 import difflib
+import importlib
 import math
 import re
 import signal
@@ -43,7 +47,8 @@ from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_fi
 from airmotor_sim.interfaces import fully_qualified_name
 
 _ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
-              float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+              float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING,
+              list: Parameter.Type.STRING_ARRAY}
 _INT64 = 2 ** 63 - 1
 #: Longest time in s the executor waits before the main thread looks at signals.
 SIGNAL_POLL_PERIOD = 0.1
@@ -159,6 +164,36 @@ def _ros_argument_values(argv: Sequence[str], flags: Collection[str]) -> list[st
         elif in_ros_args and token in flags:
             values.append(next(tokens, ''))
     return values
+
+
+def message_class(msgtype: str) -> type:
+    """Import the Python class of the message type ``pkg/msg/Name``.
+
+    Raises
+    ------
+    ValueError
+        If there is no such class.
+    """
+    package, _, name = msgtype.rpartition('/')
+    try:
+        return getattr(importlib.import_module(package.replace('/', '.')), name)
+    except (ImportError, AttributeError, ValueError):
+        raise ValueError(f'no Python message class for {msgtype!r}') from None
+
+
+def resolve_topic(node: Node, name: str) -> str:
+    """Return the fully qualified name of topic ``name`` for ``node`` (namespace, remapping).
+
+    Raises
+    ------
+    ValueError
+        For an invalid topic name, with rcl's reason.
+    """
+    try:
+        return node.resolve_topic_name(name)
+    except _rclpy.RCLError as exc:
+        reason = str(exc).split(', at ')[0].removeprefix('failed to resolve name: ')
+        raise ValueError(f'invalid topic name {name!r}: {reason}') from None
 
 
 def params_files(argv: Sequence[str]) -> list[str]:
