@@ -121,12 +121,8 @@ class LiveView(Node):
             self.get_logger().warning(text)
 
     def _serve(self, topic: str, msgtype: str) -> None:
-        if msgtype not in self._typestore.fielddefs:
-            self._warn_once(topic, f'{topic}: type {msgtype} is not in the ROS 2 Jazzy type '
-                                   'store; not served')
-            return
         try:
-            subscribed_class = message_class(msgtype)
+            subscribed_class = message_class(msgtype, self._typestore.fielddefs)
         except ValueError as exc:
             self._warn_once(topic, f'{topic}: {exc}; not served')
             return

@@ -135,12 +135,8 @@ class Recorder(Node):
                 if info.topic_type == msgtype]
 
     def _subscribe(self, topic: str, msgtype: str, offers: Sequence[Qos]) -> None:
-        if not self._bag.knows_type(msgtype):
-            self._warn_once(topic, f'{topic}: type {msgtype} is not in the ROS 2 Jazzy type '
-                                   'store of the bag writer; not recorded')
-            return
         try:
-            msg_class = message_class(msgtype)
+            msg_class = message_class(msgtype, self._bag.typestore.fielddefs)
         except ValueError as exc:
             self._warn_once(topic, f'{topic}: {exc}; not recorded')
             return

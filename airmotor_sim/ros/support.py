@@ -166,14 +166,23 @@ def _ros_argument_values(argv: Sequence[str], flags: Collection[str]) -> list[st
     return values
 
 
-def message_class(msgtype: str) -> type:
+def message_class(msgtype: str, known_types: Collection[str]) -> type:
     """Import the Python class of the message type ``pkg/msg/Name``.
+
+    Parameters
+    ----------
+    msgtype : str
+        The type.
+    known_types : collection of str
+        The types the caller can handle (its rosbags type store's, for CDR).
 
     Raises
     ------
     ValueError
-        If there is no such class.
+        If ``msgtype`` is not one of ``known_types`` or has no Python class.
     """
+    if msgtype not in known_types:
+        raise ValueError(f'type {msgtype} is not in the ROS 2 Jazzy type store')
     package, _, name = msgtype.rpartition('/')
     try:
         return getattr(importlib.import_module(package.replace('/', '.')), name)
