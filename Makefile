@@ -75,10 +75,13 @@ demo: build
 	python -P -m airmotor_sim.harness.demo --record out/demo_bag --plot out/demo.png
 
 # PYTEST_ARGS selects tests (make test PYTEST_ARGS='test/test_model.py -k reverse').
+# PYTEST_WORKERS pytest-xdist workers: the tests that start ROS 2 run one after the
+# other in one of them (test/conftest.py), the rest in the other; 0 runs all in one.
+PYTEST_WORKERS ?= 2
 test: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
-	python -P -m pytest $(PYTEST_ARGS)
+	python -P -m pytest -n $(PYTEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 # The tests that start no DDS participant and no node process (well under a minute).
 test-fast: build

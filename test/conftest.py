@@ -58,7 +58,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     They are the tests that take ``ros_domain_id`` (directly, or through ``ros_context``
     and ``executor``): a test that starts ROS 2 must isolate itself, so the fixture
     finds them all. ``make test-fast`` deselects them with ``-m 'not ros'``.
+
+    They are also one ``xdist_group``: under ``pytest -n 2 --dist loadgroup`` (``make
+    test``) they run one after the other in one worker, as their timing assumes (a node
+    process and its peers take about a core), while the other worker runs the rest.
     """
     for item in items:
         if 'ros_domain_id' in getattr(item, 'fixturenames', ()):
             item.add_marker(pytest.mark.ros)
+            item.add_marker(pytest.mark.xdist_group('ros'))

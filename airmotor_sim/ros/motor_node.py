@@ -317,6 +317,10 @@ class MotorNode(Node):
 
     def _on_input(self, which: Input, message: Float64) -> None:
         with self._answered:
+            # The executor can still deliver a message taken before a managed node's
+            # cleanup or error processing destroyed the subscription (and the runtime).
+            if self._runtime is None:
+                return
             self._runtime.receive(which, message.data, self._now_ns())
             self._log_events()
             if self._config.lockstep and not self._runtime.awaiting_answer:
@@ -437,6 +441,8 @@ class MotorNode(Node):
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
+            if self._runtime is None:            # a call queued before cleanup, as above
+                return
             now = self._now_ns()
             report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
@@ -451,6 +457,10 @@ class MotorNode(Node):
     def _on_reset(self, _request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
         with self._lock:
+            if self._runtime is None:            # a call queued before cleanup, as above
+                response.success = False
+                response.message = 'not configured: nothing to reset'
+                return response
             state = self._runtime.reset()
             self._log_events()
         response.success = True
