@@ -1,7 +1,7 @@
-"""Integrators for the hybrid motor model: fixed-step RK4 and an adaptive reference.
+"""Integrators for the hybrid motor model: the node's RK4, an error-controlled pair, a reference.
 
-Both integrate the same :meth:`AirMotorModel.derivatives` between events and apply the
-same transitions at them:
+All three integrate the same :meth:`AirMotorModel.derivatives` between events and apply
+the same transitions at them:
 
 - a vane passage: phi leaves the current sector; the sector index steps and
   :meth:`AirMotorModel.volume_jump` is applied at the crossing;
@@ -9,12 +9,18 @@ same transitions at them:
   whether the rotor sticks;
 - breakaway of a stuck rotor: |drive + load torque| exceeds M_c.
 
-:class:`FixedStepIntegrator` is what the real-time node calls every tick. It splits a
-step at the first event inside it (located by regula falsi on RK4 sub-steps) and
-carries on from there, so it stays fourth-order accurate across vane passages instead of
-first-order. Its step is also limited by the local stiffness of the valve flow
-(:func:`airmotor_sim.physics.model.pressure_stiffness_k`) so that explicit RK4 stays stable when
-a chamber sits near the port pressure with a wide opening.
+The two compiled ones share one kernel, :func:`integrate_k`. It splits a step at the
+first event inside it (located by regula falsi on sub-steps of the same method) and
+carries on from there, so that the order of the method holds across vane passages, and
+controls each step's local error with an embedded estimate:
+
+- :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
+  RK4 at ``max_step``, cut below the stability limit of all the model's fast rates
+  (:func:`airmotor_sim.physics.model.stiffness_k`) and where its embedded third-order
+  estimate exceeds the tolerance (at the node's defaults neither happens in ordinary
+  running, so its steps are the fixed ones);
+- :class:`ErrorControlledIntegrator`, the offline default: Bogacki-Shampine 3(2), whose
+  steps follow its error estimate (up to ``max_step``), with samples interpolated.
 
 :class:`AdaptiveIntegrator` wraps :func:`scipy.integrate.solve_ivp` with terminal
 events at the same instants; at a tight tolerance it is the accuracy reference.
@@ -61,7 +67,7 @@ from airmotor_sim.physics.model import (
     event_functions,
     guard,
     motion_direction_k,
-    pressure_stiffness_k,
+    stiffness_k,
 )
 
 #: RK4's stability limit on the negative real axis is 2.785; keep a margin.
@@ -77,6 +83,23 @@ class NonFiniteStateError(FloatingPointError):
     """The integration produced a non-finite or non-positive-pressure state."""
 
 
+#: Stepping methods of the kernels: RK4 with an embedded third-order error estimate
+#: (the node's fixed step) and Bogacki-Shampine 3(2) (the offline default).
+RK4, BS3 = range(2)
+#: Order of each method's error estimate (the local error of its lower-order solution
+#: is O(h^ERROR_ORDER)), which sets the exponent of the step-size controller.
+ERROR_ORDER = (4.0, 3.0)
+
+# Bogacki-Shampine 3(2) (Bogacki & Shampine 1989; scipy's RK23): the third-order solution
+# is kept, the second-order one estimates the error, and the last stage is f at the new
+# point (first same as last).
+_S21, _S32 = 1.0 / 2.0, 3.0 / 4.0
+_S41, _S42, _S43 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
+_T1, _T2, _T3, _T4 = -5.0 / 72.0, 1.0 / 12.0, 1.0 / 9.0, -1.0 / 8.0
+
+_ZERO = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 @kernel
 def _axpy(x: Vector, h: float, k: Vector) -> Vector:
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
@@ -84,14 +107,14 @@ def _axpy(x: Vector, h: float, k: Vector) -> Vector:
 
 
 @kernel
-def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-             direction: float, valve_a: float, valve_b: float, load: float,
-             h: float) -> Vector:
-    """Return the classical fourth-order Runge-Kutta step of size h from x.
+def rk4_stages(c: Constants, x: Vector, k1: Vector, sector: int, a_drives: bool, stuck: bool,
+               direction: float, valve_a: float, valve_b: float, load: float,
+               h: float) -> tuple[Vector, Vector]:
+    """Return the classical fourth-order Runge-Kutta step of size h from x, and its k4.
 
-    The direction of motion (for the sign of Coulomb friction) is held over the step.
+    ``k1`` is f(x). The direction of motion (for the sign of Coulomb friction) is held
+    over the step.
     """
-    k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load)
     k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, direction, valve_a,
                        valve_b, load)
     k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, direction, valve_a,
@@ -106,7 +129,69 @@ def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
             x[4] + s * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
             x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
             x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]))
+            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])), k4
+
+
+@kernel
+def embedded_step(c: Constants, method: int, x: Vector, k1: Vector, sector: int,
+                  a_drives: bool, stuck: bool, direction: float, valve_a: float,
+                  valve_b: float, load: float, h: float) -> tuple[Vector, Vector, Vector]:
+    """Return (x_new, error estimate, f(x_new)) of a step of size h from x.
+
+    ``k1`` is f(x); the direction of motion is held over the step. RK4's estimate is
+    the difference to the third-order solution with the weights (1/6, 1/3, 1/3, 0, 1/6)
+    on k1..k4 and f(x_new): h (k4 - f(x_new)) / 6.
+    """
+    if method == RK4:
+        x_new, k4 = rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b,
+                               load, h)
+        k5 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b,
+                           load)
+        return x_new, _axpy(_axpy(_ZERO, h / 6.0, k4), -h / 6.0, k5), k5
+    k2 = derivatives_k(c, _axpy(x, h * _S21, k1), sector, a_drives, stuck, direction,
+                       valve_a, valve_b, load)
+    k3 = derivatives_k(c, _axpy(x, h * _S32, k2), sector, a_drives, stuck, direction,
+                       valve_a, valve_b, load)
+    x_new = _axpy(_axpy(_axpy(x, h * _S41, k1), h * _S42, k2), h * _S43, k3)
+    k4 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b, load)
+    error = _axpy(_axpy(_axpy(_axpy(_ZERO, h * _T1, k1), h * _T2, k2), h * _T3, k3),
+                  h * _T4, k4)
+    return x_new, error, k4
+
+
+@kernel
+def _hermite(y0: float, y1: float, f0: float, f1: float, h: float, theta: float) -> float:
+    delta = y1 - y0
+    return y0 + theta * (delta + (1.0 - theta) * (h * f0 - delta
+                                                  + theta * (2.0 * delta - h * (f0 + f1))))
+
+
+@kernel
+def _interpolate(x0: Vector, x1: Vector, k1: Vector, k_last: Vector, h: float,
+                 theta: float) -> Vector:
+    """Return the state at t0 + theta h inside a step x0 -> x1: the cubic Hermite
+    interpolant of the two ends and their derivatives, third order as BS3 itself."""
+    return (_hermite(x0[0], x1[0], k1[0], k_last[0], h, theta),
+            _hermite(x0[1], x1[1], k1[1], k_last[1], h, theta),
+            _hermite(x0[2], x1[2], k1[2], k_last[2], h, theta),
+            _hermite(x0[3], x1[3], k1[3], k_last[3], h, theta),
+            _hermite(x0[4], x1[4], k1[4], k_last[4], h, theta),
+            _hermite(x0[5], x1[5], k1[5], k_last[5], h, theta),
+            _hermite(x0[6], x1[6], k1[6], k_last[6], h, theta),
+            _hermite(x0[7], x1[7], k1[7], k_last[7], h, theta))
+
+
+@kernel
+def _error_ratio(x0: Vector, x1: Vector, error: Vector, rtol: float, atol: Vector) -> float:
+    """Return max_i |error_i| / (atol_i + rtol max(|x0_i|, |x1_i|)); phi has atol only.
+
+    The rotor angle is unwrapped and grows without bound, so a relative tolerance on it
+    would loosen the phase of the vane passages as the run goes on.
+    """
+    ratio = abs(error[PHI]) / atol[PHI]
+    for i in range(1, 8):
+        ratio = max(ratio, abs(error[i]) / (atol[i] + rtol * max(abs(x0[i]), abs(x1[i]))))
+    return ratio
 
 
 @kernel
@@ -117,10 +202,26 @@ def _finite(x: Vector) -> bool:
 
 
 @kernel
-def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int,
-          a_drives: bool, stuck: bool, valve_a: float, valve_b: float, load: float,
-          direction: float, tolerance: float) -> tuple[float, Vector]:
-    """Illinois regula falsi on tau -> guard(RK4 step of size tau from x0), in (0, h]."""
+def _solution(c: Constants, method: int, x: Vector, k1: Vector, sector: int, a_drives: bool,
+              stuck: bool, direction: float, valve_a: float, valve_b: float, load: float,
+              h: float) -> Vector:
+    """Return the state after a step of ``method`` of size h from x (k1 = f(x))."""
+    if method == RK4:
+        return rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b, load,
+                          h)[0]
+    return embedded_step(c, method, x, k1, sector, a_drives, stuck, direction, valve_a,
+                         valve_b, load, h)[0]
+
+
+@kernel
+def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vector, h: float,
+          sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
+          load: float, direction: float, tolerance: float) -> tuple[float, Vector]:
+    """Illinois regula falsi on tau -> guard(step of size tau from x0), in (0, h].
+
+    The steps are those of ``method`` (k1 = f(x0)), so the state at the event is as
+    accurate as the step that crossed it.
+    """
     lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
     hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
     if g_lo > 0.0:
@@ -132,8 +233,8 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
         tau = h
         for _ in range(MAX_HALVINGS):
             tau *= 0.5
-            g_tau = guard(c, kind, rk4_step(c, x0, sector, a_drives, stuck, direction,
-                                            valve_a, valve_b, load, tau),
+            g_tau = guard(c, kind, _solution(c, method, x0, k1, sector, a_drives, stuck,
+                                             direction, valve_a, valve_b, load, tau),
                           sector, a_drives, direction, load)
             if g_tau < 0.0:
                 lo, g_lo = tau, g_tau
@@ -145,8 +246,8 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < tau < hi:
             tau = 0.5 * (lo + hi)
-        x_tau = rk4_step(c, x0, sector, a_drives, stuck, direction, valve_a, valve_b, load,
-                         tau)
+        x_tau = _solution(c, method, x0, k1, sector, a_drives, stuck, direction, valve_a,
+                          valve_b, load, tau)
         g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
         if g_tau > 0.0:
             hi, g_hi, x_hi = tau, g_tau, x_tau
@@ -164,58 +265,24 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
 
 
 @kernel
-def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-              valve_a: float, valve_b: float, load: float, duration: float, max_step: float,
-              tolerance: float) -> tuple[bool, Vector, int, bool, bool, float]:
-    """Integrate over ``duration`` with RK4, split at events; see FixedStepIntegrator.
-
-    Returns
-    -------
-    tuple
-        (ok, x, sector, a_drives, stuck, elapsed): ``ok`` is False if a step gave a
-        non-finite state or a non-positive pressure, then x is that state and elapsed
-        the time at which it happened.
-    """
-    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
-                                                 valve_b, load)
-    done = 0.0
-    instant = 0
-    while done < duration:
-        v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
-        stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
-        h = min(max_step, duration - done)
-        if stiffness * h > RK4_STABLE_STEP:
-            h = RK4_STABLE_STEP / stiffness
-        direction = motion_direction_k(c, x, sector, a_drives, load)
-        x1 = rk4_step(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load, h)
-        if not _finite(x1):
-            return False, x1, sector, a_drives, stuck, done
-        first_kind, first_tau, first_x = -1, h, x1
-        for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
-            if (kind == BREAKAWAY) != stuck:
-                continue
-            if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
-                tau, x_tau = _root(c, kind, x, x1, h, sector, a_drives, stuck, valve_a,
-                                   valve_b, load, direction, tolerance)
-                if first_kind < 0 or tau < first_tau:
-                    first_kind, first_tau, first_x = kind, tau, x_tau
-        if first_kind >= 0 and first_tau == 0.0:
-            instant += 1
-        else:
-            instant = 0
-        if first_kind < 0 or instant > MAX_INSTANT_EVENTS:
-            # No event, or events that keep firing without time advancing (a state on
-            # the edge of stick/slip): take the step, so that the loop always progresses.
-            x = x1
-            done += h
-            instant = 0
-        else:
-            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
-            done += first_tau
-    return True, x, sector, a_drives, stuck, duration
+def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, h: float,
+                 sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
+                 load: float, direction: float,
+                 tolerance: float) -> tuple[int, float, Vector]:
+    """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1."""
+    first_kind, first_tau, first_x = -1, h, x1
+    for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
+        if (kind == BREAKAWAY) != stuck:
+            continue
+        if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
+            tau, x_tau = _root(c, kind, method, x, k1, x1, h, sector, a_drives, stuck,
+                               valve_a, valve_b, load, direction, tolerance)
+            if first_kind < 0 or tau < first_tau:
+                first_kind, first_tau, first_x = kind, tau, x_tau
+    return first_kind, first_tau, first_x
 
 
-#: Columns of the sample rows written by :meth:`FixedStepIntegrator.sample`.
+#: Columns of the sample rows written by the integrators' ``sample``.
 SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a',
                   'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted')
 
@@ -231,45 +298,175 @@ def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: in
     row[10], row[11], row[12], row[13] = x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED]
 
 
+#: Step-size control: safety factor, and the bounds of the ratio of one step to the next
+#: (Hairer, Norsett & Wanner I, II.4).
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 5.0
+#: A step shorter than this (s) fails the integration: no step gives a finite state
+#: within the tolerance.
+MIN_STEP = 1e-12
+
+
 @kernel
-def sample_k(c: Constants, t: float, x: Vector, sector: int, a_drives: bool, stuck: bool,
-             valve_a: float, valve_b: float, load: float, interval: float, rows: np.ndarray,
-             max_step: float, tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
-    """Advance ``len(rows) - 1`` intervals, writing a SAMPLE_COLUMNS row at each end.
+def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_drives: bool,
+                stuck: bool, valve_a: float, valve_b: float, load: float, duration: float,
+                h: float, max_step: float, rtol: float, atol: Vector, tolerance: float,
+                rows: np.ndarray,
+                interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
+    """Integrate over ``duration`` with error control, split at events, writing samples.
 
-    Returns (ok, x, sector, a_drives, stuck, rows written); on a non-finite state ``ok``
-    is False and x is the offending state.
-    """
-    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
-                                                 valve_b, load)
-    _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
-    for i in range(1, rows.shape[0]):
-        ok, x, sector, a_drives, stuck, _ = advance_k(
-            c, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, max_step,
-            tolerance)
-        if not ok:
-            return False, x, sector, a_drives, stuck, i
-        _write_sample(c, rows[i], t + i * interval, x, sector, a_drives, valve_a, valve_b)
-    return True, x, sector, a_drives, stuck, rows.shape[0]
-
-
-@dataclass(frozen=True)
-class FixedStepIntegrator:
-    """Classical RK4 with steps of at most ``max_step``, split at events.
+    Each step of ``method`` (RK4 or BS3) is at most ``max_step``, for RK4 also at most
+    ``RK4_STABLE_STEP / stiffness_k``; it is accepted when every state's error estimate
+    is within atol_i + rtol |x_i| (:func:`_error_ratio`), else retried shorter, and the
+    next step is sized from the error (never above ``max_step``: RK4 keeps its nominal
+    step wherever the error allows). A step that gives a non-finite state or a
+    non-positive pressure is retried shorter too. Events are located inside an accepted
+    step by regula falsi on steps of the same method (:func:`_root`), the jump is applied
+    there and the integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the
+    state at t + i ``interval``: RK4 steps end at those times (as the node's ticks do),
+    BS3 interpolates inside its steps (:func:`_interpolate`).
 
     Parameters
     ----------
-    model : AirMotorModel
-        The model to integrate.
-    max_step : float
-        Largest step in s (the node's ``max_step``, default 1e-4).
-    event_tolerance : float
-        Events are located to within this time in s.
+    h : float
+        Proposed first step in s (<= 0: ``max_step``, cut by the stiffness).
+    rows : numpy.ndarray
+        Shape (n, len(SAMPLE_COLUMNS)); n = 0 records nothing.
+
+    Returns
+    -------
+    tuple
+        (ok, x, sector, a_drives, stuck, elapsed, h, rows written): ``h`` is the step
+        proposed for what follows; ``ok`` is False if the step had to fall below
+        MIN_STEP (then x is the last state reached, at ``elapsed``).
     """
+    exponent = -1.0 / ERROR_ORDER[method]
+    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
+                                                 valve_b, load)
+    written = 0
+    if rows.shape[0] > 0:
+        _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+        written = 1
+    if h <= 0.0:
+        h = max_step
+    done = 0.0
+    instant = 0
+    k1 = x
+    direction = 0.0                  # k1 is f(x) in this direction; 0: not evaluated
+    while done < duration:
+        moving = motion_direction_k(c, x, sector, a_drives, load)
+        if moving != direction:
+            direction = moving
+            k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b,
+                               load)
+        h = min(h, max_step)
+        if method == RK4:
+            # The node's steps stay within RK4's stability interval without a rejection.
+            # The pairs find their limit from the error estimate: stiffness_k is an upper
+            # bound, which would cut their steps too early (a third more evaluations).
+            stiffness = stiffness_k(c, x, sector, a_drives, valve_a, valve_b)
+            if stiffness * h > RK4_STABLE_STEP:
+                h = RK4_STABLE_STEP / stiffness
+        end = duration
+        if method == RK4 and written < rows.shape[0]:
+            end = min(end, written * interval)
+        clipped = h >= end - done
+        step = end - done if clipped else h
+        if h < MIN_STEP:
+            return False, x, sector, a_drives, stuck, done, h, written
+        x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
+                                                 direction, valve_a, valve_b, load, step)
+        ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(x1) else math.inf
+        if not ratio <= 1.0:
+            h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
+                        else MIN_FACTOR)
+            continue
+        grown = step * (min(MAX_FACTOR, SAFETY * ratio ** exponent) if ratio > 0.0
+                        else MAX_FACTOR)
+        # A step cut short by a sample time or the end does not shrink the next one.
+        h = max(grown, h) if step < h else grown
+        first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, step, sector,
+                                                      a_drives, stuck, valve_a, valve_b,
+                                                      load, direction, tolerance)
+        if first_kind >= 0 and first_tau == 0.0:
+            instant += 1
+        else:
+            instant = 0
+        # No event, or events that keep firing without time advancing (a state on the
+        # edge of stick/slip): the step is taken whole, so that the loop always progresses.
+        event = first_kind >= 0 and instant <= MAX_INSTANT_EVENTS
+        taken = first_tau if event else step
+        # Samples inside the step, before its event if it has one.
+        while written < rows.shape[0] and written * interval - done < taken:
+            theta = (written * interval - done) / step
+            _write_sample(c, rows[written], t + written * interval,
+                          _interpolate(x, x1, k1, k_last, step, theta), sector,
+                          a_drives, valve_a, valve_b)
+            written += 1
+        if event:
+            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
+            direction = 0.0
+            done += taken
+        else:
+            x = x1
+            k1 = k_last
+            instant = 0
+            done = end if clipped else done + step
+        if written < rows.shape[0] and written * interval - done <= 0.0:
+            _write_sample(c, rows[written], t + written * interval, x, sector, a_drives,
+                          valve_a, valve_b)
+            written += 1
+    while written < rows.shape[0]:           # the last sample time, rounded past the end
+        _write_sample(c, rows[written], t + written * interval, x, sector, a_drives, valve_a,
+                      valve_b)
+        written += 1
+    return True, x, sector, a_drives, stuck, duration, h, written
+
+
+#: The ``rows`` argument of :func:`integrate_k` that records nothing.
+NO_ROWS = np.empty((0, len(SAMPLE_COLUMNS)))
+
+
+def state_scale(model: AirMotorModel) -> Vector:
+    """Return the scale of each state, against which absolute tolerances are set.
+
+    1 rad, 100 rad/s, the supply pressure for both pressures and the gas mass of both
+    chambers at supply pressure for the four masses.
+    """
+    p = model.params
+    mass = p.supply_pressure * model.geometry.total_volume / (
+        p.gas_constant * p.supply_temperature)
+    return (1.0, 100.0, p.supply_pressure, p.supply_pressure, mass, mass, mass, mass)
+
+
+@dataclass(frozen=True)
+class _KernelIntegrator:
+    """What both compiled integrators share: :func:`integrate_k` behind advance and sample."""
 
     model: AirMotorModel
-    max_step: float = 1e-4
-    event_tolerance: float = 1e-10
+
+    def _settings(self) -> tuple[int, float, float, float, float]:
+        """Return (method, max_step, rtol, atol, event_tolerance)."""
+        raise NotImplementedError
+
+    def _run(self, state: MotorState, command: ValveCommand, duration: float,
+             rows: np.ndarray, interval: float) -> MotorState:
+        method, max_step, rtol, atol, event_tolerance = self._settings()
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
+            self.model.constants, method, state.t, state.x, mode.sector, mode.a_drives,
+            mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
+            max_step, rtol, tuple(atol * v for v in state_scale(self.model)),
+            event_tolerance, rows, interval)
+        if not ok:
+            raise NonFiniteStateError(
+                f'non-finite or non-positive state: no step down to {MIN_STEP:g} s gives a '
+                f'finite state with positive pressures within the tolerance at '
+                f't = {state.t + elapsed:.6f} s, from phi={x[PHI]!r}, '
+                f'omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
+        old = state.mode
+        new = old if (sector, a_drives, stuck) == (old.sector, old.a_drives, old.stuck) \
+            else Mode(sector, a_drives, stuck)
+        return MotorState(state.t + duration, x, new)
 
     def advance(self, state: MotorState, command: ValveCommand,
                 duration: float) -> MotorState:
@@ -292,16 +489,11 @@ class FixedStepIntegrator:
         Raises
         ------
         NonFiniteStateError
-            If a step produced a non-finite value or a non-positive pressure; the
-            caller decides how to recover (the input state is never modified).
+            If no step, down to :data:`MIN_STEP`, gives a finite state with positive
+            pressures within the tolerance; the caller decides how to recover (the
+            input state is never modified).
         """
-        mode = state.mode
-        ok, x, sector, a_drives, stuck, elapsed = advance_k(
-            self.model.constants, state.x, mode.sector, mode.a_drives, mode.stuck,
-            command.valve_a, command.valve_b, command.load_torque, duration, self.max_step,
-            self.event_tolerance)
-        return _result(ok, state, state.t + duration, state.t + elapsed, x,
-                       (sector, a_drives, stuck))
+        return self._run(state, command, duration, NO_ROWS, math.inf)
 
     def sample(self, state: MotorState, command: ValveCommand, interval: float,
                count: int) -> tuple[np.ndarray, MotorState]:
@@ -331,26 +523,74 @@ class FixedStepIntegrator:
             As :meth:`advance`.
         """
         rows = np.empty((count + 1, len(SAMPLE_COLUMNS)))
-        mode = state.mode
-        ok, x, sector, a_drives, stuck, written = sample_k(
-            self.model.constants, state.t, state.x, mode.sector, mode.a_drives, mode.stuck,
-            command.valve_a, command.valve_b, command.load_torque, interval, rows,
-            self.max_step, self.event_tolerance)
-        t_end = state.t + count * interval
-        return rows, _result(ok, state, t_end, state.t + written * interval, x,
-                             (sector, a_drives, stuck))
+        return rows, self._run(state, command, count * interval, rows, interval)
 
 
-def _result(ok: bool, start: MotorState, t: float, t_failed: float, x: Vector,
-            mode: tuple[int, bool, bool]) -> MotorState:
-    """Wrap a kernel's result as a MotorState, or raise NonFiniteStateError."""
-    if not ok:
-        raise NonFiniteStateError(
-            f'non-finite or non-positive state at t = {t_failed:.6f} s: '
-            f'phi={x[PHI]!r}, omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
-    old = start.mode
-    new = old if mode == (old.sector, old.a_drives, old.stuck) else Mode(*mode)
-    return MotorState(t, x, new)
+@dataclass(frozen=True)
+class FixedStepIntegrator(_KernelIntegrator):
+    """Classical RK4 with steps of ``max_step``, split at events: the node's integrator.
+
+    The step is ``max_step`` (a tick's interval is split into such steps, the last one
+    shorter), and shorter only where it has to be: below
+    ``RK4_STABLE_STEP / stiffness_k`` (all the fast rates of the model), and where the
+    embedded third-order estimate (:func:`embedded_step`) exceeds the tolerance; it
+    grows back to ``max_step`` as soon as the error allows. At the node's defaults
+    neither cut happens in ordinary running, so the steps are the fixed ones.
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model to integrate.
+    max_step : float
+        Nominal (largest) step in s (the node's ``max_step``, default 1e-4).
+    rtol, atol : float
+        Tolerances of the error estimate, as :class:`ErrorControlledIntegrator`'s.
+    event_tolerance : float
+        Events are located to within this time in s.
+    """
+
+    max_step: float = 1e-4
+    rtol: float = 1e-6
+    atol: float = 1e-6
+    event_tolerance: float = 1e-10
+
+    def _settings(self) -> tuple[int, float, float, float, float]:
+        return RK4, self.max_step, self.rtol, self.atol, self.event_tolerance
+
+
+@dataclass(frozen=True)
+class ErrorControlledIntegrator(_KernelIntegrator):
+    """Bogacki-Shampine 3(2) with step-size control, split at events: the offline default.
+
+    Each step is accepted when every state's local error estimate is within
+    ``atol * scale_i + rtol * |x_i|`` (the scales of :func:`state_scale`; the rotor angle
+    has the absolute part only), else retried shorter; steps are at most ``max_step``.
+    Events are located and applied as in :class:`FixedStepIntegrator`, on steps of the
+    same pair; samples are interpolated inside the steps (cubic Hermite). Compiled with
+    numba where present, like the node's kernels. Why this pair: docs/model.md,
+    "Integration".
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model to integrate.
+    rtol : float
+        Relative tolerance.
+    atol : float
+        Absolute tolerance, as a fraction of each state's scale.
+    max_step : float
+        Largest step in s.
+    event_tolerance : float
+        Events are located to within this time in s.
+    """
+
+    rtol: float = 1e-6
+    atol: float = 1e-6
+    max_step: float = 1e-3
+    event_tolerance: float = 1e-10
+
+    def _settings(self) -> tuple[int, float, float, float, float]:
+        return BS3, self.max_step, self.rtol, self.atol, self.event_tolerance
 
 
 @dataclass(frozen=True)
@@ -372,12 +612,7 @@ class AdaptiveIntegrator:
     rtol: float = 1e-8
 
     def _atol(self) -> np.ndarray:
-        p = self.model.params
-        mass = p.supply_pressure * self.model.geometry.total_volume / (
-            p.gas_constant * p.supply_temperature)
-        scale = np.array([1.0, 100.0, p.supply_pressure, p.supply_pressure,
-                          mass, mass, mass, mass])
-        return self.rtol * scale
+        return self.rtol * np.array(state_scale(self.model))
 
     def advance(self, state: MotorState, command: ValveCommand,
                 duration: float) -> MotorState:
