@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Sequence
 from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.simulate import (
+    METHODS,
     SolverConfig,
     format_summary,
     simulate,
@@ -84,18 +85,32 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                         help='spool displacement of valve B in m (>0 supply, <0 exhaust)')
     parser.add_argument('--load-torque', type=_finite, default=0.0, metavar='M',
                         help='external load torque in N m (positive in +phi direction)')
+    parser.add_argument('--method', choices=METHODS, default=SolverConfig.method,
+                        help=f'integrator: {METHODS[0]} (default) controls its error to '
+                             '--rtol/--atol; rk4 is motor_node\'s, steps of --max-step')
+    parser.add_argument('--rtol', type=_positive, default=SolverConfig.rtol, metavar='R',
+                        help=f'relative tolerance (default {SolverConfig.rtol:g})')
+    parser.add_argument('--atol', type=_positive, default=SolverConfig.atol, metavar='A',
+                        help='absolute tolerance as a fraction of each state\'s scale: 1 rad, '
+                             '100 rad/s, supply pressure, chamber gas mass at supply '
+                             f'(default {SolverConfig.atol:g})')
     parser.add_argument('--max-step', type=_positive, default=SolverConfig.max_step,
-                        metavar='S', help='largest integration step in s (default '
-                                          f'{SolverConfig.max_step:g})')
-    parser.add_argument('--sample-interval', type=_positive, default=1e-3, metavar='S',
-                        help='output sample interval in s (default 1e-3)')
+                        metavar='S', help='largest integration step in s, the step of rk4 '
+                                          f'(default {SolverConfig.max_step:g})')
+    parser.add_argument('--sample-interval', type=_positive,
+                        default=SolverConfig.sample_interval, metavar='S',
+                        help=f'output sample interval in s (default '
+                             f'{SolverConfig.sample_interval:g})')
+
+
+def _solver(args: argparse.Namespace) -> SolverConfig:
+    return SolverConfig(args.method, args.rtol, args.atol, args.max_step, args.sample_interval)
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
     params = load_params(args.params, args.overrides)
     command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
-    result = simulate(params, command, args.duration,
-                      SolverConfig(args.max_step, args.sample_interval))
+    result = simulate(params, command, args.duration, _solver(args))
     if args.output:
         write_csv(result, args.output)
         print(f'wrote {args.output}')
@@ -153,8 +168,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     axes = dict(_parse_axis(item) for item in args.vary)
     points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
     start = time.perf_counter()
-    summaries = run_batch(cases, args.duration, SolverConfig(args.max_step, args.sample_interval),
-                          args.workers)
+    summaries = run_batch(cases, args.duration, _solver(args), args.workers)
     wall = time.perf_counter() - start
     path = write_table_csv(
         args.output, [*axes, *SUMMARY_COLUMNS],
@@ -185,7 +199,7 @@ def _run_compare(args: argparse.Namespace) -> int:
     params = load_params(args.params, args.overrides)
     command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
     comparison = compare_models(params, command, args.duration, args.harmonics,
-                                SolverConfig(args.max_step, args.sample_interval))
+                                _solver(args))
     if args.output:
         write_comparison_csv(comparison, args.output)
         print(f'wrote {args.output}')

@@ -9,12 +9,21 @@ from pathlib import Path
 import numpy as np
 
 from airmotor_sim.offline.tables import write_table_csv
-from airmotor_sim.physics.integrators import SAMPLE_COLUMNS, FixedStepIntegrator
+from airmotor_sim.physics.integrators import (
+    SAMPLE_COLUMNS,
+    ErrorControlledIntegrator,
+    FixedStepIntegrator,
+)
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
 #: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
 CSV_COLUMNS = SAMPLE_COLUMNS[:10]
+
+
+#: The offline solvers by name: the embedded pair under error control (the default) and
+#: the node's RK4 (``max_step`` its step), to reproduce offline what motor_node computes.
+METHODS = ('bs3', 'rk4')
 
 
 @dataclass(frozen=True)
@@ -23,23 +32,44 @@ class SolverConfig:
 
     Attributes
     ----------
+    method : str
+        'bs3' (default): Bogacki-Shampine 3(2) with step-size control
+        (:class:`~airmotor_sim.physics.integrators.ErrorControlledIntegrator`); 'rk4':
+        the node's integrator, RK4 at ``max_step``
+        (:class:`~airmotor_sim.physics.integrators.FixedStepIntegrator`).
+    rtol, atol : float
+        Relative tolerance, and absolute tolerance as a fraction of each state's scale
+        (1 rad, 100 rad/s, supply pressure, chamber gas mass at supply). At the defaults
+        (1e-6, 1e-6) the mean speed is within 1e-3 and the pressures within 1 kPa of the
+        tight reference for every motor of the envelope of
+        :data:`airmotor_sim.offline.accuracy.PARAMETER_RANGES` (test_accuracy.py;
+        the measured worst cases are in docs/model.md).
     max_step : float
-        Largest RK4 step in s. The offline default, 1e-3 s, is ten times the node's:
-        against the rtol 1e-10 reference the mean speed stays within 1e-5 and the
-        pressures within 300 Pa even with 5 mm openings (test_batch.py), at a tenth
-        of the cost; the step is cut further wherever the flow is stiff.
+        Upper bound of the step in s ('rk4': the step).
     sample_interval : float
         Interval between output samples in s.
     """
 
+    method: str = 'bs3'
+    rtol: float = 1e-6
+    atol: float = 1e-6
     max_step: float = 1e-3
     sample_interval: float = 1e-3
 
     def __post_init__(self) -> None:
-        for name in ('max_step', 'sample_interval'):
+        if self.method not in METHODS:
+            raise ValueError(f'method = {self.method!r}: must be one of '
+                             f'{", ".join(METHODS)}')
+        for name in ('rtol', 'atol', 'max_step', 'sample_interval'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} = {value!r}: must be a finite number > 0')
+
+    def integrator(self, model: AirMotorModel) -> FixedStepIntegrator | ErrorControlledIntegrator:
+        """Return the integrator these settings describe, for ``model``."""
+        if self.method == 'rk4':
+            return FixedStepIntegrator(model, self.max_step, self.rtol, self.atol)
+        return ErrorControlledIntegrator(model, self.rtol, self.atol, self.max_step)
 
 
 @dataclass
@@ -78,7 +108,7 @@ def simulate(params: MotorParams, command: ValveCommand, duration: float,
     duration : float
         Simulated time in s (> 0).
     solver : SolverConfig
-        Step size and output interval.
+        Method, tolerances, step bound and output interval.
 
     Returns
     -------
@@ -96,7 +126,7 @@ def simulate(params: MotorParams, command: ValveCommand, duration: float,
         if not math.isfinite(getattr(command, name)):
             raise ValueError(f'{name} = {getattr(command, name)!r}: must be finite')
     model = AirMotorModel(params)
-    integrator = FixedStepIntegrator(model, max_step=solver.max_step)
+    integrator = solver.integrator(model)
     samples = int(round(duration / solver.sample_interval))
     rows, _ = integrator.sample(model.initial_state(), command, solver.sample_interval, samples)
     return SimulationResult({n: rows[:, i] for i, n in enumerate(SAMPLE_COLUMNS)}, params,
