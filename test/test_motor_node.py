@@ -164,6 +164,8 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
         'rotor_radius': (0.034, "rotor_radius + eccentricity must be <= body_radius"),
         'publish_rate': (5000.0, "parameter 'publish_rate' = 5000.0: must be <= physics_rate"),
         'supply_pressure': (90000.0, 'must be > exhaust_pressure'),
+        'inertia': (1e-12, "parameter 'inertia' = 1e-12: too small for the node: "
+                           'viscous_friction / inertia is 9e+10 1/s'),
     }
     for name, (value, reason) in rejected.items():
         result = set_parameter(rig, name, value)
@@ -177,9 +179,14 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
     assert probe.mean_speed(0.3) == pytest.approx(expected, rel=0.02)
 
 
-def test_invalid_parameter_at_construction_raises_parameter_error(ros_context) -> None:
-    with pytest.raises(ParameterError, match="parameter 'vanes' = 2: must be an integer >= 3"):
-        MotorNode(context=ros_context, cli_args=['--ros-args', '-p', 'vanes:=2'])
+@pytest.mark.parametrize('override, message', [
+    ('vanes:=2', "parameter 'vanes' = 2: must be an integer >= 3"),
+    ('inertia:=1e-12', "parameter 'inertia' = 1e-12: too small for the node"),
+])
+def test_invalid_parameter_at_construction_raises_parameter_error(ros_context, override: str,
+                                                                  message: str) -> None:
+    with pytest.raises(ParameterError, match=message):
+        MotorNode(context=ros_context, cli_args=['--ros-args', '-p', override])
 
 
 def test_optional_initial_pressures_are_declared_unset_and_take_integers(ros_context) -> None:

@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.diagnostics import Level
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.runtime import (
@@ -15,8 +16,8 @@ from airmotor_sim.driver.runtime import (
     LogEvent,
     MotorRuntime,
 )
-from airmotor_sim.physics.integrators import FixedStepIntegrator
-from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.integrators import AdaptiveIntegrator, FixedStepIntegrator
+from airmotor_sim.physics.model import MotorState, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
 MS = 1_000_000
@@ -190,10 +191,13 @@ def test_reset_returns_to_the_initial_state_and_keeps_counting_air() -> None:
 
 
 def test_non_finite_state_closes_valves_resets_and_latches_error_until_reset() -> None:
-    # A rotor inertia of 1e-12 kg m^2 makes the RK4 state blow up within a millisecond.
-    runtime = make_runtime(inertia=1e-12)
+    # A corrupted state (a NaN pressure) that no integration step can continue from.
+    runtime = make_runtime()
     command(runtime, FORWARD, 0)
-    run(runtime, 0, 5 * MS)
+    run(runtime, 0, 2 * MS)
+    x = runtime.state.x
+    runtime.state = MotorState(runtime.state.t, (*x[:2], math.nan, *x[3:]), runtime.state.mode)
+    run(runtime, 3 * MS, 5 * MS)
     events = runtime.drain_events()
     assert events[0].level == 'error' and 'non-finite' in events[0].text
     assert 'valves closed and state reset' in events[0].text
@@ -204,6 +208,34 @@ def test_non_finite_state_closes_valves_resets_and_latches_error_until_reset() -
     assert report.level == Level.ERROR and 'non-finite' in report.message
     runtime.reset()
     assert runtime.diagnostics(6 * MS).level == Level.OK
+
+
+def test_a_motor_too_stiff_to_integrate_in_real_time_is_refused() -> None:
+    """viscous_friction / inertia = 9e10 1/s: RK4 would need 4.5e7 steps per 1 ms tick."""
+    with pytest.raises(ParameterError, match="'inertia' = 1e-12: too small for the node: "
+                                             r'viscous_friction / inertia is 9e\+10 1/s'):
+        make_runtime(inertia=1e-12)
+    runtime = make_runtime()
+    assert runtime.drain_events() == []                 # the default motor: no warning
+
+
+def test_a_motor_whose_valve_flow_is_stiff_is_integrated_with_a_warning() -> None:
+    """A port ten times as wide: near the port pressure RK4 needs ~3 us steps, 343 per
+    tick; the node warns at start and at a parameter change that brings it."""
+    wide = {'port_width_a': 0.03, 'max_spool_displacement': 0.01}
+    runtime = make_runtime(**wide)
+    (event,) = runtime.drain_events()
+    assert event.level == 'warn' and '343 per tick at physics_rate 1000 Hz' in event.text
+    command(runtime, {Input.VALVE_A: 0.01, Input.VALVE_B: -0.002}, 0)
+    run(runtime, 0, 100 * MS)
+    reference = AdaptiveIntegrator(runtime.model, rtol=1e-10).advance(
+        runtime.model.initial_state(), runtime.command, 0.1)
+    assert runtime.state.p_a == pytest.approx(reference.p_a, abs=100.0)
+    assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-4)
+    plain = make_runtime()
+    plain.request(MotorParams(**wide).validated(), plain.config)
+    run(plain, 0, 1 * MS)
+    assert [e.level for e in plain.drain_events()] == ['warn', 'info']
 
 
 def test_diagnostics_report_rates_flows_and_model_options() -> None:

@@ -40,6 +40,7 @@ import time
 from dataclasses import dataclass, fields
 from typing import Callable, Mapping
 
+from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.diagnostics import (
     Diagnostics,
     LoopStats,
@@ -49,7 +50,11 @@ from airmotor_sim.driver.diagnostics import (
 )
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
 from airmotor_sim.interfaces import LOAD_TORQUE, VALVE_A_COMMAND, VALVE_B_COMMAND
-from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
+from airmotor_sim.physics.integrators import (
+    RK4_STABLE_STEP,
+    FixedStepIntegrator,
+    NonFiniteStateError,
+)
 from airmotor_sim.physics.model import (
     M_EXHAUSTED,
     M_SUPPLIED,
@@ -67,6 +72,10 @@ LATE_FACTOR = 1.5
 MAX_CATCH_UP = 0.25
 #: Warnings about bad input on one topic are issued at most once per this many s.
 INPUT_WARNING_INTERVAL = 1.0
+#: The most RK4 steps per simulated second the node takes on: at about a microsecond a
+#: step (docs/performance.md) the physics then costs a fifth of a core. A motor whose
+#: fastest rate needs more cannot keep real time.
+MAX_STEPS_PER_SECOND = 2e5
 
 _NS = 1_000_000_000
 
@@ -132,6 +141,56 @@ def _spec_text(name: str, value: object) -> str:
     return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
 
 
+def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
+    """Refuse a motor the node cannot integrate stably in real time; warn of one it only
+    can most of the time.
+
+    RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
+    (:meth:`AirMotorModel.fast_rates`). The viscous rate and the gas spring last as long
+    as the motor runs: if they need more than :data:`MAX_STEPS_PER_SECOND`, the physics
+    cannot keep up with the clock. The valve-flow rate peaks only while a chamber settles
+    at its port pressure with the valve wide open: beyond the bound there, ticks may be
+    late for that while.
+
+    Parameters
+    ----------
+    params : MotorParams
+        The motor (validated).
+    config : NodeConfig
+        The loop settings (``physics_rate``, for the steps per tick; validated).
+
+    Returns
+    -------
+    str or None
+        A warning for the valve-flow case, else None.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``inertia`` (which both lasting rates divide by), with the rate, the step
+        it needs and the steps per tick at ``physics_rate``.
+    """
+    rates = AirMotorModel(params).fast_rates()
+    lasting = max(rates['viscous'], rates['gas_spring'])
+    if lasting / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+        which = ('viscous_friction / inertia' if rates['viscous'] >= rates['gas_spring']
+                 else 'the gas-spring frequency')
+        raise ParameterError(
+            'inertia', params.inertia,
+            f'too small for the node: {which} is {lasting:.3g} 1/s, which needs RK4 steps of '
+            f'{RK4_STABLE_STEP / lasting:.2g} s or shorter, '
+            f'{lasting / RK4_STABLE_STEP * config.physics_period:.0f} per tick at '
+            f'physics_rate {config.physics_rate:g} Hz (more than {MAX_STEPS_PER_SECOND:g} '
+            f'per second cannot keep real time)')
+    flow = rates['valve_flow']
+    if flow / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+        return (f'while a chamber of this motor settles at its port pressure with the valve '
+                f'wide open, RK4 needs steps of {RK4_STABLE_STEP / flow:.2g} s (valve flow '
+                f'rate {flow:.3g} 1/s), {flow / RK4_STABLE_STEP * config.physics_period:.0f} '
+                f'per tick at physics_rate {config.physics_rate:g} Hz: ticks may be late then')
+    return None
+
+
 class MotorRuntime:
     """The motor driver core: model, state, inputs, watchdog and loop accounting.
 
@@ -154,6 +213,7 @@ class MotorRuntime:
                  wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
         self.params = params
         self.config = config
+        warning = check_integrable(params, config)
         self.model = AirMotorModel(params)
         self.integrator = FixedStepIntegrator(self.model, config.max_step)
         self.state = self.model.initial_state()
@@ -178,6 +238,8 @@ class MotorRuntime:
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
         self._report_mark: ReportMark | None = None
+        if warning:
+            self._events.append(LogEvent('warn', warning))
 
     # Inputs -------------------------------------------------------------------------
 
@@ -295,6 +357,10 @@ class MotorRuntime:
                    if getattr(params, f.name) != getattr(self.params, f.name)]
         changes += [_spec_text(f.name, getattr(config, f.name)) for f in fields(NodeConfig)
                     if getattr(config, f.name) != getattr(self.config, f.name)]
+        if (params, config.physics_rate) != (self.params, self.config.physics_rate):
+            warning = check_integrable(params, config)
+            if warning:
+                self._events.append(LogEvent('warn', warning))
         if params != self.params:
             self.params = params
             self.model = AirMotorModel(params)

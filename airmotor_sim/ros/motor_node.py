@@ -52,7 +52,7 @@ from std_srvs.srv import Trigger
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample, check_integrable
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_B_PRESSURE,
@@ -124,6 +124,7 @@ class MotorNode(Node):
                       for spec in ALL_SPECS.values()}
             self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
             self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+            check_integrable(self._params, self._config)
         except ParameterError:
             self.destroy_node()
             raise
@@ -173,8 +174,10 @@ class MotorNode(Node):
     def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
         values = {**self._params.as_dict(), **self._config.as_dict()}
         values.update({p.name: p.value for p in parameters if p.name in ALL_SPECS})
-        return (MotorParams.from_mapping(values, allowed_extra=NODE_SPECS),
-                NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS))
+        params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+        config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+        check_integrable(params, config)
+        return params, config
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         try:
