@@ -76,6 +76,7 @@ bench: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
 	python -P bench/offline.py --output out/bench/offline.csv && \
+	python -P bench/accuracy.py --output out/bench/accuracy.csv && \
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \

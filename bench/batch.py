@@ -2,7 +2,8 @@
 
 M = 1000 motors (N in 4, 6, 8, 12, 16; supply pressure 3-6 bar absolute; load torque
 -1 to +0.5 N m; valves +2 mm / -2 mm) are each simulated for 1 s from rest by
-:func:`airmotor_sim.offline.batch.run_batch` (the sweep's max_step of 1e-3 s, all CPUs). The
+:func:`airmotor_sim.offline.batch.run_batch` (the sweep's default solver, BS3 at
+rtol = atol = 1e-6, on all CPUs). The
 baseline, solve_ivp (LSODA, rtol 1e-6, events at the vane passages) over the same
 right-hand side, is timed on a random subset of the same motors in the same run and its
 throughput (simulated motor-seconds per wall second) taken from that subset. Accuracy:
@@ -25,6 +26,7 @@ from airmotor_sim.offline.benchmarking import (
     BASELINE_RTOL,
     REFERENCE_RTOL,
     adaptive_run,
+    load_average,
     machine,
     peak_rss_mib,
     print_table,
@@ -44,13 +46,13 @@ def main() -> None:
     parser.add_argument('--subset', type=int, default=12)
     parser.add_argument('--output', default='out/bench/batch.csv')
     args = parser.parse_args()
-    print(machine())
+    print(f'{machine()}; {load_average()}')
     loads = args.motors // 25
     _, cases = grid(MotorParams(), ValveCommand(0.002, -0.002), {
         'vanes': [4, 6, 8, 12, 16],
         'supply_pressure': list(np.linspace(3e5, 6e5, 5)),
         'load_torque': list(np.linspace(-1.0, 0.5, loads))})
-    solver = SolverConfig(max_step=1e-3)
+    solver = SolverConfig()
     run_batch(cases[:2], 0.01, solver)                     # compile outside the timing
     start = time.perf_counter()
     summaries = run_batch(cases, DURATION, solver)
@@ -71,7 +73,7 @@ def main() -> None:
               'worst_mean_speed_rel_error', 'peak_rss_MiB')
     rows = [(f'solve_ivp LSODA {BASELINE_RTOL:g} (subset)', len(subset), base_wall, base_rate,
              1.0, float('nan'), float('nan')),
-            ('run_batch RK4 1e-3', len(cases), batch_wall, batch_rate, batch_rate / base_rate,
+            ('run_batch, BS3 1e-6', len(cases), batch_wall, batch_rate, batch_rate / base_rate,
              worst, peak_rss_mib())]
     print_table(header, [(r[0], str(r[1]), f'{r[2]:.2f}', f'{r[3]:.1f}', f'{r[4]:.1f}x',
                           f'{r[5]:.1e}', f'{r[6]:.0f}') for r in rows])

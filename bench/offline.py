@@ -1,18 +1,19 @@
-"""Benchmark 1 of issue 7: one motor offline, the package's simulator against solve_ivp.
+"""Benchmark 1 of issues 7 and 15: one motor offline, the package's solvers against solve_ivp.
 
 For N = 4, 8, 16 and both vane transitions, 1 s from rest with valve A at +2 mm and valve
 B at -2 mm, sampled every 1 ms:
 
-- ``RK4 1e-3``: the package's offline simulator (`simulate`) at its default max_step,
-  and ``RK4 1e-4`` at the node's default;
+- ``BS3 1e-6``: the offline simulator (`simulate`) at its defaults, Bogacki-Shampine 3(2)
+  under error control at rtol = atol = 1e-6; ``BS3 1e-9``: the same at a tight tolerance;
+- ``RK4 node``: the node's integrator at its defaults (RK4, max_step 1e-4 s);
 - ``baseline``: scipy.integrate.solve_ivp (LSODA, rtol 1e-6) with terminal events at the
   vane passages over the same right-hand side, what a user would otherwise write;
 - the reference: the same adaptive solver at rtol 1e-10.
 
 Printed and written as CSV: wall time per simulated second, the speed-up over the
 baseline, and the errors against the reference (relative mean speed over the second half,
-max |p_a - p_a_ref|). Targets: >= 10x faster than the baseline, mean-speed error <= 1e-3,
-pressure error <= 1 kPa.
+max |p_a - p_a_ref|). Targets: >= 10x faster than the baseline at the default and at the
+tight tolerance, mean-speed error <= 1e-3, pressure error <= 1 kPa.
 
 Usage: python bench/offline.py [--output out/bench/offline.csv] [--repeat 3]
 """
@@ -28,6 +29,7 @@ from airmotor_sim.offline.benchmarking import (
     REFERENCE_RTOL,
     adaptive_run,
     best_time,
+    load_average,
     machine,
     print_table,
     write_csv,
@@ -41,8 +43,16 @@ DURATION = 1.0
 TIMES = np.arange(1, 1001) * 1e-3
 
 
-def fixed_run(params: MotorParams, max_step: float) -> np.ndarray:
-    result = simulate(params, COMMAND, DURATION, SolverConfig(max_step=max_step))
+#: The package's solvers of the table, by label.
+SOLVERS = {
+    'BS3 1e-6 (offline default)': SolverConfig(),
+    'BS3 1e-9 (tight)': SolverConfig(rtol=1e-9, atol=1e-9),
+    'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
+}
+
+
+def package_run(params: MotorParams, solver: SolverConfig) -> np.ndarray:
+    result = simulate(params, COMMAND, DURATION, solver)
     return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
 
 
@@ -58,11 +68,11 @@ def main() -> None:
     parser.add_argument('--output', default='out/bench/offline.csv')
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
-    print(f'{machine()}; best of {args.repeat}')
+    print(f'{machine()}; best of {args.repeat}; {load_average()}')
     header = ('vanes', 'transition', 'solver', 'wall_ms_per_sim_s', 'speedup_vs_baseline',
               'mean_speed_rel_error', 'max_p_a_error_Pa')
     rows = []
-    fixed_run(MotorParams().validated(), 1e-4)       # compile outside the timing
+    package_run(MotorParams().validated(), SolverConfig())     # load the compiled kernels
     for vanes in (4, 8, 16):
         for transition in ('paper', 'conservative'):
             params = MotorParams(vanes=vanes, vane_transition=transition).validated()
@@ -70,9 +80,9 @@ def main() -> None:
             t_base, baseline = best_time(
                 lambda: adaptive_run(params, COMMAND, TIMES, BASELINE_RTOL), args.repeat)
             runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
-            for max_step in (1e-4, 1e-3):
-                wall, run = best_time(lambda: fixed_run(params, max_step), args.repeat)
-                runs.append((f'RK4 {max_step:g}', wall, run))
+            for label, solver in SOLVERS.items():
+                wall, run = best_time(lambda: package_run(params, solver), args.repeat)
+                runs.append((label, wall, run))
             for solver, wall, run in runs:
                 rows.append((vanes, transition, solver, wall / DURATION * 1e3, t_base / wall,
                              *errors(run, reference)))

@@ -1,14 +1,15 @@
 """Benchmark 4 of issue 7 (offline part): cost per simulated second against N and H.
 
 One motor, 1 s from rest, valves +2 mm / -2 mm, simulated by the package's offline
-simulator at max_step 1e-4 s (the node's default) and 1e-3 s (the offline default):
+simulator with the node's integrator (RK4, max_step 1e-4 s) and at the offline default
+(BS3, rtol = atol = 1e-6):
 
 - the exact model for N = 3 ... 64: the number of RK4 steps is set by max_step, but
-  each vane passage adds the few RK4 sub-steps that locate it, N times per revolution;
+  each vane passage adds the few sub-steps that locate it, N times per revolution;
 - the Fourier model at N = 8 for H = 1 ... 100 harmonics: the series costs O(H) per
   right-hand side.
 
-The baseline of the same run is the exact model at N = 8 at the same max_step.
+The baseline of the same run is the exact model at N = 8 with the same solver.
 
 Usage: python bench/scaling.py [--output out/bench/scaling.csv] [--repeat 3]
 """
@@ -17,7 +18,13 @@ from __future__ import annotations
 
 import argparse
 
-from airmotor_sim.offline.benchmarking import best_time, machine, print_table, write_csv
+from airmotor_sim.offline.benchmarking import (
+    best_time,
+    load_average,
+    machine,
+    print_table,
+    write_csv,
+)
 from airmotor_sim.offline.simulate import SolverConfig, simulate
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -25,9 +32,13 @@ from airmotor_sim.physics.params import MotorParams
 COMMAND = ValveCommand(0.002, -0.002)
 
 
-def cost(params: MotorParams, repeat: int, max_step: float) -> tuple[float, float]:
+#: The solvers of the table, by label.
+SOLVERS = {'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
+           'BS3 1e-6 (offline default)': SolverConfig()}
+
+
+def cost(params: MotorParams, repeat: int, solver: SolverConfig) -> tuple[float, float]:
     """Return (wall ms per simulated second, mean speed) of a 1 s run."""
-    solver = SolverConfig(max_step=max_step)
     wall, result = best_time(lambda: simulate(params, COMMAND, 1.0, solver), repeat)
     return wall * 1e3, float(result['omega'][500:].mean())
 
@@ -37,21 +48,21 @@ def main() -> None:
     parser.add_argument('--output', default='out/bench/scaling.csv')
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
-    print(f'{machine()}; best of {args.repeat}')
+    print(f'{machine()}; best of {args.repeat}; {load_average()}')
     simulate(MotorParams().validated(), COMMAND, 0.01)          # load the compiled kernel
     rows = []
-    for max_step in (1e-4, 1e-3):
-        baseline, _ = cost(MotorParams().validated(), args.repeat, max_step)
+    for label, solver in SOLVERS.items():
+        baseline, _ = cost(MotorParams().validated(), args.repeat, solver)
         for vanes in (3, 4, 5, 6, 8, 12, 16, 24, 32, 48, 64):
-            wall, speed = cost(MotorParams(vanes=vanes).validated(), args.repeat, max_step)
-            rows.append((max_step, 'exact', vanes, 0, wall, wall / baseline, speed))
+            wall, speed = cost(MotorParams(vanes=vanes).validated(), args.repeat, solver)
+            rows.append((label, 'exact', vanes, 0, wall, wall / baseline, speed))
         for harmonics in (1, 3, 10, 30, 100):
             params = MotorParams(volume_model='fourier', fourier_harmonics=harmonics).validated()
-            wall, speed = cost(params, args.repeat, max_step)
-            rows.append((max_step, 'fourier', 8, harmonics, wall, wall / baseline, speed))
-    header = ('max_step_s', 'volume_model', 'vanes', 'harmonics', 'wall_ms_per_sim_s',
+            wall, speed = cost(params, args.repeat, solver)
+            rows.append((label, 'fourier', 8, harmonics, wall, wall / baseline, speed))
+    header = ('solver', 'volume_model', 'vanes', 'harmonics', 'wall_ms_per_sim_s',
               'relative_to_N8_exact', 'mean_speed_rad_s')
-    print_table(header, [(f'{r[0]:g}', r[1], str(r[2]), str(r[3]), f'{r[4]:.2f}', f'{r[5]:.2f}',
+    print_table(header, [(r[0], r[1], str(r[2]), str(r[3]), f'{r[4]:.2f}', f'{r[5]:.2f}',
                           f'{r[6]:.2f}') for r in rows])
     write_csv(args.output, header, rows)
 

@@ -34,6 +34,12 @@ def machine() -> str:
             f'{"compiled" if jit.COMPILED else "NOT compiled (plain Python)"}')
 
 
+def load_average() -> str:
+    """Return the machine's load averages over 1, 5 and 15 minutes, as a phrase."""
+    one, five, fifteen = os.getloadavg()
+    return f'load average {one:.2f}, {five:.2f}, {fifteen:.2f}'
+
+
 def best_time(function: Callable[[], T], repeat: int) -> tuple[float, T]:
     """Return the best wall time of ``repeat`` calls and the last result."""
     best, result = float('inf'), None
