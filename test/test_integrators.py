@@ -56,8 +56,9 @@ def test_advance_is_split_exactly_at_tick_boundaries() -> None:
     assert state.omega == pytest.approx(one.omega, rel=1e-7)
 
 
-def test_stiffness_limit_keeps_wide_open_valves_stable() -> None:
-    """At 5 mm openings the laminar band would make plain RK4 at 1e-4 s unstable."""
+def test_error_control_keeps_wide_open_valves_stable() -> None:
+    """At 5 mm openings the laminar band would make plain RK4 at 1e-4 s unstable: the
+    error estimate cuts the step there."""
     model = AirMotorModel(MotorParams(vanes=8).validated())
     command = ValveCommand(0.005, -0.005)
     fixed = run_fixed(model, command, 0.2, max_step=1e-4)
@@ -167,7 +168,7 @@ def test_samples_interpolated_inside_steps_agree_with_the_states_stepped_to() ->
 
 def test_a_light_motor_is_integrated_stably_by_the_nodes_rk4_at_its_largest_step() -> None:
     """J = 2e-6 kg m^2: viscous_friction / inertia = 4.5e4 1/s, h * rate = 45 at 1 ms.
-    RK4 cuts its step to the stability limit and stays accurate."""
+    The error estimate cuts RK4's step to its stability limit, and it stays accurate."""
     model = AirMotorModel(MotorParams(inertia=2e-6).validated())
     command = ValveCommand(0.002, -0.002)
     fixed = run_fixed(model, command, 0.1, max_step=1e-3)

@@ -13,9 +13,11 @@ from node_harness import (
     spin_until,
     stamp_seconds,
 )
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
@@ -177,6 +179,27 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
     assert set_parameter(rig, 'supply_pressure', 350000.0).successful
     probe.wait_for_samples(0.4)
     assert probe.mean_speed(0.3) == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize('rig', [('use_sim_time:=true',)], indirect=True)
+def test_with_use_sim_time_the_node_clock_follows_clock(rig: Rig) -> None:
+    """The node clock is read as the system clock only while use_sim_time is false."""
+    start = 5000.0
+    clock = rig.probe.node.create_publisher(Clock, '/clock', 10)
+    published = []
+
+    def advance() -> None:
+        published.append(start + 0.01 * len(published))
+        seconds = published[-1]
+        clock.publish(Clock(clock=TimeMsg(sec=int(seconds),
+                                          nanosec=round(seconds % 1.0 * 1e9))))
+    rig.probe.node.create_timer(0.01, advance)
+    spin_until(rig.executor, lambda: rig.probe.joint_states
+               and stamp_seconds(rig.probe.joint_states[-1]) > start + 0.5, 10.0,
+               'joint_states stamped on /clock')
+    last = stamp_seconds(rig.probe.joint_states[-1])
+    assert start + 0.5 < last <= published[-1]
+    assert abs(rig.probe.now() - last) > 1e6                  # far from the system clock
 
 
 @pytest.mark.parametrize('override, message', [

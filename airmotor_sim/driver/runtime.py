@@ -78,6 +78,8 @@ INPUT_WARNING_INTERVAL = 1.0
 MAX_STEPS_PER_SECOND = 2e5
 
 _NS = 1_000_000_000
+#: Inputs without a load torque: the published effort is the drive torque alone.
+_NO_LOAD = ValveCommand()
 
 
 class Input(enum.Enum):
@@ -221,6 +223,7 @@ class MotorRuntime:
         self.recoveries = 0
         self._topics = {i: (topics or {}).get(i, i.value) for i in Input}
         self._inputs = {i: 0.0 for i in Input}
+        self._command: ValveCommand | None = None
         self._last_valve_ns: int | None = None
         self._watchdog_tripped = False
         self._fault: str | None = None
@@ -246,8 +249,11 @@ class MotorRuntime:
     @property
     def command(self) -> ValveCommand:
         """The inputs the model integrates with now (watchdog and clamping applied)."""
-        return ValveCommand(self._inputs[Input.VALVE_A], self._inputs[Input.VALVE_B],
-                            self._inputs[Input.LOAD_TORQUE])
+        if self._command is None:                 # built once per change, not per tick
+            self._command = ValveCommand(self._inputs[Input.VALVE_A],
+                                         self._inputs[Input.VALVE_B],
+                                         self._inputs[Input.LOAD_TORQUE])
+        return self._command
 
     def receive(self, which: Input, value: float, now_ns: int) -> None:
         """Take a new input value; it acts from the next tick on.
@@ -287,6 +293,7 @@ class MotorRuntime:
                 self._watchdog_tripped = False
                 self._events.append(LogEvent('info', f'valve commands resumed ({topic})'))
         self._inputs[which] = value
+        self._command = None
 
     def _answer(self, which: Input) -> None:
         self._unanswered.discard(which)
@@ -471,6 +478,7 @@ class MotorRuntime:
             return
         self._watchdog_tripped = True
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
         self._events.append(LogEvent(
             'warn', f'no valve command for {timeout:g} s (command_timeout): both valves '
                     'closed until the next command'))
@@ -518,6 +526,7 @@ class MotorRuntime:
             self._air_before_reset[1] += x[M_EXHAUSTED]
         self.state = self.model.initial_state(self.state.t)
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
         self._last_valve_ns = None
         self._watchdog_tripped = False
 
@@ -542,7 +551,8 @@ class MotorRuntime:
         """Return the current state's outputs stamped ``stamp_ns``."""
         state = self.state
         return Sample(stamp_ns, state.phi, state.omega,
-                      self.model.outputs(state, self.command).torque, state.p_a, state.p_b)
+                      self.model.applied_torque(state.x, state.mode, _NO_LOAD), state.p_a,
+                      state.p_b)
 
     def air_consumed(self) -> tuple[float, float]:
         """Return the air drawn from supply and given to exhaust since start, in kg."""

@@ -15,10 +15,10 @@ carries on from there, so that the order of the method holds across vane passage
 controls each step's local error with an embedded estimate:
 
 - :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
-  RK4 at ``max_step``, cut below the stability limit of all the model's fast rates
-  (:func:`airmotor_sim.physics.model.stiffness_k`) and where its embedded third-order
-  estimate exceeds the tolerance (at the node's defaults neither happens in ordinary
-  running, so its steps are the fixed ones);
+  RK4 at ``max_step``, cut where its embedded third-order estimate exceeds the
+  tolerance, which includes a step beyond the stability limit of the model's fastest
+  rate (at the node's defaults this does not happen in ordinary running, so its steps
+  are the fixed ones);
 - :class:`ErrorControlledIntegrator`, the offline default: Bogacki-Shampine 3(2), whose
   steps follow its error estimate (up to ``max_step``), with samples interpolated.
 
@@ -67,10 +67,11 @@ from airmotor_sim.physics.model import (
     event_functions,
     guard,
     motion_direction_k,
-    stiffness_k,
 )
 
-#: RK4's stability limit on the negative real axis is 2.785; keep a margin.
+#: RK4's stability limit on the negative real axis is 2.785 (2.83 on the imaginary axis):
+#: h * rate <= RK4_STABLE_STEP, with a margin. The node's check of a motor's fast rates
+#: (airmotor_sim.driver.runtime.check_integrable) counts the steps with it.
 RK4_STABLE_STEP = 2.0
 
 #: Halvings of a step searched for the negative side of a guard that starts at zero.
@@ -314,12 +315,13 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
                 interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
     """Integrate over ``duration`` with error control, split at events, writing samples.
 
-    Each step of ``method`` (RK4 or BS3) is at most ``max_step``, for RK4 also at most
-    ``RK4_STABLE_STEP / stiffness_k``; it is accepted when every state's error estimate
-    is within atol_i + rtol |x_i| (:func:`_error_ratio`), else retried shorter, and the
-    next step is sized from the error (never above ``max_step``: RK4 keeps its nominal
-    step wherever the error allows). A step that gives a non-finite state or a
-    non-positive pressure is retried shorter too. Events are located inside an accepted
+    Each step of ``method`` (RK4 or BS3) is at most ``max_step``; it is accepted when
+    every state's error estimate is within atol_i + rtol |x_i| (:func:`_error_ratio`),
+    else retried shorter, and the next step is sized from the error (never above
+    ``max_step``: RK4 keeps its nominal step wherever the error allows). A step beyond
+    the method's stability limit for the model's fastest rate shows as a large error
+    estimate and is retried shorter like any other, as is a step that gives a
+    non-finite state or a non-positive pressure. Events are located inside an accepted
     step by regula falsi on steps of the same method (:func:`_root`), the jump is applied
     there and the integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the
     state at t + i ``interval``: RK4 steps end at those times (as the node's ticks do),
@@ -328,7 +330,7 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
     Parameters
     ----------
     h : float
-        Proposed first step in s (<= 0: ``max_step``, cut by the stiffness).
+        Proposed first step in s (<= 0: ``max_step``).
     rows : numpy.ndarray
         Shape (n, len(SAMPLE_COLUMNS)); n = 0 records nothing.
 
@@ -359,13 +361,6 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
             k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b,
                                load)
         h = min(h, max_step)
-        if method == RK4:
-            # The node's steps stay within RK4's stability interval without a rejection.
-            # The pairs find their limit from the error estimate: stiffness_k is an upper
-            # bound, which would cut their steps too early (a third more evaluations).
-            stiffness = stiffness_k(c, x, sector, a_drives, valve_a, valve_b)
-            if stiffness * h > RK4_STABLE_STEP:
-                h = RK4_STABLE_STEP / stiffness
         end = duration
         if method == RK4 and written < rows.shape[0]:
             end = min(end, written * interval)
@@ -444,19 +439,26 @@ class _KernelIntegrator:
 
     model: AirMotorModel
 
+    def __post_init__(self) -> None:
+        method, max_step, rtol, atol, event_tolerance = self._settings()
+        # The kernel's arguments after the inputs, built once: the node calls advance
+        # at every tick.
+        object.__setattr__(self, '_tolerances', (
+            max_step, rtol, tuple(atol * v for v in state_scale(self.model)),
+            event_tolerance))
+        object.__setattr__(self, '_method', method)
+
     def _settings(self) -> tuple[int, float, float, float, float]:
         """Return (method, max_step, rtol, atol, event_tolerance)."""
         raise NotImplementedError
 
     def _run(self, state: MotorState, command: ValveCommand, duration: float,
              rows: np.ndarray, interval: float) -> MotorState:
-        method, max_step, rtol, atol, event_tolerance = self._settings()
         mode = state.mode
         ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
-            self.model.constants, method, state.t, state.x, mode.sector, mode.a_drives,
+            self.model.constants, self._method, state.t, state.x, mode.sector, mode.a_drives,
             mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
-            max_step, rtol, tuple(atol * v for v in state_scale(self.model)),
-            event_tolerance, rows, interval)
+            *self._tolerances, rows, interval)
         if not ok:
             raise NonFiniteStateError(
                 f'non-finite or non-positive state: no step down to {MIN_STEP:g} s gives a '
@@ -531,11 +533,12 @@ class FixedStepIntegrator(_KernelIntegrator):
     """Classical RK4 with steps of ``max_step``, split at events: the node's integrator.
 
     The step is ``max_step`` (a tick's interval is split into such steps, the last one
-    shorter), and shorter only where it has to be: below
-    ``RK4_STABLE_STEP / stiffness_k`` (all the fast rates of the model), and where the
-    embedded third-order estimate (:func:`embedded_step`) exceeds the tolerance; it
-    grows back to ``max_step`` as soon as the error allows. At the node's defaults
-    neither cut happens in ordinary running, so the steps are the fixed ones.
+    shorter), and shorter only where the embedded third-order estimate
+    (:func:`embedded_step`) exceeds the tolerance: in a fast transient, or where
+    ``max_step`` is beyond RK4's stability limit for the model's fastest rate (a chamber
+    settling at its port pressure through a wide-open valve, a light rotor); it grows
+    back to ``max_step`` as soon as the error allows. At the node's defaults this does
+    not happen in ordinary running (2 mm openings), so the steps are the fixed ones.
 
     Parameters
     ----------

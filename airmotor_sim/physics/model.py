@@ -292,55 +292,6 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
 
 
 @kernel
-def stiffness_k(c: Constants, x: Vector, sector: int, a_drives: bool, valve_a: float,
-                valve_b: float) -> float:
-    """Return the fastest rate of the right-hand side at x, in 1/s.
-
-    The largest of the rates an explicit step has to resolve:
-
-    - each chamber pressure's own rate, |k R T_s dw/dP -+ k dV_a/dt| / V: the valve flow
-      (|dw/dP| is largest on the laminar band, with a wide opening and a small chamber)
-      and the adiabatic compression of (3.16)/(3.17);
-    - viscous friction, M_f / J (the speed equation's own rate, (3.18));
-    - the gas spring, sqrt(k (dV_a/dphi)^2 (P_a/V_a + P_b/V_b) / J): the angular frequency
-      of the rotor oscillating against the two gas columns, from the coupling of
-      (3.16)/(3.17) with (3.18) through dV_a/dt;
-    - the vane passages, N |omega| (N H |omega| in the Fourier model, whose highest
-      harmonic is N H phi): how fast the volume functions change shape.
-
-    Parameters
-    ----------
-    c : tuple
-        Model constants.
-    x : tuple of float
-        Continuous state.
-    sector, a_drives : int, bool
-        Discrete state.
-    valve_a, valve_b : float
-        Spool displacements in m.
-
-    Returns
-    -------
-    float
-        The rate in 1/s. An explicit method whose stability region reaches s along the
-        negative real and the imaginary axis is stable for steps h <= s / rate.
-    """
-    th = c[C_THERMO]
-    v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
-    dva_dt = slope * x[OMEGA]
-    krt, k = th[TH_KRT], th[TH_K]
-    # d(dP/dt)/dP of (3.16)/(3.17); dw/dP <= 0, flow_slope is its magnitude.
-    chamber_a = abs(krt * flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) + k * dva_dt) / v_a
-    chamber_b = abs(krt * flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) - k * dva_dt) / v_b
-    viscous = c[C_FRICTION][friction.FR_VISCOUS] * th[TH_INV_INERTIA]
-    gas_spring = math.sqrt(k * slope * slope * (x[P_A] / v_a + x[P_B] / v_b)
-                           * th[TH_INV_INERTIA])
-    harmonics = max(1, c[C_SERIES].shape[2] - 1) if th[TH_FOURIER] != 0.0 else 1
-    passages = th[TH_VANES] * harmonics * abs(x[OMEGA])
-    return max(chamber_a, chamber_b, viscous, gas_spring, passages)
-
-
-@kernel
 def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direction: float,
           load: float) -> float:
     """Return the guard of an event: negative before it, crossing zero upwards at it.
@@ -520,8 +471,12 @@ class AirMotorModel:
                              direction, command.valve_a, command.valve_b, command.load_torque)
 
     def fast_rates(self, samples: int = 512) -> dict[str, float]:
-        """Return the largest value, over the states the motor can be in, of the rates of
-        :func:`stiffness_k` that do not grow with the speed, in 1/s.
+        """Return the fastest rates of the right-hand side that do not grow with the
+        speed, each at its largest over the states the motor can be in, in 1/s.
+
+        An explicit step h is stable while h * rate stays within the method's stability
+        interval. The other fast rates grow with |omega|: the adiabatic compression
+        k |dV_a/dt| / V of (3.16)/(3.17), and the vane passages, N |omega|.
 
         Parameters
         ----------
@@ -531,11 +486,15 @@ class AirMotorModel:
         Returns
         -------
         dict
-            ``'viscous'``: M_f / J, in every state. ``'gas_spring'``: the gas-spring
-            frequency with both chambers at supply pressure, at its worst angle, which it
-            nears whenever the motor runs against a load. ``'valve_flow'``: the valve-flow
-            rate on the laminar band with the valve fully open and the chamber at its
-            smallest, which lasts only while that chamber settles at the port pressure.
+            ``'viscous'``: M_f / J, the speed equation's own rate (3.18), in every state.
+            ``'gas_spring'``: sqrt(k (dV_a/dphi)^2 (P_a/V_a + P_b/V_b) / J), the angular
+            frequency of the rotor oscillating against the two gas columns (the
+            coupling of (3.16)/(3.17) with (3.18) through dV_a/dt), with both chambers at
+            supply pressure at its worst angle, which it nears whenever the motor runs
+            against a load. ``'valve_flow'``: k R T_s |dw/dP| / V, the pressure
+            equation's own rate, on the laminar band with the valve fully open and the
+            chamber at its smallest, which lasts only while that chamber settles at the
+            port pressure.
         """
         p = self.params
         low = -p.sealing_angle

@@ -65,6 +65,8 @@ from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.support import declare_from_spec, run_node
 
 NODE_NAME = 'air_motor'
+#: rclpy's parameter that makes the node clock follow /clock.
+USE_SIM_TIME = 'use_sim_time'
 
 #: Every parameter the node declares: the model's, then its own.
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
@@ -90,6 +92,8 @@ LOCKSTEP_RESEND_PERIOD = 0.1
 #: process started at the same time takes about a second here), and its poll period.
 LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
+#: Longest wait in s of the physics loop that is a plain sleep (see MotorNode._sleep).
+PLAIN_SLEEP = 0.01
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -128,6 +132,7 @@ class MotorNode(Node):
         except ParameterError:
             self.destroy_node()
             raise
+        self._use_sim_time = self.get_parameter(USE_SIM_TIME).value
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 
@@ -141,6 +146,12 @@ class MotorNode(Node):
         self._joint_states = self.create_publisher(JointState, JOINT_STATES, QOS)
         self._pressure_a = self.create_publisher(FluidPressure, CHAMBER_A_PRESSURE, QOS)
         self._pressure_b = self.create_publisher(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        # The published messages, filled in place for each publication: building them
+        # anew took about 40 % of the publish path (publish serialises before it returns).
+        self._messages = (
+            JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
+                       effort=[0.0]),
+            FluidPressure(variance=0.0), FluidPressure(variance=0.0))
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self.create_publisher(Clock, CLOCK, CLOCK_QOS)
                        if self._config.publish_clock else None)
@@ -187,6 +198,9 @@ class MotorNode(Node):
         return SetParametersResult(successful=True)
 
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
+        for parameter in parameters:
+            if parameter.name == USE_SIM_TIME:
+                self._use_sim_time = parameter.value
         self._params, self._config = self._candidate(parameters)
         with self._lock:
             self._runtime.request(self._params, self._config)
@@ -210,7 +224,19 @@ class MotorNode(Node):
     def _now_ns(self) -> int:
         if self._clock_publisher is not None:
             return self._runtime.clock_ns
-        return self.get_clock().now().nanoseconds
+        return self._node_clock_ns()
+
+    def _node_clock_ns(self) -> int:
+        """Return the node clock's time in ns.
+
+        Unless ``use_sim_time`` makes it follow ``/clock``, the node clock (ROS time) is
+        the system clock, which rcl reads with CLOCK_REALTIME as ``time.time_ns`` does;
+        ``Clock.now`` goes through the bindings and builds a Time object, a quarter of
+        the CPU of a tick here.
+        """
+        if self._use_sim_time:
+            return self.get_clock().now().nanoseconds
+        return time.time_ns()
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
@@ -257,7 +283,7 @@ class MotorNode(Node):
             while not self._stop.is_set():
                 config = self._runtime.config
                 delay = pacer.delay(config.physics_period, config.real_time_factor, catch_up)
-                if delay > 0.0 and self._stop.wait(delay):
+                if delay > 0.0 and self._sleep(delay):
                     return
                 self._on_tick()
                 if config.lockstep:
@@ -267,10 +293,22 @@ class MotorNode(Node):
                 return                       # shutting down: the publishers are gone
             raise
 
+    def _sleep(self, delay: float) -> bool:
+        """Wait ``delay`` s of wall time; return True if the node is stopping.
+
+        A wait of up to :data:`PLAIN_SLEEP` is one ``time.sleep``, half the CPU of an
+        ``Event.wait`` (which builds a lock and a waiter each time): at 1 kHz the
+        difference is 1-2 % of a core. Stopping then waits for at most that long.
+        """
+        if delay <= PLAIN_SLEEP:
+            time.sleep(delay)
+            return self._stop.is_set()
+        return self._stop.wait(delay)
+
     def _on_tick(self) -> None:
         with self._lock:
             if self._clock_publisher is None:
-                sample = self._runtime.tick(self.get_clock().now().nanoseconds)
+                sample = self._runtime.tick(self._node_clock_ns())
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
@@ -330,14 +368,16 @@ class MotorNode(Node):
                 self._answered_once = True
 
     def _publish(self, sample: Sample) -> None:
-        header = Header(stamp=_stamp(sample.stamp_ns))
-        self._joint_states.publish(JointState(
-            header=header, name=[self._runtime.config.joint_name], position=[sample.position],
-            velocity=[sample.velocity], effort=[sample.effort]))
-        self._pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
-                                               variance=0.0))
-        self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
-                                               variance=0.0))
+        joint, pressure_a, pressure_b = self._messages
+        sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
+        for message in self._messages:
+            message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+        joint.position[0], joint.velocity[0] = sample.position, sample.velocity
+        joint.effort[0] = sample.effort
+        pressure_a.fluid_pressure, pressure_b.fluid_pressure = sample.pressure_a, sample.pressure_b
+        self._joint_states.publish(joint)
+        self._pressure_a.publish(pressure_a)
+        self._pressure_b.publish(pressure_b)
 
     def _publish_diagnostics(self) -> None:
         with self._lock:

@@ -16,6 +16,7 @@ No node imports another: both nodes use these.
 from __future__ import annotations
 
 import difflib
+import gc
 import math
 import signal
 import sys
@@ -242,6 +243,10 @@ def _spin_node(factory: Callable[[], Node], node_name: str, known: Collection[st
         node = factory()
         executor = executor_factory()
         executor.add_node(node)
+        # What start-up built (rclpy, numpy, scipy, numba: some 130 000 objects) lives as
+        # long as the node; frozen, a full collection no longer scans it (50-200 ms here,
+        # a stall of motor_node's physics thread, which waits for the GIL).
+        gc.freeze()
         while not stop_requests:
             executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
     except ParameterError as exc:
