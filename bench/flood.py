@@ -1,15 +1,15 @@
-"""Benchmark of issue 8's command flood: late physics ticks with 10 kHz valve commands.
+"""Benchmark of issues 8 and 15: command floods against the physics loop of motor_node.
 
 Runs the installed ``motor_node`` (config/motor.yaml) as a process. This process holds
-the valves at +2 mm / -2 mm (50 Hz) for a quiet window, the baseline of the same run,
-then publishes both valve commands at ``--rate`` per topic for ``--seconds``, from a
-thread of its own. Late ticks (interval above 1.5 periods) and ticks come from the
-node's /diagnostics, over the windows between reports: ticks run against ticks due
-(window length on the node clock times ``physics_rate``), late ticks, and simulated
-time dropped (by which the model would lag the clock). Rows: the defaults, and
-``physics_priority`` 50 (SCHED_FIFO for the physics thread, where the machine allows
-it). Target: the loop falls behind by under 1 % of its ticks during the flood; the
-stricter reading, under 1 % late ticks, is the "late %" column.
+the valves at +2 mm / -2 mm at 50 Hz for a quiet window, then publishes both valve
+commands at 1 kHz per topic (a fast external controller) and at ``--rate`` (10 kHz,
+as fast as a Python publisher goes), each for ``--seconds``, from a thread of its own.
+Ticks, late ticks (interval above 1.5 periods) and dropped simulated time come from the
+node's /diagnostics over the windows between reports; *behind* is the share of the ticks
+due in the window (its length on the node clock times ``physics_rate``) that did not
+run. Baseline of each window: a bare 1 kHz sleep loop in a process of its own
+(:mod:`airmotor_sim.harness.bare_loop`) measured alongside. Targets: at 1 kHz the late
+ticks at most twice the bare loop's; at 10 kHz no simulated time dropped.
 
 Usage (after ``make build``, in the environment of ``make env``):
     python -P bench/flood.py [--rate 10000] [--seconds 10] [--output out/bench/flood.csv]
@@ -23,51 +23,55 @@ import time
 import rclpy
 from rclpy.context import Context
 
+from airmotor_sim.harness.bare_loop import BareLoopProcess
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.offline.benchmarking import load_average, machine, print_table, write_csv
+
+#: Rate of the controller-like flood, commands per second per topic.
+CONTROLLER_RATE = 1000.0
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=10000.0,
-                        help='commands per second on each valve topic')
-    parser.add_argument('--seconds', type=float, default=10.0, help='flood duration, s')
+                        help='commands per second on each valve topic of the hard flood')
+    parser.add_argument('--seconds', type=float, default=10.0, help='length of each window, s')
     parser.add_argument('--output', default='out/bench/flood.csv')
     options = parser.parse_args()
-    print(f'machine: {machine()}')
+    print(f'machine: {machine()}; {load_average()} at the start')
     context = Context()
     rclpy.init(context=context)
     rows, table = [], []
-    for name, extra in (('defaults', []), ('physics_priority 50',
-                                           ['-p', 'physics_priority:=50'])):
-        motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
-                                           *extra])
-        flooder = Flooder(context)
-        try:
-            wait_for_report(flooder.reports)
-            time.sleep(2.0)                  # past the start-up transient
-            quiet = flooder.run(options.seconds / 2, 50.0)
-            flood = flooder.run(options.seconds, options.rate)
-        finally:
-            flooder.destroy()
-            code, output = motor.stop()
-        refused = 'SCHED_FIFO refused' in output
-        for label, (ticks, due, late, dropped, sent) in (('quiet (baseline)', quiet),
-                                                         ('flood', flood)):
-            behind = 100.0 * (1.0 - ticks / due)
-            share = 100.0 * late / max(ticks, 1)
-            table.append([name + (' (refused)' if refused else ''), label, f'{sent:.0f}',
-                          str(ticks), f'{due:.0f}', f'{behind:.2f}', str(late), f'{share:.2f}',
-                          f'{dropped:.3f}'])
-            rows.append([name, label, f'{sent:.0f}', ticks, f'{due:.1f}', f'{behind:.3f}',
-                         late, f'{share:.3f}', f'{dropped:.4f}', code])
-    print_table(['motor_node', 'window', 'commands/s per topic', 'ticks', 'due',
-                 'behind %', 'late', 'late %', 'dropped s'], table)
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
+    flooder = Flooder(context)
+    try:
+        wait_for_report(flooder.reports)
+        time.sleep(2.0)                      # past the start-up transient
+        for label, rate in (('quiet, 50 Hz', 50.0), ('1 kHz per topic', CONTROLLER_RATE),
+                            (f'{options.rate:g} Hz per topic', options.rate)):
+            bare = BareLoopProcess(options.seconds)
+            ticks, due, late, dropped, sent = flooder.run(options.seconds, rate)
+            loop = bare.result(options.seconds + 30.0)
+            share = late / max(ticks, 1)
+            ratio = share / loop.late_fraction if loop.late else float('inf')
+            behind = 1.0 - ticks / due
+            table.append([label, f'{sent:.0f}', str(ticks), f'{100 * behind:.2f}',
+                          f'{100 * share:.2f}', f'{100 * loop.late_fraction:.2f}',
+                          f'{ratio:.2f}', f'{dropped:.4f}'])
+            rows.append([label, sent, ticks, due, behind, late, share, loop.late_fraction,
+                         ratio, dropped])
+    finally:
+        flooder.destroy()
+        code, _ = motor.stop()
+    print_table(['window', 'commands/s per topic', 'ticks', 'behind %', 'late %',
+                 'bare loop late %', 'ratio', 'dropped s'], table)
+    print(f'{load_average()} at the end; motor_node exit code {code}')
     rclpy.shutdown(context=context)
-    write_csv(options.output, ['motor_node', 'window', 'commands per s per topic', 'ticks',
-                               'ticks due', 'behind percent', 'late ticks', 'late percent',
-                               'dropped time s', 'exit code'], rows)
+    write_csv(options.output, ['window', 'commands per s per topic', 'ticks', 'ticks due',
+                               'behind fraction', 'late ticks', 'late fraction',
+                               'bare loop late fraction', 'late ratio to bare loop',
+                               'dropped time s'], rows)
 
 
 if __name__ == '__main__':

@@ -1,30 +1,32 @@
-"""Benchmarks 3 and 4 of issue 7: motor_node in real time, alone and four at once.
+"""Benchmarks 3 and 4 of issues 7 and 15: motor_node in real time, alone and four at once.
 
 Runs the installed ``motor_node`` as a process (config/motor.yaml, valves +2 mm / -2 mm
 commanded at 50 Hz from this process) and measures, over a window of ``--seconds``:
 
 - late ticks (interval > 1.5 periods) as a fraction of ticks, and the 99th-percentile
-  tick interval, from the node's /diagnostics;
+  tick interval, from the node's /diagnostics; baseline of the same window: a bare
+  1 kHz sleep loop in a process of its own (:mod:`airmotor_sim.harness.bare_loop`),
+  whose late fraction the node's is divided by (target: at most 2);
 - drift of simulated time against the node clock: the change of the node-clock time of
   the last tick minus the change of the simulated time, both from /diagnostics;
 - CPU share of one core (user + system time from /proc) and peak RSS (VmHWM) of the
-  node process, beside the baseline of the same run: the CPU the physics alone costs
-  (the offline integrator advancing 1 ms ticks, in this process);
+  node process, beside the bare loop's CPU (what the pacing alone costs) and the CPU
+  the physics alone costs (the node's integrator advancing 1 ms ticks, in this
+  process); target: at most 10 % at the defaults;
 - the joint_states rate seen by a subscriber in this process;
 - the latency from a valve command to the first joint_states that reflects it: after
   ``~/reset`` (rotor at rest, both chambers at exhaust pressure, drive torque exactly 0)
   valve A is opened and the first joint_states with a non-zero effort ends the trial.
-  At the default 100 Hz publishing, this includes the wait for the next publication
-  slot (up to 10 ms); the 1000 Hz row shows the latency of the loop itself.
+  Target: p99 at most one publish period + 2 ms. Baseline of the same run: the round
+  trip of a Float64 through a relay node (:mod:`airmotor_sim.harness.relay`, spun as
+  motor_node is), which is what DDS and the two processes' callbacks cost.
 
-Rows: the defaults (N = 8), N = 16, publish_rate 1000 Hz, physics_priority 50
-(SCHED_FIFO), and four namespaced nodes at once (scaling on this 2-core machine), at
-the defaults and with physics_priority 50. Targets: drift <= 1 ms over 60 s, CPU <= 25 % of
-a core, received rate within 1 % of publish_rate, command latency p99 <= 5 ms, four
-nodes with under 1 % late ticks.
+Rows: the defaults (N = 8), publish_rate 1000 Hz, N = 16, physics_priority 50
+(SCHED_FIFO, where the machine allows it), and four namespaced nodes at once (the worst
+node; CPU summed).
 
 Usage (after ``make build``, in the environment of ``make env``):
-    python -P bench/realtime.py [--seconds 60] [--trials 50] [--output out/bench/realtime.csv]
+    python -P bench/realtime.py [--seconds 60] [--trials 100] [--output out/bench/realtime.csv]
 """
 
 from __future__ import annotations
@@ -32,13 +34,13 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -47,25 +49,33 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from airmotor_sim.harness.processes import stop_process_group
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.harness.bare_loop import BareLoopProcess, LoopFigures
+from airmotor_sim.harness.processes import (
+    installed_executable,
+    shipped_config,
+    stop_process_group,
+)
+from airmotor_sim.harness.relay import RELAY_IN, RELAY_OUT
+from airmotor_sim.offline.benchmarking import load_average, machine, print_table, write_csv
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
+from airmotor_sim.ros.motor_node import QOS
 
 FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs
 #: on normal scheduling and says so).
 PRIORITY = ['-p', 'physics_priority:=50']
+#: Time from the start of a node to its window: discovery, the kernel loaded, the
+#: start-up transient of the motor.
+SETTLE = 2.0
 
 
 def start_motor(namespace: str, extra: list[str]) -> subprocess.Popen:
-    executable = Path(get_package_prefix('airmotor_sim')) / 'lib/airmotor_sim/motor_node'
-    params = Path(get_package_share_directory('airmotor_sim')) / 'config/motor.yaml'
     return subprocess.Popen(
-        [str(executable), '--ros-args', '--params-file', str(params), '-r',
-         f'__ns:={namespace}', *extra], start_new_session=True, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL)
+        [str(installed_executable('motor_node')), '--ros-args', '--params-file',
+         str(shipped_config('motor.yaml')), '-r', f'__ns:={namespace}', *extra],
+        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -81,14 +91,20 @@ def peak_rss_mib(pid: int) -> float:
 
 
 def physics_cpu_share(vanes: int, seconds: float = 2.0) -> float:
-    """CPU s per wall s the physics alone costs at 1 kHz ticks (the baseline)."""
+    """CPU s per wall s the physics alone costs at 1 kHz ticks (a baseline)."""
     model = AirMotorModel(MotorParams(vanes=vanes).validated())
-    integrator = FixedStepIntegrator(model, 1e-4)
+    integrator = FixedStepIntegrator(model)
     state = integrator.advance(model.initial_state(), FORWARD, 0.2)
     start = time.process_time()
     for _ in range(int(seconds * 1000)):
         state = integrator.advance(state, FORWARD, 1e-3)
     return (time.process_time() - start) / seconds
+
+
+def percentiles(values: list[float]) -> tuple[float, float]:
+    """Return the median and the 99th percentile of ``values``."""
+    values = sorted(values)
+    return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
 
 
 @dataclass
@@ -104,9 +120,9 @@ class MotorLink:
 
     def __post_init__(self) -> None:
         ns = self.namespace.rstrip('/')
-        self.valve_a = self.node.create_publisher(Float64, f'{ns}/valve_a/command', 10)
-        self.valve_b = self.node.create_publisher(Float64, f'{ns}/valve_b/command', 10)
-        self.node.create_subscription(JointState, f'{ns}/joint_states', self._on_joint, 10)
+        self.valve_a = self.node.create_publisher(Float64, f'{ns}/valve_a/command', QOS)
+        self.valve_b = self.node.create_publisher(Float64, f'{ns}/valve_b/command', QOS)
+        self.node.create_subscription(JointState, f'{ns}/joint_states', self._on_joint, QOS)
         self.reset = self.node.create_client(Trigger, f'{ns}/air_motor/reset')
         self.node.create_timer(0.02, self.send)
 
@@ -128,6 +144,9 @@ class Probe:
         self.node = Node('realtime_bench', context=self.context)
         self.links = {ns: MotorLink(self.node, ns) for ns in namespaces}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.relay_in = self.node.create_publisher(Float64, RELAY_IN, QOS)
+        self.relayed: list[tuple[float, float]] = []
+        self.node.create_subscription(Float64, RELAY_OUT, self._on_relayed, QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -141,12 +160,28 @@ class Probe:
                 self.links[namespace].reports.append(
                     (stamp, {kv.key: kv.value for kv in status.values}))
 
+    def _on_relayed(self, message: Float64) -> None:
+        self.relayed.append((message.data, time.monotonic()))
+
     def wait(self, condition, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                raise TimeoutError('the motor node did not answer')
-            time.sleep(0.01)
+                raise TimeoutError('no answer in time')
+            time.sleep(0.001)
+
+    def relay_round_trips(self, trials: int) -> tuple[float, float]:
+        """Return (median, 99th percentile) of the round trip through the relay, ms."""
+        self.wait(lambda: self.relay_in.get_subscription_count() > 0, 30.0)
+        trips = []
+        for i in range(trials + 5):                      # the first few match the readers
+            count = len(self.relayed)
+            sent = time.monotonic()
+            self.relay_in.publish(Float64(data=float(i)))
+            self.wait(lambda: len(self.relayed) > count, 5.0)
+            trips.append((self.relayed[-1][1] - sent) * 1e3)
+            time.sleep(0.05)
+        return percentiles(trips[5:])
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -156,9 +191,7 @@ class Probe:
 
 def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: float,
                    probe: Probe) -> dict[str, float]:
-    """Drive forward, let it settle, then measure one window."""
-    link.command = FORWARD
-    time.sleep(2.0)
+    """Measure one window of a motor that is already running forward."""
     link.reports.clear()
     probe.wait(lambda: link.reports, 5.0)
     cpu0, wall0 = cpu_seconds(pid), time.monotonic()
@@ -180,11 +213,9 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
         'late_fraction': late / ticks if ticks else float('nan'),
         'p99_interval_ms': p99 * 1e3,
         'drift_ms': (clock - simulated) * 1e3,
-        'window_s': clock,
         'cpu_share': cpu,
         'peak_rss_mib': peak_rss_mib(pid),
         'received_hz': (len(received) - 1) / (received[-1] - received[0]),
-        'publish_rate': publish_rate,
     }
 
 
@@ -204,80 +235,127 @@ def latency_figures(link: MotorLink, trials: int, probe: Probe) -> tuple[float, 
         index = next(i for i in range(count, len(link.joint_efforts))
                      if link.joint_efforts[i] > 0.0)
         latencies.append((link.joint_times[index] - sent) * 1e3)
-    latencies.sort()
-    return latencies[len(latencies) // 2], latencies[min(len(latencies) - 1,
-                                                         int(0.99 * len(latencies)))]
+    return percentiles(latencies)
 
 
-def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) -> tuple:
+@dataclass
+class Row:
+    """One line of the table."""
+
+    run: str
+    nodes: int
+    node: dict[str, float]
+    bare: LoopFigures
+    physics: float
+    publish_rate: float
+    latency: tuple[float, float] = (float('nan'), float('nan'))
+
+
+def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], seconds: float,
+               publish_rate: float) -> tuple[list[dict[str, float]], LoopFigures]:
+    """Measure every motor over one window, with the bare loop running alongside."""
+    for link, _ in links_and_pids:
+        probe.wait(lambda link=link: link.reports, 30.0)
+        link.command = FORWARD
+    time.sleep(SETTLE)
+    bare = BareLoopProcess(seconds)
+    results: list[dict[str, float]] = []
+    threads = [threading.Thread(target=lambda link=link, pid=pid: results.append(
+        window_figures(link, pid, seconds, publish_rate, probe)))
+        for link, pid in links_and_pids]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    return results, bare.result(seconds + 30.0)
+
+
+def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) -> Row:
     motor = start_motor('/', extra)
     probe = Probe(['/'])
     try:
         link = probe.links['/']
-        probe.wait(lambda: link.reports, 30.0)
-        figures = window_figures(link, motor.pid, args.seconds, publish_rate, probe)
-        median, p99 = latency_figures(link, args.trials, probe)
+        (figures,), bare = run_window(probe, [(link, motor.pid)], args.seconds, publish_rate)
+        latency = latency_figures(link, args.trials, probe)
     finally:
         probe.close()
         stop_process_group(motor)
-    return (label, 1, figures['late_fraction'], figures['p99_interval_ms'],
-            figures['drift_ms'], figures['window_s'], figures['cpu_share'],
-            physics_cpu_share(vanes), figures['peak_rss_mib'], figures['received_hz'],
-            publish_rate, median, p99)
+    return Row(label, 1, figures, bare, physics_cpu_share(vanes), publish_rate, latency)
 
 
-def four_nodes(label: str, extra: list[str], args) -> tuple:
+def four_nodes(label: str, extra: list[str], args) -> Row:
     namespaces = [f'/motor{i}' for i in range(1, 5)]
     motors = [start_motor(ns, extra) for ns in namespaces]
     probe = Probe(namespaces)
-    results = []
     try:
-        for link in probe.links.values():
-            probe.wait(lambda link=link: link.reports, 30.0)
-        threads = []
-        for link, motor in zip(probe.links.values(), motors):
-            thread = threading.Thread(target=lambda link=link, motor=motor: results.append(
-                window_figures(link, motor.pid, args.seconds / 2, 100.0, probe)))
-            thread.start()
-            threads.append(thread)
-        for thread in threads:
-            thread.join()
+        results, bare = run_window(probe, [(probe.links[ns], m.pid)
+                                           for ns, m in zip(namespaces, motors)],
+                                   args.seconds, 100.0)
     finally:
         probe.close()
         for motor in motors:
             stop_process_group(motor)
     worst = max(results, key=lambda r: r['late_fraction'])
-    return (label, 4, worst['late_fraction'], worst['p99_interval_ms'],
-            max(r['drift_ms'] for r in results), worst['window_s'],
-            sum(r['cpu_share'] for r in results), 4 * physics_cpu_share(8),
-            max(r['peak_rss_mib'] for r in results), min(r['received_hz'] for r in results),
-            100.0, float('nan'), float('nan'))
+    summed = {**worst, 'cpu_share': sum(r['cpu_share'] for r in results),
+              'drift_ms': max(r['drift_ms'] for r in results),
+              'peak_rss_mib': max(r['peak_rss_mib'] for r in results),
+              'received_hz': min(r['received_hz'] for r in results)}
+    return Row(label, 4, summed, bare, 4 * physics_cpu_share(8), 100.0)
+
+
+def relay_baseline(args) -> tuple[float, float]:
+    """The round trip through the relay node, (median, p99) in ms."""
+    relay = subprocess.Popen(
+        [sys.executable, '-P', '-m', 'airmotor_sim.harness.relay'], start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    probe = Probe([])
+    try:
+        return probe.relay_round_trips(args.trials)
+    finally:
+        probe.close()
+        stop_process_group(relay)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=60.0)
-    parser.add_argument('--trials', type=int, default=50)
+    parser.add_argument('--trials', type=int, default=100)
     parser.add_argument('--output', default='out/bench/realtime.csv')
     args = parser.parse_args()
-    print(f'{machine()}; window {args.seconds:g} s')
+    print(f'{machine()}; window {args.seconds:g} s; {load_average()} at the start')
+    relay = relay_baseline(args)
     rows = [
         single('defaults (N = 8)', [], 8, 100.0, args),
+        single('publish_rate 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
         single('N = 16', ['-p', 'vanes:=16'], 16, 100.0, args),
-        single('publish 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
         single('physics_priority 50', PRIORITY, 8, 100.0, args),
-        four_nodes('4 nodes, worst', [], args),
-        four_nodes('4 nodes, physics_priority 50, worst', PRIORITY, args),
+        four_nodes('4 nodes (worst node, CPU summed)', [], args),
     ]
-    header = ('run', 'nodes', 'late_tick_fraction', 'tick_interval_p99_ms', 'drift_ms',
-              'window_s', 'node_cpu_share', 'physics_only_cpu_share', 'peak_rss_MiB',
-              'received_joint_states_Hz', 'publish_rate_Hz', 'latency_p50_ms',
-              'latency_p99_ms')
-    print_table(header, [(r[0], str(r[1]), f'{r[2]:.4%}', f'{r[3]:.3f}', f'{r[4]:.3f}',
-                          f'{r[5]:.1f}', f'{r[6]:.1%}', f'{r[7]:.1%}', f'{r[8]:.0f}',
-                          f'{r[9]:.2f}', f'{r[10]:g}', f'{r[11]:.2f}', f'{r[12]:.2f}')
-                         for r in rows])
-    write_csv(args.output, header, rows)
+    print(f'{load_average()} at the end')
+    header = ('run', 'nodes', 'late_tick_fraction', 'bare_loop_late_fraction',
+              'late_ratio_to_bare_loop', 'tick_interval_p99_ms', 'drift_ms',
+              'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
+              'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
+              'latency_p50_ms', 'latency_p99_ms', 'latency_p99_target_ms',
+              'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms')
+    table = []
+    for r in rows:
+        n, b = r.node, r.bare
+        target = 1e3 / r.publish_rate + 2.0
+        table.append((r.run, r.nodes, n['late_fraction'], b.late_fraction,
+                      n['late_fraction'] / b.late_fraction if b.late else float('inf'),
+                      n['p99_interval_ms'], n['drift_ms'], n['cpu_share'], b.cpu_share,
+                      r.physics, n['peak_rss_mib'], n['received_hz'], r.publish_rate,
+                      *r.latency, target, *relay))
+    print_table(['run', 'nodes', 'late', 'bare loop late', 'ratio', 'p99 interval ms',
+                 'drift ms', 'CPU', 'bare loop CPU', 'physics alone', 'RSS MiB',
+                 'joint_states Hz', 'latency p50/p99 ms', 'target ms'],
+                [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.2f}',
+                  f'{t[6]:.3f}', f'{t[7]:.1%}', f'{t[8]:.1%}', f'{t[9]:.1%}', f'{t[10]:.0f}',
+                  f'{t[11]:.1f}', f'{t[13]:.2f} / {t[14]:.2f}', f'{t[15]:g}') for t in table])
+    print(f'baseline, round trip through the relay node: p50 {relay[0]:.2f} ms, '
+          f'p99 {relay[1]:.2f} ms')
+    write_csv(args.output, header, table)
 
 
 if __name__ == '__main__':
