@@ -115,6 +115,7 @@ class MotorLink:
     namespace: str
     command: ValveCommand = ValveCommand()
     joint_times: list[float] = field(default_factory=list)
+    joint_stamps: list[float] = field(default_factory=list)
     joint_efforts: list[float] = field(default_factory=list)
     reports: list[tuple[int, dict[str, str]]] = field(default_factory=list)
 
@@ -128,6 +129,7 @@ class MotorLink:
 
     def _on_joint(self, message: JointState) -> None:
         self.joint_times.append(time.monotonic())
+        self.joint_stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
         self.joint_efforts.append(message.effort[0])
 
     def send(self) -> None:
@@ -172,16 +174,21 @@ class Probe:
 
     def relay_round_trips(self, trials: int) -> tuple[float, float]:
         """Return (median, 99th percentile) of the round trip through the relay, ms."""
-        self.wait(lambda: self.relay_in.get_subscription_count() > 0, 30.0)
+        deadline = time.monotonic() + 30.0
+        while not self.relayed:               # until both directions are matched
+            if time.monotonic() > deadline:
+                raise TimeoutError('the relay node did not answer')
+            self.relay_in.publish(Float64(data=-1.0))
+            time.sleep(0.1)
         trips = []
-        for i in range(trials + 5):                      # the first few match the readers
+        for i in range(trials):
             count = len(self.relayed)
             sent = time.monotonic()
             self.relay_in.publish(Float64(data=float(i)))
-            self.wait(lambda: len(self.relayed) > count, 5.0)
-            trips.append((self.relayed[-1][1] - sent) * 1e3)
+            self.wait(lambda: any(v == i for v, _ in self.relayed[count:]), 5.0)
+            trips.append((next(t for v, t in self.relayed[count:] if v == i) - sent) * 1e3)
             time.sleep(0.05)
-        return percentiles(trips[5:])
+        return percentiles(trips)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -219,23 +226,28 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
     }
 
 
-def latency_figures(link: MotorLink, trials: int, probe: Probe) -> tuple[float, float]:
-    """Return (median, 99th percentile) command-to-joint_states latency in ms."""
-    latencies = []
+def latency_figures(link: MotorLink, trials: int,
+                    probe: Probe) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Return (median, 99th percentile) command-to-joint_states latency in ms, to the
+    arrival of the first joint_states that reflects the command in this process, and to
+    its stamp (the node-clock time of the tick that computed it: the latency before
+    the outbound DDS delivery and this process's executor)."""
+    arrivals, stamps = [], []
     for _ in range(trials):
         link.command = ValveCommand()
         future = link.reset.call_async(Trigger.Request())
         probe.wait(future.done, 5.0)
         time.sleep(0.05)
         count = len(link.joint_times)
-        sent = time.monotonic()
+        sent, sent_clock = time.monotonic(), time.time()
         link.command = ValveCommand(0.002, 0.0)
         link.send()
         probe.wait(lambda: any(e > 0.0 for e in link.joint_efforts[count:]), 5.0)
         index = next(i for i in range(count, len(link.joint_efforts))
                      if link.joint_efforts[i] > 0.0)
-        latencies.append((link.joint_times[index] - sent) * 1e3)
-    return percentiles(latencies)
+        arrivals.append((link.joint_times[index] - sent) * 1e3)
+        stamps.append((link.joint_stamps[index] - sent_clock) * 1e3)
+    return percentiles(arrivals), percentiles(stamps)
 
 
 @dataclass
@@ -249,6 +261,7 @@ class Row:
     physics: float
     publish_rate: float
     latency: tuple[float, float] = (float('nan'), float('nan'))
+    stamp_latency: tuple[float, float] = (float('nan'), float('nan'))
 
 
 def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], seconds: float,
@@ -276,11 +289,12 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
     try:
         link = probe.links['/']
         (figures,), bare = run_window(probe, [(link, motor.pid)], args.seconds, publish_rate)
-        latency = latency_figures(link, args.trials, probe)
+        latency, stamp_latency = latency_figures(link, args.trials, probe)
     finally:
         probe.close()
         stop_process_group(motor)
-    return Row(label, 1, figures, bare, physics_cpu_share(vanes), publish_rate, latency)
+    return Row(label, 1, figures, bare, physics_cpu_share(vanes), publish_rate, latency,
+               stamp_latency)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -336,7 +350,8 @@ def main() -> None:
               'late_ratio_to_bare_loop', 'tick_interval_p99_ms', 'drift_ms',
               'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
               'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
-              'latency_p50_ms', 'latency_p99_ms', 'latency_p99_target_ms',
+              'latency_p50_ms', 'latency_p99_ms', 'stamp_latency_p50_ms',
+              'stamp_latency_p99_ms', 'latency_p99_target_ms',
               'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms')
     table = []
     for r in rows:
@@ -346,13 +361,15 @@ def main() -> None:
                       n['late_fraction'] / b.late_fraction if b.late else float('inf'),
                       n['p99_interval_ms'], n['drift_ms'], n['cpu_share'], b.cpu_share,
                       r.physics, n['peak_rss_mib'], n['received_hz'], r.publish_rate,
-                      *r.latency, target, *relay))
+                      *r.latency, *r.stamp_latency, target, *relay))
     print_table(['run', 'nodes', 'late', 'bare loop late', 'ratio', 'p99 interval ms',
                  'drift ms', 'CPU', 'bare loop CPU', 'physics alone', 'RSS MiB',
-                 'joint_states Hz', 'latency p50/p99 ms', 'target ms'],
+                 'joint_states Hz', 'latency p50/p99 ms', 'to stamp p50/p99 ms',
+                 'target ms'],
                 [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.2f}',
                   f'{t[6]:.3f}', f'{t[7]:.1%}', f'{t[8]:.1%}', f'{t[9]:.1%}', f'{t[10]:.0f}',
-                  f'{t[11]:.1f}', f'{t[13]:.2f} / {t[14]:.2f}', f'{t[15]:g}') for t in table])
+                  f'{t[11]:.1f}', f'{t[13]:.2f} / {t[14]:.2f}', f'{t[15]:.2f} / {t[16]:.2f}',
+                  f'{t[17]:g}') for t in table])
     print(f'baseline, round trip through the relay node: p50 {relay[0]:.2f} ms, '
           f'p99 {relay[1]:.2f} ms')
     write_csv(args.output, header, table)
