@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import ClassVar, Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -435,28 +435,27 @@ def state_scale(model: AirMotorModel) -> Vector:
 
 @dataclass(frozen=True)
 class _KernelIntegrator:
-    """What both compiled integrators share: :func:`integrate_k` behind advance and sample."""
+    """What both compiled integrators share: :func:`integrate_k` behind advance and sample.
 
+    A subclass sets ``METHOD`` and declares the fields ``max_step``, ``rtol``, ``atol``
+    and ``event_tolerance`` in the order of its constructor.
+    """
+
+    METHOD: ClassVar[int]
     model: AirMotorModel
 
     def __post_init__(self) -> None:
-        method, max_step, rtol, atol, event_tolerance = self._settings()
         # The kernel's arguments after the inputs, built once: the node calls advance
         # at every tick.
         object.__setattr__(self, '_tolerances', (
-            max_step, rtol, tuple(atol * v for v in state_scale(self.model)),
-            event_tolerance))
-        object.__setattr__(self, '_method', method)
-
-    def _settings(self) -> tuple[int, float, float, float, float]:
-        """Return (method, max_step, rtol, atol, event_tolerance)."""
-        raise NotImplementedError
+            self.max_step, self.rtol, tuple(self.atol * v for v in state_scale(self.model)),
+            self.event_tolerance))
 
     def _run(self, state: MotorState, command: ValveCommand, duration: float,
              rows: np.ndarray, interval: float) -> MotorState:
         mode = state.mode
         ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
-            self.model.constants, self._method, state.t, state.x, mode.sector, mode.a_drives,
+            self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
             mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
             *self._tolerances, rows, interval)
         if not ok:
@@ -552,13 +551,11 @@ class FixedStepIntegrator(_KernelIntegrator):
         Events are located to within this time in s.
     """
 
+    METHOD: ClassVar[int] = RK4
     max_step: float = 1e-4
     rtol: float = 1e-6
     atol: float = 1e-6
     event_tolerance: float = 1e-10
-
-    def _settings(self) -> tuple[int, float, float, float, float]:
-        return RK4, self.max_step, self.rtol, self.atol, self.event_tolerance
 
 
 @dataclass(frozen=True)
@@ -587,13 +584,11 @@ class ErrorControlledIntegrator(_KernelIntegrator):
         Events are located to within this time in s.
     """
 
+    METHOD: ClassVar[int] = BS3
     rtol: float = 1e-6
     atol: float = 1e-6
     max_step: float = 1e-3
     event_tolerance: float = 1e-10
-
-    def _settings(self) -> tuple[int, float, float, float, float]:
-        return BS3, self.max_step, self.rtol, self.atol, self.event_tolerance
 
 
 @dataclass(frozen=True)
