@@ -35,7 +35,7 @@ from typing import ClassVar, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from airmotor_sim.physics import flow
+from airmotor_sim.physics import flow, jit
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
     BREAKAWAY,
@@ -445,16 +445,22 @@ class _KernelIntegrator:
     model: AirMotorModel
 
     def __post_init__(self) -> None:
-        # The kernel's arguments after the inputs, built once: the node calls advance
-        # at every tick.
+        # The kernel's arguments after the inputs, built once, and the kernel compiled
+        # for their types: the node calls advance at every tick.
         object.__setattr__(self, '_tolerances', (
             self.max_step, self.rtol, tuple(self.atol * v for v in state_scale(self.model)),
             self.event_tolerance))
+        state, command = self.model.initial_state(), ValveCommand()
+        object.__setattr__(self, '_kernel', jit.specialised(
+            integrate_k, self.model.constants, self.METHOD, state.t, state.x,
+            state.mode.sector, state.mode.a_drives, state.mode.stuck, command.valve_a,
+            command.valve_b, command.load_torque, 0.0, 0.0, *self._tolerances, NO_ROWS,
+            math.inf))
 
     def _run(self, state: MotorState, command: ValveCommand, duration: float,
              rows: np.ndarray, interval: float) -> MotorState:
         mode = state.mode
-        ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = self._kernel(
             self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
             mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
             *self._tolerances, rows, interval)

@@ -38,3 +38,33 @@ def kernel(function: F) -> F:
     if numba is None:
         return function
     return numba.njit(cache=True, nogil=True)(function)
+
+
+def specialised(function: Callable, *args: object) -> Callable:
+    """Return ``function`` compiled for the types of ``args``, to be called without dispatch.
+
+    A call through a numba dispatcher first works out the types of its arguments: for a
+    kernel of motor_node's physics loop, whose constants are nested tuples with an
+    array, that is most of the cost of a call from a thread that has just woken (about
+    15 us of the 40 of a tick's integration call here). The compiled entry point of
+    one signature skips it; it must then be called with arguments of the same types as
+    ``args`` (it converts numbers as a compiled call does).
+
+    Parameters
+    ----------
+    function : callable
+        A :func:`kernel`.
+    *args
+        Arguments of the calls to come; ``function`` is called once with them.
+
+    Returns
+    -------
+    callable
+        The entry point for these argument types, or ``function`` itself when it is
+        not compiled.
+    """
+    function(*args)
+    if not COMPILED:
+        return function
+    signature = tuple(function.typeof_pyval(arg) for arg in args)
+    return function.overloads[signature].entry_point
