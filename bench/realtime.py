@@ -16,7 +16,9 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
 - the joint_states rate seen by a subscriber in this process;
 - the latency from a valve command to the first joint_states that reflects it: after
   ``~/reset`` (rotor at rest, both chambers at exhaust pressure, drive torque exactly 0)
-  valve A is opened and the first joint_states with a non-zero effort ends the trial.
+  valve A is opened and the first joint_states with a non-zero effort ends the trial,
+  timed to its arrival here and to its stamp (the node-clock time of the tick that
+  computed it, before the outbound delivery and this process's executor).
   Target: p99 at most one publish period + 2 ms. Baseline of the same run: the round
   trip of a Float64 through a relay node (:mod:`airmotor_sim.harness.relay`, spun as
   motor_node is), which is what DDS and the two processes' callbacks cost.
