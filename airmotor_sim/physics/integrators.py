@@ -369,7 +369,7 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
         if h < MIN_STEP:
             return False, x, sector, a_drives, stuck, done, h, written
         x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
-                                                 direction, valve_a, valve_b, load, step)
+                                          direction, valve_a, valve_b, load, step)
         ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(x1) else math.inf
         if not ratio <= 1.0:
             h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
