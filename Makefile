@@ -50,6 +50,10 @@ build: $(STAMP)
 	  env -u PYTHONDONTWRITEBYTECODE $(VENV)/bin/colcon --log-base log build \
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
+	@# numba's cache checks only the source file of each cached function, not the files
+	@# of the kernels it calls: after an edit, compiled code of an unchanged file would
+	@# keep the old kernels of a changed one. Every build starts with an empty cache.
+	find $(INSTALL) \( -name '*.nbi' -o -name '*.nbc' \) -delete
 
 # Starts motor_node and drives it open loop for a few seconds (airmotor_sim/harness/demo.py).
 demo: build
@@ -79,11 +83,14 @@ bench: build
 	python -P bench/accuracy.py --output out/bench/accuracy.csv && \
 	python -P bench/batch.py --output out/bench/batch.csv && \
 	python -P bench/scaling.py --output out/bench/scaling.csv && \
+	python -P bench/characteristics.py --output out/bench/characteristics.csv && \
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
+	python -P bench/startup.py --output out/bench/startup.csv && \
 	python -P bench/closed_loop.py --ros --output out/bench/closed_loop.csv && \
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
 	python -P bench/flood.py --output out/bench/flood.csv && \
-	python -P bench/soak.py
+	python -P bench/soak.py && \
+	python -P bench/realistic.py --output out/bench/realistic.csv
 
 clean:
 	rm -rf build install log out

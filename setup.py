@@ -14,6 +14,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.xacro')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -27,6 +28,7 @@ setup(
         'console_scripts': [
             'airmotor_sim = airmotor_sim.cli:main',
             'motor_node = airmotor_sim.ros.motor_node:main',
+            'motor_lifecycle_node = airmotor_sim.ros.motor_lifecycle_node:main',
             'speed_controller = airmotor_sim.ros.speed_controller:main',
             'record = airmotor_sim.ros.recorder_node:main',
         ],

@@ -13,9 +13,14 @@ from __future__ import annotations
 JOINT_STATES = 'joint_states'
 CHAMBER_A_PRESSURE = 'chamber_a/pressure'
 CHAMBER_B_PRESSURE = 'chamber_b/pressure'
+#: Published only with ``thermal_model: energy``.
+CHAMBER_A_TEMPERATURE = 'chamber_a/temperature'
+CHAMBER_B_TEMPERATURE = 'chamber_b/temperature'
 VALVE_A_COMMAND = 'valve_a/command'
 VALVE_B_COMMAND = 'valve_b/command'
 SPEED_SETPOINT = 'speed_setpoint'
+#: speed_controller's input from ros2_control (JointStateTopicSystem's joint_commands_topic).
+JOINT_COMMANDS = 'joint_commands'
 LOAD_TORQUE = 'load_torque'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
@@ -23,12 +28,34 @@ CLOCK = '/clock'
 #: The private reset service of both nodes (std_srvs/srv/Trigger).
 RESET_SERVICE = '~/reset'
 
+#: motor_node's node name (``-r __node:=NAME`` renames it).
+MOTOR_NODE = 'air_motor'
+#: The task of motor_node's diagnostic status, named ``<node FQN>: <task>``.
+MOTOR_DIAGNOSTIC_TASK = 'simulated air motor'
+
+
+def fully_qualified_name(namespace: str, name: str) -> str:
+    """Return the fully qualified name of node ``name`` in ``namespace`` (``/left/air_motor``)."""
+    return '/' + '/'.join(part for part in (*namespace.split('/'), name) if part)
+
+
+def motor_status_name(node_fqn: str) -> str:
+    """Return the name of motor_node's diagnostic status for the node ``node_fqn``.
+
+    The fully qualified name tells motors in different namespaces apart in diagnostic
+    tools (``/left/air_motor: simulated air motor``); ``config/diagnostic_aggregator.yaml``
+    groups the statuses by it.
+    """
+    return f'{node_fqn}: {MOTOR_DIAGNOSTIC_TASK}'
+
 #: Every topic of motor_node and speed_controller with its message type: what the
 #: recorder records by default.
 TOPIC_TYPES: dict[str, str] = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     CHAMBER_A_PRESSURE: 'sensor_msgs/msg/FluidPressure',
     CHAMBER_B_PRESSURE: 'sensor_msgs/msg/FluidPressure',
+    CHAMBER_A_TEMPERATURE: 'sensor_msgs/msg/Temperature',
+    CHAMBER_B_TEMPERATURE: 'sensor_msgs/msg/Temperature',
     VALVE_A_COMMAND: 'std_msgs/msg/Float64',
     VALVE_B_COMMAND: 'std_msgs/msg/Float64',
     SPEED_SETPOINT: 'std_msgs/msg/Float64',

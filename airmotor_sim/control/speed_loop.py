@@ -13,29 +13,55 @@ This is the core of the ``speed_controller`` node and of the offline closed loop
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar, Mapping
 
 from airmotor_sim.config_schema import ConfigTable, ParamSpec, specs_table
 from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
+#: Upper bounds of the PID settings for this motor (u in m, speed in rad/s): the generic
+#: PID's specs with a finite range, as every floating-point ROS parameter has, far above
+#: the tuned values (kp 8e-6, ki 5e-4, kd 1e-7, T_f 0.01 s).
+_GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
+
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
 CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
-    *(PID_SPECS[name] for name in ('kp', 'ki', 'kd', 'derivative_filter_time')),
+    *(replace(PID_SPECS[name], high=high) for name, high in _GAIN_LIMITS.items()),
     ParamSpec('output_limit', float, 'm',
               'largest valve opening |u| the controller commands (+-output_limit)',
               low=0.0, high=0.05, low_open=True),
     ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
               low=1.0, high=2000.0),
-    ParamSpec('setpoint', float, 'rad/s', 'speed setpoint until one arrives on speed_setpoint'),
+    ParamSpec('setpoint', float, 'rad/s',
+              'speed setpoint in force: set it here, or publish it on speed_setpoint (the '
+              'parameter follows)', low=-1e4, high=1e4),
     ParamSpec('feedback_timeout', float, 's',
               'with no joint_states for this long the valves close and the integral is held',
-              low=0.0, low_open=True),
+              low=0.0, high=60.0, low_open=True),
     ParamSpec('joint_name', str, '', 'name of the joint whose velocity is controlled'),
     ParamSpec('lockstep', bool, '',
               "compute one command per new joint_states stamp, at once, instead of on the "
               "timer: the answer to motor_node's lockstep (its publish_rate must equal "
               "control_rate)", read_only=True),
+    # The position loop cascaded on the speed loop (control/position_loop.py):
+    ParamSpec('position_gain', float, '1/s',
+              'position loop: speed setpoint per position error of a joint_commands position',
+              low=0.0, high=1000.0, low_open=True),
+    ParamSpec('max_position_speed', float, 'rad/s',
+              'position loop: largest |speed setpoint| it commands', low=0.0, high=1e4,
+              low_open=True),
+    ParamSpec('position_tolerance', float, 'rad',
+              'position loop: within this of the position setpoint it commands speed 0 '
+              '(stiction then holds the rotor)', low=0.0, high=10.0),
+    # joint_commands from ros2_control's JointStateTopicSystem (control/joint_command.py):
+    ParamSpec('joint_command_timeout', float, 's',
+              'a held joint command counts as lost (the motor is stopped) when no '
+              'joint_commands came for this long while the joint was off the command by '
+              'more than trigger_joint_command_threshold (0 disables)', low=0.0, high=60.0),
+    ParamSpec('trigger_joint_command_threshold', float, '',
+              "the plugin's trigger_joint_command_threshold (URDF): below it the plugin "
+              'sends no command, so the controller expects none (-1: the plugin always sends)',
+              low=-1.0, high=1e4),
 )
 
 _TUNED = PIDGains()
@@ -61,6 +87,11 @@ class ControllerConfig(ConfigTable):
     feedback_timeout: float = 0.2
     joint_name: str = 'rotor_joint'
     lockstep: bool = False
+    position_gain: float = 5.0
+    max_position_speed: float = 20.0
+    position_tolerance: float = 0.01
+    joint_command_timeout: float = 0.2
+    trigger_joint_command_threshold: float = 0.001
 
     def gains(self) -> PIDGains:
         """Return the PID settings, with sample time 1 / control_rate."""

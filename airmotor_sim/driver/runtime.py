@@ -20,6 +20,16 @@ an interval longer than :data:`MAX_CATCH_UP` (the process was suspended, or the
 machine is overloaded) is cut to that bound; the rest is counted as dropped time, by
 which simulated time then lags the clock.
 
+A clock that jumps is not a late tick: when the node clock goes back, or goes forward by
+more than :data:`MAX_CATCH_UP` beyond the wall (monotonic) time elapsed since the last
+tick (an external ``/clock`` that starts at 5000 s, ``use_sim_time`` switched, the
+system clock set), the runtime restarts its timing at the new time: one warning, the
+jump is neither integrated nor counted as late or dropped, and the times it keeps (last
+valve command, warning throttles, the diagnostics window) move with the clock.
+:meth:`MotorRuntime.restart_timing` does the same for a jump the node is told of
+(rclpy's jump callbacks, with the cause). A stall moves both clocks alike and stays
+dropped time.
+
 On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
 runtime is its own clock: each tick advances it, and the state, by exactly one physics
 period, so simulated time never drops and nothing is late in simulated time; how fast
@@ -37,7 +47,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Callable, Mapping
 
 from airmotor_sim.config_schema import ParameterError
@@ -78,8 +88,6 @@ INPUT_WARNING_INTERVAL = 1.0
 MAX_STEPS_PER_SECOND = 2e5
 
 _NS = 1_000_000_000
-#: Inputs without a load torque: the published effort is the drive torque alone.
-_NO_LOAD = ValveCommand()
 
 
 class Input(enum.Enum):
@@ -106,6 +114,13 @@ class LogEvent:
     text: str
 
 
+#: Logged at start-up and when ``command_timeout`` is set to 0.
+_WATCHDOG_OFF = LogEvent(
+    'warn', 'command_timeout = 0: the valve watchdog is off, the valves keep the last '
+            'command however old it is (for manual experiments; a controller should '
+            'publish at a steady rate with the watchdog on)')
+
+
 @dataclass(frozen=True)
 class Sample:
     """The published outputs of one state.
@@ -122,6 +137,8 @@ class Sample:
         Drive torque (P_a - P_b) dV_a/dphi in N m (friction and load not included).
     pressure_a, pressure_b : float
         Absolute chamber pressures in Pa.
+    temperature_a, temperature_b : float
+        Chamber gas temperatures in K (published with ``thermal_model: energy``).
     """
 
     stamp_ns: int
@@ -130,6 +147,8 @@ class Sample:
     effort: float
     pressure_a: float
     pressure_b: float
+    temperature_a: float
+    temperature_b: float
 
 
 @dataclass
@@ -148,9 +167,10 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     can most of the time.
 
     RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
-    (:meth:`AirMotorModel.fast_rates`). The viscous rate and the gas spring last as long
-    as the motor runs: if they need more than :data:`MAX_STEPS_PER_SECOND`, the physics
-    cannot keep up with the clock. The valve-flow rate peaks only while a chamber settles
+    (:meth:`AirMotorModel.fast_rates`). The viscous rate, the gas spring, the valve
+    spools' and the wall heat exchange's rates last as long as the motor runs: if one
+    needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
+    clock. The valve-flow rate peaks only while a chamber settles
     at its port pressure with the valve wide open: beyond the bound there, ticks may be
     late for that while.
 
@@ -169,19 +189,26 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     Raises
     ------
     ParameterError
-        Naming ``inertia`` (which both lasting rates divide by), with the rate, the step
-        it needs and the steps per tick at ``physics_rate``.
+        Naming the parameter that sets the fastest lasting rate (``inertia``,
+        ``valve_bandwidth`` or ``heat_transfer``), with the rate, the step it needs and
+        the steps per tick at ``physics_rate``.
     """
     rates = AirMotorModel(params).fast_rates()
-    lasting = max(rates['viscous'], rates['gas_spring'])
-    if lasting / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
-        which = ('viscous_friction / inertia' if rates['viscous'] >= rates['gas_spring']
-                 else 'the gas-spring frequency')
+    # The lasting rates, with the parameter that sets each.
+    lasting = {'viscous': ('viscous_friction / inertia', 'inertia'),
+               'gas_spring': ('the gas-spring frequency', 'inertia'),
+               'valve_spools': ('the valve spools\' rate', 'valve_bandwidth'),
+               'wall_heat': ('the wall heat exchange\'s rate', 'heat_transfer')}
+    fastest = max(lasting, key=rates.__getitem__)
+    rate = rates[fastest]
+    if rate / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+        what, name = lasting[fastest]
+        verdict = 'too small' if name == 'inertia' else 'too large'
         raise ParameterError(
-            'inertia', params.inertia,
-            f'too small for the node: {which} is {lasting:.3g} 1/s, which needs RK4 steps of '
-            f'{RK4_STABLE_STEP / lasting:.2g} s or shorter, '
-            f'{lasting / RK4_STABLE_STEP * config.physics_period:.0f} per tick at '
+            name, getattr(params, name),
+            f'{verdict} for the node: {what} is {rate:.3g} 1/s, which needs RK4 steps of '
+            f'{RK4_STABLE_STEP / rate:.2g} s or shorter, '
+            f'{rate / RK4_STABLE_STEP * config.physics_period:.0f} per tick at '
             f'physics_rate {config.physics_rate:g} Hz (more than {MAX_STEPS_PER_SECOND:g} '
             f'per second cannot keep real time)')
     flow = rates['valve_flow']
@@ -223,12 +250,15 @@ class MotorRuntime:
         self.recoveries = 0
         self._topics = {i: (topics or {}).get(i, i.value) for i in Input}
         self._inputs = {i: 0.0 for i in Input}
+        # The inputs as a ValveCommand, built when first asked for after a change: every
+        # assignment to _inputs resets it.
         self._command: ValveCommand | None = None
         self._last_valve_ns: int | None = None
         self._watchdog_tripped = False
         self._fault: str | None = None
         self._pending: tuple[MotorParams, NodeConfig] | None = None
         self._last_tick_ns: int | None = None
+        self._last_tick_wall_ns = 0
         self._next_publish_ns: int | None = None
         self._events: list[LogEvent] = []
         self._wall_clock = wall_clock
@@ -243,6 +273,8 @@ class MotorRuntime:
         self._report_mark: ReportMark | None = None
         if warning:
             self._events.append(LogEvent('warn', warning))
+        if config.command_timeout <= 0.0:
+            self._events.append(_WATCHDOG_OFF)
 
     # Inputs -------------------------------------------------------------------------
 
@@ -332,6 +364,23 @@ class MotorRuntime:
                     f'last command (valve_a = {command.valve_a:g} m, valve_b = '
                     f'{command.valve_b:g} m) until the controller answers'))
 
+    def hold(self) -> None:
+        """Close both valves and hold the model's time until the next tick.
+
+        For a managed node leaving and entering the active state: the valves close,
+        the watchdog and lockstep forget the last command, and on the node clock the
+        next tick starts the loop timing afresh instead of integrating the time held
+        (on the simulated clock time did not advance). State and load torque stay.
+        """
+        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
+        self._last_valve_ns = None
+        self._watchdog_tripped = False
+        self._unanswered.clear()
+        self._running_free = False
+        if not self.config.publish_clock:
+            self._last_tick_ns = None
+
     def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
         throttle = self._throttles.setdefault((which, kind), _Throttle())
         if (throttle.last_ns is not None
@@ -372,10 +421,13 @@ class MotorRuntime:
             self.params = params
             self.model = AirMotorModel(params)
             self.state = self._rebase(self.state)
+        watchdog_turned_off = config.command_timeout <= 0.0 < self.config.command_timeout
         self.config = config
         self.integrator = FixedStepIntegrator(self.model, config.max_step)
         if changes:
             self._events.append(LogEvent('info', 'parameters applied: ' + ', '.join(changes)))
+        if watchdog_turned_off:
+            self._events.append(_WATCHDOG_OFF)
 
     def _rebase(self, state: MotorState) -> MotorState:
         """Carry a state over to a new model: continuous state kept, mode re-derived.
@@ -410,20 +462,20 @@ class MotorRuntime:
         """
         if self._pending is not None:
             self._apply_pending()
-        if self._last_tick_ns is None or now_ns < self._last_tick_ns:
-            if self._last_tick_ns is not None:
-                self._events.append(LogEvent('warn', 'node clock jumped back by '
-                                          f'{(self._last_tick_ns - now_ns) / _NS:.6f} s; '
-                                          'restarting the loop timing'))
-                self._next_publish_ns = None
-            self._last_tick_ns = now_ns
+        wall_ns = self._wall_clock()
+        if self._last_tick_ns is None:
+            self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
             if self._report_mark is None:
                 self._report_mark = self._mark(now_ns)
+            return self._publication(now_ns)
+        if (now_ns < self._last_tick_ns or (now_ns - self._last_tick_ns)
+                - (wall_ns - self._last_tick_wall_ns) > MAX_CATCH_UP * _NS):
+            self.restart_timing(now_ns)
             return self._publication(now_ns)
         interval = (now_ns - self._last_tick_ns) / _NS
         if interval == 0.0:
             return None
-        self._last_tick_ns = now_ns
+        self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
         stats = self.stats
         stats.ticks += 1
         stats.longest_interval = max(stats.longest_interval, interval)
@@ -437,6 +489,40 @@ class MotorRuntime:
         self._run_watchdog(now_ns)
         self.advance(duration)
         return self._publication(now_ns)
+
+    def restart_timing(self, now_ns: int, cause: str = '') -> None:
+        """Take a jump of the node clock to ``now_ns``: restart the timing there.
+
+        The time since the last tick is not integrated and not counted as late or
+        dropped; the publish grid restarts; the clock times the runtime keeps move by
+        the jump. One warning says by how much the clock jumped (and why, if given).
+        Called by :meth:`tick` for a jump it sees, and by the node for one rclpy
+        reports (a change of time source is seen even when the times are close).
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time after the jump, ns.
+        cause : str
+            What made the clock jump, for the message (empty: unknown).
+        """
+        if self._last_tick_ns is None:           # no timing yet: the first tick starts it
+            return
+        jump = now_ns - self._last_tick_ns
+        direction = 'forward' if jump >= 0 else 'back'
+        self._events.append(LogEvent(
+            'warn', f'node clock jumped {direction} by {abs(jump) / _NS:.6f} s'
+                    + (f' ({cause})' if cause else '') + '; restarting the loop timing'))
+        self._last_tick_ns, self._last_tick_wall_ns = now_ns, self._wall_clock()
+        self._next_publish_ns = None
+        if self._last_valve_ns is not None:
+            self._last_valve_ns += jump
+        for throttle in self._throttles.values():
+            if throttle.last_ns is not None:
+                throttle.last_ns += jump
+        if self._report_mark is not None:
+            self._report_mark = replace(self._report_mark,
+                                        clock_ns=self._report_mark.clock_ns + jump)
 
     @property
     def clock_ns(self) -> int:
@@ -545,14 +631,19 @@ class MotorRuntime:
         self._events.append(LogEvent('info', 'reset to the initial state, valves closed'))
         return self.state
 
+    @property
+    def fault(self) -> str | None:
+        """The latched fault (a non-finite state), None until one and after :meth:`reset`."""
+        return self._fault
+
     # Outputs -------------------------------------------------------------------------
 
     def sample(self, stamp_ns: int) -> Sample:
         """Return the current state's outputs stamped ``stamp_ns``."""
         state = self.state
-        return Sample(stamp_ns, state.phi, state.omega,
-                      self.model.applied_torque(state.x, state.mode, _NO_LOAD), state.p_a,
-                      state.p_b)
+        out = self.model.outputs(state, self.command)
+        return Sample(stamp_ns, state.phi, state.omega, out.torque, state.p_a, state.p_b,
+                      out.temperature_a, out.temperature_b)
 
     def air_consumed(self) -> tuple[float, float]:
         """Return the air drawn from supply and given to exhaust since start, in kg."""

@@ -15,10 +15,10 @@ carries on from there, so that the order of the method holds across vane passage
 controls each step's local error with an embedded estimate:
 
 - :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
-  RK4 at ``max_step``, cut where its embedded third-order estimate exceeds the
-  tolerance, which includes a step beyond the stability limit of the model's fastest
-  rate (at the node's defaults this does not happen in ordinary running, so its steps
-  are the fixed ones);
+  RK4 at ``max_step``, within the stability limit of the valve flow's rate as before,
+  cut where its embedded third-order estimate exceeds the tolerance, which includes a
+  step beyond the stability limit of another fast rate (at the node's defaults this
+  does not happen in ordinary running, so its steps, and results, are plain RK4's);
 - :class:`ErrorControlledIntegrator`, the offline default: Bogacki-Shampine 3(2), whose
   steps follow its error estimate (up to ``max_step``), with samples interpolated.
 
@@ -35,12 +35,10 @@ from typing import ClassVar, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from airmotor_sim.physics import flow, jit
+from airmotor_sim.physics import jit
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
     BREAKAWAY,
-    C_VALVE_A,
-    C_VALVE_B,
     M_A,
     M_B,
     M_EXHAUSTED,
@@ -51,6 +49,11 @@ from airmotor_sim.physics.model import (
     PASSAGE_DOWN,
     PASSAGE_UP,
     PHI,
+    SPOOL_A,
+    SPOOL_A_RATE,
+    SPOOL_B,
+    SPOOL_B_RATE,
+    STATE_SIZE,
     ZERO_SPEED,
     AirMotorModel,
     Constants,
@@ -67,6 +70,9 @@ from airmotor_sim.physics.model import (
     event_functions,
     guard,
     motion_direction_k,
+    pressure_stiffness_k,
+    spool_positions_k,
+    valve_flows_k,
 )
 
 #: RK4's stability limit on the negative real axis is 2.785 (2.83 on the imaginary axis):
@@ -98,13 +104,14 @@ _S21, _S32 = 1.0 / 2.0, 3.0 / 4.0
 _S41, _S42, _S43 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
 _T1, _T2, _T3, _T4 = -5.0 / 72.0, 1.0 / 12.0, 1.0 / 9.0, -1.0 / 8.0
 
-_ZERO = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+_ZERO = (0.0,) * STATE_SIZE
 
 
 @kernel
 def _axpy(x: Vector, h: float, k: Vector) -> Vector:
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
-            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7])
+            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7],
+            x[8] + h * k[8], x[9] + h * k[9], x[10] + h * k[10], x[11] + h * k[11])
 
 
 @kernel
@@ -130,7 +137,11 @@ def rk4_stages(c: Constants, x: Vector, k1: Vector, sector: int, a_drives: bool,
             x[4] + s * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
             x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
             x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])), k4
+            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+            x[8] + s * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+            x[9] + s * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+            x[10] + s * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
+            x[11] + s * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11])), k4
 
 
 @kernel
@@ -179,7 +190,11 @@ def _interpolate(x0: Vector, x1: Vector, k1: Vector, k_last: Vector, h: float,
             _hermite(x0[4], x1[4], k1[4], k_last[4], h, theta),
             _hermite(x0[5], x1[5], k1[5], k_last[5], h, theta),
             _hermite(x0[6], x1[6], k1[6], k_last[6], h, theta),
-            _hermite(x0[7], x1[7], k1[7], k_last[7], h, theta))
+            _hermite(x0[7], x1[7], k1[7], k_last[7], h, theta),
+            _hermite(x0[8], x1[8], k1[8], k_last[8], h, theta),
+            _hermite(x0[9], x1[9], k1[9], k_last[9], h, theta),
+            _hermite(x0[10], x1[10], k1[10], k_last[10], h, theta),
+            _hermite(x0[11], x1[11], k1[11], k_last[11], h, theta))
 
 
 @kernel
@@ -190,7 +205,7 @@ def _error_ratio(x0: Vector, x1: Vector, error: Vector, rtol: float, atol: Vecto
     would loosen the phase of the vane passages as the run goes on.
     """
     ratio = abs(error[PHI]) / atol[PHI]
-    for i in range(1, 8):
+    for i in range(1, STATE_SIZE):
         ratio = max(ratio, abs(error[i]) / (atol[i] + rtol * max(abs(x0[i]), abs(x1[i]))))
     return ratio
 
@@ -198,7 +213,8 @@ def _error_ratio(x0: Vector, x1: Vector, error: Vector, rtol: float, atol: Vecto
 @kernel
 def _finite(x: Vector) -> bool:
     return (math.isfinite(x[PHI] + x[OMEGA] + x[P_A] + x[P_B] + x[M_A] + x[M_B] + x[M_SUPPLIED]
-                          + x[M_EXHAUSTED])
+                          + x[M_EXHAUSTED] + x[SPOOL_A] + x[SPOOL_A_RATE] + x[SPOOL_B]
+                          + x[SPOOL_B_RATE])
             and x[P_A] > 0.0 and x[P_B] > 0.0)
 
 
@@ -285,7 +301,7 @@ def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, h
 
 #: Columns of the sample rows written by the integrators' ``sample``.
 SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a',
-                  'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted')
+                  'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted', 'x_a', 'x_b')
 
 
 @kernel
@@ -294,9 +310,10 @@ def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: in
     v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
     row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
-    row[8] = flow.mass_flow(c[C_VALVE_A], valve_a, x[P_A])
-    row[9] = flow.mass_flow(c[C_VALVE_B], valve_b, x[P_B])
+    spool_a, spool_b = spool_positions_k(c, x, valve_a, valve_b)
+    row[8], row[9] = valve_flows_k(c, x, v_a, v_b, spool_a, spool_b)
     row[10], row[11], row[12], row[13] = x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED]
+    row[14], row[15] = spool_a, spool_b
 
 
 #: Step-size control: safety factor, and the bounds of the ratio of one step to the next
@@ -315,17 +332,20 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
                 interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
     """Integrate over ``duration`` with error control, split at events, writing samples.
 
-    Each step of ``method`` (RK4 or BS3) is at most ``max_step``; it is accepted when
-    every state's error estimate is within atol_i + rtol |x_i| (:func:`_error_ratio`),
-    else retried shorter, and the next step is sized from the error (never above
-    ``max_step``: RK4 keeps its nominal step wherever the error allows). A step beyond
-    the method's stability limit for the model's fastest rate shows as a large error
-    estimate and is retried shorter like any other, as is a step that gives a
-    non-finite state or a non-positive pressure. Events are located inside an accepted
-    step by regula falsi on steps of the same method (:func:`_root`), the jump is applied
-    there and the integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the
-    state at t + i ``interval``: RK4 steps end at those times (as the node's ticks do),
-    BS3 interpolates inside its steps (:func:`_interpolate`).
+    Each step of ``method`` is accepted when every state's error estimate is within
+    atol_i + rtol |x_i| (:func:`_error_ratio`), else retried shorter; a step that gives
+    a non-finite state or a non-positive pressure is retried shorter too, and so is one
+    beyond the method's stability limit for the model's fastest rate, whose estimate is
+    large. BS3's next step is sized from its error, up to ``max_step``. RK4 is the node's
+    fixed step: ``max_step``, within ``RK4_STABLE_STEP / pressure_stiffness_k`` as it
+    always was, the last step of the interval shorter; only where its estimate exceeds
+    the tolerance is the step cut and grown back from the error, to ``max_step`` again
+    after a step that needed no retry, so that where nothing is cut the steps, and the
+    results, are those of plain RK4. Events are located inside an accepted step by regula
+    falsi on steps of the same method (:func:`_root`), the jump is applied there and the
+    integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the state at
+    t + i ``interval``, interpolated inside BS3's steps (:func:`_interpolate`); RK4
+    samples with :func:`sample_k`, at the ends of intervals as the node's ticks are.
 
     Parameters
     ----------
@@ -352,6 +372,7 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
         h = max_step
     done = 0.0
     instant = 0
+    retried = False
     k1 = x
     direction = 0.0                  # k1 is f(x) in this direction; 0: not evaluated
     while done < duration:
@@ -361,24 +382,30 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
             k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b,
                                load)
         h = min(h, max_step)
-        end = duration
-        if method == RK4 and written < rows.shape[0]:
-            end = min(end, written * interval)
-        clipped = h >= end - done
-        step = end - done if clipped else h
+        if method == RK4:
+            v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
+            stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
+            if stiffness * h > RK4_STABLE_STEP:
+                h = RK4_STABLE_STEP / stiffness
         if h < MIN_STEP:
             return False, x, sector, a_drives, stuck, done, h, written
+        step = min(h, duration - done)
         x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
                                           direction, valve_a, valve_b, load, step)
         ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(x1) else math.inf
         if not ratio <= 1.0:
             h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
                         else MIN_FACTOR)
+            retried = True
             continue
-        grown = step * (min(MAX_FACTOR, SAFETY * ratio ** exponent) if ratio > 0.0
-                        else MAX_FACTOR)
-        # A step cut short by a sample time or the end does not shrink the next one.
-        h = max(grown, h) if step < h else grown
+        if method == RK4 and not retried:
+            h = max_step
+        else:
+            grown = step * (min(MAX_FACTOR, SAFETY * ratio ** exponent) if ratio > 0.0
+                            else MAX_FACTOR)
+            # A step cut short by the end of the interval does not shrink the next one.
+            h = max(grown, h) if step < h else grown
+        retried = False
         first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, step, sector,
                                                       a_drives, stuck, valve_a, valve_b,
                                                       load, direction, tolerance)
@@ -400,12 +427,11 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
         if event:
             x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
             direction = 0.0
-            done += taken
         else:
             x = x1
             k1 = k_last
             instant = 0
-            done = end if clipped else done + step
+        done += taken
         if written < rows.shape[0] and written * interval - done <= 0.0:
             _write_sample(c, rows[written], t + written * interval, x, sector, a_drives,
                           valve_a, valve_b)
@@ -417,6 +443,31 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
     return True, x, sector, a_drives, stuck, duration, h, written
 
 
+@kernel
+def sample_k(c: Constants, t: float, x: Vector, sector: int, a_drives: bool, stuck: bool,
+             valve_a: float, valve_b: float, load: float, interval: float, rows: np.ndarray,
+             max_step: float, rtol: float, atol: Vector,
+             tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
+    """Advance ``len(rows) - 1`` intervals with the node's RK4, a row at each end.
+
+    Each interval is integrated as one tick of the node is (:func:`integrate_k` over the
+    interval, from ``max_step``). Returns (ok, x, sector, a_drives, stuck, rows written);
+    on failure ``ok`` is False and x is the last state reached.
+    """
+    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
+                                                 valve_b, load)
+    _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+    no_rows = np.empty((0, rows.shape[1]))
+    for i in range(1, rows.shape[0]):
+        ok, x, sector, a_drives, stuck, _, _, _ = integrate_k(
+            c, RK4, t, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, 0.0,
+            max_step, rtol, atol, tolerance, no_rows, math.inf)
+        if not ok:
+            return False, x, sector, a_drives, stuck, i
+        _write_sample(c, rows[i], t + i * interval, x, sector, a_drives, valve_a, valve_b)
+    return True, x, sector, a_drives, stuck, rows.shape[0]
+
+
 #: The ``rows`` argument of :func:`integrate_k` that records nothing.
 NO_ROWS = np.empty((0, len(SAMPLE_COLUMNS)))
 
@@ -424,13 +475,17 @@ NO_ROWS = np.empty((0, len(SAMPLE_COLUMNS)))
 def state_scale(model: AirMotorModel) -> Vector:
     """Return the scale of each state, against which absolute tolerances are set.
 
-    1 rad, 100 rad/s, the supply pressure for both pressures and the gas mass of both
-    chambers at supply pressure for the four masses.
+    1 rad, 100 rad/s, the supply pressure for both pressures, the gas mass of both
+    chambers at supply pressure for the four masses, and for the spools their stroke and
+    the stroke times 2 pi ``valve_bandwidth`` (at least 1 Hz).
     """
     p = model.params
     mass = p.supply_pressure * model.geometry.total_volume / (
         p.gas_constant * p.supply_temperature)
-    return (1.0, 100.0, p.supply_pressure, p.supply_pressure, mass, mass, mass, mass)
+    stroke = p.max_spool_displacement
+    speed = 2.0 * math.pi * max(p.valve_bandwidth, 1.0) * stroke
+    return (1.0, 100.0, p.supply_pressure, p.supply_pressure, mass, mass, mass, mass,
+            stroke, speed, stroke, speed)
 
 
 @dataclass(frozen=True)
@@ -457,23 +512,30 @@ class _KernelIntegrator:
             command.valve_b, command.load_torque, 0.0, 0.0, *self._tolerances, NO_ROWS,
             math.inf))
 
-    def _run(self, state: MotorState, command: ValveCommand, duration: float,
-             rows: np.ndarray, interval: float) -> MotorState:
+    def _fill(self, state: MotorState, command: ValveCommand, interval: float,
+              rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:
+        """Integrate ``len(rows) - 1`` intervals into ``rows``; (ok, x, mode..., elapsed)."""
         mode = state.mode
-        ok, x, sector, a_drives, stuck, elapsed, _, _ = self._kernel(
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
             self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
-            mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
-            *self._tolerances, rows, interval)
+            mode.stuck, command.valve_a, command.valve_b, command.load_torque,
+            (rows.shape[0] - 1) * interval, 0.0, *self._tolerances, rows, interval)
+        return ok, x, sector, a_drives, stuck, elapsed
+
+    @staticmethod
+    def _result(start: MotorState, duration: float, ok: bool, x: Vector, sector: int,
+                a_drives: bool, stuck: bool, elapsed: float) -> MotorState:
+        """Wrap a kernel's result as the state at ``start.t + duration``, or raise."""
         if not ok:
             raise NonFiniteStateError(
                 f'non-finite or non-positive state: no step down to {MIN_STEP:g} s gives a '
                 f'finite state with positive pressures within the tolerance at '
-                f't = {state.t + elapsed:.6f} s, from phi={x[PHI]!r}, '
+                f't = {start.t + elapsed:.6f} s, from phi={x[PHI]!r}, '
                 f'omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
-        old = state.mode
+        old = start.mode
         new = old if (sector, a_drives, stuck) == (old.sector, old.a_drives, old.stuck) \
             else Mode(sector, a_drives, stuck)
-        return MotorState(state.t + duration, x, new)
+        return MotorState(start.t + duration, x, new)
 
     def advance(self, state: MotorState, command: ValveCommand,
                 duration: float) -> MotorState:
@@ -500,7 +562,12 @@ class _KernelIntegrator:
             pressures within the tolerance; the caller decides how to recover (the
             input state is never modified).
         """
-        return self._run(state, command, duration, NO_ROWS, math.inf)
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = self._kernel(
+            self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
+            mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
+            *self._tolerances, NO_ROWS, math.inf)
+        return self._result(state, duration, ok, x, sector, a_drives, stuck, elapsed)
 
     def sample(self, state: MotorState, command: ValveCommand, interval: float,
                count: int) -> tuple[np.ndarray, MotorState]:
@@ -530,7 +597,8 @@ class _KernelIntegrator:
             As :meth:`advance`.
         """
         rows = np.empty((count + 1, len(SAMPLE_COLUMNS)))
-        return rows, self._run(state, command, count * interval, rows, interval)
+        return rows, self._result(state, count * interval,
+                                  *self._fill(state, command, interval, rows))
 
 
 @dataclass(frozen=True)
@@ -538,12 +606,14 @@ class FixedStepIntegrator(_KernelIntegrator):
     """Classical RK4 with steps of ``max_step``, split at events: the node's integrator.
 
     The step is ``max_step`` (a tick's interval is split into such steps, the last one
-    shorter), and shorter only where the embedded third-order estimate
+    shorter), within ``RK4_STABLE_STEP / pressure_stiffness_k`` (the valve flow, and the
+    spools' and the wall heat's rates where those options are on) as in earlier
+    releases. It is shorter only where the embedded third-order estimate
     (:func:`embedded_step`) exceeds the tolerance: in a fast transient, or where
-    ``max_step`` is beyond RK4's stability limit for the model's fastest rate (a chamber
-    settling at its port pressure through a wide-open valve, a light rotor); it grows
-    back to ``max_step`` as soon as the error allows. At the node's defaults this does
-    not happen in ordinary running (2 mm openings), so the steps are the fixed ones.
+    ``max_step`` is beyond RK4's stability limit for a rate that cap does not see (a
+    light rotor's viscous friction or gas spring); after a step that needed no retry it
+    is ``max_step`` again. At the node's defaults no step is retried in ordinary running,
+    so the results are those of plain RK4, bit for bit (test_paper_model_unchanged).
 
     Parameters
     ----------
@@ -562,6 +632,16 @@ class FixedStepIntegrator(_KernelIntegrator):
     rtol: float = 1e-6
     atol: float = 1e-6
     event_tolerance: float = 1e-10
+
+    def _fill(self, state: MotorState, command: ValveCommand, interval: float,
+              rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:
+        # Interval by interval, as the node's ticks (sample_k).
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, written = sample_k(
+            self.model.constants, state.t, state.x, mode.sector, mode.a_drives, mode.stuck,
+            command.valve_a, command.valve_b, command.load_torque, interval, rows,
+            *self._tolerances)
+        return ok, x, sector, a_drives, stuck, (written - 1) * interval
 
 
 @dataclass(frozen=True)

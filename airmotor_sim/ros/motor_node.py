@@ -23,7 +23,14 @@ parameter changes and diagnostics stay on the executor; one lock serialises thei
 access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
 :func:`main`). See ``docs/sim_time.md`` for the simulated clock.
 
-Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``.
+Before it goes live (subscriptions, publishers, the loop) the node runs its loop once on
+a throwaway runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads
+every kernel then. rclpy's jump callbacks report jumps of the node clock and changes of
+its time source; the runtime restarts its timing at each
+(:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`).
+
+Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
+``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
 """
 
 from __future__ import annotations
@@ -39,38 +46,50 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
-from rclpy.clock import ClockType
+from rclpy.clock import ClockChange, ClockType, JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample, check_integrable
+from airmotor_sim.driver.runtime import (
+    MAX_CATCH_UP,
+    Input,
+    MotorRuntime,
+    Sample,
+    check_integrable,
+)
+from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
+    CHAMBER_A_TEMPERATURE,
     CHAMBER_B_PRESSURE,
+    CHAMBER_B_TEMPERATURE,
     CLOCK,
     DIAGNOSTICS,
     JOINT_STATES,
+    MOTOR_NODE,
     RESET_SERVICE,
+    motor_status_name,
 )
+from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
-from airmotor_sim.ros.support import declare_from_spec, run_node
+from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
-NODE_NAME = 'air_motor'
-#: rclpy's parameter that makes the node clock follow /clock.
-USE_SIM_TIME = 'use_sim_time'
+NODE_NAME = MOTOR_NODE
 
 #: Every parameter the node declares: the model's, then its own.
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
-#: Default value of every declared parameter (None: optional, declared unset).
+#: Default value of every declared parameter (every parameter has one).
 ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
 
 #: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
@@ -94,6 +113,17 @@ LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
 #: Longest wait in s of the physics loop that is a plain sleep (see MotorNode._sleep).
 PLAIN_SLEEP = 0.01
+#: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
+#: any amount, and every change of time source (use_sim_time switched at run time).
+CLOCK_JUMP = JumpThreshold(min_forward=Duration(nanoseconds=round(MAX_CATCH_UP * 1e9)),
+                           min_backward=Duration(nanoseconds=-1), on_clock_change=True)
+_CLOCK_JUMP_CAUSES = {
+    ClockChange.ROS_TIME_ACTIVATED: 'use_sim_time on: the node clock follows /clock',
+    ClockChange.ROS_TIME_DEACTIVATED: 'use_sim_time off: the node clock is the system clock',
+    ClockChange.ROS_TIME_NO_CHANGE: '/clock jumped',
+}
+#: Whether the node clock follows /clock after a change of time source.
+_ROS_TIME_AFTER = {ClockChange.ROS_TIME_ACTIVATED: True, ClockChange.ROS_TIME_DEACTIVATED: False}
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -117,25 +147,53 @@ class MotorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._init_threading()
+        # Validating the parameters calls the first kernels: watch for compilations from here.
+        with on_first_compile(self._log_compiling):
+            try:
+                self._read_parameters(self._declare_parameters())
+            except ParameterError:
+                self.destroy_node()
+                raise
+            # Before anything goes live: the loop must never stop to compile a kernel.
+            warm_up(self._params, self._config)
+        accept_exponent_doubles(self, ALL_SPECS)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
+        self._set_up()
+        self.get_logger().info(self._startup_summary())
+        self._log_events()                   # what the runtime says at start (watchdog off)
+        self._start_physics()
+
+    # Set-up, start and stop: called once here, and by the transitions of the managed
+    # node (:mod:`airmotor_sim.ros.motor_lifecycle_node`). -----------------------------
+
+    def _init_threading(self) -> None:
         self._lock = threading.Lock()
         # Notified when a valve command arrives (the lockstep answer) and at shutdown.
         self._answered = threading.Condition(self._lock)
         self._answered_once = False
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
-        try:
-            values = {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
-                      for spec in ALL_SPECS.values()}
-            self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
-            self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
-            check_integrable(self._params, self._config)
-        except ParameterError:
-            self.destroy_node()
-            raise
-        self._use_sim_time = self.get_parameter(USE_SIM_TIME).value
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._accept_parameters)
+        self._clock_jumps: JumpHandle | None = None
 
+    def _declare_parameters(self) -> dict[str, Any]:
+        """Declare every parameter; return the values (ParameterError for a bad one)."""
+        return {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
+                for spec in ALL_SPECS.values()}
+
+    def _read_parameters(self, values: dict[str, Any]) -> None:
+        """Validate all values, rules between them too (ParameterError), and keep them."""
+        self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+        self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+        check_integrable(self._params, self._config)
+
+    def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
+        """Create a publisher of the node's outputs (the managed node's are lifecycle ones)."""
+        return self.create_publisher(message_type, topic, qos)
+
+    def _set_up(self) -> None:
+        """Create the runtime (model, integrator, state) and the topics, service and timer."""
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), QOS)
@@ -143,36 +201,60 @@ class MotorNode(Node):
         self._runtime = MotorRuntime(
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
-        self._joint_states = self.create_publisher(JointState, JOINT_STATES, QOS)
-        self._pressure_a = self.create_publisher(FluidPressure, CHAMBER_A_PRESSURE, QOS)
-        self._pressure_b = self.create_publisher(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        self._joint_states = self._create_output(JointState, JOINT_STATES, QOS)
+        self._pressure_a = self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS)
+        self._pressure_b = self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        # thermal_model is read-only: the temperature topics exist for the node's life.
+        self._temperatures = (
+            (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
+             self._create_output(Temperature, CHAMBER_B_TEMPERATURE, QOS))
+            if self._params.thermal_model == 'energy' else None)
         # The published messages, filled in place for each publication: building them
         # anew took about 40 % of the publish path (publish serialises before it returns).
         self._messages = (
             JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
                        effort=[0.0]),
-            FluidPressure(variance=0.0), FluidPressure(variance=0.0))
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
-        self._clock_publisher = (self.create_publisher(Clock, CLOCK, CLOCK_QOS)
-                       if self._config.publish_clock else None)
+            FluidPressure(variance=0.0), FluidPressure(variance=0.0),
+            Temperature(variance=0.0), Temperature(variance=0.0))
+        self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
+        self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
+                                 if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
         # the EventsExecutor's timers do not follow /clock).
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(self._startup_summary())
+        self._ros_time_active = self.get_clock().ros_time_is_active
+        # The lock is held from just before a jump of the node clock until the runtime
+        # has restarted its timing after it, so that no tick integrates across the jump.
+        self._clock_jumps = (None if self._config.publish_clock else
+                             self.get_clock().create_jump_callback(
+                                 CLOCK_JUMP, pre_callback=self._before_clock_jump,
+                                 post_callback=self._after_clock_jump))
+
+    def _unregister_clock_jumps(self) -> None:
+        if self._clock_jumps is not None:
+            self._clock_jumps.unregister()
+            self._clock_jumps = None
+
+    def _start_physics(self) -> None:
+        self._stop.clear()
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
         self._physics.start()
 
-    def destroy_node(self) -> None:
-        """Stop the physics thread, then destroy the node."""
+    def _stop_physics(self) -> None:
         self._stop.set()
         with self._answered:
             self._answered.notify_all()
         if self._physics is not None and self._physics is not threading.current_thread():
             self._physics.join(timeout=5.0)
+
+    def destroy_node(self) -> None:
+        """Stop the physics thread, then destroy the node."""
+        self._unregister_clock_jumps()
+        self._stop_physics()
         super().destroy_node()
 
     @property
@@ -198,9 +280,6 @@ class MotorNode(Node):
         return SetParametersResult(successful=True)
 
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
-        for parameter in parameters:
-            if parameter.name == USE_SIM_TIME:
-                self._use_sim_time = parameter.value
         self._params, self._config = self._candidate(parameters)
         with self._lock:
             self._runtime.request(self._params, self._config)
@@ -232,11 +311,33 @@ class MotorNode(Node):
         Unless ``use_sim_time`` makes it follow ``/clock``, the node clock (ROS time) is
         the system clock, which rcl reads with CLOCK_REALTIME as ``time.time_ns`` does;
         ``Clock.now`` goes through the bindings and builds a Time object, a quarter of
-        the CPU of a tick here.
+        the CPU of a tick here. Whether ROS time is active is read when the node is set
+        up and kept by the clock-jump callback, which rclpy calls when it changes.
         """
-        if self._use_sim_time:
+        if self._ros_time_active:
             return self.get_clock().now().nanoseconds
         return time.time_ns()
+
+    def _log_compiling(self, cache_directory: str | None) -> None:
+        when = (f'first start only (cached in {cache_directory})' if cache_directory else
+                'at every start (no writable cache directory: set NUMBA_CACHE_DIR)')
+        self.get_logger().info(f'compiling the physics kernels, {when}; this takes several '
+                               'seconds')
+
+    def _before_clock_jump(self) -> None:
+        self._lock.acquire()
+
+    def _after_clock_jump(self, jump: TimeJump) -> None:
+        try:
+            if self._runtime is None:            # a managed node between cleanup and configure
+                return
+            if jump.clock_change in _ROS_TIME_AFTER:
+                self._ros_time_active = _ROS_TIME_AFTER[jump.clock_change]
+            self._runtime.restart_timing(self.get_clock().now().nanoseconds,
+                                         _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
+            self._log_events()
+        finally:
+            self._lock.release()
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
@@ -368,7 +469,7 @@ class MotorNode(Node):
                 self._answered_once = True
 
     def _publish(self, sample: Sample) -> None:
-        joint, pressure_a, pressure_b = self._messages
+        joint, pressure_a, pressure_b, temperature_a, temperature_b = self._messages
         sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
         for message in self._messages:
             message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
@@ -378,6 +479,11 @@ class MotorNode(Node):
         self._joint_states.publish(joint)
         self._pressure_a.publish(pressure_a)
         self._pressure_b.publish(pressure_b)
+        if self._temperatures is not None:
+            temperature_a.temperature = sample.temperature_a - 273.15
+            temperature_b.temperature = sample.temperature_b - 273.15
+            self._temperatures[0].publish(temperature_a)
+            self._temperatures[1].publish(temperature_b)
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
@@ -385,7 +491,7 @@ class MotorNode(Node):
             report = self._runtime.diagnostics(now)
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),
-            name=f'{self.get_name()}: simulated air motor',
+            name=motor_status_name(self.get_fully_qualified_name()),
             message=report.message,
             hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
             values=[KeyValue(key=key, value=value) for key, value in report.values])

@@ -4,9 +4,13 @@
   ROS parameter descriptor (description with unit, rule, range);
 - :func:`declare_from_spec` declares a parameter so that a bad value from the command
   line or a params file gives the spec's message, naming parameter, value and rule;
+- :func:`accept_exponent_doubles` lets ``ros2 param load`` and ``ros2 param set`` give a
+  double in exponent notation (``1e-07``), which they send as a string;
 - :func:`run_node` is the body of a node's ``main()``: it checks the params files
   before rcl does (rcl's parse errors say less), spins, and turns SIGINT / SIGTERM into
-  exit code 0 and a bad parameter into one error line and exit code 2;
+  exit code 0 and a bad parameter into one error line and exit code 2, logged under the
+  node's own logger name (:func:`remapped_name`), so that two nodes failing in one launch
+  can be told apart;
 - :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
   nodes' ``main()`` and ``record``).
 
@@ -18,10 +22,11 @@ from __future__ import annotations
 import difflib
 import gc
 import math
+import re
 import signal
 import sys
 from contextlib import contextmanager
-from typing import Any, Callable, Collection, Iterator, Sequence
+from typing import Any, Callable, Collection, Iterator, Mapping, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -36,6 +41,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_file
+from airmotor_sim.interfaces import fully_qualified_name
 
 _ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
               float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
@@ -90,7 +96,7 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
     spec : ParamSpec
         The parameter's spec.
     default : Any
-        Its default value (None: declared with its type and no value).
+        Its default value.
 
     Returns
     -------
@@ -102,10 +108,8 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
     ParameterError
         If the given value breaks the spec's rule.
     """
-    value_or_type = _ROS_TYPES[spec.kind] if default is None else default
     try:
-        return node.declare_parameter(spec.name, value_or_type,
-                                      parameter_descriptor(spec)).value
+        return node.declare_parameter(spec.name, default, parameter_descriptor(spec)).value
     except (InvalidParameterTypeException, InvalidParameterValueException):
         pass
     given = node.declare_parameter(spec.name, None, ParameterDescriptor(dynamic_typing=True)).value
@@ -115,18 +119,85 @@ def declare_from_spec(node: Node, spec: ParamSpec, default: Any) -> Any:
                                   ignore_override=True).value
 
 
-def params_files(argv: Sequence[str]) -> list[str]:
-    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
-    files, in_ros_args = [], False
+#: A number in exponent notation without a decimal point or with it (``1e-07``, ``5.0E+6``).
+_EXPONENT_NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+')
+
+
+def accept_exponent_doubles(node: Node, specs: Mapping[str, ParamSpec]) -> None:
+    """Take a string in exponent notation for a double parameter as that double.
+
+    ``ros2 param load`` and ``ros2 param set`` guess a value's type with PyYAML, which
+    follows YAML 1.1 and reads ``1e-07`` as a string (ros2/rclpy#1672, ros2/ros2cli#834):
+    the dump of ``kd: 1.0e-07`` would not load back, and ``ros2 param set ... kd 1e-07``
+    would be refused for its type. A pre-set callback (run before the type check)
+    turns such a string into the double it spells, for the double parameters of
+    ``specs`` only; any other string is left to be refused as usual.
+
+    Parameters
+    ----------
+    node : Node
+        The node whose parameters are set.
+    specs : Mapping[str, ParamSpec]
+        Its parameters' specs.
+    """
+    def convert(parameters: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if (p.type_ == Parameter.Type.STRING and p.name in specs
+                    and specs[p.name].kind is float and _EXPONENT_NUMBER.fullmatch(p.value))
+                else p for p in parameters]
+    node.add_pre_set_parameters_callback(convert)
+
+
+def _ros_argument_values(argv: Sequence[str], flags: Collection[str]) -> list[str]:
+    """Return the value after each of ``flags`` in the ROS arguments of ``argv``, in order."""
+    values, in_ros_args = [], False
     tokens = iter(argv)
     for token in tokens:
         if token == '--ros-args':
             in_ros_args = True
         elif token == '--':
             in_ros_args = False
-        elif in_ros_args and token == '--params-file':
-            files.append(next(tokens, ''))
-    return files
+        elif in_ros_args and token in flags:
+            values.append(next(tokens, ''))
+    return values
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """Return the files given with ``--params-file`` in the ROS arguments of ``argv``."""
+    return _ros_argument_values(argv, ('--params-file',))
+
+
+def remapped_name(argv: Sequence[str], node_name: str) -> str:
+    """Return the fully qualified name a node will get from the remap rules of ``argv``.
+
+    Reads ``-r``/``--remap`` rules ``__ns:=NS`` and ``__node:=NAME`` (or ``__name``),
+    global or for this node (``NODE:__ns:=NS``), the first matching rule winning as in
+    rcl; the node does not exist yet when a start-up error is logged.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line, with ROS arguments after ``--ros-args``.
+    node_name : str
+        The node's own name (the one node-specific rules address).
+
+    Returns
+    -------
+    str
+        For example ``/left/air_motor`` for ``--ros-args -r __ns:=/left``.
+    """
+    found: dict[str, str] = {}
+    for rule in _ros_argument_values(argv, ('-r', '--remap')):
+        source, separator, replacement = rule.partition(':=')
+        node, _, key = source.rpartition(':')
+        if separator and node in ('', node_name) and key in ('__ns', '__node', '__name'):
+            found.setdefault('__ns' if key == '__ns' else '__node', replacement)
+    return fully_qualified_name(found.get('__ns', '/'), found.get('__node', node_name))
+
+
+def logger_name(node_fqn: str) -> str:
+    """Return the logger name ROS 2 gives the node ``node_fqn`` (``left.air_motor``)."""
+    return node_fqn.lstrip('/').replace('/', '.')
 
 
 def misspelt_parameters(path: str, node_name: str, known: Collection[str]) -> list[str]:
@@ -233,7 +304,7 @@ def run_node(factory: Callable[[], Node], node_name: str, known: Collection[str]
 def _spin_node(factory: Callable[[], Node], node_name: str, known: Collection[str],
                argv: list[str], executor_factory: Callable[[], Executor],
                stop_requests: list[int]) -> int:
-    logger = rclpy.logging.get_logger(node_name)
+    logger = rclpy.logging.get_logger(logger_name(remapped_name(argv, node_name)))
     node = None
     try:
         for path in params_files(argv):
