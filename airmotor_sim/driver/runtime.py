@@ -167,12 +167,12 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     can most of the time.
 
     RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
-    (:meth:`AirMotorModel.fast_rates`). The viscous rate, the gas spring, the valve
-    spools' and the wall heat exchange's rates last as long as the motor runs: if one
+    (:meth:`AirMotorModel.fast_rates`, the worst case of the estimate the node's RK4
+    limits its step with). The viscous rate, the gas spring, the valve spools', the
+    leakage's and the wall heat exchange's rates last as long as the motor runs: if one
     needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
-    clock. The valve-flow rate peaks only while a chamber settles
-    at its port pressure with the valve wide open: beyond the bound there, ticks may be
-    late for that while.
+    clock. The valve-flow rate peaks only while a chamber settles at its port pressure
+    with the valve wide open: beyond the bound there, ticks may be late for that while.
 
     Parameters
     ----------
@@ -190,7 +190,8 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     ------
     ParameterError
         Naming the parameter that sets the fastest lasting rate (``inertia``,
-        ``valve_bandwidth`` or ``heat_transfer``), with the rate, the step it needs and
+        ``valve_bandwidth``, ``internal_leakage``, ``external_leakage`` or
+        ``heat_transfer``), with the rate, the step it needs and
         the steps per tick at ``physics_rate``.
     """
     rates = AirMotorModel(params).fast_rates()
@@ -198,6 +199,9 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     lasting = {'viscous': ('viscous_friction / inertia', 'inertia'),
                'gas_spring': ('the gas-spring frequency', 'inertia'),
                'valve_spools': ('the valve spools\' rate', 'valve_bandwidth'),
+               'leakage': ('the leakage\'s rate', 'internal_leakage'
+                           if 2.0 * params.internal_leakage >= params.external_leakage
+                           else 'external_leakage'),
                'wall_heat': ('the wall heat exchange\'s rate', 'heat_transfer')}
     fastest = max(lasting, key=rates.__getitem__)
     rate = rates[fastest]

@@ -422,23 +422,58 @@ def volume_jump_k(c: Constants, x: Vector, old_sector: int, old_a_drives: bool,
 
 
 @kernel
+def valve_flow_rate_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
+                      valve_b: float) -> float:
+    """Return k R T_s |dw/dP| / V of the valve flow, the larger of the two chambers', 1/s.
+
+    The pressure equation's own rate through its valve: largest on the laminar band,
+    where a chamber settles at its port pressure.
+    """
+    return c[C_THERMO][TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
+                                     flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
+
+
+@kernel
+def leakage_rate_k(c: Constants, v_a: float, v_b: float) -> float:
+    """Return k R T_s (2 g_internal + g_external) / V of the leakage, the larger chamber's,
+    in 1/s: a bound of the rate at which leakage levels the pressures (the internal
+    leakage couples the chambers with k R T_s g_internal (1/V_a + 1/V_b))."""
+    chambers = c[C_CHAMBERS]
+    conductance = 2.0 * chambers[CH_INTERNAL_LEAKAGE] + chambers[CH_EXTERNAL_LEAKAGE]
+    return c[C_THERMO][TH_KRT] * conductance / min(v_a, v_b)
+
+
+@kernel
+def wall_heat_rate_k(c: Constants, x: Vector) -> float:
+    """Return h A (k - 1) / (m R) of the energy model's wall heat exchange, the larger
+    chamber's, in 1/s (the temperature relaxes at that rate); 0 in the paper's model."""
+    th = c[C_THERMO]
+    if th[TH_ENERGY] == 0.0:
+        return 0.0
+    heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / th[TH_GAS_CONSTANT]
+    return max(heat / x[M_A], heat / x[M_B])
+
+
+@kernel
+def spool_rate_k(c: Constants) -> float:
+    """Return the spools' fastest eigenvalue in 1/s: 2 pi f (first order, or second order
+    up to critical damping), about 2 zeta 2 pi f when overdamped; 0 for ideal valves."""
+    spools = c[C_SPOOLS]
+    return spools[SP_OMEGA] * max(1.0, 2.0 * spools[SP_DAMPING])
+
+
+@kernel
 def pressure_stiffness_k(c: Constants, x: Vector, v_a: float, v_b: float, valve_a: float,
                          valve_b: float) -> float:
-    """Return the fastest rate of the chamber gas in 1/s.
+    """Return the fastest rate of the chamber gas and the valves in state x, in 1/s.
 
-    k R T_s |dw/dP| / V of the valve flow, in the energy model the wall heat exchange's
-    h A (k - 1) / (m R) too (the temperature relaxes at that rate), and the spools'.
+    The largest of :func:`valve_flow_rate_k`, :func:`leakage_rate_k`,
+    :func:`wall_heat_rate_k` and :func:`spool_rate_k`: the node's RK4 keeps its step
+    within its stability limit for it. :meth:`AirMotorModel.fast_rates` evaluates the
+    same four at their worst over the states a motor can be in.
     """
-    th = c[C_THERMO]
-    rate = th[TH_KRT] * max(flow.flow_slope(c[C_VALVE_A], valve_a, x[P_A]) / v_a,
-                            flow.flow_slope(c[C_VALVE_B], valve_b, x[P_B]) / v_b)
-    if th[TH_ENERGY] != 0.0:
-        heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / th[TH_GAS_CONSTANT]
-        rate = max(rate, heat / x[M_A], heat / x[M_B])
-    spools = c[C_SPOOLS]
-    # A spool's fastest eigenvalue: 2 pi f (first order, or second order up to critical
-    # damping), about 2 zeta 2 pi f when overdamped.
-    return max(rate, spools[SP_OMEGA] * max(1.0, 2.0 * spools[SP_DAMPING]))
+    return max(valve_flow_rate_k(c, x, v_a, v_b, valve_a, valve_b),
+               leakage_rate_k(c, v_a, v_b), wall_heat_rate_k(c, x), spool_rate_k(c))
 
 
 @kernel
@@ -638,7 +673,10 @@ class AirMotorModel:
 
         An explicit step h is stable while h * rate stays within the method's stability
         interval. The other fast rates grow with |omega|: the adiabatic compression
-        k |dV_a/dt| / V of (3.16)/(3.17), and the vane passages, N |omega|.
+        k |dV_a/dt| / V of (3.16)/(3.17), and the vane passages, N |omega|. The rates of
+        the gas and the valves are :func:`pressure_stiffness_k`'s parts, evaluated at
+        their worst: the smallest chamber volume (dead volume included) of one vane
+        pitch.
 
         Parameters
         ----------
@@ -653,41 +691,35 @@ class AirMotorModel:
             frequency of the rotor oscillating against the two gas columns (the
             coupling of (3.16)/(3.17) with (3.18) through dV_a/dt), with both chambers at
             supply pressure at its worst angle, which it nears whenever the motor runs
-            against a load. ``'valve_spools'``: the spools' fastest eigenvalue (0 for
-            ideal valves). ``'wall_heat'``: h A (k - 1) / (m R) of the energy model's
-            wall heat exchange for the smallest chamber at exhaust pressure (0 in the
-            paper's model). ``'valve_flow'``: k R T_s |dw/dP| / V, the pressure
-            equation's own rate, on the laminar band with the valve fully open and the
-            chamber at its smallest, which lasts only while that chamber settles at the
-            port pressure.
+            against a load. ``'valve_spools'``: :func:`spool_rate_k` (0 for ideal
+            valves). ``'leakage'``: :func:`leakage_rate_k` (0 without leakage).
+            ``'wall_heat'``: :func:`wall_heat_rate_k` for chambers at exhaust pressure
+            (0 in the paper's model). ``'valve_flow'``: :func:`valve_flow_rate_k` on the
+            laminar band next to either port with the valves fully open, which lasts
+            only while a chamber settles at the port pressure.
         """
-        p = self.params
-        th = self.constants[C_THERMO]
-        low = -p.sealing_angle
+        p, c = self.params, self.constants
         pitch = 2.0 * math.pi / p.vanes
-        volumes = np.array([self.chambers.volumes(phi, self.chambers.sector_of(phi, True), True)
-                            for phi in low + pitch * np.arange(samples) / samples])
+        volumes = np.array([chamber_volumes_k(c, phi, chamber_sector_k(c, phi, True), True)
+                            for phi in -p.sealing_angle + pitch * np.arange(samples) / samples])
         v_a, v_b, slope = volumes.T
         smallest = float(volumes[:, :2].min())
         gas_spring = math.sqrt(float(np.max(slope**2 * (1.0 / v_a + 1.0 / v_b)))
                                * p.heat_capacity_ratio * p.supply_pressure / p.inertia)
-        # On the laminar band next to either port, fully open: |dw/dP| at its largest.
-        slopes = [flow.flow_slope(valve.constants, spool, pressure)
-                  for valve in (self.valve_a, self.valve_b)
-                  for spool, pressure in ((p.max_spool_displacement,
-                                           p.supply_pressure * (1.0 - 1e-9)),
-                                          (-p.max_spool_displacement,
-                                           p.exhaust_pressure * (1.0 + 1e-9)))]
-        spools = self.constants[C_SPOOLS]
-        wall_heat = 0.0
-        if th[TH_ENERGY] != 0.0:
-            smallest_mass = p.exhaust_pressure * smallest / self._rt
-            wall_heat = th[TH_HEAT_TRANSFER] * (th[TH_K] - 1.0) / (th[TH_GAS_CONSTANT]
-                                                                  * smallest_mass)
+
+        def state(pressure: float) -> Vector:
+            """Both chambers at ``pressure`` in the smallest volume."""
+            mass = pressure * smallest / self._rt
+            return (0.0, 0.0, pressure, pressure, mass, mass, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+        stroke = p.max_spool_displacement
+        valve_flow = max(valve_flow_rate_k(c, state(pressure), smallest, smallest, spool, spool)
+                         for spool, pressure in ((stroke, p.supply_pressure * (1.0 - 1e-9)),
+                                                 (-stroke, p.exhaust_pressure * (1.0 + 1e-9))))
         return {'viscous': p.viscous_friction / p.inertia, 'gas_spring': gas_spring,
-                'valve_spools': spools[SP_OMEGA] * max(1.0, 2.0 * spools[SP_DAMPING]),
-                'wall_heat': wall_heat,
-                'valve_flow': th[TH_KRT] * max(slopes) / smallest}
+                'valve_spools': spool_rate_k(c), 'leakage': leakage_rate_k(c, smallest, smallest),
+                'wall_heat': wall_heat_rate_k(c, state(p.exhaust_pressure)),
+                'valve_flow': valve_flow}
 
     def outputs(self, state: MotorState, command: ValveCommand) -> MotorOutputs:
         """Return volumes, torque and mass flows of a state under ``command``.
