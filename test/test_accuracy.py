@@ -5,29 +5,66 @@ The targets of issue 15, for every motor in
 and pressures within 1 kPa of LSODA at rtol 1e-10, at the offline default (BS3,
 rtol = atol = 1e-6) and with the node's integrator at its defaults (RK4, max_step
 1e-4 s). bench/accuracy.py runs 200 motors for 0.3 s and reports the worst cases.
+
+The reference runs of the seeded motors (LSODA at rtol 1e-10 in Python, some ten
+seconds for all) are recorded in ``test/data/accuracy_reference.npz``; a test checks
+that the record is that of today's seeded draws and recomputes one of them.
+Regenerate it with ``python -P test/test_accuracy.py`` after a change of the model or of
+the draws.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from airmotor_sim.cli import load_params
+from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.offline.accuracy import compare, random_case, reference_rows
+from airmotor_sim.offline.batch import Case
 from airmotor_sim.offline.simulate import SolverConfig
 from airmotor_sim.physics.integrators import FixedStepIntegrator
-from airmotor_sim.physics.model import AirMotorModel
+from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 
+REFERENCE = Path(__file__).resolve().parent / 'data' / 'accuracy_reference.npz'
+SEED = 20151
 COUNT = 30
 DURATION = 0.15
 INTERVAL = 1e-3
+SAMPLES = round(DURATION / INTERVAL)
+
+
+def random_cases() -> list[Case]:
+    """The seeded motors and commands of the test."""
+    rng = np.random.default_rng(SEED)
+    return [random_case(rng) for _ in range(COUNT)]
+
+
+def reference_runs(cases: list[Case]) -> dict[str, np.ndarray]:
+    """What the record holds: each case's repr and :func:`reference_rows` (rows, sectors)."""
+    runs = [reference_rows(case, INTERVAL, SAMPLES) for case in cases]
+    return {'cases': np.array([repr(case) for case in cases]),
+            'rows': np.stack([rows for rows, _ in runs]),
+            'sectors': np.stack([sectors for _, sectors in runs])}
 
 
 @pytest.fixture(scope='module')
 def cases_and_references() -> list:
-    rng = np.random.default_rng(20151)
-    cases = [random_case(rng) for _ in range(COUNT)]
-    return [(case, reference_rows(case, INTERVAL, round(DURATION / INTERVAL)))
-            for case in cases]
+    cases = random_cases()
+    recorded = np.load(REFERENCE)
+    assert list(recorded['cases']) == [repr(case) for case in cases], \
+        'the seeded draws changed: regenerate test/data/accuracy_reference.npz'
+    return [(case, (rows, sectors)) for case, rows, sectors
+            in zip(cases, recorded['rows'], recorded['sectors'])]
+
+
+def test_the_recorded_reference_is_the_reference_solvers(cases_and_references) -> None:
+    case, (rows, sectors) = cases_and_references[0]
+    live_rows, live_sectors = reference_rows(case, INTERVAL, SAMPLES)
+    np.testing.assert_allclose(live_rows, rows, rtol=1e-12, atol=1e-9)
+    assert np.array_equal(live_sectors, sectors)
 
 
 def test_the_random_set_covers_what_the_targets_are_stated_for(cases_and_references) -> None:
@@ -62,3 +99,23 @@ def test_every_random_motor_meets_the_targets_without_tuning_a_step(
         worst_pressure = max(worst_pressure, errors.pressure)
     # What this set measures (the docstring of SolverConfig points here): well inside.
     assert worst_speed < 5e-4 and worst_pressure < 500.0
+
+
+@pytest.mark.parametrize('command', [ValveCommand(0.005, -0.005, 0.3),
+                                     ValveCommand(-0.003, 0.004, -0.2)])
+def test_every_option_on_meets_the_targets_at_both_defaults(command: ValveCommand) -> None:
+    """config/motor_realistic.yaml: second-order spools (their states under error
+    control too), leakage, dead volumes, ISO 6358 flow, the energy model with wall heat."""
+    case = Case(load_params(str(shipped_config('motor_realistic.yaml')), []), command)
+    reference = reference_rows(case, INTERVAL, SAMPLES)
+    model = AirMotorModel(case.params)
+    for integrator in (SolverConfig().integrator(model), FixedStepIntegrator(model)):
+        errors = compare(case, integrator, DURATION, INTERVAL, reference)
+        assert errors.mean_speed <= 1e-3 and errors.pressure <= 1000.0, errors
+        assert errors.mismatched <= 2, errors
+    assert np.max(np.abs(reference[0][:, 1])) > 10.0                 # it runs
+
+
+if __name__ == '__main__':
+    np.savez_compressed(REFERENCE, **reference_runs(random_cases()))
+    print(f'wrote {REFERENCE}')

@@ -6,6 +6,13 @@ the paper existed (commit 793051d). Every later option defaults to off; these te
 compare today's model with that record exactly, not within a tolerance. States and
 sample columns added since (the valve spools) are not part of the record: the paper's
 eight states and fourteen columns are.
+
+The runs are pinned to the node's integrator, RK4 at max_step 1e-4 s
+(:class:`FixedStepIntegrator`), the integrator of the record: since issue 15 the offline
+default is Bogacki-Shampine 3(2) under error control, whose results differ from RK4's by
+the two methods' errors, not by a change of the model. The node's RK4 now carries an
+error estimate too; where it cuts no step (every run here) its steps and results are
+the record's.
 """
 
 from __future__ import annotations
