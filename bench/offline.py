@@ -65,7 +65,7 @@ def main() -> None:
                 args.repeat)
             runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
             for label, solver in SOLVERS.items():
-                wall, run = best_time(lambda: package_run(params, solver), args.repeat)
+                wall, run = best_time(lambda solver=solver: package_run(params, solver), args.repeat)
                 runs.append((label, wall, run))
             for solver, wall, run in runs:
                 rows.append((vanes, transition, solver, wall / BENCH_DURATION * 1e3,

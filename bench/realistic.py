@@ -63,7 +63,7 @@ def offline_rows(repeat: int) -> list[tuple]:
             lambda: adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, BASELINE_RTOL), repeat)
         runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
         for label, solver in PACKAGE_SOLVERS.items():
-            wall, run = best_time(lambda: package_run(params, solver), repeat)
+            wall, run = best_time(lambda solver=solver: package_run(params, solver), repeat)
             runs.append((label, wall, run))
         rows += [(name, solver, wall / BENCH_DURATION * 1e3, t_base / wall,
                   *run_errors(run, reference)) for solver, wall, run in runs]

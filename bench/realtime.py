@@ -187,7 +187,8 @@ class Probe:
             count = len(self.relayed)
             sent = time.monotonic()
             self.relay_in.publish(Float64(data=float(i)))
-            self.wait(lambda: any(v == i for v, _ in self.relayed[count:]), 5.0)
+            self.wait(lambda i=i, count=count: any(v == i for v, _ in self.relayed[count:]),
+                      5.0)
             trips.append((next(t for v, t in self.relayed[count:] if v == i) - sent) * 1e3)
             time.sleep(0.05)
         return percentiles(trips)

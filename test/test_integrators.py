@@ -101,11 +101,12 @@ def test_breakaway_whose_torque_reverses_inside_a_step_does_not_hang() -> None:
 #: default, RK4 at 1e-3 s, omega was 42.20 rad/s and p_b 111.5 kPa at 0.3 s instead of
 #: 43.45 rad/s and 102.4 kPa (viscous_friction / inertia = 486 1/s; the step limiter saw
 #: only the valve flow).
-ISSUE_15_MOTOR = dict(
-    vanes=12, body_radius=0.030239, eccentricity=0.00403, rotor_radius=0.026209,
-    vane_length=0.041981, sealing_angle=0.332986, inertia=0.000263, stiction_torque=0.866728,
-    coulomb_ratio=0.299546, viscous_friction=0.127846, supply_pressure=708618.0,
-    exhaust_pressure=101300.0, vane_transition='conservative')
+ISSUE_15_MOTOR = {
+    'vanes': 12, 'body_radius': 0.030239, 'eccentricity': 0.00403, 'rotor_radius': 0.026209,
+    'vane_length': 0.041981, 'sealing_angle': 0.332986, 'inertia': 0.000263,
+    'stiction_torque': 0.866728, 'coulomb_ratio': 0.299546, 'viscous_friction': 0.127846,
+    'supply_pressure': 708618.0, 'exhaust_pressure': 101300.0,
+    'vane_transition': 'conservative'}
 ISSUE_15_COMMAND = ValveCommand(0.003696, -0.004414)
 
 
@@ -144,7 +145,7 @@ def test_error_controlled_pair_converges_to_the_reference_as_the_tolerance_tight
                                                              0.3)
     errors = []
     for tolerance in (1e-5, 1e-7, 1e-9):
-        end = ErrorControlledIntegrator(model, tolerance, tolerance).advance(
+        end = ErrorControlledIntegrator(model, rtol=tolerance, atol=tolerance).advance(
             model.initial_state(), command, 0.3)
         assert end.mode == reference.mode
         errors.append(max(abs(end.p_a - reference.p_a), abs(end.p_b - reference.p_b)))

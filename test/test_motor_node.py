@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Iterator
 
 import pytest
+from builtin_interfaces.msg import Time as TimeMsg
 from node_harness import (
     QOS,
     Probe,
@@ -16,7 +17,6 @@ from node_harness import (
     spin_until,
     stamp_seconds,
 )
-from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -225,8 +225,8 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
         'rotor_radius': (0.034, "rotor_radius + eccentricity must be <= body_radius"),
         'publish_rate': (5000.0, "parameter 'publish_rate' = 5000.0: must be <= physics_rate"),
         'supply_pressure': (90000.0, 'must be > exhaust_pressure'),
-        'inertia': (1e-12, "parameter 'inertia' = 1e-12: too small for the node: "
-                           'viscous_friction / inertia is 9e+10 1/s'),
+        'inertia': (1e-12, ("parameter 'inertia' = 1e-12: too small for the node: "
+                            'viscous_friction / inertia is 9e+10 1/s')),
     }
     for name, (value, reason) in rejected.items():
         result = set_parameter(rig, name, value)

@@ -11,7 +11,8 @@ moment; motor_node's latency adds the wait for its next tick and publication slo
 from __future__ import annotations
 
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node

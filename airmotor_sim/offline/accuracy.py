@@ -197,7 +197,7 @@ def compare(case: Case, integrator: Sampler, duration: float, interval: float = 
     Errors
         The errors of the run.
     """
-    count = int(round(duration / interval))
+    count = round(duration / interval)
     ref, ref_sectors = reference or reference_rows(case, interval, count)
     model = AirMotorModel(case.params)
     state = model.initial_state()

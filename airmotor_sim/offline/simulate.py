@@ -68,8 +68,8 @@ class SolverConfig:
     def integrator(self, model: AirMotorModel) -> FixedStepIntegrator | ErrorControlledIntegrator:
         """Return the integrator these settings describe, for ``model``."""
         if self.method == 'rk4':
-            return FixedStepIntegrator(model, self.max_step, self.rtol, self.atol)
-        return ErrorControlledIntegrator(model, self.rtol, self.atol, self.max_step)
+            return FixedStepIntegrator(model, self.max_step, rtol=self.rtol, atol=self.atol)
+        return ErrorControlledIntegrator(model, self.max_step, rtol=self.rtol, atol=self.atol)
 
 
 @dataclass

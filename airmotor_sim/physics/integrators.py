@@ -29,7 +29,7 @@ events at the same instants; at a tight tolerance it is the accuracy reference.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, Sequence
 
 import numpy as np
@@ -492,12 +492,26 @@ def state_scale(model: AirMotorModel) -> Vector:
 class _KernelIntegrator:
     """What both compiled integrators share: :func:`integrate_k` behind advance and sample.
 
-    A subclass sets ``METHOD`` and declares the fields ``max_step``, ``rtol``, ``atol``
-    and ``event_tolerance`` in the order of its constructor.
+    A subclass sets ``METHOD`` and declares the field ``max_step`` with its default.
+
+    Parameters
+    ----------
+    model : AirMotorModel
+        The model to integrate.
+    rtol : float
+        Relative tolerance (keyword only).
+    atol : float
+        Absolute tolerance, as a fraction of each state's scale (:func:`state_scale`;
+        keyword only).
+    event_tolerance : float
+        Events are located to within this time in s (keyword only).
     """
 
     METHOD: ClassVar[int]
     model: AirMotorModel
+    rtol: float = field(default=1e-6, kw_only=True)
+    atol: float = field(default=1e-6, kw_only=True)
+    event_tolerance: float = field(default=1e-10, kw_only=True)
 
     def __post_init__(self) -> None:
         # The kernel's arguments after the inputs, built once, and the kernel compiled
@@ -617,21 +631,14 @@ class FixedStepIntegrator(_KernelIntegrator):
 
     Parameters
     ----------
-    model : AirMotorModel
-        The model to integrate.
     max_step : float
         Nominal (largest) step in s (the node's ``max_step``, default 1e-4).
-    rtol, atol : float
-        Tolerances of the error estimate, as :class:`ErrorControlledIntegrator`'s.
-    event_tolerance : float
-        Events are located to within this time in s.
+    model, rtol, atol, event_tolerance
+        As :class:`_KernelIntegrator`'s; the tolerances are those of the error estimate.
     """
 
     METHOD: ClassVar[int] = RK4
     max_step: float = 1e-4
-    rtol: float = 1e-6
-    atol: float = 1e-6
-    event_tolerance: float = 1e-10
 
     def _fill(self, state: MotorState, command: ValveCommand, interval: float,
               rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:
@@ -658,23 +665,14 @@ class ErrorControlledIntegrator(_KernelIntegrator):
 
     Parameters
     ----------
-    model : AirMotorModel
-        The model to integrate.
-    rtol : float
-        Relative tolerance.
-    atol : float
-        Absolute tolerance, as a fraction of each state's scale.
     max_step : float
         Largest step in s.
-    event_tolerance : float
-        Events are located to within this time in s.
+    model, rtol, atol, event_tolerance
+        As :class:`_KernelIntegrator`'s.
     """
 
     METHOD: ClassVar[int] = BS3
-    rtol: float = 1e-6
-    atol: float = 1e-6
     max_step: float = 1e-3
-    event_tolerance: float = 1e-10
 
 
 @dataclass(frozen=True)
