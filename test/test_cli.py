@@ -5,9 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from airmotor_sim.offline.simulate import CSV_COLUMNS
+from airmotor_sim import cli
+from airmotor_sim.offline.simulate import CSV_COLUMNS, SolverConfig, simulate
+from airmotor_sim.physics.model import ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -39,6 +43,23 @@ def test_params_file_and_sample_interval(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     assert 'N = 16' in proc.stdout
     assert len((tmp_path / 'r.csv').read_text().splitlines()) == 1 + 6
+
+
+def test_method_and_tolerances_select_the_solver_of_the_api(tmp_path: Path) -> None:
+    """``--method rk4 --max-step S`` is motor_node's integrator; ``--rtol``/``--atol``
+    its error estimate's tolerances (the defaults of the offline BS3 are the API's).
+    In this process, through cli.main: the subprocess path is the tests' above."""
+    assert cli.main(['simulate', '--duration', '0.05', '--valve-a', '0.005', '--valve-b',
+                     '-0.005', '--method', 'rk4', '--max-step', '2e-4', '--rtol', '1e-5',
+                     '--atol', '1e-5', '--output', str(tmp_path / 'r.csv')]) == 0
+    written = np.loadtxt(tmp_path / 'r.csv', delimiter=',', skiprows=1)
+    expected = simulate(MotorParams().validated(), ValveCommand(0.005, -0.005), 0.05,
+                        SolverConfig(method='rk4', rtol=1e-5, atol=1e-5, max_step=2e-4))
+    for i, name in enumerate(CSV_COLUMNS):
+        np.testing.assert_allclose(written[:, i], expected[name], rtol=1e-12, atol=1e-12,
+                                   err_msg=name)
+    default = simulate(MotorParams().validated(), ValveCommand(0.005, -0.005), 0.05)
+    assert np.max(np.abs(default['p_a'] - written[:, 3])) > 1e-6     # not the default solver
 
 
 @pytest.mark.parametrize('args, message', [

@@ -15,10 +15,12 @@ carries on from there, so that the order of the method holds across vane passage
 controls each step's local error with an embedded estimate:
 
 - :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
-  RK4 at ``max_step``, within the stability limit of the valve flow's rate as before,
-  cut where its embedded third-order estimate exceeds the tolerance, which includes a
-  step beyond the stability limit of another fast rate (at the node's defaults this
-  does not happen in ordinary running, so its steps, and results, are plain RK4's);
+  RK4 at ``max_step``, within the stability limit of
+  :func:`~airmotor_sim.physics.model.pressure_stiffness_k` (valve flow, leakage, wall
+  heat, spools) as before, cut where its embedded third-order estimate exceeds the
+  tolerance, which includes a step beyond the stability limit of another fast rate
+  (at the node's defaults this does not happen in ordinary running, so its steps, and
+  results, are plain RK4's);
 - :class:`ErrorControlledIntegrator`, the offline default: Bogacki-Shampine 3(2), whose
   steps follow its error estimate (up to ``max_step``), with samples interpolated.
 
@@ -621,8 +623,8 @@ class FixedStepIntegrator(_KernelIntegrator):
 
     The step is ``max_step`` (a tick's interval is split into such steps, the last one
     shorter), within ``RK4_STABLE_STEP / pressure_stiffness_k`` (the valve flow, and the
-    spools' and the wall heat's rates where those options are on) as in earlier
-    releases. It is shorter only where the embedded third-order estimate
+    leakage's, the wall heat's and the spools' rates where those options are on) as in
+    earlier releases. It is shorter only where the embedded third-order estimate
     (:func:`embedded_step`) exceeds the tolerance: in a fast transient, or where
     ``max_step`` is beyond RK4's stability limit for a rate that cap does not see (a
     light rotor's viscous friction or gas spring); after a step that needed no retry it
