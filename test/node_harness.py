@@ -77,6 +77,12 @@ class Probe:
         if self._hold is not None:
             self.publish(*self._hold)
 
+    def load_torque(self, value: float, timeout: float = 10.0) -> None:
+        """Publish a load torque once the motor subscribes it (it holds until the next)."""
+        spin_until(self.executor, lambda: self._load.get_subscription_count() > 0, timeout,
+                   'the motor to subscribe load_torque')
+        self._load.publish(Float64(data=value))
+
     def wait_for_subscribers(self, timeout: float = 10.0) -> None:
         """Wait until the motor subscribes the valve topics (discovery done)."""
         spin_until(self.executor, lambda: self._valve_a.get_subscription_count() > 0

@@ -124,8 +124,10 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
 
 def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         ros_context, executor) -> None:
-    # A rotor inertia of 1e-12 kg m^2 makes the state blow up at the first opening.
-    process = _start('-p', 'inertia:=1e-12')
+    # A load torque of 1e300 N m (finite, so it is taken) makes the state non-finite at
+    # once. No motor the node accepts blows up by itself: one too stiff to integrate in
+    # real time (inertia 1e-12 kg m^2) is refused at configure (issue 15).
+    process = _start()
     try:
         probe = Probe(ros_context, executor)
         lifecycle = Lifecycle(probe)
@@ -133,6 +135,7 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
         probe.wait_for_subscribers()
         probe.hold(OPEN, -OPEN)
+        probe.load_torque(1e300)
         spin_until(executor, lambda: lifecycle.state() == 'unconfigured', 20.0,
                    'error processing to end in unconfigured')
         probe.hold(None)
