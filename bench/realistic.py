@@ -3,7 +3,8 @@ paper's motor, offline and in motor_node.
 
 Offline, 1 s from rest with valve A at +2 mm and valve B at -2 mm, sampled every 1 ms,
 for config/motor.yaml and config/motor_realistic.yaml: the package's simulator at the
-offline default step and at the node's, against the baseline of the same run,
+offline default (BS3 under error control) and with the node's integrator, against the
+baseline of the same run,
 scipy.integrate.solve_ivp (LSODA, rtol 1e-6, events at the vane passages) over the
 same right-hand side; errors against the same solver at rtol 1e-10. Target: at least
 10x the baseline with every element on.
@@ -36,11 +37,12 @@ from airmotor_sim.offline.benchmarking import (
     BENCH_COMMAND,
     BENCH_DURATION,
     BENCH_TIMES,
+    PACKAGE_SOLVERS,
     REFERENCE_RTOL,
     adaptive_run,
     best_time,
-    fixed_run,
     machine,
+    package_run,
     print_table,
     process_cpu_seconds,
     run_errors,
@@ -55,14 +57,14 @@ def offline_rows(repeat: int) -> list[tuple]:
     rows = []
     for name in PROFILES:
         params = load_params(str(shipped_config(name)), [])
-        fixed_run(params, 1e-3)                              # compile outside the timing
+        package_run(params, SolverConfig())                  # compile outside the timing
         reference = adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, REFERENCE_RTOL)
         t_base, baseline = best_time(
             lambda: adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, BASELINE_RTOL), repeat)
         runs = [(f'solve_ivp LSODA {BASELINE_RTOL:g}', t_base, baseline)]
-        for max_step in (SolverConfig().max_step, 1e-4):
-            wall, run = best_time(lambda: fixed_run(params, max_step), repeat)
-            runs.append((f'RK4 {max_step:g}', wall, run))
+        for label, solver in PACKAGE_SOLVERS.items():
+            wall, run = best_time(lambda solver=solver: package_run(params, solver), repeat)
+            runs.append((label, wall, run))
         rows += [(name, solver, wall / BENCH_DURATION * 1e3, t_base / wall,
                   *run_errors(run, reference)) for solver, wall, run in runs]
     return rows

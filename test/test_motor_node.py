@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Iterator
 
 import pytest
+from builtin_interfaces.msg import Time as TimeMsg
 from node_harness import (
     QOS,
     Probe,
@@ -19,6 +20,7 @@ from node_harness import (
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -223,6 +225,8 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
         'rotor_radius': (0.034, "rotor_radius + eccentricity must be <= body_radius"),
         'publish_rate': (5000.0, "parameter 'publish_rate' = 5000.0: must be <= physics_rate"),
         'supply_pressure': (90000.0, 'must be > exhaust_pressure'),
+        'inertia': (1e-12, ("parameter 'inertia' = 1e-12: too small for the node: "
+                            'viscous_friction / inertia is 9e+10 1/s')),
     }
     for name, (value, reason) in rejected.items():
         result = set_parameter(rig, name, value)
@@ -236,9 +240,35 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
     assert probe.mean_speed(0.3) == pytest.approx(expected, rel=0.02)
 
 
-def test_invalid_parameter_at_construction_raises_parameter_error(ros_context) -> None:
-    with pytest.raises(ParameterError, match="parameter 'vanes' = 2: must be an integer >= 3"):
-        MotorNode(context=ros_context, cli_args=['--ros-args', '-p', 'vanes:=2'])
+@pytest.mark.parametrize('rig', [('use_sim_time:=true',)], indirect=True)
+def test_with_use_sim_time_the_node_clock_follows_clock(rig: Rig) -> None:
+    """The node clock is read as the system clock only while use_sim_time is false."""
+    start = 5000.0
+    clock = rig.probe.node.create_publisher(Clock, '/clock', 10)
+    published = []
+
+    def advance() -> None:
+        published.append(start + 0.01 * len(published))
+        seconds = published[-1]
+        clock.publish(Clock(clock=TimeMsg(sec=int(seconds),
+                                          nanosec=round(seconds % 1.0 * 1e9))))
+    rig.probe.node.create_timer(0.01, advance)
+    spin_until(rig.executor, lambda: rig.probe.joint_states
+               and stamp_seconds(rig.probe.joint_states[-1]) > start + 0.5, 10.0,
+               'joint_states stamped on /clock')
+    last = stamp_seconds(rig.probe.joint_states[-1])
+    assert start + 0.5 < last <= published[-1]
+    assert abs(rig.probe.now() - last) > 1e6                  # far from the system clock
+
+
+@pytest.mark.parametrize('override, message', [
+    ('vanes:=2', "parameter 'vanes' = 2: must be an integer >= 3"),
+    ('inertia:=1e-12', "parameter 'inertia' = 1e-12: too small for the node"),
+])
+def test_invalid_parameter_at_construction_raises_parameter_error(ros_context, override: str,
+                                                                  message: str) -> None:
+    with pytest.raises(ParameterError, match=message):
+        MotorNode(context=ros_context, cli_args=['--ros-args', '-p', override])
 
 
 def test_initial_pressures_default_to_zero_for_exhaust_and_take_integers(ros_context) -> None:

@@ -50,6 +50,7 @@ import time
 from dataclasses import dataclass, fields, replace
 from typing import Callable, Mapping
 
+from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.diagnostics import (
     Diagnostics,
     LoopStats,
@@ -59,7 +60,11 @@ from airmotor_sim.driver.diagnostics import (
 )
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
 from airmotor_sim.interfaces import LOAD_TORQUE, VALVE_A_COMMAND, VALVE_B_COMMAND
-from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
+from airmotor_sim.physics.integrators import (
+    RK4_STABLE_STEP,
+    FixedStepIntegrator,
+    NonFiniteStateError,
+)
 from airmotor_sim.physics.model import (
     M_EXHAUSTED,
     M_SUPPLIED,
@@ -77,6 +82,10 @@ LATE_FACTOR = 1.5
 MAX_CATCH_UP = 0.25
 #: Warnings about bad input on one topic are issued at most once per this many s.
 INPUT_WARNING_INTERVAL = 1.0
+#: The most RK4 steps per simulated second the node takes on: at about a microsecond a
+#: step (docs/performance.md) the physics then costs a fifth of a core. A motor whose
+#: fastest rate needs more cannot keep real time.
+MAX_STEPS_PER_SECOND = 2e5
 
 _NS = 1_000_000_000
 
@@ -153,6 +162,68 @@ def _spec_text(name: str, value: object) -> str:
     return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
 
 
+def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
+    """Refuse a motor the node cannot integrate stably in real time; warn of one it only
+    can most of the time.
+
+    RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
+    (:meth:`AirMotorModel.fast_rates`, the worst case of the estimate the node's RK4
+    limits its step with). The viscous rate, the gas spring, the valve spools', the
+    leakage's and the wall heat exchange's rates last as long as the motor runs: if one
+    needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
+    clock. The valve-flow rate peaks only while a chamber settles at its port pressure
+    with the valve wide open: beyond the bound there, ticks may be late for that while.
+
+    Parameters
+    ----------
+    params : MotorParams
+        The motor (validated).
+    config : NodeConfig
+        The loop settings (``physics_rate``, for the steps per tick; validated).
+
+    Returns
+    -------
+    str or None
+        A warning for the valve-flow case, else None.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter that sets the fastest lasting rate (``inertia``,
+        ``valve_bandwidth``, ``internal_leakage``, ``external_leakage`` or
+        ``heat_transfer``), with the rate, the step it needs and
+        the steps per tick at ``physics_rate``.
+    """
+    rates = AirMotorModel(params).fast_rates()
+    # The lasting rates, with the parameter that sets each.
+    lasting = {'viscous': ('viscous_friction / inertia', 'inertia'),
+               'gas_spring': ('the gas-spring frequency', 'inertia'),
+               'valve_spools': ('the valve spools\' rate', 'valve_bandwidth'),
+               'leakage': ('the leakage\'s rate', 'internal_leakage'
+                           if 2.0 * params.internal_leakage >= params.external_leakage
+                           else 'external_leakage'),
+               'wall_heat': ('the wall heat exchange\'s rate', 'heat_transfer')}
+    fastest = max(lasting, key=rates.__getitem__)
+    rate = rates[fastest]
+    if rate / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+        what, name = lasting[fastest]
+        verdict = 'too small' if name == 'inertia' else 'too large'
+        raise ParameterError(
+            name, getattr(params, name),
+            f'{verdict} for the node: {what} is {rate:.3g} 1/s, which needs RK4 steps of '
+            f'{RK4_STABLE_STEP / rate:.2g} s or shorter, '
+            f'{rate / RK4_STABLE_STEP * config.physics_period:.0f} per tick at '
+            f'physics_rate {config.physics_rate:g} Hz (more than {MAX_STEPS_PER_SECOND:g} '
+            f'per second cannot keep real time)')
+    flow = rates['valve_flow']
+    if flow / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+        return (f'while a chamber of this motor settles at its port pressure with the valve '
+                f'wide open, RK4 needs steps of {RK4_STABLE_STEP / flow:.2g} s (valve flow '
+                f'rate {flow:.3g} 1/s), {flow / RK4_STABLE_STEP * config.physics_period:.0f} '
+                f'per tick at physics_rate {config.physics_rate:g} Hz: ticks may be late then')
+    return None
+
+
 class MotorRuntime:
     """The motor driver core: model, state, inputs, watchdog and loop accounting.
 
@@ -175,6 +246,7 @@ class MotorRuntime:
                  wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
         self.params = params
         self.config = config
+        warning = check_integrable(params, config)
         self.model = AirMotorModel(params)
         self.integrator = FixedStepIntegrator(self.model, config.max_step)
         self.state = self.model.initial_state()
@@ -182,6 +254,9 @@ class MotorRuntime:
         self.recoveries = 0
         self._topics = {i: (topics or {}).get(i, i.value) for i in Input}
         self._inputs = {i: 0.0 for i in Input}
+        # The inputs as a ValveCommand, built when first asked for after a change: every
+        # assignment to _inputs resets it.
+        self._command: ValveCommand | None = None
         self._last_valve_ns: int | None = None
         self._watchdog_tripped = False
         self._fault: str | None = None
@@ -200,6 +275,8 @@ class MotorRuntime:
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
         self._report_mark: ReportMark | None = None
+        if warning:
+            self._events.append(LogEvent('warn', warning))
         if config.command_timeout <= 0.0:
             self._events.append(_WATCHDOG_OFF)
 
@@ -208,8 +285,11 @@ class MotorRuntime:
     @property
     def command(self) -> ValveCommand:
         """The inputs the model integrates with now (watchdog and clamping applied)."""
-        return ValveCommand(self._inputs[Input.VALVE_A], self._inputs[Input.VALVE_B],
-                            self._inputs[Input.LOAD_TORQUE])
+        if self._command is None:                 # built once per change, not per tick
+            self._command = ValveCommand(self._inputs[Input.VALVE_A],
+                                         self._inputs[Input.VALVE_B],
+                                         self._inputs[Input.LOAD_TORQUE])
+        return self._command
 
     def receive(self, which: Input, value: float, now_ns: int) -> None:
         """Take a new input value; it acts from the next tick on.
@@ -249,6 +329,7 @@ class MotorRuntime:
                 self._watchdog_tripped = False
                 self._events.append(LogEvent('info', f'valve commands resumed ({topic})'))
         self._inputs[which] = value
+        self._command = None
 
     def _answer(self, which: Input) -> None:
         self._unanswered.discard(which)
@@ -296,6 +377,7 @@ class MotorRuntime:
         (on the simulated clock time did not advance). State and load torque stay.
         """
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
         self._last_valve_ns = None
         self._watchdog_tripped = False
         self._unanswered.clear()
@@ -335,6 +417,10 @@ class MotorRuntime:
                    if getattr(params, f.name) != getattr(self.params, f.name)]
         changes += [_spec_text(f.name, getattr(config, f.name)) for f in fields(NodeConfig)
                     if getattr(config, f.name) != getattr(self.config, f.name)]
+        if (params, config.physics_rate) != (self.params, self.config.physics_rate):
+            warning = check_integrable(params, config)
+            if warning:
+                self._events.append(LogEvent('warn', warning))
         if params != self.params:
             self.params = params
             self.model = AirMotorModel(params)
@@ -482,6 +568,7 @@ class MotorRuntime:
             return
         self._watchdog_tripped = True
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
         self._events.append(LogEvent(
             'warn', f'no valve command for {timeout:g} s (command_timeout): both valves '
                     'closed until the next command'))
@@ -529,6 +616,7 @@ class MotorRuntime:
             self._air_before_reset[1] += x[M_EXHAUSTED]
         self.state = self.model.initial_state(self.state.t)
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._command = None
         self._last_valve_ns = None
         self._watchdog_tripped = False
 

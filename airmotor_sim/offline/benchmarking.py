@@ -35,6 +35,12 @@ def machine() -> str:
             f'{"compiled" if jit.COMPILED else "NOT compiled (plain Python)"}')
 
 
+def load_average() -> str:
+    """Return the machine's load averages over 1, 5 and 15 minutes, as a phrase."""
+    one, five, fifteen = os.getloadavg()
+    return f'load average {one:.2f}, {five:.2f}, {fifteen:.2f}'
+
+
 def best_time(function: Callable[[], T], repeat: int) -> tuple[float, T]:
     """Return the best wall time of ``repeat`` calls and the last result."""
     best, result = float('inf'), None
@@ -60,9 +66,17 @@ BENCH_DURATION = 1.0
 BENCH_TIMES = np.arange(1, 1001) * 1e-3
 
 
-def fixed_run(params: MotorParams, max_step: float) -> np.ndarray:
+#: The package's solvers the offline benchmarks time, by label: the offline default and
+#: the node's integrator at its defaults.
+PACKAGE_SOLVERS = {
+    'BS3 1e-6 (offline default)': SolverConfig(),
+    'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
+}
+
+
+def package_run(params: MotorParams, solver: SolverConfig) -> np.ndarray:
     """Run the package's simulator over the benchmark run; rows (t, omega, p_a)."""
-    result = simulate(params, BENCH_COMMAND, BENCH_DURATION, SolverConfig(max_step=max_step))
+    result = simulate(params, BENCH_COMMAND, BENCH_DURATION, solver)
     return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
 
 

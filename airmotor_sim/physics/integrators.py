@@ -1,7 +1,7 @@
-"""Integrators for the hybrid motor model: fixed-step RK4 and an adaptive reference.
+"""Integrators for the hybrid motor model: the node's RK4, an error-controlled pair, a reference.
 
-Both integrate the same :meth:`AirMotorModel.derivatives` between events and apply the
-same transitions at them:
+All three integrate the same :meth:`AirMotorModel.derivatives` between events and apply
+the same transitions at them:
 
 - a vane passage: phi leaves the current sector; the sector index steps and
   :meth:`AirMotorModel.volume_jump` is applied at the crossing;
@@ -9,12 +9,20 @@ same transitions at them:
   whether the rotor sticks;
 - breakaway of a stuck rotor: |drive + load torque| exceeds M_c.
 
-:class:`FixedStepIntegrator` is what the real-time node calls every tick. It splits a
-step at the first event inside it (located by regula falsi on RK4 sub-steps) and
-carries on from there, so it stays fourth-order accurate across vane passages instead of
-first-order. Its step is also limited by the local stiffness of the valve flow
-(:func:`airmotor_sim.physics.model.pressure_stiffness_k`) so that explicit RK4 stays stable when
-a chamber sits near the port pressure with a wide opening.
+The two compiled ones share one kernel, :func:`integrate_k`. It splits a step at the
+first event inside it (located by regula falsi on sub-steps of the same method) and
+carries on from there, so that the order of the method holds across vane passages, and
+controls each step's local error with an embedded estimate:
+
+- :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
+  RK4 at ``max_step``, within the stability limit of
+  :func:`~airmotor_sim.physics.model.pressure_stiffness_k` (valve flow, leakage, wall
+  heat, spools) as before, cut where its embedded third-order estimate exceeds the
+  tolerance, which includes a step beyond the stability limit of another fast rate
+  (at the node's defaults this does not happen in ordinary running, so its steps, and
+  results, are plain RK4's);
+- :class:`ErrorControlledIntegrator`, the offline default: Bogacki-Shampine 3(2), whose
+  steps follow its error estimate (up to ``max_step``), with samples interpolated.
 
 :class:`AdaptiveIntegrator` wraps :func:`scipy.integrate.solve_ivp` with terminal
 events at the same instants; at a tight tolerance it is the accuracy reference.
@@ -23,11 +31,12 @@ events at the same instants; at a tight tolerance it is the accuracy reference.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar, Sequence
 
 import numpy as np
 
+from airmotor_sim.physics import jit
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
     BREAKAWAY,
@@ -45,6 +54,7 @@ from airmotor_sim.physics.model import (
     SPOOL_A_RATE,
     SPOOL_B,
     SPOOL_B_RATE,
+    STATE_SIZE,
     ZERO_SPEED,
     AirMotorModel,
     Constants,
@@ -66,7 +76,9 @@ from airmotor_sim.physics.model import (
     valve_flows_k,
 )
 
-#: RK4's stability limit on the negative real axis is 2.785; keep a margin.
+#: RK4's stability limit on the negative real axis is 2.785 (2.83 on the imaginary axis):
+#: h * rate <= RK4_STABLE_STEP, with a margin. The node's check of a motor's fast rates
+#: (airmotor_sim.driver.runtime.check_integrable) counts the steps with it.
 RK4_STABLE_STEP = 2.0
 
 #: Halvings of a step searched for the negative side of a guard that starts at zero.
@@ -79,6 +91,23 @@ class NonFiniteStateError(FloatingPointError):
     """The integration produced a non-finite or non-positive-pressure state."""
 
 
+#: Stepping methods of the kernels: RK4 with an embedded third-order error estimate
+#: (the node's fixed step) and Bogacki-Shampine 3(2) (the offline default).
+RK4, BS3 = range(2)
+#: Order of each method's error estimate (the local error of its lower-order solution
+#: is O(h^ERROR_ORDER)), which sets the exponent of the step-size controller.
+ERROR_ORDER = (4.0, 3.0)
+
+# Bogacki-Shampine 3(2) (Bogacki & Shampine 1989; scipy's RK23): the third-order solution
+# is kept, the second-order one estimates the error, and the last stage is f at the new
+# point (first same as last).
+_S21, _S32 = 1.0 / 2.0, 3.0 / 4.0
+_S41, _S42, _S43 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
+_T1, _T2, _T3, _T4 = -5.0 / 72.0, 1.0 / 12.0, 1.0 / 9.0, -1.0 / 8.0
+
+_ZERO = (0.0,) * STATE_SIZE
+
+
 @kernel
 def _axpy(x: Vector, h: float, k: Vector) -> Vector:
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
@@ -87,14 +116,14 @@ def _axpy(x: Vector, h: float, k: Vector) -> Vector:
 
 
 @kernel
-def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-             direction: float, valve_a: float, valve_b: float, load: float,
-             h: float) -> Vector:
-    """Return the classical fourth-order Runge-Kutta step of size h from x.
+def rk4_stages(c: Constants, x: Vector, k1: Vector, sector: int, a_drives: bool, stuck: bool,
+               direction: float, valve_a: float, valve_b: float, load: float,
+               h: float) -> tuple[Vector, Vector]:
+    """Return the classical fourth-order Runge-Kutta step of size h from x, and its k4.
 
-    The direction of motion (for the sign of Coulomb friction) is held over the step.
+    ``k1`` is f(x). The direction of motion (for the sign of Coulomb friction) is held
+    over the step.
     """
-    k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load)
     k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, direction, valve_a,
                        valve_b, load)
     k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, direction, valve_a,
@@ -113,7 +142,73 @@ def rk4_step(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
             x[8] + s * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
             x[9] + s * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
             x[10] + s * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
-            x[11] + s * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11]))
+            x[11] + s * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11])), k4
+
+
+@kernel
+def embedded_step(c: Constants, method: int, x: Vector, k1: Vector, sector: int,
+                  a_drives: bool, stuck: bool, direction: float, valve_a: float,
+                  valve_b: float, load: float, h: float) -> tuple[Vector, Vector, Vector]:
+    """Return (x_new, error estimate, f(x_new)) of a step of size h from x.
+
+    ``k1`` is f(x); the direction of motion is held over the step. RK4's estimate is
+    the difference to the third-order solution with the weights (1/6, 1/3, 1/3, 0, 1/6)
+    on k1..k4 and f(x_new): h (k4 - f(x_new)) / 6.
+    """
+    if method == RK4:
+        x_new, k4 = rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b,
+                               load, h)
+        k5 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b,
+                           load)
+        return x_new, _axpy(_axpy(_ZERO, h / 6.0, k4), -h / 6.0, k5), k5
+    k2 = derivatives_k(c, _axpy(x, h * _S21, k1), sector, a_drives, stuck, direction,
+                       valve_a, valve_b, load)
+    k3 = derivatives_k(c, _axpy(x, h * _S32, k2), sector, a_drives, stuck, direction,
+                       valve_a, valve_b, load)
+    x_new = _axpy(_axpy(_axpy(x, h * _S41, k1), h * _S42, k2), h * _S43, k3)
+    k4 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b, load)
+    error = _axpy(_axpy(_axpy(_axpy(_ZERO, h * _T1, k1), h * _T2, k2), h * _T3, k3),
+                  h * _T4, k4)
+    return x_new, error, k4
+
+
+@kernel
+def _hermite(y0: float, y1: float, f0: float, f1: float, h: float, theta: float) -> float:
+    delta = y1 - y0
+    return y0 + theta * (delta + (1.0 - theta) * (h * f0 - delta
+                                                  + theta * (2.0 * delta - h * (f0 + f1))))
+
+
+@kernel
+def _interpolate(x0: Vector, x1: Vector, k1: Vector, k_last: Vector, h: float,
+                 theta: float) -> Vector:
+    """Return the state at t0 + theta h inside a step x0 -> x1: the cubic Hermite
+    interpolant of the two ends and their derivatives, third order as BS3 itself."""
+    return (_hermite(x0[0], x1[0], k1[0], k_last[0], h, theta),
+            _hermite(x0[1], x1[1], k1[1], k_last[1], h, theta),
+            _hermite(x0[2], x1[2], k1[2], k_last[2], h, theta),
+            _hermite(x0[3], x1[3], k1[3], k_last[3], h, theta),
+            _hermite(x0[4], x1[4], k1[4], k_last[4], h, theta),
+            _hermite(x0[5], x1[5], k1[5], k_last[5], h, theta),
+            _hermite(x0[6], x1[6], k1[6], k_last[6], h, theta),
+            _hermite(x0[7], x1[7], k1[7], k_last[7], h, theta),
+            _hermite(x0[8], x1[8], k1[8], k_last[8], h, theta),
+            _hermite(x0[9], x1[9], k1[9], k_last[9], h, theta),
+            _hermite(x0[10], x1[10], k1[10], k_last[10], h, theta),
+            _hermite(x0[11], x1[11], k1[11], k_last[11], h, theta))
+
+
+@kernel
+def _error_ratio(x0: Vector, x1: Vector, error: Vector, rtol: float, atol: Vector) -> float:
+    """Return max_i |error_i| / (atol_i + rtol max(|x0_i|, |x1_i|)); phi has atol only.
+
+    The rotor angle is unwrapped and grows without bound, so a relative tolerance on it
+    would loosen the phase of the vane passages as the run goes on.
+    """
+    ratio = abs(error[PHI]) / atol[PHI]
+    for i in range(1, STATE_SIZE):
+        ratio = max(ratio, abs(error[i]) / (atol[i] + rtol * max(abs(x0[i]), abs(x1[i]))))
+    return ratio
 
 
 @kernel
@@ -125,10 +220,26 @@ def _finite(x: Vector) -> bool:
 
 
 @kernel
-def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int,
-          a_drives: bool, stuck: bool, valve_a: float, valve_b: float, load: float,
-          direction: float, tolerance: float) -> tuple[float, Vector]:
-    """Illinois regula falsi on tau -> guard(RK4 step of size tau from x0), in (0, h]."""
+def _solution(c: Constants, method: int, x: Vector, k1: Vector, sector: int, a_drives: bool,
+              stuck: bool, direction: float, valve_a: float, valve_b: float, load: float,
+              h: float) -> Vector:
+    """Return the state after a step of ``method`` of size h from x (k1 = f(x))."""
+    if method == RK4:
+        return rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b, load,
+                          h)[0]
+    return embedded_step(c, method, x, k1, sector, a_drives, stuck, direction, valve_a,
+                         valve_b, load, h)[0]
+
+
+@kernel
+def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vector, h: float,
+          sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
+          load: float, direction: float, tolerance: float) -> tuple[float, Vector]:
+    """Illinois regula falsi on tau -> guard(step of size tau from x0), in (0, h].
+
+    The steps are those of ``method`` (k1 = f(x0)), so the state at the event is as
+    accurate as the step that crossed it.
+    """
     lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
     hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
     if g_lo > 0.0:
@@ -140,8 +251,8 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
         tau = h
         for _ in range(MAX_HALVINGS):
             tau *= 0.5
-            g_tau = guard(c, kind, rk4_step(c, x0, sector, a_drives, stuck, direction,
-                                            valve_a, valve_b, load, tau),
+            g_tau = guard(c, kind, _solution(c, method, x0, k1, sector, a_drives, stuck,
+                                             direction, valve_a, valve_b, load, tau),
                           sector, a_drives, direction, load)
             if g_tau < 0.0:
                 lo, g_lo = tau, g_tau
@@ -153,8 +264,8 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < tau < hi:
             tau = 0.5 * (lo + hi)
-        x_tau = rk4_step(c, x0, sector, a_drives, stuck, direction, valve_a, valve_b, load,
-                         tau)
+        x_tau = _solution(c, method, x0, k1, sector, a_drives, stuck, direction, valve_a,
+                          valve_b, load, tau)
         g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
         if g_tau > 0.0:
             hi, g_hi, x_hi = tau, g_tau, x_tau
@@ -172,58 +283,24 @@ def _root(c: Constants, kind: int, x0: Vector, x1: Vector, h: float, sector: int
 
 
 @kernel
-def advance_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
-              valve_a: float, valve_b: float, load: float, duration: float, max_step: float,
-              tolerance: float) -> tuple[bool, Vector, int, bool, bool, float]:
-    """Integrate over ``duration`` with RK4, split at events; see FixedStepIntegrator.
-
-    Returns
-    -------
-    tuple
-        (ok, x, sector, a_drives, stuck, elapsed): ``ok`` is False if a step gave a
-        non-finite state or a non-positive pressure, then x is that state and elapsed
-        the time at which it happened.
-    """
-    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
-                                                 valve_b, load)
-    done = 0.0
-    instant = 0
-    while done < duration:
-        v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
-        stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
-        h = min(max_step, duration - done)
-        if stiffness * h > RK4_STABLE_STEP:
-            h = RK4_STABLE_STEP / stiffness
-        direction = motion_direction_k(c, x, sector, a_drives, load)
-        x1 = rk4_step(c, x, sector, a_drives, stuck, direction, valve_a, valve_b, load, h)
-        if not _finite(x1):
-            return False, x1, sector, a_drives, stuck, done
-        first_kind, first_tau, first_x = -1, h, x1
-        for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
-            if (kind == BREAKAWAY) != stuck:
-                continue
-            if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
-                tau, x_tau = _root(c, kind, x, x1, h, sector, a_drives, stuck, valve_a,
-                                   valve_b, load, direction, tolerance)
-                if first_kind < 0 or tau < first_tau:
-                    first_kind, first_tau, first_x = kind, tau, x_tau
-        if first_kind >= 0 and first_tau == 0.0:
-            instant += 1
-        else:
-            instant = 0
-        if first_kind < 0 or instant > MAX_INSTANT_EVENTS:
-            # No event, or events that keep firing without time advancing (a state on
-            # the edge of stick/slip): take the step, so that the loop always progresses.
-            x = x1
-            done += h
-            instant = 0
-        else:
-            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
-            done += first_tau
-    return True, x, sector, a_drives, stuck, duration
+def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, h: float,
+                 sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
+                 load: float, direction: float,
+                 tolerance: float) -> tuple[int, float, Vector]:
+    """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1."""
+    first_kind, first_tau, first_x = -1, h, x1
+    for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
+        if (kind == BREAKAWAY) != stuck:
+            continue
+        if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
+            tau, x_tau = _root(c, kind, method, x, k1, x1, h, sector, a_drives, stuck,
+                               valve_a, valve_b, load, direction, tolerance)
+            if first_kind < 0 or tau < first_tau:
+                first_kind, first_tau, first_x = kind, tau, x_tau
+    return first_kind, first_tau, first_x
 
 
-#: Columns of the sample rows written by :meth:`FixedStepIntegrator.sample`.
+#: Columns of the sample rows written by the integrators' ``sample``.
 SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'mdot_a',
                   'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted', 'x_a', 'x_b')
 
@@ -240,45 +317,240 @@ def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: in
     row[14], row[15] = spool_a, spool_b
 
 
+#: Step-size control: safety factor, and the bounds of the ratio of one step to the next
+#: (Hairer, Norsett & Wanner I, II.4).
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 5.0
+#: A step shorter than this (s) fails the integration: no step gives a finite state
+#: within the tolerance.
+MIN_STEP = 1e-12
+
+
+@kernel
+def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_drives: bool,
+                stuck: bool, valve_a: float, valve_b: float, load: float, duration: float,
+                h: float, max_step: float, rtol: float, atol: Vector, tolerance: float,
+                rows: np.ndarray,
+                interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
+    """Integrate over ``duration`` with error control, split at events, writing samples.
+
+    Each step of ``method`` is accepted when every state's error estimate is within
+    atol_i + rtol |x_i| (:func:`_error_ratio`), else retried shorter; a step that gives
+    a non-finite state or a non-positive pressure is retried shorter too, and so is one
+    beyond the method's stability limit for the model's fastest rate, whose estimate is
+    large. BS3's next step is sized from its error, up to ``max_step``. RK4 is the node's
+    fixed step: ``max_step``, within ``RK4_STABLE_STEP / pressure_stiffness_k`` as it
+    always was, the last step of the interval shorter; only where its estimate exceeds
+    the tolerance is the step cut and grown back from the error, to ``max_step`` again
+    after a step that needed no retry, so that where nothing is cut the steps, and the
+    results, are those of plain RK4. Events are located inside an accepted step by regula
+    falsi on steps of the same method (:func:`_root`), the jump is applied there and the
+    integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the state at
+    t + i ``interval``, interpolated inside BS3's steps (:func:`_interpolate`); RK4
+    samples with :func:`sample_k`, at the ends of intervals as the node's ticks are.
+
+    Parameters
+    ----------
+    h : float
+        Proposed first step in s (<= 0: ``max_step``).
+    rows : numpy.ndarray
+        Shape (n, len(SAMPLE_COLUMNS)); n = 0 records nothing.
+
+    Returns
+    -------
+    tuple
+        (ok, x, sector, a_drives, stuck, elapsed, h, rows written): ``h`` is the step
+        proposed for what follows; ``ok`` is False if the step had to fall below
+        MIN_STEP (then x is the last state reached, at ``elapsed``).
+    """
+    exponent = -1.0 / ERROR_ORDER[method]
+    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
+                                                 valve_b, load)
+    written = 0
+    if rows.shape[0] > 0:
+        _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+        written = 1
+    if h <= 0.0:
+        h = max_step
+    done = 0.0
+    instant = 0
+    retried = False
+    k1 = x
+    direction = 0.0                  # k1 is f(x) in this direction; 0: not evaluated
+    while done < duration:
+        moving = motion_direction_k(c, x, sector, a_drives, load)
+        if moving != direction:
+            direction = moving
+            k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b,
+                               load)
+        h = min(h, max_step)
+        if method == RK4:
+            v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
+            stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
+            if stiffness * h > RK4_STABLE_STEP:
+                h = RK4_STABLE_STEP / stiffness
+        if h < MIN_STEP:
+            return False, x, sector, a_drives, stuck, done, h, written
+        step = min(h, duration - done)
+        x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
+                                          direction, valve_a, valve_b, load, step)
+        ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(x1) else math.inf
+        if not ratio <= 1.0:
+            h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
+                        else MIN_FACTOR)
+            retried = True
+            continue
+        if method == RK4 and not retried:
+            h = max_step
+        else:
+            grown = step * (min(MAX_FACTOR, SAFETY * ratio ** exponent) if ratio > 0.0
+                            else MAX_FACTOR)
+            # A step cut short by the end of the interval does not shrink the next one.
+            h = max(grown, h) if step < h else grown
+        retried = False
+        first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, step, sector,
+                                                      a_drives, stuck, valve_a, valve_b,
+                                                      load, direction, tolerance)
+        if first_kind >= 0 and first_tau == 0.0:
+            instant += 1
+        else:
+            instant = 0
+        # No event, or events that keep firing without time advancing (a state on the
+        # edge of stick/slip): the step is taken whole, so that the loop always progresses.
+        event = first_kind >= 0 and instant <= MAX_INSTANT_EVENTS
+        taken = first_tau if event else step
+        # Samples inside the step, before its event if it has one.
+        while written < rows.shape[0] and written * interval - done < taken:
+            theta = (written * interval - done) / step
+            _write_sample(c, rows[written], t + written * interval,
+                          _interpolate(x, x1, k1, k_last, step, theta), sector,
+                          a_drives, valve_a, valve_b)
+            written += 1
+        if event:
+            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
+            direction = 0.0
+        else:
+            x = x1
+            k1 = k_last
+            instant = 0
+        done += taken
+        if written < rows.shape[0] and written * interval - done <= 0.0:
+            _write_sample(c, rows[written], t + written * interval, x, sector, a_drives,
+                          valve_a, valve_b)
+            written += 1
+    while written < rows.shape[0]:           # the last sample time, rounded past the end
+        _write_sample(c, rows[written], t + written * interval, x, sector, a_drives, valve_a,
+                      valve_b)
+        written += 1
+    return True, x, sector, a_drives, stuck, duration, h, written
+
+
 @kernel
 def sample_k(c: Constants, t: float, x: Vector, sector: int, a_drives: bool, stuck: bool,
              valve_a: float, valve_b: float, load: float, interval: float, rows: np.ndarray,
-             max_step: float, tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
-    """Advance ``len(rows) - 1`` intervals, writing a SAMPLE_COLUMNS row at each end.
+             max_step: float, rtol: float, atol: Vector,
+             tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
+    """Advance ``len(rows) - 1`` intervals with the node's RK4, a row at each end.
 
-    Returns (ok, x, sector, a_drives, stuck, rows written); on a non-finite state ``ok``
-    is False and x is the offending state.
+    Each interval is integrated as one tick of the node is (:func:`integrate_k` over the
+    interval, from ``max_step``). Returns (ok, x, sector, a_drives, stuck, rows written);
+    on failure ``ok`` is False and x is the last state reached.
     """
     x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
                                                  valve_b, load)
     _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+    no_rows = np.empty((0, rows.shape[1]))
     for i in range(1, rows.shape[0]):
-        ok, x, sector, a_drives, stuck, _ = advance_k(
-            c, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, max_step,
-            tolerance)
+        ok, x, sector, a_drives, stuck, _, _, _ = integrate_k(
+            c, RK4, t, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, 0.0,
+            max_step, rtol, atol, tolerance, no_rows, math.inf)
         if not ok:
             return False, x, sector, a_drives, stuck, i
         _write_sample(c, rows[i], t + i * interval, x, sector, a_drives, valve_a, valve_b)
     return True, x, sector, a_drives, stuck, rows.shape[0]
 
 
+#: The ``rows`` argument of :func:`integrate_k` that records nothing.
+NO_ROWS = np.empty((0, len(SAMPLE_COLUMNS)))
+
+
+def state_scale(model: AirMotorModel) -> Vector:
+    """Return the scale of each state, against which absolute tolerances are set.
+
+    1 rad, 100 rad/s, the supply pressure for both pressures, the gas mass of both
+    chambers at supply pressure for the four masses, and for the spools their stroke and
+    the stroke times 2 pi ``valve_bandwidth`` (at least 1 Hz).
+    """
+    p = model.params
+    mass = p.supply_pressure * model.geometry.total_volume / (
+        p.gas_constant * p.supply_temperature)
+    stroke = p.max_spool_displacement
+    speed = 2.0 * math.pi * max(p.valve_bandwidth, 1.0) * stroke
+    return (1.0, 100.0, p.supply_pressure, p.supply_pressure, mass, mass, mass, mass,
+            stroke, speed, stroke, speed)
+
+
 @dataclass(frozen=True)
-class FixedStepIntegrator:
-    """Classical RK4 with steps of at most ``max_step``, split at events.
+class _KernelIntegrator:
+    """What both compiled integrators share: :func:`integrate_k` behind advance and sample.
+
+    A subclass sets ``METHOD`` and declares the field ``max_step`` with its default.
 
     Parameters
     ----------
     model : AirMotorModel
         The model to integrate.
-    max_step : float
-        Largest step in s (the node's ``max_step``, default 1e-4).
+    rtol : float
+        Relative tolerance (keyword only).
+    atol : float
+        Absolute tolerance, as a fraction of each state's scale (:func:`state_scale`;
+        keyword only).
     event_tolerance : float
-        Events are located to within this time in s.
+        Events are located to within this time in s (keyword only).
     """
 
+    METHOD: ClassVar[int]
     model: AirMotorModel
-    max_step: float = 1e-4
-    event_tolerance: float = 1e-10
+    rtol: float = field(default=1e-6, kw_only=True)
+    atol: float = field(default=1e-6, kw_only=True)
+    event_tolerance: float = field(default=1e-10, kw_only=True)
+
+    def __post_init__(self) -> None:
+        # The kernel's arguments after the inputs, built once, and the kernel compiled
+        # for their types: the node calls advance at every tick.
+        object.__setattr__(self, '_tolerances', (
+            self.max_step, self.rtol, tuple(self.atol * v for v in state_scale(self.model)),
+            self.event_tolerance))
+        state, command = self.model.initial_state(), ValveCommand()
+        object.__setattr__(self, '_kernel', jit.specialised(
+            integrate_k, self.model.constants, self.METHOD, state.t, state.x,
+            state.mode.sector, state.mode.a_drives, state.mode.stuck, command.valve_a,
+            command.valve_b, command.load_torque, 0.0, 0.0, *self._tolerances, NO_ROWS,
+            math.inf))
+
+    def _fill(self, state: MotorState, command: ValveCommand, interval: float,
+              rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:
+        """Integrate ``len(rows) - 1`` intervals into ``rows``; (ok, x, mode..., elapsed)."""
+        mode = state.mode
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = integrate_k(
+            self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
+            mode.stuck, command.valve_a, command.valve_b, command.load_torque,
+            (rows.shape[0] - 1) * interval, 0.0, *self._tolerances, rows, interval)
+        return ok, x, sector, a_drives, stuck, elapsed
+
+    @staticmethod
+    def _result(start: MotorState, duration: float, ok: bool, x: Vector, sector: int,
+                a_drives: bool, stuck: bool, elapsed: float) -> MotorState:
+        """Wrap a kernel's result as the state at ``start.t + duration``, or raise."""
+        if not ok:
+            raise NonFiniteStateError(
+                f'non-finite or non-positive state: no step down to {MIN_STEP:g} s gives a '
+                f'finite state with positive pressures within the tolerance at '
+                f't = {start.t + elapsed:.6f} s, from phi={x[PHI]!r}, '
+                f'omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
+        old = start.mode
+        new = old if (sector, a_drives, stuck) == (old.sector, old.a_drives, old.stuck) \
+            else Mode(sector, a_drives, stuck)
+        return MotorState(start.t + duration, x, new)
 
     def advance(self, state: MotorState, command: ValveCommand,
                 duration: float) -> MotorState:
@@ -301,16 +573,16 @@ class FixedStepIntegrator:
         Raises
         ------
         NonFiniteStateError
-            If a step produced a non-finite value or a non-positive pressure; the
-            caller decides how to recover (the input state is never modified).
+            If no step, down to :data:`MIN_STEP`, gives a finite state with positive
+            pressures within the tolerance; the caller decides how to recover (the
+            input state is never modified).
         """
         mode = state.mode
-        ok, x, sector, a_drives, stuck, elapsed = advance_k(
-            self.model.constants, state.x, mode.sector, mode.a_drives, mode.stuck,
-            command.valve_a, command.valve_b, command.load_torque, duration, self.max_step,
-            self.event_tolerance)
-        return _result(ok, state, state.t + duration, state.t + elapsed, x,
-                       (sector, a_drives, stuck))
+        ok, x, sector, a_drives, stuck, elapsed, _, _ = self._kernel(
+            self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
+            mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
+            *self._tolerances, NO_ROWS, math.inf)
+        return self._result(state, duration, ok, x, sector, a_drives, stuck, elapsed)
 
     def sample(self, state: MotorState, command: ValveCommand, interval: float,
                count: int) -> tuple[np.ndarray, MotorState]:
@@ -340,26 +612,68 @@ class FixedStepIntegrator:
             As :meth:`advance`.
         """
         rows = np.empty((count + 1, len(SAMPLE_COLUMNS)))
+        return rows, self._result(state, count * interval,
+                                  *self._fill(state, command, interval, rows))
+
+
+@dataclass(frozen=True)
+class FixedStepIntegrator(_KernelIntegrator):
+    """Classical RK4 with steps of ``max_step``, split at events: the node's integrator.
+
+    The step is ``max_step`` (a tick's interval is split into such steps, the last one
+    shorter), within ``RK4_STABLE_STEP / pressure_stiffness_k`` (the valve flow, and the
+    leakage's, the wall heat's and the spools' rates where those options are on) as in
+    earlier releases. It is shorter only where the embedded third-order estimate
+    (:func:`embedded_step`) exceeds the tolerance: in a fast transient, or where
+    ``max_step`` is beyond RK4's stability limit for a rate that cap does not see (a
+    light rotor's viscous friction or gas spring); after a step that needed no retry it
+    is ``max_step`` again. At the node's defaults no step is retried in ordinary running,
+    so the results are those of plain RK4, bit for bit (test_paper_model_unchanged).
+
+    Parameters
+    ----------
+    max_step : float
+        Nominal (largest) step in s (the node's ``max_step``, default 1e-4).
+    model, rtol, atol, event_tolerance
+        As :class:`_KernelIntegrator`'s; the tolerances are those of the error estimate.
+    """
+
+    METHOD: ClassVar[int] = RK4
+    max_step: float = 1e-4
+
+    def _fill(self, state: MotorState, command: ValveCommand, interval: float,
+              rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:
+        # Interval by interval, as the node's ticks (sample_k).
         mode = state.mode
         ok, x, sector, a_drives, stuck, written = sample_k(
             self.model.constants, state.t, state.x, mode.sector, mode.a_drives, mode.stuck,
             command.valve_a, command.valve_b, command.load_torque, interval, rows,
-            self.max_step, self.event_tolerance)
-        t_end = state.t + count * interval
-        return rows, _result(ok, state, t_end, state.t + written * interval, x,
-                             (sector, a_drives, stuck))
+            *self._tolerances)
+        return ok, x, sector, a_drives, stuck, (written - 1) * interval
 
 
-def _result(ok: bool, start: MotorState, t: float, t_failed: float, x: Vector,
-            mode: tuple[int, bool, bool]) -> MotorState:
-    """Wrap a kernel's result as a MotorState, or raise NonFiniteStateError."""
-    if not ok:
-        raise NonFiniteStateError(
-            f'non-finite or non-positive state at t = {t_failed:.6f} s: '
-            f'phi={x[PHI]!r}, omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
-    old = start.mode
-    new = old if mode == (old.sector, old.a_drives, old.stuck) else Mode(*mode)
-    return MotorState(t, x, new)
+@dataclass(frozen=True)
+class ErrorControlledIntegrator(_KernelIntegrator):
+    """Bogacki-Shampine 3(2) with step-size control, split at events: the offline default.
+
+    Each step is accepted when every state's local error estimate is within
+    ``atol * scale_i + rtol * |x_i|`` (the scales of :func:`state_scale`; the rotor angle
+    has the absolute part only), else retried shorter; steps are at most ``max_step``.
+    Events are located and applied as in :class:`FixedStepIntegrator`, on steps of the
+    same pair; samples are interpolated inside the steps (cubic Hermite). Compiled with
+    numba where present, like the node's kernels. Why this pair: docs/model.md,
+    "Integration".
+
+    Parameters
+    ----------
+    max_step : float
+        Largest step in s.
+    model, rtol, atol, event_tolerance
+        As :class:`_KernelIntegrator`'s.
+    """
+
+    METHOD: ClassVar[int] = BS3
+    max_step: float = 1e-3
 
 
 @dataclass(frozen=True)
@@ -381,14 +695,7 @@ class AdaptiveIntegrator:
     rtol: float = 1e-8
 
     def _atol(self) -> np.ndarray:
-        p = self.model.params
-        mass = p.supply_pressure * self.model.geometry.total_volume / (
-            p.gas_constant * p.supply_temperature)
-        stroke = p.max_spool_displacement
-        speed = 2.0 * np.pi * max(p.valve_bandwidth, 1.0) * stroke
-        scale = np.array([1.0, 100.0, p.supply_pressure, p.supply_pressure,
-                          mass, mass, mass, mass, stroke, speed, stroke, speed])
-        return self.rtol * scale
+        return self.rtol * np.array(state_scale(self.model))
 
     def advance(self, state: MotorState, command: ValveCommand,
                 duration: float) -> MotorState:

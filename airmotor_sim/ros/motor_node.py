@@ -61,7 +61,13 @@ from std_srvs.srv import Trigger
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
+from airmotor_sim.driver.runtime import (
+    MAX_CATCH_UP,
+    Input,
+    MotorRuntime,
+    Sample,
+    check_integrable,
+)
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
@@ -105,6 +111,8 @@ LOCKSTEP_RESEND_PERIOD = 0.1
 #: process started at the same time takes about a second here), and its poll period.
 LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
+#: Longest wait in s of the physics loop that is a plain sleep (see MotorNode._sleep).
+PLAIN_SLEEP = 0.01
 #: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
 #: any amount, and every change of time source (use_sim_time switched at run time).
 CLOCK_JUMP = JumpThreshold(min_forward=Duration(nanoseconds=round(MAX_CATCH_UP * 1e9)),
@@ -114,6 +122,8 @@ _CLOCK_JUMP_CAUSES = {
     ClockChange.ROS_TIME_DEACTIVATED: 'use_sim_time off: the node clock is the system clock',
     ClockChange.ROS_TIME_NO_CHANGE: '/clock jumped',
 }
+#: Whether the node clock follows /clock after a change of time source.
+_ROS_TIME_AFTER = {ClockChange.ROS_TIME_ACTIVATED: True, ClockChange.ROS_TIME_DEACTIVATED: False}
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -176,6 +186,7 @@ class MotorNode(Node):
         """Validate all values, rules between them too (ParameterError), and keep them."""
         self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
         self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+        check_integrable(self._params, self._config)
 
     def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
         """Create a publisher of the node's outputs (the managed node's are lifecycle ones)."""
@@ -198,6 +209,13 @@ class MotorNode(Node):
             (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
              self._create_output(Temperature, CHAMBER_B_TEMPERATURE, QOS))
             if self._params.thermal_model == 'energy' else None)
+        # The published messages, filled in place for each publication: building them
+        # anew took about 40 % of the publish path (publish serialises before it returns).
+        self._messages = (
+            JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
+                       effort=[0.0]),
+            FluidPressure(variance=0.0), FluidPressure(variance=0.0),
+            Temperature(variance=0.0), Temperature(variance=0.0))
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
@@ -207,6 +225,7 @@ class MotorNode(Node):
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        self._ros_time_active = self.get_clock().ros_time_is_active
         # The lock is held from just before a jump of the node clock until the runtime
         # has restarted its timing after it, so that no tick integrates across the jump.
         self._clock_jumps = (None if self._config.publish_clock else
@@ -248,8 +267,10 @@ class MotorNode(Node):
     def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
         values = {**self._params.as_dict(), **self._config.as_dict()}
         values.update({p.name: p.value for p in parameters if p.name in ALL_SPECS})
-        return (MotorParams.from_mapping(values, allowed_extra=NODE_SPECS),
-                NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS))
+        params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
+        config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
+        check_integrable(params, config)
+        return params, config
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         try:
@@ -282,7 +303,20 @@ class MotorNode(Node):
     def _now_ns(self) -> int:
         if self._clock_publisher is not None:
             return self._runtime.clock_ns
-        return self.get_clock().now().nanoseconds
+        return self._node_clock_ns()
+
+    def _node_clock_ns(self) -> int:
+        """Return the node clock's time in ns.
+
+        Unless ``use_sim_time`` makes it follow ``/clock``, the node clock (ROS time) is
+        the system clock, which rcl reads with CLOCK_REALTIME as ``time.time_ns`` does;
+        ``Clock.now`` goes through the bindings and builds a Time object, a quarter of
+        the CPU of a tick here. Whether ROS time is active is read when the node is set
+        up and kept by the clock-jump callback, which rclpy calls when it changes.
+        """
+        if self._ros_time_active:
+            return self.get_clock().now().nanoseconds
+        return time.time_ns()
 
     def _log_compiling(self, cache_directory: str | None) -> None:
         when = (f'first start only (cached in {cache_directory})' if cache_directory else
@@ -297,6 +331,8 @@ class MotorNode(Node):
         try:
             if self._runtime is None:            # a managed node between cleanup and configure
                 return
+            if jump.clock_change in _ROS_TIME_AFTER:
+                self._ros_time_active = _ROS_TIME_AFTER[jump.clock_change]
             self._runtime.restart_timing(self.get_clock().now().nanoseconds,
                                          _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
             self._log_events()
@@ -352,7 +388,7 @@ class MotorNode(Node):
             while not self._stop.is_set():
                 config = self._runtime.config
                 delay = pacer.delay(config.physics_period, config.real_time_factor, catch_up)
-                if delay > 0.0 and self._stop.wait(delay):
+                if delay > 0.0 and self._sleep(delay):
                     return
                 self._on_tick()
                 if config.lockstep:
@@ -362,10 +398,22 @@ class MotorNode(Node):
                 return                       # shutting down: the publishers are gone
             raise
 
+    def _sleep(self, delay: float) -> bool:
+        """Wait ``delay`` s of wall time; return True if the node is stopping.
+
+        A wait of up to :data:`PLAIN_SLEEP` is one ``time.sleep``, half the CPU of an
+        ``Event.wait`` (which builds a lock and a waiter each time): at 1 kHz the
+        difference is 1-2 % of a core. Stopping then waits for at most that long.
+        """
+        if delay <= PLAIN_SLEEP:
+            time.sleep(delay)
+            return self._stop.is_set()
+        return self._stop.wait(delay)
+
     def _on_tick(self) -> None:
         with self._lock:
             if self._clock_publisher is None:
-                sample = self._runtime.tick(self.get_clock().now().nanoseconds)
+                sample = self._runtime.tick(self._node_clock_ns())
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
@@ -425,19 +473,21 @@ class MotorNode(Node):
                 self._answered_once = True
 
     def _publish(self, sample: Sample) -> None:
-        header = Header(stamp=_stamp(sample.stamp_ns))
-        self._joint_states.publish(JointState(
-            header=header, name=[self._runtime.config.joint_name], position=[sample.position],
-            velocity=[sample.velocity], effort=[sample.effort]))
-        self._pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
-                                               variance=0.0))
-        self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
-                                               variance=0.0))
+        joint, pressure_a, pressure_b, temperature_a, temperature_b = self._messages
+        sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
+        for message in self._messages:
+            message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+        joint.position[0], joint.velocity[0] = sample.position, sample.velocity
+        joint.effort[0] = sample.effort
+        pressure_a.fluid_pressure, pressure_b.fluid_pressure = sample.pressure_a, sample.pressure_b
+        self._joint_states.publish(joint)
+        self._pressure_a.publish(pressure_a)
+        self._pressure_b.publish(pressure_b)
         if self._temperatures is not None:
-            for publisher, value in zip(self._temperatures,
-                                        (sample.temperature_a, sample.temperature_b)):
-                publisher.publish(Temperature(header=header, temperature=value - 273.15,
-                                              variance=0.0))
+            temperature_a.temperature = sample.temperature_a - 273.15
+            temperature_b.temperature = sample.temperature_b - 273.15
+            self._temperatures[0].publish(temperature_a)
+            self._temperatures[1].publish(temperature_b)
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
