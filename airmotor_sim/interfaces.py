@@ -22,11 +22,19 @@ SPEED_SETPOINT = 'speed_setpoint'
 #: speed_controller's input from ros2_control (JointStateTopicSystem's joint_commands_topic).
 JOINT_COMMANDS = 'joint_commands'
 LOAD_TORQUE = 'load_torque'
+#: motor_node's true state beside the measurements, with a sensor model on.
+GROUND_TRUTH_JOINT_STATES = 'ground_truth/joint_states'
+GROUND_TRUTH_PRESSURE_A = 'ground_truth/chamber_a/pressure'
+GROUND_TRUTH_PRESSURE_B = 'ground_truth/chamber_b/pressure'
+#: motor_node's injected faults, comma-separated ('' for none), transient local.
+FAULTS = 'faults'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 
 #: The private reset service of both nodes (std_srvs/srv/Trigger).
 RESET_SERVICE = '~/reset'
+#: motor_node's fault services (std_srvs/srv/SetBool) are this prefix and the fault's name.
+FAULT_SERVICE_PREFIX = '~/fault/'
 
 #: motor_node's node name (``-r __node:=NAME`` renames it).
 MOTOR_NODE = 'air_motor'
@@ -61,4 +69,8 @@ TOPIC_TYPES: dict[str, str] = {
     SPEED_SETPOINT: 'std_msgs/msg/Float64',
     LOAD_TORQUE: 'std_msgs/msg/Float64',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    GROUND_TRUTH_JOINT_STATES: 'sensor_msgs/msg/JointState',
+    GROUND_TRUTH_PRESSURE_A: 'sensor_msgs/msg/FluidPressure',
+    GROUND_TRUTH_PRESSURE_B: 'sensor_msgs/msg/FluidPressure',
+    FAULTS: 'std_msgs/msg/String',
 }

@@ -44,3 +44,13 @@
     lockstep: false  # with publish_clock: advance one publish period only after both valve commands answered the last joint_states (read-only)
     lockstep_timeout: 1.0  # wall time to wait for that answer before carrying on with the last command [s]
     physics_priority: 0  # SCHED_FIFO priority 1-99 of the physics thread (needs CAP_SYS_NICE or an rtprio limit); 0 = normal scheduling (read-only)
+    # Sensor models and faults (docs/sensors.md); every sensor model is off by default:
+    encoder_counts_per_rev: 0  # encoder counts per revolution of the published position; velocity from the quantised positions; 0 = ideal (read-only)
+    velocity_noise_std: 0.0  # std of the Gaussian noise on the published velocity (read-only) [rad/s]
+    pressure_noise_std: 0.0  # std of the Gaussian noise on the published pressures, their variance squared (read-only) [Pa]
+    pressure_sensor_bandwidth: 0.0  # first-order lag of the pressure sensors; 0 = ideal (read-only) [Hz]
+    sensor_delay: 0.0  # age of every published measurement, stamped with the time it describes, at most 0.5 (read-only) [s]
+    command_delay: 0.0  # dead time before a valve command acts, at most 0.5 (read-only) [s]
+    noise_seed: 0  # seed of the sensor noise generator (read-only)
+    fault_time_constant: 0.5  # supply_loss fault: time constant of the supply pressure falling to the exhaust pressure [s]
+    fault_leak_conductance: 2.0e-09  # leak fault: conductance of the leak of chamber A to the exhaust [kg/(s Pa)]

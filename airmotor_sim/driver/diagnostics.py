@@ -116,6 +116,10 @@ class ReportInputs:
         The latched non-finite fault, if any.
     watchdog_tripped : bool
         True while the watchdog holds the valves closed.
+    faults : tuple of str
+        The injected faults (:mod:`airmotor_sim.driver.faults`).
+    supply_pressure : float
+        The supply pressure in force, Pa (below the parameter during a supply loss).
     """
 
     params: MotorParams
@@ -135,6 +139,8 @@ class ReportInputs:
     recoveries: int
     fault: str | None
     watchdog_tripped: bool
+    faults: tuple[str, ...]
+    supply_pressure: float
 
 
 def percentile_text(values: deque, fraction: float) -> str:
@@ -143,6 +149,20 @@ def percentile_text(values: deque, fraction: float) -> str:
         return 'n/a'
     ordered = sorted(values)
     return f'{ordered[min(len(ordered) - 1, int(fraction * len(ordered)))]:.6f}'
+
+
+def sensor_text(config: NodeConfig) -> str:
+    """Return the sensor models in force as the report shows them ('off' if none)."""
+    parts = [f'{label} {value:g} {unit}'.rstrip() for label, value, unit in (
+        ('encoder counts/rev', config.encoder_counts_per_rev, ''),
+        ('velocity noise std', config.velocity_noise_std, 'rad/s'),
+        ('pressure noise std', config.pressure_noise_std, 'Pa'),
+        ('pressure sensor bandwidth', config.pressure_sensor_bandwidth, 'Hz'),
+        ('sensor delay', config.sensor_delay, 's'),
+        ('command delay', config.command_delay, 's')) if value]
+    if config.velocity_noise_std or config.pressure_noise_std:
+        parts.append(f'noise seed {config.noise_seed}')
+    return ', '.join(parts) or 'off'
 
 
 def report(inputs: ReportInputs) -> Diagnostics:
@@ -156,8 +176,8 @@ def report(inputs: ReportInputs) -> Diagnostics:
     Returns
     -------
     Diagnostics
-        ERROR while a non-finite recovery is latched, WARN while the watchdog holds the
-        valves closed, when time was dropped in the window, or when the simulated clock
+        ERROR while a non-finite recovery is latched, WARN while faults are injected
+        (naming them), while the watchdog holds the valves closed, when time was dropped in the window, or when the simulated clock
         ran at less than :data:`SLOW_FACTOR` of ``real_time_factor``; OK otherwise.
     """
     stats, mark, now, config = inputs.stats, inputs.previous, inputs.now, inputs.config
@@ -210,11 +230,17 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('air consumption [kg/s]', (f'{(inputs.supplied - mark.supplied) / window:.6e}'
                                     if window > 0 else 'n/a')),
         ('non-finite recoveries', str(inputs.recoveries)),
+        ('sensor models', sensor_text(config)),
+        ('faults injected', ', '.join(inputs.faults) or 'none'),
+        *((('supply pressure in force [Pa]', f'{inputs.supply_pressure:.1f}'),)
+          if inputs.supply_pressure != inputs.params.supply_pressure else ()),
     ]
     values += [(name, str(getattr(inputs.params, name))) for name, spec in PARAM_SPECS.items()
                if spec.kind is not float]
     if inputs.fault is not None:
         level, message = Level.ERROR, f'recovered from a non-finite state: {inputs.fault}'
+    elif inputs.faults:
+        level, message = Level.WARN, 'faults injected: ' + ', '.join(inputs.faults)
     elif inputs.watchdog_tripped:
         level, message = Level.WARN, 'watchdog: no valve command, valves closed'
     elif stats.dropped > mark.dropped:

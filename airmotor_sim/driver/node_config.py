@@ -31,6 +31,25 @@ Rules:
   ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
   node says so once and runs on normal scheduling). Not with ``real_time_factor`` 0: a
   real-time thread that never sleeps would starve the other programs of its core.
+
+Sensor models (:mod:`airmotor_sim.driver.sensors`), all read-only and off by default
+(then every publication is exactly the ideal one):
+
+- ``encoder_counts_per_rev`` in [0, 2^24], 0 = ideal: the published position is
+  quantised to the encoder's counts, the velocity is the difference of two quantised
+  positions over the time between them.
+- ``velocity_noise_std`` in [0, 100] rad/s, ``pressure_noise_std`` in [0, 1e5] Pa:
+  Gaussian noise from a generator seeded with ``noise_seed`` (an integer in
+  [0, 2^31 - 1]).
+- ``pressure_sensor_bandwidth`` in [0, 10000] Hz, 0 = ideal: a first-order lag.
+- ``sensor_delay`` and ``command_delay`` in [0, :data:`MAX_DELAY`] s: the published
+  state is ``sensor_delay`` old (and stamped with its own time); a valve command acts
+  ``command_delay`` after it arrived. Beyond half a second a "delay" is a fault, not
+  a sensor; the node keeps one state per physics tick of the delay.
+
+Faults (:mod:`airmotor_sim.driver.faults`): ``fault_time_constant`` in (0, 60] s,
+``fault_leak_conductance`` in (0, 1e-7] kg/(s Pa) (at 1e-7 a chamber at 5 bar leaks
+about 40 g/s, ten times what the motor draws at full speed; the RK4 step stays stable).
 """
 
 from __future__ import annotations
@@ -47,6 +66,8 @@ from airmotor_sim.config_schema import (
 
 #: Upper bound of the timeouts in s (every floating-point parameter has a finite range).
 MAX_TIMEOUT = 3600.0
+#: Longest ``sensor_delay`` and ``command_delay`` in s.
+MAX_DELAY = 0.5
 
 #: Specification of every parameter of motor_node that is not a model parameter.
 NODE_SPECS: dict[str, ParamSpec] = specs_table(
@@ -78,6 +99,31 @@ NODE_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('physics_priority', int, '',
               'SCHED_FIFO priority of the physics thread, 1-99 (0: normal scheduling)',
               low=0, high=99, read_only=True),
+    ParamSpec('encoder_counts_per_rev', int, '',
+              'encoder counts per revolution of the published position, velocity from the '
+              'quantised positions (0: ideal)', low=0, high=2**24, read_only=True),
+    ParamSpec('velocity_noise_std', float, 'rad/s',
+              'standard deviation of the Gaussian noise on the published velocity',
+              low=0.0, high=100.0, read_only=True),
+    ParamSpec('pressure_noise_std', float, 'Pa',
+              'standard deviation of the Gaussian noise on the published pressures (their '
+              'variance)', low=0.0, high=1e5, read_only=True),
+    ParamSpec('pressure_sensor_bandwidth', float, 'Hz',
+              'first-order lag of the pressure sensors (0: ideal)', low=0.0, high=10000.0,
+              read_only=True),
+    ParamSpec('sensor_delay', float, 's',
+              'age of every published measurement, stamped with the time it describes',
+              low=0.0, high=MAX_DELAY, read_only=True),
+    ParamSpec('command_delay', float, 's', 'dead time before a valve command acts',
+              low=0.0, high=MAX_DELAY, read_only=True),
+    ParamSpec('noise_seed', int, '', 'seed of the sensor noise generator',
+              low=0, high=2**31 - 1, read_only=True),
+    ParamSpec('fault_time_constant', float, 's',
+              'time constant of the supply pressure falling to the exhaust pressure '
+              '(supply_loss fault)', low=0.0, high=60.0, low_open=True),
+    ParamSpec('fault_leak_conductance', float, 'kg/(s Pa)',
+              'conductance of the leak of chamber A to the exhaust (leak fault)',
+              low=0.0, high=1e-7, low_open=True),
 )
 
 #: Period of /diagnostics in s (fixed, as diagnostic_updater does).
@@ -104,6 +150,22 @@ class NodeConfig(ConfigTable):
     lockstep: bool = False
     lockstep_timeout: float = 1.0
     physics_priority: int = 0
+    encoder_counts_per_rev: int = 0
+    velocity_noise_std: float = 0.0
+    pressure_noise_std: float = 0.0
+    pressure_sensor_bandwidth: float = 0.0
+    sensor_delay: float = 0.0
+    command_delay: float = 0.0
+    noise_seed: int = 0
+    fault_time_constant: float = 0.5
+    fault_leak_conductance: float = 2e-9
+
+    @property
+    def sensors_on(self) -> bool:
+        """True if a sensor model changes the measurements (then ground truth is published)."""
+        return (self.encoder_counts_per_rev > 0 or self.velocity_noise_std > 0.0
+                or self.pressure_noise_std > 0.0 or self.pressure_sensor_bandwidth > 0.0
+                or self.sensor_delay > 0.0)
 
     @property
     def physics_period(self) -> float:

@@ -40,6 +40,13 @@ valve topic before the node runs the next tick (:attr:`MotorRuntime.awaiting_ans
 The node does the waiting; the runtime keeps the account: a timeout
 (:meth:`MotorRuntime.lockstep_timed_out`) makes it carry on with the last command,
 without waiting, until a valve command arrives again.
+
+Sensors and faults: each publication goes through the sensor models
+(:class:`~airmotor_sim.driver.sensors.SensorChain`; with every model off the
+measurement is the true state itself) and then the injected faults
+(:mod:`airmotor_sim.driver.faults`); valve commands through the dead time
+(:class:`~airmotor_sim.driver.sensors.CommandDeadTime`) and the stuck valves; the
+physics through the faults that change the plant (supply loss, leak).
 """
 
 from __future__ import annotations
@@ -57,13 +64,28 @@ from airmotor_sim.driver.diagnostics import (
     ReportMark,
     report,
 )
+from airmotor_sim.driver.faults import (
+    DESCRIPTIONS,
+    FEEDBACK_LOSS,
+    LEAK,
+    SENSOR_FREEZE,
+    SUPPLY_LOSS,
+    VALVE_A_STUCK,
+    VALVE_B_STUCK,
+    Faults,
+)
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.driver.sensors import CommandDeadTime, Sample, SensorChain
 from airmotor_sim.interfaces import LOAD_TORQUE, VALVE_A_COMMAND, VALVE_B_COMMAND
 from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
 from airmotor_sim.physics.model import (
     M_EXHAUSTED,
     M_SUPPLIED,
     PHI,
+    SPOOL_A,
+    SPOOL_A_RATE,
+    SPOOL_B,
+    SPOOL_B_RATE,
     AirMotorModel,
     Mode,
     MotorState,
@@ -89,6 +111,11 @@ class Input(enum.Enum):
     LOAD_TORQUE = LOAD_TORQUE
 
 
+#: The stuck-valve fault of each valve and the slots of its spool's position and velocity.
+_STUCK = {Input.VALVE_A: (VALVE_A_STUCK, SPOOL_A, SPOOL_A_RATE),
+          Input.VALVE_B: (VALVE_B_STUCK, SPOOL_B, SPOOL_B_RATE)}
+
+
 @dataclass(frozen=True)
 class LogEvent:
     """Something the node should log.
@@ -110,36 +137,6 @@ _WATCHDOG_OFF = LogEvent(
     'warn', 'command_timeout = 0: the valve watchdog is off, the valves keep the last '
             'command however old it is (for manual experiments; a controller should '
             'publish at a steady rate with the watchdog on)')
-
-
-@dataclass(frozen=True)
-class Sample:
-    """The published outputs of one state.
-
-    Attributes
-    ----------
-    stamp_ns : int
-        Node-clock time of the state in ns.
-    position : float
-        Rotor angle phi in rad, unwrapped.
-    velocity : float
-        Rotor speed omega in rad/s.
-    effort : float
-        Drive torque (P_a - P_b) dV_a/dphi in N m (friction and load not included).
-    pressure_a, pressure_b : float
-        Absolute chamber pressures in Pa.
-    temperature_a, temperature_b : float
-        Chamber gas temperatures in K (published with ``thermal_model: energy``).
-    """
-
-    stamp_ns: int
-    position: float
-    velocity: float
-    effort: float
-    pressure_a: float
-    pressure_b: float
-    temperature_a: float
-    temperature_b: float
 
 
 @dataclass
@@ -200,6 +197,16 @@ class MotorRuntime:
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
         self._report_mark: ReportMark | None = None
+        # Sensors, command dead time and faults (off by default).
+        self.sensors = SensorChain(config)
+        self._dead_time = CommandDeadTime(config.command_delay)
+        self.faults = Faults()
+        self._held: dict[Input, float] = {}          # stuck valves: the opening they hold
+        self._frozen: Sample | None = None           # sensor_freeze: the values it repeats
+        self._last_measurement: Sample | None = None
+        self._ground_truth: Sample | None = None
+        #: The last sample handed out for publishing (None before the first).
+        self.last_publication: Sample | None = None
         if config.command_timeout <= 0.0:
             self._events.append(_WATCHDOG_OFF)
 
@@ -207,9 +214,11 @@ class MotorRuntime:
 
     @property
     def command(self) -> ValveCommand:
-        """The inputs the model integrates with now (watchdog and clamping applied)."""
-        return ValveCommand(self._inputs[Input.VALVE_A], self._inputs[Input.VALVE_B],
-                            self._inputs[Input.LOAD_TORQUE])
+        """The inputs the model integrates with now (watchdog, clamping, dead time and
+        stuck valves applied)."""
+        inputs = {**self._inputs, **self._held} if self._held else self._inputs
+        return ValveCommand(inputs[Input.VALVE_A], inputs[Input.VALVE_B],
+                            inputs[Input.LOAD_TORQUE])
 
     def receive(self, which: Input, value: float, now_ns: int) -> None:
         """Take a new input value; it acts from the next tick on.
@@ -248,6 +257,9 @@ class MotorRuntime:
             if self._watchdog_tripped:
                 self._watchdog_tripped = False
                 self._events.append(LogEvent('info', f'valve commands resumed ({topic})'))
+            if self._dead_time.delay_ns > 0:
+                self._dead_time.push(which, value, now_ns)
+                return
         self._inputs[which] = value
 
     def _answer(self, which: Input) -> None:
@@ -298,6 +310,7 @@ class MotorRuntime:
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
         self._last_valve_ns = None
         self._watchdog_tripped = False
+        self._dead_time.clear()
         self._unanswered.clear()
         self._running_free = False
         if not self.config.publish_clock:
@@ -393,6 +406,8 @@ class MotorRuntime:
         interval = (now_ns - self._last_tick_ns) / _NS
         if interval == 0.0:
             return None
+        for which, value in self._dead_time.due(self._last_tick_ns):
+            self._inputs[which] = value
         self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
         stats = self.stats
         stats.ticks += 1
@@ -433,6 +448,8 @@ class MotorRuntime:
                     + (f' ({cause})' if cause else '') + '; restarting the loop timing'))
         self._last_tick_ns, self._last_tick_wall_ns = now_ns, self._wall_clock()
         self._next_publish_ns = None
+        self._dead_time.shift(jump)
+        self.sensors.restart()
         if self._last_valve_ns is not None:
             self._last_valve_ns += jump
         for throttle in self._throttles.values():
@@ -462,6 +479,10 @@ class MotorRuntime:
         return self.tick(self._last_tick_ns + round(self.config.physics_period * _NS))
 
     def _publication(self, now_ns: int) -> Sample | None:
+        truth = None
+        if self.sensors.observes_ticks:
+            truth = self.sample(now_ns)
+            self.sensors.observe(truth)
         period_ns = round(self.config.publish_period * _NS)
         due = self._next_publish_ns
         if due is not None and now_ns < due:
@@ -470,10 +491,44 @@ class MotorRuntime:
         # behind (late ticks, or the first tick): restart the grid from now.
         self._next_publish_ns = (due + period_ns if due is not None and now_ns - due < period_ns
                                  else now_ns + period_ns)
+        truth = truth or self.sample(now_ns)
+        if self.config.sensors_on:
+            self._ground_truth = truth
+        sample = self._faulted(self.sensors.measure(truth))
+        if sample is None:
+            return None
         self.stats.publications += 1
         if self.config.lockstep and not self._running_free:
             self._unanswered = {Input.VALVE_A, Input.VALVE_B}
-        return self.sample(now_ns)
+        self.last_publication = sample
+        return sample
+
+    def _faulted(self, measured: Sample | None) -> Sample | None:
+        """Return what is published of a measurement with the faults injected now."""
+        if measured is not None:
+            self._last_measurement = measured
+        if not self.faults:
+            return measured
+        if FEEDBACK_LOSS in self.faults:
+            return None
+        if SENSOR_FREEZE in self.faults and measured is not None:
+            self._frozen = self._frozen or measured
+            return replace(self._frozen, stamp_ns=measured.stamp_ns)
+        return measured
+
+    def take_ground_truth(self) -> Sample | None:
+        """Return, once, the true state of the last publication due (with sensor models on).
+
+        Returns
+        -------
+        Sample or None
+            Stamped with the time of the state; None if no publication was due since
+            the last call, or every sensor model is off (then the measurement is the
+            truth). It is returned whether or not the measurement was published (a
+            ``feedback_loss`` does not stop it).
+        """
+        truth, self._ground_truth = self._ground_truth, None
+        return truth
 
     def _run_watchdog(self, now_ns: int) -> None:
         timeout = self.config.command_timeout
@@ -482,6 +537,7 @@ class MotorRuntime:
             return
         self._watchdog_tripped = True
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._dead_time.clear()
         self._events.append(LogEvent(
             'warn', f'no valve command for {timeout:g} s (command_timeout): both valves '
                     'closed until the next command'))
@@ -505,7 +561,7 @@ class MotorRuntime:
             The new state.
         """
         try:
-            state = self.integrator.advance(self.state, self.command, duration)
+            state = self._plant().advance(self.state, self.command, duration)
             # The integrator checks phi, omega and the pressures. Of the bookkeeping
             # states, the air counters are published (diagnostics); the chamber masses
             # are neither published nor fed back into the dynamics.
@@ -522,6 +578,22 @@ class MotorRuntime:
             self.state = state
         return self.state
 
+    def _plant(self) -> FixedStepIntegrator:
+        """Return the integrator of the plant as the faults injected now make it."""
+        faults = self.faults
+        if SUPPLY_LOSS not in faults and LEAK not in faults:
+            return self.integrator
+        model = self.model.disturbed(
+            self.supply_pressure, self.config.fault_leak_conductance if LEAK in faults else 0.0)
+        return replace(self.integrator, model=model)
+
+    @property
+    def supply_pressure(self) -> float:
+        """The supply pressure in force now in Pa (falling while ``supply_loss`` is injected)."""
+        p = self.params
+        return self.faults.supply_pressure(self.state.t, p.supply_pressure, p.exhaust_pressure,
+                                           self.config.fault_time_constant)
+
     def _restart(self) -> None:
         x = self.state.x
         if math.isfinite(x[M_SUPPLIED]) and math.isfinite(x[M_EXHAUSTED]):
@@ -531,9 +603,12 @@ class MotorRuntime:
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
         self._last_valve_ns = None
         self._watchdog_tripped = False
+        self._dead_time.clear()
+        self.sensors.restart()
 
     def reset(self) -> MotorState:
-        """Go back to the initial state with both valves closed; clear a latched fault.
+        """Go back to the initial state with both valves closed; clear a latched fault
+        and every injected fault.
 
         The load torque is kept: it is the environment's, not the driver's.
 
@@ -542,10 +617,58 @@ class MotorRuntime:
         MotorState
             The new state.
         """
+        for name in self.faults.active:
+            self.set_fault(name, False)
         self._restart()
         self._fault = None
         self._events.append(LogEvent('info', 'reset to the initial state, valves closed'))
         return self.state
+
+    def set_fault(self, name: str, injected: bool) -> str:
+        """Inject (``injected`` True) or clear a fault; it acts from the next tick on.
+
+        A change is logged once (an event); setting a fault to what it is changes
+        nothing. See :mod:`airmotor_sim.driver.faults` for what each fault does.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`airmotor_sim.driver.faults.FAULTS`.
+        injected : bool
+            True to inject, False to clear.
+
+        Returns
+        -------
+        str
+            What was done, one line (the answer of the node's service).
+
+        Raises
+        ------
+        UnknownFaultError
+            If ``name`` is not a fault (nothing changes).
+        """
+        if not self.faults.set(name, injected, self.state.t):
+            return f'{name} already {"injected" if injected else "clear"}'
+        for which, (fault, position, rate) in _STUCK.items():
+            if fault != name:
+                continue
+            if injected:
+                # The spool stops where it is: position held, velocity 0.
+                x = self.state.x
+                self._held[which] = x[position]
+                self.state = MotorState(self.state.t, x[:rate] + (0.0,) + x[rate + 1:],
+                                        self.state.mode)
+            else:
+                del self._held[which]
+        if name == SENSOR_FREEZE:
+            self._frozen = self._last_measurement if injected else None
+        if injected:
+            text = f'fault injected: {name} ({DESCRIPTIONS[name]})'
+            self._events.append(LogEvent('warn', text))
+        else:
+            text = f'fault cleared: {name}'
+            self._events.append(LogEvent('info', text))
+        return text
 
     @property
     def fault(self) -> str | None:
@@ -619,7 +742,8 @@ class MotorRuntime:
             command_age=('never' if self._last_valve_ns is None
                          else f'{(now_ns - self._last_valve_ns) / _NS:.3f}'),
             lockstep=lockstep, last_tick_ns=self._last_tick_ns, recoveries=self.recoveries,
-            fault=self._fault, watchdog_tripped=self._watchdog_tripped))
+            fault=self._fault, watchdog_tripped=self._watchdog_tripped,
+            faults=self.faults.active, supply_pressure=self.supply_pressure))
         self.stats.longest_interval = 0.0
         self.stats.recent_intervals.clear()
         return status

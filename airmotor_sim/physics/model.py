@@ -42,6 +42,7 @@ The equations, with the differences from the printed paper:
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -74,8 +75,11 @@ C_GEOMETRY, C_VALVE_A, C_VALVE_B, C_FRICTION, C_THERMO, C_SERIES, C_CHAMBERS, C_
 #: limit in m.
 SP_OMEGA, SP_DAMPING, SP_LIMIT = range(3)
 #: Slots of the chambers' tuple (``c[C_CHAMBERS]``): leakage conductances in
-#: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to.
-CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST = range(5)
+#: kg/(s Pa), dead volumes in m^3, the exhaust pressure the external leakage goes to, and
+#: the conductance of an injected leak of chamber A to the exhaust (the ``leak`` fault of
+#: motor_node, 0 otherwise; :meth:`AirMotorModel.disturbed`).
+CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST, CH_LEAK_A = \
+    range(6)
 #: Slots of the thermodynamic, inertial and model-option tuple (``c[C_THERMO]``).
 (TH_K, TH_KRT, TH_INV_INERTIA, TH_CONSERVATIVE, TH_FOURIER, TH_VANES, TH_ENERGY,
  TH_GAS_CONSTANT, TH_SUPPLY_TEMPERATURE, TH_HEAT_TRANSFER, TH_WALL_TEMPERATURE) = range(11)
@@ -357,7 +361,8 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     # to B past the vanes and side plates and from each chamber to the exhaust.
     chambers = c[C_CHAMBERS]
     leak_ab = chambers[CH_INTERNAL_LEAKAGE] * (p_a - p_b)
-    leak_a = chambers[CH_EXTERNAL_LEAKAGE] * (p_a - chambers[CH_EXHAUST])
+    # An injected leak of A (a fault, not in the paper) is one more path to the exhaust.
+    leak_a = (chambers[CH_EXTERNAL_LEAKAGE] + chambers[CH_LEAK_A]) * (p_a - chambers[CH_EXHAUST])
     leak_b = chambers[CH_EXTERNAL_LEAKAGE] * (p_b - chambers[CH_EXHAUST])
     into_a = w_a - leak_ab - leak_a
     into_b = w_b + leak_ab - leak_b
@@ -549,7 +554,7 @@ class AirMotorModel:
                   params.wall_temperature or params.supply_temperature)
         coefficients = self.chambers.coefficients if series else _NO_SERIES
         chambers = (params.internal_leakage, params.external_leakage, params.dead_volume_a,
-                    params.dead_volume_b, params.exhaust_pressure)
+                    params.dead_volume_b, params.exhaust_pressure, 0.0)
         spools = (2.0 * math.pi * params.valve_bandwidth, params.valve_damping,
                   params.max_spool_displacement)
         #: The constants the kernel functions take, in the slots C_GEOMETRY ... C_SPOOLS.
@@ -557,6 +562,38 @@ class AirMotorModel:
                                      self.valve_b.constants,
                                      friction.friction_constants(params), thermo, coefficients,
                                      chambers, spools)
+
+    def disturbed(self, supply_pressure: float, leak_a: float) -> AirMotorModel:
+        """Return this model with the supply pressure in force and a leak of chamber A.
+
+        For faults injected at run time (motor_node's ``supply_loss`` and ``leak``): the
+        copy shares everything with this model but the constants, in which both valves'
+        supply pressure is ``supply_pressure`` and chamber A leaks to the exhaust through
+        the laminar conductance ``leak_a`` (w = leak_a (P_a - P_e), like the external
+        leakage). With ``params.supply_pressure`` and 0 it computes exactly what this
+        model does.
+
+        Parameters
+        ----------
+        supply_pressure : float
+            Absolute supply pressure in Pa (> 0).
+        leak_a : float
+            Conductance of the leak in kg/(s Pa) (>= 0).
+
+        Returns
+        -------
+        AirMotorModel
+            The disturbed model.
+        """
+        c = self.constants
+        valve_a, valve_b, chambers = (list(c[C_VALVE_A]), list(c[C_VALVE_B]),
+                                      list(c[C_CHAMBERS]))
+        valve_a[flow.V_SUPPLY] = valve_b[flow.V_SUPPLY] = float(supply_pressure)
+        chambers[CH_LEAK_A] = float(leak_a)
+        model = copy.copy(self)
+        model.constants = (c[C_GEOMETRY], tuple(valve_a), tuple(valve_b), c[C_FRICTION],
+                           c[C_THERMO], c[C_SERIES], tuple(chambers), c[C_SPOOLS])
+        return model
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.

@@ -180,12 +180,13 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         self._unregister_clock_jumps()
         for subscription in self._subscriptions_by_input.values():
             self.destroy_subscription(subscription)
-        for publisher in (self._joint_states, self._pressure_a, self._pressure_b,
-                          *(self._temperatures or ()), self._diagnostics,
+        for publisher in (*self._measured, *(self._ground_truth or ()),
+                          *(self._temperatures or ()), self._faults, self._diagnostics,
                           self._clock_publisher):
             if publisher is not None:
                 self.destroy_lifecycle_publisher(publisher)
-        self.destroy_service(self._reset_service)
+        for service in (self._reset_service, *self._fault_services):
+            self.destroy_service(service)
         self.destroy_timer(self._diagnostics_timer)
         self._runtime = None
 

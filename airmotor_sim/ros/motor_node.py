@@ -11,7 +11,12 @@ the runtime and publishes what it returns. Interface (relative names):
   ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
   (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
   ``/clock`` (rosgraph_msgs/Clock) at every physics tick;
-- serves ``~/reset`` (std_srvs/Trigger).
+- with a sensor model on (:mod:`airmotor_sim.driver.sensors`), also the true state on
+  ``ground_truth/joint_states`` and ``ground_truth/chamber_{a,b}/pressure``;
+- publishes the injected faults on ``faults`` (std_msgs/String, transient local);
+- serves ``~/reset`` (std_srvs/Trigger; it clears every fault too) and
+  ``~/fault/<name>`` (std_srvs/SetBool: true injects, false clears) for every fault of
+  :mod:`airmotor_sim.driver.faults`.
 
 The physics loop runs in a thread of its own, paced by a sleep on the monotonic clock
 (:class:`airmotor_sim.driver.pacing.Pacer`); each tick advances the model by the elapsed
@@ -55,12 +60,13 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
-from std_msgs.msg import Float64, Header
-from std_srvs.srv import Trigger
+from std_msgs.msg import Float64, Header, String
+from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
+from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
 from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
@@ -70,6 +76,11 @@ from airmotor_sim.interfaces import (
     CHAMBER_B_TEMPERATURE,
     CLOCK,
     DIAGNOSTICS,
+    FAULT_SERVICE_PREFIX,
+    FAULTS,
+    GROUND_TRUTH_JOINT_STATES,
+    GROUND_TRUTH_PRESSURE_A,
+    GROUND_TRUTH_PRESSURE_B,
     JOINT_STATES,
     MOTOR_NODE,
     RESET_SERVICE,
@@ -96,6 +107,11 @@ QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+#: The faults topic: reliable, transient local, keep last 1 (a late joiner, a recorder
+#: too, gets the faults in force).
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Lockstep: until the controller has answered once, the state waiting for an answer
 #: is published again this often (s of wall time), because a controller whose
 #: subscription was still being matched may have missed it (a controller answers a
@@ -191,8 +207,16 @@ class MotorNode(Node):
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
         self._joint_states = self._create_output(JointState, JOINT_STATES, QOS)
-        self._pressure_a = self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS)
-        self._pressure_b = self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        self._measured = (self._joint_states,
+                          self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS),
+                          self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS))
+        # The sensor models are read-only: the ground-truth topics exist for the node's life.
+        self._ground_truth = (
+            (self._create_output(JointState, GROUND_TRUTH_JOINT_STATES, QOS),
+             self._create_output(FluidPressure, GROUND_TRUTH_PRESSURE_A, QOS),
+             self._create_output(FluidPressure, GROUND_TRUTH_PRESSURE_B, QOS))
+            if self._config.sensors_on else None)
+        self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
         # thermal_model is read-only: the temperature topics exist for the node's life.
         self._temperatures = (
             (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
@@ -202,6 +226,10 @@ class MotorNode(Node):
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
+        self._fault_services = [
+            self.create_service(SetBool, FAULT_SERVICE_PREFIX + name,
+                                partial(self._on_fault, name))
+            for name in FAULT_NAMES]
         # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
         # the EventsExecutor's timers do not follow /clock).
         self._diagnostics_timer = self.create_timer(
@@ -220,6 +248,7 @@ class MotorNode(Node):
             self._clock_jumps = None
 
     def _start_physics(self) -> None:
+        self._publish_faults()
         self._stop.clear()
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
@@ -365,8 +394,11 @@ class MotorNode(Node):
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
+            truth = self._runtime.take_ground_truth()
         if sample is not None:
             self._publish(sample)
+        if truth is not None and self._ground_truth is not None:
+            self._publish(truth, self._ground_truth, variance=0.0)
         if self._clock_publisher is not None:
             self._clock_publisher.publish(Clock(clock=_stamp(self._runtime.clock_ns)))
 
@@ -415,21 +447,26 @@ class MotorNode(Node):
                     self._answered.wait(remaining)
                 elif (not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD))
                       and self._runtime.awaiting_answer):
-                    # No tick since: the runtime's state is the one that was published.
-                    self._publish(self._runtime.sample(self._runtime.clock_ns))
+                    # No tick since: the runtime's last publication is still the newest.
+                    self._publish(self._runtime.last_publication)
             if not self._stop.is_set():
                 self._answered_once = True
 
-    def _publish(self, sample: Sample) -> None:
+    def _publish(self, sample: Sample, outputs: tuple[Publisher, ...] | None = None,
+                 variance: float | None = None) -> None:
+        """Publish a sample on the measurement topics (default) or on ``outputs``."""
+        joint_states, pressure_a, pressure_b = outputs or self._measured
+        if variance is None:
+            variance = self._runtime.sensors.pressure_variance
         header = Header(stamp=_stamp(sample.stamp_ns))
-        self._joint_states.publish(JointState(
+        joint_states.publish(JointState(
             header=header, name=[self._runtime.config.joint_name], position=[sample.position],
             velocity=[sample.velocity], effort=[sample.effort]))
-        self._pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
-                                               variance=0.0))
-        self._pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
-                                               variance=0.0))
-        if self._temperatures is not None:
+        pressure_a.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_a,
+                                         variance=variance))
+        pressure_b.publish(FluidPressure(header=header, fluid_pressure=sample.pressure_b,
+                                         variance=variance))
+        if self._temperatures is not None and outputs is None:
             for publisher, value in zip(self._temperatures,
                                         (sample.temperature_a, sample.temperature_b)):
                 publisher.publish(Temperature(header=header, temperature=value - 273.15,
@@ -448,11 +485,24 @@ class MotorNode(Node):
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
                                                   status=[status]))
 
+    def _publish_faults(self) -> None:
+        self._faults.publish(String(data=','.join(self._runtime.faults.active)))
+
+    def _on_fault(self, name: str, request: SetBool.Request,
+                  response: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            response.message = self._runtime.set_fault(name, request.data)
+            self._log_events()
+            self._publish_faults()
+        response.success = True
+        return response
+
     def _on_reset(self, _request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
         with self._lock:
             state = self._runtime.reset()
             self._log_events()
+            self._publish_faults()
         response.success = True
         response.message = (f'reset to the initial state, valves closed: phi = {state.phi:g} rad, '
                             f'omega = {state.omega:g} rad/s, p_a = {state.p_a:g} Pa, '
