@@ -280,16 +280,52 @@ def _run_characteristics(args: argparse.Namespace) -> int:
     return 0
 
 
-def _shipped_realistic_profile() -> str:
-    """Return the installed config/motor_realistic.yaml (where ``ros2 pkg prefix`` finds it)."""
+def _shipped_config(name: str, option: str) -> str:
+    """Return the installed config/``name`` (where ``ros2 pkg prefix`` finds it), the
+    default of the command-line ``option``."""
     from ament_index_python.packages import get_package_share_directory
     try:
         share = get_package_share_directory('airmotor_sim')
     except (LookupError, OSError):
-        raise ParameterError('--base', None, 'not given, and the shipped '
-                             'config/motor_realistic.yaml was not found (is the package '
-                             'installed and sourced?): give --base FILE') from None
-    return str(Path(share) / 'config' / 'motor_realistic.yaml')
+        raise ParameterError(option, None, f'not given, and the shipped config/{name} was '
+                             'not found (is the package installed and sourced?): give '
+                             f'{option} FILE') from None
+    return str(Path(share) / 'config' / name)
+
+
+def _run_benchmark_controller(args: argparse.Namespace) -> int:
+    from airmotor_sim.control.speed_loop import ControllerConfig
+    from airmotor_sim.driver.node_config import NodeConfig
+    from airmotor_sim.offline.benchmarking import print_table
+    from airmotor_sim.offline.closed_loop import run_driver_loop
+    from airmotor_sim.offline.controller_benchmark import (
+        BENCHMARK_SCENARIO,
+        COLUMNS,
+        benchmark_figures,
+        figure_rows,
+    )
+    from airmotor_sim.offline.tables import write_table_csv
+    params_file = args.params or _shipped_config('motor_realistic.yaml', '--params')
+    sensors_file = args.sensors or _shipped_config('sensors_realistic.yaml', '--sensors')
+    params = load_params(params_file, args.set)
+    node_values = {k: v for k, v in read_params_file(params_file).items() if k in NODE_SPECS}
+    sensors = NodeConfig.from_mapping({**node_values, **{
+        k: v for k, v in read_params_file(sensors_file).items() if k in NODE_SPECS}})
+    controller = (ControllerConfig.from_mapping(
+        read_params_file(args.controller, node_name='speed_controller'))
+        if args.controller else ControllerConfig())
+    cases = [(f'sensor models of {Path(sensors_file).name}', sensors),
+             ('ideal sensors (every sensor model off)', NodeConfig.from_mapping(node_values))]
+    csv_rows = []
+    for label, node in cases:
+        rows = figure_rows(benchmark_figures(
+            run_driver_loop(params, node, controller, BENCHMARK_SCENARIO)))
+        print(f'{Path(params_file).name}, {label}:')
+        print_table(COLUMNS, rows)
+        csv_rows += [(label, *row) for row in rows]
+    if args.output:
+        print(f'wrote {write_table_csv(args.output, ("case", *COLUMNS), csv_rows)}')
+    return 0
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
@@ -303,7 +339,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         read_datasheet,
         write_params_file,
     )
-    base_file = args.base or _shipped_realistic_profile()
+    base_file = args.base or _shipped_config('motor_realistic.yaml', '--base')
     base = load_params(base_file, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()
@@ -403,6 +439,26 @@ def build_parser() -> argparse.ArgumentParser:
                           'config/motor_realistic.yaml)')
     _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
+    bench = commands.add_parser(
+        'benchmark-controller', help='the standard speed-controller benchmark',
+        description='Run the speed controller on the motor through motor_node\'s driver core '
+                    '(offline, simulated clock, deterministic) over speed steps 0 -> 40 -> '
+                    '-20 rad/s, a 1 N m load step, a supply drop from 6 to 4 bar and a step '
+                    'to 0; print rise time, settling time, overshoot, steady error, IAE, '
+                    'ITAE and air used per phase, with the sensor models and with ideal '
+                    'sensors (docs/sensors.md).')
+    bench.add_argument('--params', metavar='FILE.yaml',
+                       help='motor params file (default: the shipped '
+                            'config/motor_realistic.yaml)')
+    bench.add_argument('--sensors', metavar='FILE.yaml',
+                       help="params file of motor_node's sensor models (default: the shipped "
+                            'config/sensors_realistic.yaml)')
+    bench.add_argument('--controller', metavar='FILE.yaml',
+                       help='speed_controller params file (default: its built-in defaults)')
+    bench.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                       help='override a motor parameter (repeatable)')
+    bench.add_argument('--output', metavar='figures.csv', help='write the figures as CSV')
+    bench.set_defaults(run=_run_benchmark_controller)
     return parser
 
 

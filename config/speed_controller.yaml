@@ -10,6 +10,11 @@
     kd: 1.0e-07  # derivative gain on the filtered measured acceleration [m s^2/rad]
     derivative_filter_time: 0.01  # time constant of the derivative filter [s]
     output_limit: 0.005  # largest valve opening |u| commanded [m]
+    # Off here; config/speed_controller_realistic.yaml uses them (docs/sensors.md):
+    feedforward_gain: 0.0  # valve opening per rad/s of the reference added to the PID output [m/(rad/s)]
+    dead_band_compensation: 0.0  # opening added in the reference's direction (the valve's overlap, the breakaway) [m]
+    dead_band_compensation_speed: 5.0  # below this |reference| the compensation falls linearly to 0 [rad/s]
+    setpoint_rate_limit: 0.0  # the reference follows a setpoint change at most this fast; 0 = at once [rad/s^2]
     control_rate: 200.0  # control loop and valve command rate [Hz]
     setpoint: 0.0  # initial speed setpoint [rad/s]
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]

@@ -2,10 +2,11 @@
 
 The control law, per sample k of length h, error e = r - y:
 
-    u_k = sat(P_k + I_k + D_k),   sat(v) = min(max(v, -u_max), u_max)
+    u_k = sat(F_k + P_k + I_k + D_k),   sat(v) = min(max(v, -u_max), u_max)
     P_k = kp e_k
     I_k = I_{k-1} + ki h e_k                       (backward rectangle)
     D_k = -kd d_k,  d_k = (T_f d_{k-1} + y_k - y_{k-1}) / (T_f + h)
+    F_k                                            (feedforward, given by the caller)
 
 The derivative acts on the measurement only, so a setpoint step does not kick the
 output, and goes through the first-order filter 1 / (T_f s + 1), discretised with the
@@ -175,7 +176,7 @@ class PID:
         self._last_measurement = None
         self._last_error = 0.0
 
-    def update(self, setpoint: float, measurement: float) -> float:
+    def update(self, setpoint: float, measurement: float, feedforward: float = 0.0) -> float:
         """Advance one sample and return the new output.
 
         Parameters
@@ -184,6 +185,8 @@ class PID:
             Reference r_k.
         measurement : float
             Measured value y_k.
+        feedforward : float
+            F_k, added to the output before the saturation (anti-windup sees the sum).
 
         Returns
         -------
@@ -207,6 +210,8 @@ class PID:
                                  + measurement - self._last_measurement)
                                 / (g.derivative_filter_time + h))
         pd = g.kp * error - g.kd * self._derivative
+        if feedforward:
+            pd += feedforward
         integral = self._integral + g.ki * h * error
         limit = g.output_limit
         winding_up = abs(pd + integral) > limit and error * (pd + integral) > 0.0

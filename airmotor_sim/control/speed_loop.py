@@ -8,6 +8,19 @@ This is the core of the ``speed_controller`` node and of the offline closed loop
 - otherwise the PID output u (m) drives the valves in opposition, valve_a = u and
   valve_b = -u: u > 0 supplies A and exhausts B (forward torque), u < 0 the reverse
   (backward torque, and braking of forward motion).
+
+The PID follows a reference r that moves towards the setpoint at most
+``setpoint_rate_limit`` (rad/s^2), and its output includes a static feedforward of r,
+
+    F = feedforward_gain r + dead_band_compensation clip(r / v_c, -1, 1),
+    v_c = dead_band_compensation_speed,
+
+the valve opening the motor needs to run at r without load (the spool overlap to cross
+and the breakaway, then the flow): the feedback only has to correct what the
+feedforward misses, and can stay gentle enough for the latency and the vane ripple of
+real measurements. Below v_c the compensation falls linearly to 0, so that the small
+setpoints of a position loop do not throw the valve open. docs/sensors.md has the
+figures behind it.
 """
 
 from __future__ import annotations
@@ -30,6 +43,18 @@ CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('output_limit', float, 'm',
               'largest valve opening |u| the controller commands (+-output_limit)',
               low=0.0, high=0.05, low_open=True),
+    ParamSpec('feedforward_gain', float, 'm/(rad/s)',
+              'valve opening per rad/s of setpoint added to the PID output (0: none)',
+              low=0.0, high=1e-3),
+    ParamSpec('dead_band_compensation', float, 'm',
+              "valve opening in the setpoint's direction added to the PID output at a "
+              'non-zero setpoint (the spool overlap to cross; 0: none)', low=0.0, high=0.005),
+    ParamSpec('dead_band_compensation_speed', float, 'rad/s',
+              'below this |setpoint| the dead-band compensation falls linearly to 0',
+              low=0.0, high=1e4, low_open=True),
+    ParamSpec('setpoint_rate_limit', float, 'rad/s^2',
+              'the reference follows a setpoint change at most this fast (0: at once)',
+              low=0.0, high=1e6),
     ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
               low=1.0, high=2000.0),
     ParamSpec('setpoint', float, 'rad/s',
@@ -82,6 +107,10 @@ class ControllerConfig(ConfigTable):
     kd: float = _TUNED.kd
     derivative_filter_time: float = _TUNED.derivative_filter_time
     output_limit: float = _TUNED.output_limit
+    feedforward_gain: float = 0.0
+    dead_band_compensation: float = 0.0
+    dead_band_compensation_speed: float = 5.0
+    setpoint_rate_limit: float = 0.0
     control_rate: float = 1.0 / _TUNED.sample_time
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
@@ -154,6 +183,7 @@ class SpeedLoop:
         self._config = config.validated()
         self._pid = PID(self._config.gains())
         self._setpoint = self._config.setpoint
+        self._reference = self._setpoint
         self._speed: float | None = None
         self._speed_time = -math.inf
         self._status = NO_FEEDBACK
@@ -230,6 +260,26 @@ class SpeedLoop:
         self._speed = float(speed)
         self._speed_time = t
 
+    @property
+    def reference(self) -> float:
+        """The reference the PID follows, rad/s: the setpoint, rate-limited."""
+        return self._reference
+
+    def _ramp(self) -> float:
+        limit = self._config.setpoint_rate_limit
+        if limit <= 0.0:
+            self._reference = self._setpoint
+        else:
+            most = limit / self._config.control_rate
+            self._reference += min(max(self._setpoint - self._reference, -most), most)
+        return self._reference
+
+    def feedforward(self, setpoint: float) -> float:
+        """Return the feedforward of ``setpoint`` (rad/s) in m (see the module docstring)."""
+        config = self._config
+        fraction = min(max(setpoint / config.dead_band_compensation_speed, -1.0), 1.0)
+        return config.feedforward_gain * setpoint + config.dead_band_compensation * fraction
+
     def reset(self) -> None:
         """Clear the integral and restart the derivative."""
         self._pid.reset()
@@ -253,7 +303,8 @@ class SpeedLoop:
                 self._pid.hold()
             return self._closed(NO_FEEDBACK)
         self._status = CONTROLLING
-        u = self._pid.update(self._setpoint, self._speed)
+        reference = self._ramp()
+        u = self._pid.update(reference, self._speed, self.feedforward(reference))
         return LoopOutput(*valve_commands(u), u, CONTROLLING)
 
     def _closed(self, status: str) -> LoopOutput:

@@ -6,6 +6,12 @@ valve commands (:class:`~airmotor_sim.control.speed_loop.SpeedLoop`) and the
 sample with those commands held (zero-order hold), as the motor node does with the last
 command it received.
 
+:func:`run_driver_loop` closes the same loop around the motor driver core instead
+(:class:`~airmotor_sim.driver.runtime.MotorRuntime` on its simulated clock, as motor_node
+with ``publish_clock``): the controller then sees what motor_node publishes, through
+its sensor models, and its commands act through the command dead time; the scenario
+can change the supply pressure and inject faults.
+
 The figures of a run (:func:`step_figures`, :func:`recovery_time`, :func:`rest_figures`)
 are computed on the speed averaged over one vane pitch, (phi(t) - phi(t - T)) / T with
 T = 2 pi / (N |setpoint|): the torque of an N-vane motor ripples N times per revolution
@@ -23,6 +29,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from airmotor_sim.control.speed_loop import ControllerConfig, LoopOutput, SpeedLoop
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -40,11 +48,19 @@ class Event:
         New speed setpoint in rad/s; None keeps the current one.
     load_torque : float or None
         New external load torque in N m (positive in +phi); None keeps the current one.
+    supply_pressure : float or None
+        New absolute supply pressure in Pa (a parameter change, as ``ros2 param set``);
+        None keeps the current one. Only :func:`run_driver_loop`.
+    fault : tuple of (str, bool), or None
+        A fault of :mod:`airmotor_sim.driver.faults` to inject (True) or clear (False).
+        Only :func:`run_driver_loop`.
     """
 
     time: float
     setpoint: float | None = None
     load_torque: float | None = None
+    supply_pressure: float | None = None
+    fault: tuple[str, bool] | None = None
 
 
 @dataclass(frozen=True)
@@ -79,6 +95,11 @@ class ClosedLoopResult:
         each control sample and the output u (m) computed there.
     vanes : int
         N of the motor.
+    measured : numpy.ndarray or None
+        The speed the controller last received at each sample, rad/s
+        (:func:`run_driver_loop`: the published velocity, through the sensor models).
+    air_supplied : numpy.ndarray or None
+        Air drawn from the supply since the start, kg (:func:`run_driver_loop`).
     """
 
     t: np.ndarray
@@ -88,6 +109,8 @@ class ClosedLoopResult:
     omega: np.ndarray
     u: np.ndarray
     vanes: int
+    measured: np.ndarray | None = None
+    air_supplied: np.ndarray | None = None
 
 
 class Controller(Protocol):
@@ -130,6 +153,8 @@ def run_loop(params: MotorParams, controller: Controller, sample_time: float,
     """
     if feedback_every < 1 or feedback_lag < 0:
         raise ValueError('feedback_every must be >= 1 and feedback_lag >= 0')
+    if any(e.supply_pressure is not None or e.fault is not None for e in scenario.events):
+        raise ValueError('supply pressure changes and faults need run_driver_loop')
     model = AirMotorModel(params)
     integrator = FixedStepIntegrator(model, max_step)
     count = int(round(scenario.duration / sample_time))
@@ -180,6 +205,78 @@ def run_closed_loop(params: MotorParams, config: ControllerConfig, scenario: Sce
     """
     loop = SpeedLoop(config.replace(setpoint=0.0))
     return run_loop(params, loop, 1.0 / loop.config.control_rate, scenario, **options)
+
+
+def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerConfig,
+                    scenario: Scenario) -> ClosedLoopResult:
+    """Run the motor driver core and the speed loop together, on the simulated clock.
+
+    Every physics tick (1 / ``node.physics_rate``) the runtime advances; what it
+    publishes (every 1 / ``node.publish_rate``, through the sensor models and faults)
+    the controller receives at once; every control sample (1 / ``config.control_rate``)
+    the controller computes the valve commands, which the runtime receives then and
+    which act from the next tick on (after ``node.command_delay``). Deterministic: the
+    same arguments give the same run, bit for bit.
+
+    Parameters
+    ----------
+    params : MotorParams
+        Validated motor parameters.
+    node : NodeConfig
+        motor_node's settings (its sensor models); it runs with ``publish_clock``.
+    config : ControllerConfig
+        Controller settings (its ``setpoint`` is replaced by 0; the scenario sets it).
+    scenario : Scenario
+        Setpoint, load, supply pressure and fault changes.
+
+    Returns
+    -------
+    ClosedLoopResult
+        One row per control sample, with ``measured`` and ``air_supplied``; phi and
+        omega are the true state.
+    """
+    runtime = MotorRuntime(params, node.replace(publish_clock=True, lockstep=False,
+                                                real_time_factor=0.0))
+    loop = SpeedLoop(config.replace(setpoint=0.0))
+    tick_ns = round(1e9 / runtime.config.physics_rate)
+    control_ns = round(1e9 / loop.config.control_rate)
+    pending = list(scenario.events)
+    setpoint = load = 0.0
+    measured = math.nan
+    rows = []
+    next_control_ns = 0
+    for k in range(int(round(scenario.duration * 1e9 / tick_ns))):
+        now_ns = k * tick_ns
+        t = now_ns / 1e9
+        while pending and pending[0].time <= t + 1e-9:
+            event = pending.pop(0)
+            if event.setpoint is not None:
+                setpoint = event.setpoint
+                loop.set_setpoint(setpoint)
+            if event.load_torque is not None:
+                load = event.load_torque
+                runtime.receive(Input.LOAD_TORQUE, load, now_ns)
+            if event.supply_pressure is not None:
+                runtime.request(runtime.params.replace(supply_pressure=event.supply_pressure),
+                                runtime.config)
+            if event.fault is not None:
+                runtime.set_fault(*event.fault)
+        sample = runtime.tick_simulated()
+        if sample is not None:
+            measured = sample.velocity
+            loop.measure(measured, t)
+        if now_ns >= next_control_ns:
+            next_control_ns += control_ns
+            out = loop.step(t)
+            runtime.receive(Input.VALVE_A, out.valve_a, now_ns)
+            runtime.receive(Input.VALVE_B, out.valve_b, now_ns)
+            state = runtime.state
+            rows.append((t, setpoint, load, state.phi, state.omega, out.u, measured,
+                         runtime.air_consumed()[0]))
+        runtime.drain_events()
+    t, setpoints, loads, phi, omega, u, speeds, air = np.array(rows).T
+    return ClosedLoopResult(t, setpoints, loads, phi, omega, u, params.vanes, measured=speeds,
+                            air_supplied=air)
 
 
 def pitch_average(t: np.ndarray, phi: np.ndarray, window: float) -> np.ndarray:
