@@ -217,6 +217,7 @@ class MotorNode(Node):
              self._create_output(FluidPressure, GROUND_TRUTH_PRESSURE_B, QOS))
             if self._config.sensors_on else None)
         self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
+        self._faults_published: tuple[str, ...] = ()
         # thermal_model is read-only: the temperature topics exist for the node's life.
         self._temperatures = (
             (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
@@ -248,7 +249,7 @@ class MotorNode(Node):
             self._clock_jumps = None
 
     def _start_physics(self) -> None:
-        self._publish_faults()
+        self._publish_faults(changed_only=False)
         self._stop.clear()
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
@@ -485,8 +486,12 @@ class MotorNode(Node):
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
                                                   status=[status]))
 
-    def _publish_faults(self) -> None:
-        self._faults.publish(String(data=','.join(self._runtime.faults.active)))
+    def _publish_faults(self, changed_only: bool = True) -> None:
+        active = self._runtime.faults.active
+        if changed_only and active == self._faults_published:
+            return
+        self._faults_published = active
+        self._faults.publish(String(data=','.join(active)))
 
     def _on_fault(self, name: str, request: SetBool.Request,
                   response: SetBool.Response) -> SetBool.Response:
