@@ -86,6 +86,7 @@ bench: build
 	python -P bench/realtime.py --output out/bench/realtime.csv && \
 	python -P bench/startup.py --output out/bench/startup.csv && \
 	python -P bench/closed_loop.py --ros --output out/bench/closed_loop.csv && \
+	python -P bench/controller.py --output out/bench/controller.csv && \
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
 	python -P bench/flood.py --output out/bench/flood.csv && \
 	python -P bench/soak.py && \

@@ -77,7 +77,7 @@ def dds_rows(context: Context) -> list[tuple[str, ...]]:
             assert parameters.wait_for_service(timeout_sec=10.0), 'motor_node parameters'
             start = driver.now()
             for event in BENCHMARK_SCENARIO.events:
-                driver.spin_until(lambda: driver.now() - start >= event.time,
+                driver.spin_until(lambda at=event.time: driver.now() - start >= at,
                                   event.time + 10.0, f'the event at {event.time:g} s')
                 driver.set_inputs(event.setpoint, event.load_torque)
                 if event.supply_pressure is not None:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 from node_harness import Probe, stamp_seconds, start_motor_node, stop
-from recording_helpers import read_bag, recorder_running, wait_until
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from recording_helpers import read_bag, recorder_running, wait_until
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger

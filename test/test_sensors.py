@@ -8,6 +8,7 @@ sensor delay (stamps and values), the command dead time, the ground truth, bad v
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -104,7 +105,7 @@ def test_encoder_quantises_the_position_and_the_velocity_comes_from_it() -> None
     counts = 1000
     step = 2.0 * math.pi / counts
     pairs = run(NodeConfig(encoder_counts_per_rev=counts), 0.5)
-    for (previous, _), (sample, truth) in zip(pairs, pairs[1:]):
+    for (previous, _), (sample, truth) in pairwise(pairs):
         assert 0.0 <= truth.position - sample.position < step
         assert sample.position == quantised_angle(truth.position, counts)
         assert (sample.position / step) == pytest.approx(round(sample.position / step),
@@ -195,16 +196,16 @@ def test_ground_truth_equals_the_run_without_sensor_models() -> None:
 
 
 @pytest.mark.parametrize('name, value, message', [
-    ('velocity_noise_std', -0.1, "parameter 'velocity_noise_std' = -0.1: must be a finite "
-                                 "number >= 0"),
-    ('pressure_noise_std', -1.0, "parameter 'pressure_noise_std' = -1.0: must be a finite "
-                                 "number >= 0"),
-    ('sensor_delay', 0.6, f"parameter 'sensor_delay' = 0.6: must be a finite number >= 0 "
-                          f"and <= {MAX_DELAY:g}"),
-    ('command_delay', 1.0, "parameter 'command_delay' = 1.0: must be a finite number >= 0 "
-                           "and <= 0.5"),
-    ('encoder_counts_per_rev', -4, "parameter 'encoder_counts_per_rev' = -4: must be an "
-                                   "integer >= 0"),
+    ('velocity_noise_std', -0.1,
+     "parameter 'velocity_noise_std' = -0.1: must be a finite number >= 0"),
+    ('pressure_noise_std', -1.0,
+     "parameter 'pressure_noise_std' = -1.0: must be a finite number >= 0"),
+    ('sensor_delay', 0.6,
+     f"parameter 'sensor_delay' = 0.6: must be a finite number >= 0 and <= {MAX_DELAY:g}"),
+    ('command_delay', 1.0,
+     "parameter 'command_delay' = 1.0: must be a finite number >= 0 and <= 0.5"),
+    ('encoder_counts_per_rev', -4,
+     "parameter 'encoder_counts_per_rev' = -4: must be an integer >= 0"),
     ('noise_seed', 1.5, "parameter 'noise_seed' = 1.5: must be an integer"),
     ('pressure_sensor_bandwidth', math.inf, "parameter 'pressure_sensor_bandwidth' = inf"),
 ])

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Hashable
 from dataclasses import dataclass, replace
-from typing import Hashable
 
 import numpy as np
 

@@ -123,6 +123,15 @@ class Controller(Protocol):
     def step(self, t: float) -> LoopOutput: ...
 
 
+def _due(pending: list[Event], t: float, tolerance: float) -> list[Event]:
+    """Remove and return the events due at ``t``: an event at t applies from the first
+    sample at or after t (to within ``tolerance``, s)."""
+    due = []
+    while pending and pending[0].time <= t + tolerance:
+        due.append(pending.pop(0))
+    return due
+
+
 def run_loop(params: MotorParams, controller: Controller, sample_time: float,
              scenario: Scenario, max_step: float = 1e-4, feedback_every: int = 1,
              feedback_lag: int = 0) -> ClosedLoopResult:
@@ -165,9 +174,7 @@ def run_loop(params: MotorParams, controller: Controller, sample_time: float,
     speeds: list[float] = []
     for k in range(count):
         t = k * sample_time
-        # An event at t applies from the first sample at or after t.
-        while pending and pending[0].time <= t + 1e-9 * sample_time:
-            event = pending.pop(0)
+        for event in _due(pending, t, 1e-9 * sample_time):
             if event.setpoint is not None:
                 setpoint = event.setpoint
                 controller.set_setpoint(setpoint)
@@ -245,11 +252,10 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
     measured = math.nan
     rows = []
     next_control_ns = 0
-    for k in range(int(round(scenario.duration * 1e9 / tick_ns))):
+    for k in range(round(scenario.duration * 1e9 / tick_ns)):
         now_ns = k * tick_ns
         t = now_ns / 1e9
-        while pending and pending[0].time <= t + 1e-9:
-            event = pending.pop(0)
+        for event in _due(pending, t, 1e-9):
             if event.setpoint is not None:
                 setpoint = event.setpoint
                 loop.set_setpoint(setpoint)

@@ -64,9 +64,9 @@ from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
+from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
-from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
 from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime, Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
