@@ -110,8 +110,11 @@ def _lockstep_output_is_clean(run) -> None:
 
 
 def test_two_lockstep_runs_give_identical_joint_states(ros_context) -> None:
-    first = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
-    second = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT)
+    # With sensor models on: the same noise_seed gives the same noise (docs/sensors.md).
+    sensors = ('-p', 'encoder_counts_per_rev:=4096', '-p', 'velocity_noise_std:=0.05',
+               '-p', 'pressure_noise_std:=500.0', '-p', 'noise_seed:=5')
+    first = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT, motor_args=sensors)
+    second = run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT, motor_args=sensors)
     for run in (first, second):
         _lockstep_output_is_clean(run)
     assert len(first.states) == 201               # 0 ... 1 s every 5 ms

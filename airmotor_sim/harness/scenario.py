@@ -302,7 +302,7 @@ class LockstepRun:
 
 def run_lockstep(context: Context, duration: float, setpoint: float,
                  real_time_factor: float = 0.0, rate: float = 200.0,
-                 timeout: float = 60.0) -> LockstepRun:
+                 timeout: float = 60.0, motor_args: Sequence[str] = ()) -> LockstepRun:
     """Run motor_node and speed_controller in lockstep from rest and record joint_states.
 
     The motor starts first and waits for a controller; once the driver here
@@ -325,6 +325,8 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
         publish_rate of the motor and control_rate of the controller, Hz.
     timeout : float
         Wall time allowed for the run, s.
+    motor_args : sequence of str
+        Further ROS arguments of the motor (``-p name:=value``: sensor models ...).
 
     Returns
     -------
@@ -351,7 +353,7 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
     motor = NodeProcess('motor_node', [
         '--params-file', str(shipped_config('motor.yaml')), '-p', 'publish_clock:=true',
         '-p', 'lockstep:=true', '-p', f'real_time_factor:={real_time_factor!r}',
-        '-p', f'publish_rate:={rate!r}'])
+        '-p', f'publish_rate:={rate!r}', *motor_args])
     processes = [motor]
     end = round(duration * 1e9)
     deadline = time.monotonic() + timeout
