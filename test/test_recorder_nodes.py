@@ -115,7 +115,8 @@ def test_closed_loop_run_with_the_real_nodes(tmp_path: Path, ros_context) -> Non
         '/valve_a/command': 'std_msgs/msg/Float64',
         '/valve_b/command': 'std_msgs/msg/Float64',
         '/speed_setpoint': 'std_msgs/msg/Float64',
-        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+        '/faults': 'std_msgs/msg/String'}
     for topic, entry in topics.items():
         stamps = entry['stamps']
         assert all(b > a for a, b in zip(stamps, stamps[1:])), topic

@@ -21,6 +21,9 @@ from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_B_PRESSURE,
     DIAGNOSTICS,
+    GROUND_TRUTH_JOINT_STATES,
+    GROUND_TRUTH_PRESSURE_A,
+    GROUND_TRUTH_PRESSURE_B,
     JOINT_STATES,
     LOAD_TORQUE,
     SPEED_SETPOINT,
@@ -32,7 +35,10 @@ from airmotor_sim.interfaces import (
 #: Series of a Float64 topic: relative topic name -> series name.
 _FLOAT_TOPICS = {VALVE_A_COMMAND: 'valve_a', VALVE_B_COMMAND: 'valve_b',
                  SPEED_SETPOINT: 'setpoint', LOAD_TORQUE: 'load_torque'}
-_PRESSURE_TOPICS = {CHAMBER_A_PRESSURE: 'p_a', CHAMBER_B_PRESSURE: 'p_b'}
+_PRESSURE_TOPICS = {CHAMBER_A_PRESSURE: 'p_a', CHAMBER_B_PRESSURE: 'p_b',
+                    GROUND_TRUTH_PRESSURE_A: 'true_p_a', GROUND_TRUTH_PRESSURE_B: 'true_p_b'}
+#: Joint state topics -> prefix of their series (the ground truth beside the measurements).
+_JOINT_TOPICS = {JOINT_STATES: '', GROUND_TRUTH_JOINT_STATES: 'true_'}
 #: motor_node's /diagnostics key of the cumulative supply mass.
 _AIR_SUPPLIED_KEY = re.compile(r'^air supplied \[kg\]$', re.IGNORECASE)
 #: simulate's CSV column -> series name.
@@ -188,14 +194,18 @@ def _bag_roles(topics: dict[str, str]) -> dict[str, str]:
 
 
 def _values(role: str, msg) -> list[tuple[str, float]]:
-    """Return (series name, value) pairs of a message of a default topic but /diagnostics."""
-    if role == JOINT_STATES:  # the first joint: motor_node publishes one
-        return [(name, float(values[0])) for name, values in
+    """Return (series name, value) pairs of a message of a default topic but /diagnostics
+    (none for the topics without a series: the faults, the temperatures)."""
+    if role in _JOINT_TOPICS:  # the first joint: motor_node publishes one
+        prefix = _JOINT_TOPICS[role]
+        return [(prefix + name, float(values[0])) for name, values in
                 (('position', msg.position), ('speed', msg.velocity), ('effort', msg.effort))
                 if len(values)]
     if role in _PRESSURE_TOPICS:
         return [(_PRESSURE_TOPICS[role], float(msg.fluid_pressure))]
-    return [(_FLOAT_TOPICS[role], float(msg.data))]
+    if role in _FLOAT_TOPICS:
+        return [(_FLOAT_TOPICS[role], float(msg.data))]
+    return []
 
 
 def _air_supplied(msg, status_name: str) -> tuple[str, float] | None:
