@@ -119,8 +119,12 @@ def _lockstep_output_is_clean(run) -> None:
 
 def test_lockstep_runs_at_factor_1_and_5_give_identical_joint_states_and_step_response(
         ros_context) -> None:
+    # With sensor models on: the same noise_seed gives the same noise (docs/sensors.md).
+    sensors = ('-p', 'encoder_counts_per_rev:=4096', '-p', 'velocity_noise_std:=0.05',
+               '-p', 'pressure_noise_std:=500.0', '-p', 'noise_seed:=5')
     runs = {factor: run_lockstep(ros_context, duration=1.0, setpoint=SETPOINT,
-                                 real_time_factor=factor) for factor in (1.0, 5.0)}
+                                 real_time_factor=factor, motor_args=sensors)
+            for factor in (1.0, 5.0)}
     for run in runs.values():
         _lockstep_output_is_clean(run)
     first = runs[1.0]

@@ -11,7 +11,12 @@ the runtime and publishes what it returns. Interface (relative names):
   ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
   (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
   ``/clock`` (rosgraph_msgs/Clock) at every physics tick;
-- serves ``~/reset`` (std_srvs/Trigger).
+- with a sensor model on (:mod:`airmotor_sim.driver.sensors`), also the true state on
+  ``ground_truth/joint_states`` and ``ground_truth/chamber_{a,b}/pressure``;
+- publishes the injected faults on ``faults`` (std_msgs/String, transient local);
+- serves ``~/reset`` (std_srvs/Trigger; it clears every fault too) and
+  ``~/fault/<name>`` (std_srvs/SetBool: true injects, false clears) for every fault of
+  :mod:`airmotor_sim.driver.faults`.
 
 The physics loop runs in a thread of its own, paced by a sleep on the monotonic clock
 (:class:`airmotor_sim.driver.pacing.Pacer`); each tick advances the model by the elapsed
@@ -55,10 +60,11 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
-from std_msgs.msg import Float64, Header
-from std_srvs.srv import Trigger
+from std_msgs.msg import Float64, Header, String
+from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
+from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
 from airmotor_sim.driver.runtime import (
@@ -76,6 +82,11 @@ from airmotor_sim.interfaces import (
     CHAMBER_B_TEMPERATURE,
     CLOCK,
     DIAGNOSTICS,
+    FAULT_SERVICE_PREFIX,
+    FAULTS,
+    GROUND_TRUTH_JOINT_STATES,
+    GROUND_TRUTH_PRESSURE_A,
+    GROUND_TRUTH_PRESSURE_B,
     JOINT_STATES,
     MOTOR_NODE,
     RESET_SERVICE,
@@ -102,6 +113,11 @@ QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+#: The faults topic: reliable, transient local, keep last 1 (a late joiner, a recorder
+#: too, gets the faults in force).
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Lockstep: until the controller has answered once, the state waiting for an answer
 #: is published again this often (s of wall time), because a controller whose
 #: subscription was still being matched may have missed it (a controller answers a
@@ -202,8 +218,17 @@ class MotorNode(Node):
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
         self._joint_states = self._create_output(JointState, JOINT_STATES, QOS)
-        self._pressure_a = self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS)
-        self._pressure_b = self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS)
+        self._measured = (self._joint_states,
+                          self._create_output(FluidPressure, CHAMBER_A_PRESSURE, QOS),
+                          self._create_output(FluidPressure, CHAMBER_B_PRESSURE, QOS))
+        # The sensor models are read-only: the ground-truth topics exist for the node's life.
+        self._ground_truth = (
+            (self._create_output(JointState, GROUND_TRUTH_JOINT_STATES, QOS),
+             self._create_output(FluidPressure, GROUND_TRUTH_PRESSURE_A, QOS),
+             self._create_output(FluidPressure, GROUND_TRUTH_PRESSURE_B, QOS))
+            if self._config.sensors_on else None)
+        self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
+        self._faults_published: tuple[str, ...] = ()
         # thermal_model is read-only: the temperature topics exist for the node's life.
         self._temperatures = (
             (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
@@ -211,15 +236,20 @@ class MotorNode(Node):
             if self._params.thermal_model == 'energy' else None)
         # The published messages, filled in place for each publication: building them
         # anew took about 40 % of the publish path (publish serialises before it returns).
-        self._messages = (
-            JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
-                       effort=[0.0]),
-            FluidPressure(variance=0.0), FluidPressure(variance=0.0),
-            Temperature(variance=0.0), Temperature(variance=0.0))
+        # A set of its own for the ground truth.
+        self._messages, self._truth = (
+            (JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
+                        effort=[0.0]),
+             FluidPressure(variance=0.0), FluidPressure(variance=0.0),
+             Temperature(variance=0.0), Temperature(variance=0.0)) for _ in range(2))
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
+        self._fault_services = [
+            self.create_service(SetBool, FAULT_SERVICE_PREFIX + name,
+                                partial(self._on_fault, name))
+            for name in FAULT_NAMES]
         # On the steady clock: 1 Hz of wall time whatever clock the node runs on (and
         # the EventsExecutor's timers do not follow /clock).
         self._diagnostics_timer = self.create_timer(
@@ -239,6 +269,7 @@ class MotorNode(Node):
             self._clock_jumps = None
 
     def _start_physics(self) -> None:
+        self._publish_faults(changed_only=False)
         self._stop.clear()
         self._physics = threading.Thread(target=self._run_physics, name='air_motor_physics',
                                          daemon=True)
@@ -417,8 +448,11 @@ class MotorNode(Node):
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
+            truth = self._runtime.take_ground_truth()
         if sample is not None:
             self._publish(sample)
+        if truth is not None and self._ground_truth is not None:
+            self._publish(truth, ground_truth=True)
         if self._clock_publisher is not None:
             self._clock_publisher.publish(Clock(clock=_stamp(self._runtime.clock_ns)))
 
@@ -467,23 +501,32 @@ class MotorNode(Node):
                     self._answered.wait(remaining)
                 elif (not self._answered.wait(min(remaining, LOCKSTEP_RESEND_PERIOD))
                       and self._runtime.awaiting_answer):
-                    # No tick since: the runtime's state is the one that was published.
-                    self._publish(self._runtime.sample(self._runtime.clock_ns))
+                    # No tick since: the runtime's last publication is still the newest.
+                    self._publish(self._runtime.last_publication)
             if not self._stop.is_set():
                 self._answered_once = True
 
-    def _publish(self, sample: Sample) -> None:
-        joint, pressure_a, pressure_b, temperature_a, temperature_b = self._messages
+    def _publish(self, sample: Sample, ground_truth: bool = False) -> None:
+        """Publish a sample on the measurement topics, or on the ground-truth ones."""
+        if ground_truth:
+            (joint_states, pressure_a, pressure_b), messages = self._ground_truth, self._truth
+            variance = 0.0
+        else:
+            (joint_states, pressure_a, pressure_b), messages = self._measured, self._messages
+            variance = self._runtime.sensors.pressure_variance
+        joint, pressure_a_msg, pressure_b_msg, temperature_a, temperature_b = messages
         sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
-        for message in self._messages:
+        for message in messages:
             message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
         joint.position[0], joint.velocity[0] = sample.position, sample.velocity
         joint.effort[0] = sample.effort
-        pressure_a.fluid_pressure, pressure_b.fluid_pressure = sample.pressure_a, sample.pressure_b
-        self._joint_states.publish(joint)
-        self._pressure_a.publish(pressure_a)
-        self._pressure_b.publish(pressure_b)
-        if self._temperatures is not None:
+        pressure_a_msg.fluid_pressure = sample.pressure_a
+        pressure_b_msg.fluid_pressure = sample.pressure_b
+        pressure_a_msg.variance = pressure_b_msg.variance = variance
+        joint_states.publish(joint)
+        pressure_a.publish(pressure_a_msg)
+        pressure_b.publish(pressure_b_msg)
+        if self._temperatures is not None and not ground_truth:
             temperature_a.temperature = sample.temperature_a - 273.15
             temperature_b.temperature = sample.temperature_b - 273.15
             self._temperatures[0].publish(temperature_a)
@@ -504,6 +547,26 @@ class MotorNode(Node):
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=_stamp(now)),
                                                   status=[status]))
 
+    def _publish_faults(self, changed_only: bool = True) -> None:
+        active = self._runtime.faults.active
+        if changed_only and active == self._faults_published:
+            return
+        self._faults_published = active
+        self._faults.publish(String(data=','.join(active)))
+
+    def _on_fault(self, name: str, request: SetBool.Request,
+                  response: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            if self._runtime is None:            # a call queued before cleanup, as above
+                response.success = False
+                response.message = 'not configured: no fault to change'
+                return response
+            response.message = self._runtime.set_fault(name, request.data)
+            self._log_events()
+            self._publish_faults()
+        response.success = True
+        return response
+
     def _on_reset(self, _request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
         with self._lock:
@@ -513,6 +576,7 @@ class MotorNode(Node):
                 return response
             state = self._runtime.reset()
             self._log_events()
+            self._publish_faults()
         response.success = True
         response.message = (f'reset to the initial state, valves closed: phi = {state.phi:g} rad, '
                             f'omega = {state.omega:g} rad/s, p_a = {state.p_a:g} Pa, '
