@@ -87,7 +87,7 @@ test: build
 test-fast: build
 	$(RUN_ENV) && \
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) && \
-	python -P -m pytest -m 'not ros' $(PYTEST_ARGS)
+	python -P -m pytest -n $(PYTEST_WORKERS) -m 'not ros' $(PYTEST_ARGS)
 
 # Benchmarks against the installed package (offline, then the real nodes over DDS);
 # figures to out/.
