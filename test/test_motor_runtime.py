@@ -218,6 +218,25 @@ def test_non_finite_state_closes_valves_resets_and_latches_error_until_reset() -
     assert runtime.diagnostics(6 * MS).level == Level.OK
 
 
+def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> None:
+    # 1e12 N m: every step is cut by the error estimate; above the node's shortest step
+    # (RK4_MIN_STEP_FRACTION of max_step) a tick took about 10^7 steps, a minute of wall
+    # time. Now the tick ends at once with the recovery of a non-finite state.
+    runtime = make_runtime()
+    run(runtime, 0, MS)
+    command(runtime, {Input.LOAD_TORQUE: 1e12, Input.VALVE_A: 0.003}, MS)
+    run(runtime, 2 * MS, 3 * MS)
+    events = runtime.drain_events()
+    assert events and events[0].level == 'error', events
+    assert 'no step down to the shortest allowed' in events[0].text
+    assert runtime.state.is_finite() and runtime.fault is not None
+    # The same input at a step the node can follow is integrated: 1 N m against stiction.
+    runtime = make_runtime()
+    command(runtime, {Input.LOAD_TORQUE: 1.0, Input.VALVE_A: 0.003}, 0)
+    run(runtime, 0, 20 * MS)
+    assert runtime.fault is None and runtime.state.is_finite()
+
+
 def test_a_motor_too_stiff_to_integrate_in_real_time_is_refused() -> None:
     """viscous_friction / inertia = 9e10 1/s: RK4 would need 4.5e7 steps per 1 ms tick."""
     with pytest.raises(ParameterError, match="'inertia' = 1e-12: too small for the node: "

@@ -323,6 +323,12 @@ SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 5.0
 #: A step shorter than this (s) fails the integration: no step gives a finite state
 #: within the tolerance.
 MIN_STEP = 1e-12
+#: The node's RK4 fails the same way below this fraction of its ``max_step`` (1e-8 s at
+#: the default 1e-4 s), so that a tick always ends in bounded time: a step cut that far
+#: is a state no real-time step can follow (a load torque of 1e12 N m took a minute per
+#: 1 ms tick at MIN_STEP). A motor whose lasting rates need steps anywhere near it is
+#: refused before (check_integrable: at most 2e5 steps per second, 5e-6 s).
+RK4_MIN_STEP_FRACTION = 1e-4
 
 
 @kernel
@@ -360,9 +366,11 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
     tuple
         (ok, x, sector, a_drives, stuck, elapsed, h, rows written): ``h`` is the step
         proposed for what follows; ``ok`` is False if the step had to fall below
-        MIN_STEP (then x is the last state reached, at ``elapsed``).
+        MIN_STEP, for RK4 below RK4_MIN_STEP_FRACTION * max_step (then x is the last
+        state reached, at ``elapsed``).
     """
     exponent = -1.0 / ERROR_ORDER[method]
+    floor = max(MIN_STEP, RK4_MIN_STEP_FRACTION * max_step) if method == RK4 else MIN_STEP
     x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
                                                  valve_b, load)
     written = 0
@@ -388,7 +396,7 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
             stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
             if stiffness * h > RK4_STABLE_STEP:
                 h = RK4_STABLE_STEP / stiffness
-        if h < MIN_STEP:
+        if h < floor:
             return False, x, sector, a_drives, stuck, done, h, written
         step = min(h, duration - done)
         x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
@@ -543,8 +551,8 @@ class _KernelIntegrator:
         """Wrap a kernel's result as the state at ``start.t + duration``, or raise."""
         if not ok:
             raise NonFiniteStateError(
-                f'non-finite or non-positive state: no step down to {MIN_STEP:g} s gives a '
-                f'finite state with positive pressures within the tolerance at '
+                f'non-finite or non-positive state: no step down to the shortest allowed '
+                f'gives a finite state with positive pressures within the tolerance at '
                 f't = {start.t + elapsed:.6f} s, from phi={x[PHI]!r}, '
                 f'omega={x[OMEGA]!r}, p_a={x[P_A]!r}, p_b={x[P_B]!r}')
         old = start.mode
@@ -573,7 +581,8 @@ class _KernelIntegrator:
         Raises
         ------
         NonFiniteStateError
-            If no step, down to :data:`MIN_STEP`, gives a finite state with positive
+            If no step, down to :data:`MIN_STEP` (RK4: :data:`RK4_MIN_STEP_FRACTION` of
+            ``max_step``), gives a finite state with positive
             pressures within the tolerance; the caller decides how to recover (the
             input state is never modified).
         """
