@@ -95,6 +95,26 @@ class Probe:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.005)
 
+    def wait_for_silence(self, messages: list, seconds: float, timeout: float,
+                         what: str) -> None:
+        """Spin until ``messages`` has not grown for ``seconds``.
+
+        Messages already in flight when a publisher stops may arrive late on a
+        loaded machine; this waits them out instead of guessing a delay.
+
+        Raises
+        ------
+        AssertionError
+            If no window of ``seconds`` without a message came within ``timeout``.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            count = len(messages)
+            self.spin_for(seconds)
+            if len(messages) == count:
+                return
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+
     def now(self) -> float:
         """Return the probe's clock in s (the system clock, as the motor's)."""
         return self.node.get_clock().now().nanoseconds * 1e-9

@@ -90,15 +90,15 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
 
         assert lifecycle.change(Transition.TRANSITION_DEACTIVATE)
         assert lifecycle.state() == 'inactive'
-        probe.spin_for(0.1)                               # the last states in flight
-        last = probe.joint_states[-1]
-        assert _no_state_for(probe, 1.0)
+        probe.wait_for_silence(probe.joint_states, 1.0, 20.0, 'joint_states to stop')
+        last, mark = probe.joint_states[-1], len(probe.joint_states)
         # Time does not run while inactive: the first state after activation is the held
         # one (it was at most a publish period and a physics tick ahead of the last
         # published), not 1 s further on.
         assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
-        spin_until(executor, lambda: probe.joint_states, 10.0, 'states after activation')
-        first = probe.joint_states[0]
+        spin_until(executor, lambda: len(probe.joint_states) > mark, 10.0,
+                   'states after activation')
+        first = probe.joint_states[mark]
         speed = last.velocity[0]
         assert 0.0 <= first.position[0] - last.position[0] <= 0.02 * speed
         assert first.velocity[0] > 0.5 * speed

@@ -92,10 +92,10 @@ def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
             _call(probe, fault['feedback_loss'], SetBool.Request(data=True))
             spin_until(executor, lambda: faults[-1] == 'feedback_loss,leak', 10.0,
                        'both faults')
-            probe.spin_for(0.05)
-            count, truth_count = len(probe.joint_states), len(truth)
-            probe.spin_for(0.3)
-            assert len(probe.joint_states) == count          # no more measurements
+            truth_count = len(truth)
+            probe.wait_for_silence(probe.joint_states, 0.3, 10.0,
+                                   'joint_states to stop under feedback_loss')
+            count = len(probe.joint_states)
             assert len(truth) > truth_count + 10              # the truth goes on
 
             assert _call(probe, reset, Trigger.Request()).success
