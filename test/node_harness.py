@@ -84,10 +84,10 @@ class Probe:
         self._load.publish(Float64(data=value))
 
     def wait_for_subscribers(self, timeout: float = 10.0) -> None:
-        """Wait until the motor subscribes the valve topics (discovery done)."""
-        spin_until(self.executor, lambda: self._valve_a.get_subscription_count() > 0
-                   and self._valve_b.get_subscription_count() > 0, timeout,
-                   'motor_node to subscribe the valve topics')
+        """Wait until the motor subscribes the valve and load topics (discovery done)."""
+        spin_until(self.executor, lambda: all(
+            p.get_subscription_count() > 0 for p in (self._valve_a, self._valve_b, self._load)),
+            timeout, 'motor_node to subscribe the valve and load topics')
 
     def spin_for(self, seconds: float) -> None:
         """Spin the executor for ``seconds`` of wall time."""

@@ -73,13 +73,16 @@ class Rig:
         node = self.node
         try:
             # Everyone in everyone's graph: joint_states read by the probe, the
-            # controller and the stand-in; joint_commands by the probe and the controller.
+            # controller and the stand-in; joint_commands by the probe and the controller;
+            # the probe's commands and load by their readers (a volatile message sent
+            # before discovery is lost).
             self.spin_until(lambda: len(self.states) > 10 and len(self.commands) > 10
                             and node.count_subscribers('/joint_states') >= 3
                             and node.count_subscribers('/joint_commands') >= 2
                             and node.count_publishers('/valve_a/command') >= 1
                             and all(p.get_subscription_count() > 0
-                                    for p in self._controllers.values()), 30.0,
+                                    for p in (*self._controllers.values(), self.load)),
+                            30.0,
                             'the motor, the controller and the stand-in')
         except TimeoutError as exc:
             raise RuntimeError(f'{exc}: {self.stop()}') from None
