@@ -201,6 +201,30 @@ def test_sigterm_namespace_and_discovered_latched_topic(tmp_path: Path, ros_cont
     node.destroy_node()
 
 
+def test_a_known_topic_latched_before_the_recorder_started_is_recorded(
+        tmp_path: Path, ros_context) -> None:
+    # motor_node's faults: a known type (the recorder subscribes at once, before it
+    # knows the publisher) latched by the node at its start.
+    from std_msgs.msg import String
+
+    node = Node('test_publishers', context=ros_context)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    faults = node.create_publisher(String, '/faults', latched)
+    faults.publish(String(data=''))
+    with recorder_running('-o', 'bag', '--topics', '/faults', cwd=tmp_path) as stopped:
+        wait_until(lambda: [i.qos_profile.durability
+                            for i in node.get_subscriptions_info_by_topic('/faults')]
+                   == [DurabilityPolicy.TRANSIENT_LOCAL], 30.0,
+                   'the recorder to subscribe to /faults transient local')
+        _wait_acked([faults])
+        faults.publish(String(data='leak'))
+        _wait_acked([faults])
+    assert stopped.code == 0, stopped.err
+    assert '/faults: every publisher latches: re-subscribing' in stopped.err
+    assert [m.data for m in read_bag(tmp_path / 'bag')['/faults']['messages']] == ['', 'leak']
+    node.destroy_node()
+
+
 def test_refuses_to_overwrite(tmp_path: Path) -> None:
     """No DDS: the recorder checks its output before it starts ROS."""
     existing = tmp_path / 'old'

@@ -178,6 +178,14 @@ class Recorder(Node):
         subscription, qos = self._subscriptions_by_topic[topic]
         offers = self._offers(topic, self._types[topic])
         reasons = {r for r in (incompatibility(qos, offer) for offer in offers) if r}
+        # A topic of a known type is subscribed before its publishers are known, volatile.
+        # If they all turn out to latch and nothing has come yet, the latched messages
+        # (published before the recorder started: motor_node's faults) only reach a
+        # transient-local subscription. With a message already recorded, re-subscribing
+        # would record the latched one twice.
+        if (not reasons and not self._bag.has_topic(topic)
+                and requested_qos(offers).durability != qos.durability):
+            reasons = {'every publisher latches'}
         if not reasons:
             return
         self.get_logger().info(f'{topic}: {"; ".join(sorted(reasons))}: '
