@@ -10,7 +10,7 @@ from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.diagnostics import Level
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.runtime import (
-    INPUT_WARNING_INTERVAL,
+    LOG_THROTTLE_INTERVAL,
     MAX_CATCH_UP,
     Input,
     LogEvent,
@@ -155,7 +155,7 @@ def test_non_finite_input_is_ignored_with_a_throttled_warning(bad: float) -> Non
     assert [e.level for e in events] == ['warn', 'warn']
     assert f'ignored non-finite value {bad!r} on valve_a/command (keeping 0.002)' == events[0].text
     assert 'on load_torque' in events[1].text
-    runtime.receive(Input.VALVE_A, bad, round(INPUT_WARNING_INTERVAL * 1e9))
+    runtime.receive(Input.VALVE_A, bad, round(LOG_THROTTLE_INTERVAL * 1e9))
     (event,) = runtime.drain_events()
     assert event.text.endswith('(49 more since the last such warning)')
 
@@ -230,6 +230,14 @@ def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> Non
     assert events and events[0].level == 'error', events
     assert 'no step down to the shortest allowed' in events[0].text
     assert runtime.state.is_finite() and runtime.fault is not None
+    # The load stays, so every tick ends so: one error a second, not one a tick.
+    run(runtime, 4 * MS, 1500 * MS)
+    events = [e for e in runtime.drain_events() if e.level == 'error']
+    # Logged at 2 ms, then at 1002 ms: the ticks at 3 ... 1001 ms left out.
+    assert len(events) == 1 and events[0].text.endswith('(999 more since the last such error)')
+    runtime.reset()
+    run(runtime, 1501 * MS, 1502 * MS)
+    assert [e.level for e in runtime.drain_events()] == ['info', 'error']   # at once
     # The same input at a step the node can follow is integrated: 1 N m against stiction.
     runtime = make_runtime()
     command(runtime, {Input.LOAD_TORQUE: 1.0, Input.VALVE_A: 0.003}, 0)

@@ -102,8 +102,9 @@ from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 LATE_FACTOR = 1.5
 #: Longest interval in s one tick integrates; the excess is dropped (and counted).
 MAX_CATCH_UP = 0.25
-#: Warnings about bad input on one topic are issued at most once per this many s.
-INPUT_WARNING_INTERVAL = 1.0
+#: A repeated warning or error (bad input on one topic, a non-finite state every tick)
+#: is logged at most once per this many s, with the count of those left out.
+LOG_THROTTLE_INTERVAL = 1.0
 #: The most RK4 steps per simulated second the node takes on: at about a microsecond a
 #: step (docs/performance.md) the physics then costs a fifth of a core. A motor whose
 #: fastest rate needs more cannot keep real time.
@@ -146,6 +147,10 @@ _WATCHDOG_OFF = LogEvent(
     'warn', 'command_timeout = 0: the valve watchdog is off, the valves keep the last '
             'command however old it is (for manual experiments; a controller should '
             'publish at a steady rate with the watchdog on)')
+
+
+#: The throttle key of the non-finite state error.
+_STATE_NON_FINITE = ('state', 'non-finite')
 
 
 @dataclass
@@ -267,7 +272,7 @@ class MotorRuntime:
         # and whether the runtime carries on without waiting after a timeout.
         self._unanswered: set[Input] = set()
         self._running_free = False
-        self._throttles: dict[tuple[Input, str], _Throttle] = {}
+        self._throttles: dict[tuple[object, str], _Throttle] = {}
         # Air drawn and exhausted before the last reset, in kg (the state's counters
         # restart at a reset).
         self._air_before_reset = [0.0, 0.0]
@@ -304,7 +309,7 @@ class MotorRuntime:
 
         A non-finite value is ignored (the last valid value stays); a spool
         displacement beyond ``max_spool_displacement`` is clamped. Both give a warning
-        at most once per :data:`INPUT_WARNING_INTERVAL` per input. A valve command
+        at most once per :data:`LOG_THROTTLE_INTERVAL` per input. A valve command
         feeds the watchdog and, if the watchdog had closed the valves, reopens control.
 
         Parameters
@@ -320,7 +325,7 @@ class MotorRuntime:
         if which is not Input.LOAD_TORQUE:
             self._answer(which)
         if not math.isfinite(value):
-            self._warn_throttled(which, 'non-finite', now_ns,
+            self._log_throttled('warn', (which, 'non-finite'), now_ns,
                                  f'ignored non-finite value {value!r} on {topic} '
                                  f'(keeping {self._inputs[which]!r})')
             return
@@ -328,7 +333,7 @@ class MotorRuntime:
             limit = self.params.max_spool_displacement
             if abs(value) > limit:
                 clamped = math.copysign(limit, value)
-                self._warn_throttled(which, 'clamped', now_ns,
+                self._log_throttled('warn', (which, 'clamped'), now_ns,
                                      f'clamped {value!r} m on {topic} to {clamped!r} m '
                                      f'(max_spool_displacement)')
                 value = clamped
@@ -397,15 +402,17 @@ class MotorRuntime:
         if not self.config.publish_clock:
             self._last_tick_ns = None
 
-    def _warn_throttled(self, which: Input, kind: str, now_ns: int, text: str) -> None:
-        throttle = self._throttles.setdefault((which, kind), _Throttle())
+    def _log_throttled(self, level: str, key: tuple[object, str], now_ns: int,
+                       text: str) -> None:
+        throttle = self._throttles.setdefault(key, _Throttle())
         if (throttle.last_ns is not None
-                and now_ns - throttle.last_ns < INPUT_WARNING_INTERVAL * _NS):
+                and now_ns - throttle.last_ns < LOG_THROTTLE_INTERVAL * _NS):
             throttle.suppressed += 1
             return
         if throttle.suppressed:
-            text += f' ({throttle.suppressed} more since the last such warning)'
-        self._events.append(LogEvent('warn', text))
+            kind = 'error' if level == 'error' else 'warning'
+            text += f' ({throttle.suppressed} more since the last such {kind})'
+        self._events.append(LogEvent(level, text))
         throttle.last_ns, throttle.suppressed = now_ns, 0
 
     # Parameters ----------------------------------------------------------------------
@@ -634,8 +641,9 @@ class MotorRuntime:
 
         A non-finite state (:class:`NonFiniteStateError`, or a non-finite air
         counter) is never kept: the valves close, the state goes back to the initial
-        state, an error is reported and the diagnostics level stays ERROR until
-        :meth:`reset`.
+        state, an error is reported (while the cause recurs, at most once per
+        :data:`LOG_THROTTLE_INTERVAL`, with the count of those left out) and the
+        diagnostics level stays ERROR until :meth:`reset`.
 
         Parameters
         ----------
@@ -659,8 +667,9 @@ class MotorRuntime:
             self.recoveries += 1
             self._fault = str(exc)
             self._restart()
-            self._events.append(LogEvent('error', f'{exc}; valves closed and state reset to the '
-                                               'initial state'))
+            # A cause that stays (a load no step can follow) recurs every tick.
+            self._log_throttled('error', _STATE_NON_FINITE, self.clock_ns,
+                                f'{exc}; valves closed and state reset to the initial state')
         else:
             self.state = state
         return self.state
@@ -709,6 +718,7 @@ class MotorRuntime:
             self.set_fault(name, False)
         self._restart()
         self._fault = None
+        self._throttles.pop(_STATE_NON_FINITE, None)      # a new fault is reported at once
         self._events.append(LogEvent('info', 'reset to the initial state, valves closed'))
         return self.state
 
