@@ -93,7 +93,7 @@ def test_non_finite_setpoint_and_measurement_are_rejected_and_ignored() -> None:
         loop.measure(math.inf, 0.001)
     out = loop.step(0.005)
     assert out.status == CONTROLLING and math.isfinite(out.u)
-    assert out.u == pytest.approx(ControllerConfig().gains().kp * 10.0
+    assert out.u == pytest.approx(loop.feedforward(12.0) + ControllerConfig().gains().kp * 10.0
                                   + ControllerConfig().ki * 0.005 * 10.0)
 
 

@@ -18,8 +18,12 @@ The PID follows a reference r that moves towards the setpoint at most
 the valve opening the motor needs to run at r without load (the spool overlap to cross
 and the breakaway, then the flow): the feedback only has to correct what the
 feedforward misses, and can stay gentle enough for the latency and the vane ripple of
-real measurements. Below v_c the compensation falls linearly to 0, so that the small
-setpoints of a position loop do not throw the valve open. docs/sensors.md has the
+real measurements. Below v_c the compensation falls linearly to 0 (a step to rest
+does not end with the valve held open). A position loop's setpoints get no dead-band
+compensation at all (``set_setpoint(..., compensated=False)``): near its target the
+position loop asks for small speeds of either sign, and a jump of the valve across the
+overlap at each of them makes a motor without overlap hunt around the target in
+stick-slip cycles (the integral crosses the overlap instead). docs/sensors.md has the
 figures behind it.
 """
 
@@ -34,7 +38,7 @@ from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
 #: Upper bounds of the PID settings for this motor (u in m, speed in rad/s): the generic
 #: PID's specs with a finite range, as every floating-point ROS parameter has, far above
-#: the tuned values (kp 8e-6, ki 5e-4, kd 1e-7, T_f 0.01 s).
+#: the tuned values (kp 3e-6, ki 6e-4, kd 5e-8, T_f 0.001 s).
 _GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
 
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
@@ -107,10 +111,10 @@ class ControllerConfig(ConfigTable):
     kd: float = _TUNED.kd
     derivative_filter_time: float = _TUNED.derivative_filter_time
     output_limit: float = _TUNED.output_limit
-    feedforward_gain: float = 0.0
-    dead_band_compensation: float = 0.0
-    dead_band_compensation_speed: float = 5.0
-    setpoint_rate_limit: float = 0.0
+    feedforward_gain: float = 1.7e-5
+    dead_band_compensation: float = 1.25e-4
+    dead_band_compensation_speed: float = 0.1
+    setpoint_rate_limit: float = 300.0
     control_rate: float = 1.0 / _TUNED.sample_time
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
@@ -183,6 +187,7 @@ class SpeedLoop:
         self._config = config.validated()
         self._pid = PID(self._config.gains())
         self._setpoint = self._config.setpoint
+        self._compensated = True
         self._reference = self._setpoint
         self._speed: float | None = None
         self._speed_time = -math.inf
@@ -223,13 +228,16 @@ class SpeedLoop:
         self._pid.set_gains(config.gains())
         self._config = config
 
-    def set_setpoint(self, speed: float) -> None:
+    def set_setpoint(self, speed: float, compensated: bool = True) -> None:
         """Set the speed setpoint.
 
         Parameters
         ----------
         speed : float
             Setpoint in rad/s.
+        compensated : bool
+            False for the setpoint of a position loop: no dead-band compensation is
+            added for it (see the module docstring).
 
         Raises
         ------
@@ -239,6 +247,7 @@ class SpeedLoop:
         if not math.isfinite(speed):
             raise ValueError(f'setpoint = {speed!r} rad/s: must be a finite number')
         self._setpoint = float(speed)
+        self._compensated = compensated
 
     def measure(self, speed: float, t: float) -> None:
         """Record a speed measurement.
@@ -275,10 +284,14 @@ class SpeedLoop:
         return self._reference
 
     def feedforward(self, setpoint: float) -> float:
-        """Return the feedforward of ``setpoint`` (rad/s) in m (see the module docstring)."""
+        """Return the feedforward of ``setpoint`` (rad/s) in m (see the module docstring);
+        without the dead-band compensation if the current setpoint is a position loop's."""
         config = self._config
+        feedforward = config.feedforward_gain * setpoint
+        if not self._compensated:
+            return feedforward
         fraction = min(max(setpoint / config.dead_band_compensation_speed, -1.0), 1.0)
-        return config.feedforward_gain * setpoint + config.dead_band_compensation * fraction
+        return feedforward + config.dead_band_compensation * fraction
 
     def reset(self) -> None:
         """Clear the integral and restart the derivative."""

@@ -47,7 +47,12 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from airmotor_sim.config_schema import ParameterError
-from airmotor_sim.control.joint_command import EFFORT_REFUSED, JointCommandFollower, joint_entry
+from airmotor_sim.control.joint_command import (
+    EFFORT_REFUSED,
+    POSITION,
+    JointCommandFollower,
+    joint_entry,
+)
 from airmotor_sim.control.speed_loop import (
     CONTROLLER_SPECS,
     NO_FEEDBACK,
@@ -266,7 +271,7 @@ class SpeedController(Node):
     def _control(self, t: float, periods: int = 1) -> None:
         setpoint = self._joint.speed_setpoint(t, punctual=periods == 1)
         if setpoint is not None:
-            self._loop.set_setpoint(setpoint)
+            self._loop.set_setpoint(setpoint, compensated=self._joint.mode != POSITION)
             self._log_joint_events()
         for _ in range(periods):
             out = self._loop.step(t)
