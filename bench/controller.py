@@ -2,7 +2,8 @@
 
 The installed motor_node with config/motor_realistic.yaml and the sensor models of
 config/sensors_realistic.yaml (two params files, as a user would give them) and the
-installed speed_controller with config/speed_controller.yaml, in real time; this
+installed speed_controller with config/speed_controller.yaml (or ``--controller FILE``),
+in real time; this
 process plays :data:`airmotor_sim.offline.controller_benchmark.BENCHMARK_SCENARIO`:
 setpoints on speed_setpoint, the load on load_torque, the supply drop as a parameter
 change of motor_node (``supply_pressure``, as ``ros2 param set`` does). The figures are
@@ -13,12 +14,13 @@ setpoint messages and of the nodes' executors. The air used is not recorded over
 
 Usage (after ``make build``, in the environment of ``make env``; ROS_DOMAIN_ID from the
 environment):
-    python -P bench/controller.py [--output out/bench/controller.csv]
+    python -P bench/controller.py [--controller FILE.yaml] [--output out/bench/controller.csv]
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -47,21 +49,20 @@ MOTOR = shipped_config('motor_realistic.yaml')
 SENSORS = shipped_config('sensors_realistic.yaml')
 
 
-def offline_rows() -> list[tuple[str, ...]]:
+def offline_rows(controller: Path) -> list[tuple[str, ...]]:
     """The benchmark offline (deterministic), with the same files."""
     values = {**read_params_file(MOTOR), **read_params_file(SENSORS)}
     node = NodeConfig.from_mapping({k: v for k, v in values.items() if k in NODE_SPECS})
-    run = run_driver_loop(load_params(str(MOTOR), []), node, ControllerConfig(),
-                          BENCHMARK_SCENARIO)
+    config = ControllerConfig.from_mapping(read_params_file(controller, 'speed_controller'))
+    run = run_driver_loop(load_params(str(MOTOR), []), node, config, BENCHMARK_SCENARIO)
     return figure_rows(benchmark_figures(run))
 
 
-def dds_rows(context: Context) -> list[tuple[str, ...]]:
+def dds_rows(context: Context, controller: Path) -> list[tuple[str, ...]]:
     """The benchmark on the installed nodes over DDS, in real time."""
     processes = [NodeProcess('motor_node', ['--params-file', str(MOTOR),
                                             '--params-file', str(SENSORS)]),
-                 NodeProcess('speed_controller', ['--params-file',
-                                                  str(shipped_config('speed_controller.yaml'))])]
+                 NodeProcess('speed_controller', ['--params-file', str(controller)])]
     driver = ScenarioDriver(context)
     truth: list[tuple[float, float, float]] = []
 
@@ -99,15 +100,19 @@ def dds_rows(context: Context) -> list[tuple[str, ...]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--controller', type=Path,
+                        default=shipped_config('speed_controller.yaml'),
+                        help="speed_controller's params file (default: the shipped one)")
     parser.add_argument('--output', default='out/bench/controller.csv')
     args = parser.parse_args()
-    offline = offline_rows()
+    print(f'speed_controller with {args.controller}')
+    offline = offline_rows(args.controller)
     print('offline (python -m airmotor_sim benchmark-controller), the baseline:')
     print_table(COLUMNS, offline)
     context = Context()
     rclpy.init(context=context)
     try:
-        over_dds = dds_rows(context)
+        over_dds = dds_rows(context, args.controller)
     finally:
         rclpy.shutdown(context=context)
     print('over DDS, the installed motor_node and speed_controller in real time:')

@@ -1,5 +1,5 @@
 """The standard controller benchmark: the figures of each phase, the command line, the
-speed loop's feedforward and reference rate limit, and the defaults on the profile."""
+speed loop's feedforward and reference rate limit, and the tuned file on its profile."""
 
 from __future__ import annotations
 
@@ -81,12 +81,11 @@ def test_the_benchmark_is_deterministic_and_gives_every_figure_of_every_phase() 
 
 
 @pytest.mark.parametrize('sensors', [True, False])
-def test_the_defaults_meet_the_targets_on_the_profile(sensors: bool) -> None:
+def test_the_tuned_file_meets_the_targets_on_the_profile(sensors: bool) -> None:
     params, node = _realistic(sensors)
-    shipped = ControllerConfig.from_mapping(read_params_file(
-        shipped_config('speed_controller.yaml'), 'speed_controller'))
-    assert shipped == ControllerConfig()
-    figures = benchmark_figures(run_driver_loop(params, node, shipped, BENCHMARK_SCENARIO))
+    config = ControllerConfig.from_mapping(read_params_file(
+        shipped_config('speed_controller_realistic.yaml'), 'speed_controller'))
+    figures = benchmark_figures(run_driver_loop(params, node, config, BENCHMARK_SCENARIO))
     for f in figures:
         if f.phase.is_step:
             assert f.meets_targets, f
@@ -107,9 +106,10 @@ def test_the_command_line_prints_and_writes_the_figures(tmp_path: Path, capsys) 
     assert main(['benchmark-controller', '--sensors', str(tmp_path / 'missing.yaml')]) == 2
 
 
-def test_without_feedforward_and_rate_limit_the_loop_is_the_plain_pid() -> None:
-    config = ControllerConfig().replace(feedforward_gain=0.0, dead_band_compensation=0.0,
-                                        setpoint_rate_limit=0.0)
+def test_feedforward_and_rate_limit_are_off_by_default_the_plain_pid() -> None:
+    config = ControllerConfig()
+    assert (config.feedforward_gain, config.dead_band_compensation,
+            config.setpoint_rate_limit) == (0.0, 0.0, 0.0)
     loop, pid = SpeedLoop(config.replace(setpoint=30.0)), PID(config.gains())
     for k in range(20):                                   # the plain PID, bit for bit
         loop.measure(0.5 * k, k * 0.005)

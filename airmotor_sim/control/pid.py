@@ -78,10 +78,10 @@ class PIDGains(ConfigTable):
 
     SPECS: ClassVar[Mapping[str, ParamSpec]] = PID_SPECS
 
-    kp: float = 3.0e-6
-    ki: float = 6.0e-4
-    kd: float = 5.0e-8
-    derivative_filter_time: float = 0.001
+    kp: float = 8.0e-6
+    ki: float = 5.0e-4
+    kd: float = 1.0e-7
+    derivative_filter_time: float = 0.01
     output_limit: float = 0.005
     sample_time: float = 0.005
     anti_windup: bool = True

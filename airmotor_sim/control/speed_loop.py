@@ -38,7 +38,7 @@ from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
 #: Upper bounds of the PID settings for this motor (u in m, speed in rad/s): the generic
 #: PID's specs with a finite range, as every floating-point ROS parameter has, far above
-#: the tuned values (kp 3e-6, ki 6e-4, kd 5e-8, T_f 0.001 s).
+#: the tuned values (kp 8e-6, ki 5e-4, kd 1e-7, T_f 0.01 s).
 _GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
 
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
@@ -111,10 +111,10 @@ class ControllerConfig(ConfigTable):
     kd: float = _TUNED.kd
     derivative_filter_time: float = _TUNED.derivative_filter_time
     output_limit: float = _TUNED.output_limit
-    feedforward_gain: float = 1.7e-5
-    dead_band_compensation: float = 1.25e-4
-    dead_band_compensation_speed: float = 0.1
-    setpoint_rate_limit: float = 300.0
+    feedforward_gain: float = 0.0
+    dead_band_compensation: float = 0.0
+    dead_band_compensation_speed: float = 5.0
+    setpoint_rate_limit: float = 0.0
     control_rate: float = 1.0 / _TUNED.sample_time
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
