@@ -32,18 +32,32 @@ CASES = [('motor_node', 'motor.yaml', '/air_motor', ALL_SPECS),
          ('speed_controller', 'speed_controller.yaml', '/speed_controller', CONTROLLER_SPECS)]
 
 
-def _call(executor, future, what: str):
-    spin_until(executor, future.done, 10.0, what)
-    return future.result()
+def _call(executor, request, what: str, attempts: int = 3):
+    """Return the answer of ``request()`` (a parameter service call; idempotent).
+
+    A request sent before the server has matched the client is lost (the graph may
+    already list the service, or still list that of a node just stopped): after 10 s
+    without an answer it is sent again, at most ``attempts`` times.
+    """
+    for attempt in range(attempts):
+        future = request()
+        try:
+            spin_until(executor, future.done, 10.0, what)
+        except TimeoutError:
+            future.cancel()
+            if attempt == attempts - 1:
+                raise
+        else:
+            return future.result()
 
 
 def _dump(executor, client: AsyncParameterClient) -> tuple[dict, dict]:
     """Return {name: value} and {name: descriptor} as ros2 param dump and describe get them."""
     assert client.wait_for_services(timeout_sec=20.0)
-    names = sorted(_call(executor, client.list_parameters(), 'list_parameters').result.names)
-    values = _call(executor, client.get_parameters(names), 'get_parameters').values
+    names = sorted(_call(executor, client.list_parameters, 'list_parameters').result.names)
+    values = _call(executor, lambda: client.get_parameters(names), 'get_parameters').values
     assert len(values) == len(names), 'GetParameters answered an empty list'
-    descriptors = _call(executor, client.describe_parameters(names),
+    descriptors = _call(executor, lambda: client.describe_parameters(names),
                         'describe_parameters').descriptors
     assert all(v.type != ParameterType.PARAMETER_NOT_SET for v in values)
     return ({n: parameter_value_to_python(v) for n, v in zip(names, values)},
@@ -63,7 +77,7 @@ def test_dump_and_load_round_trip_every_parameter(
         dump = tmp_path / 'dump.yaml'
         dump.write_text(yaml.dump({node_name: {'ros__parameters': values}},
                                   default_flow_style=False))
-        results = _call(executor, client.load_parameter_file(str(dump)),
+        results = _call(executor, lambda: client.load_parameter_file(str(dump)),
                         'set_parameters').results
         after, _ = _dump(executor, client)
     finally:

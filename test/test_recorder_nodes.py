@@ -87,17 +87,21 @@ def test_closed_loop_run_with_the_real_nodes(tmp_path: Path, ros_context) -> Non
     driver = Driver(ros_context)
     try:
         with recorder_running('-o', 'run', cwd=tmp_path) as stopped:
+            # The recorder among joint_states' readers too: its bag then spans the run.
             driver.spin_until(lambda: driver.setpoint.get_subscription_count() == 2
+                              and driver.node.count_subscribers('/joint_states') >= 3
                               and len(driver.speeds) > 10, 60.0,
                               'motor_node, speed_controller and the recorder')
             driver.send_setpoint(SETPOINT)
             driver.spin_until(lambda: abs(driver.speed() - SETPOINT) < 0.02 * SETPOINT, 30.0,
                               f'the speed to reach {SETPOINT} rad/s')
             reached_ns = driver.node.get_clock().now().nanoseconds
+            # Three 1 Hz reports here: the recorder, which may have matched the motor's
+            # /diagnostics a little later than the test, has two of them at least.
             diagnostics = driver.diagnostics
             driver.spin_until(lambda: (driver.node.get_clock().now().nanoseconds - reached_ns
-                                       > HOLD * 1e9 and driver.diagnostics >= diagnostics + 2),
-                              HOLD + 10.0, 'the hold time and two /diagnostics reports')
+                                       > HOLD * 1e9 and driver.diagnostics >= diagnostics + 3),
+                              HOLD + 10.0, 'the hold time and three /diagnostics reports')
     finally:
         codes = {name: stop_process(proc, signal.SIGINT)
                  for name, proc in (('motor_node', motor), ('speed_controller', controller))}
@@ -116,16 +120,17 @@ def test_closed_loop_run_with_the_real_nodes(tmp_path: Path, ros_context) -> Non
         '/valve_b/command': 'std_msgs/msg/Float64',
         '/speed_setpoint': 'std_msgs/msg/Float64',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-        '/faults': 'std_msgs/msg/String'}
+        '/faults': 'std_msgs/msg/String'}, stopped.err
     for topic, entry in topics.items():
         stamps = entry['stamps']
         assert all(b > a for a, b in zip(stamps, stamps[1:])), topic
     headers = [_stamp_ns(m) for m in topics['/joint_states']['messages']]
     assert all(b > a for a, b in zip(headers, headers[1:]))
     # Whatever the test's own subscriber got while the recorder ran is in the bag too
-    # (both reliable): nothing lost, however fast the loaded machine let the motor publish.
+    # (both reliable): nothing lost, however fast the loaded machine let the motor publish
+    # (on a loaded machine a few hundred ms of the run may be all the two share).
     during = {stamp for stamp in driver.speeds if headers[0] <= stamp <= headers[-1]}
-    assert len(during) > 100 and during <= set(headers)
+    assert len(during) > 20 and during <= set(headers)
     # Receive stamps are the recorder's node clock, the same system clock that stamped
     # the headers: every message is received after it was stamped.
     receive = topics['/joint_states']['stamps']

@@ -244,9 +244,16 @@ def test_a_held_command_with_a_silent_plugin_holds_and_a_push_wakes_the_plugin(
     assert np.max(np.abs(held.omega[quiet][-50:])) == 0.0                   # stuck
     # A load beyond stiction pushes the rotor off: the plugin sends again, and the held
     # command brings the rotor back against the load.
-    mark = len(rig.commands)
+    mark, pushed_from = len(rig.commands), len(rig.states)
     rig.load.publish(Float64(data=-2.0))
-    rig.spin_until(lambda: len(rig.commands) > mark + 5, 10.0, 'the plugin to send again')
+    # The plugin was silent for seconds: any command now is the push's. How many it
+    # sends depends on how long the rotor stays beyond the threshold.
+    try:
+        rig.spin_until(lambda: len(rig.commands) > mark, 10.0, 'the plugin to send again')
+    except TimeoutError as exc:
+        phi = [m.position[0] for m in rig.states[pushed_from:]]
+        raise AssertionError(f'{exc}: the rotor went from {phi[0]:.4f} down to {min(phi):.4f} '
+                             f'rad and ended at {phi[-1]:.4f} rad; {rig.stop()}') from None
     rig.spin_for(2.0)
     pushed = rig.result()
     assert np.min(pushed.phi) < 3.0 - threshold                              # it moved
