@@ -177,8 +177,9 @@ def report(inputs: ReportInputs) -> Diagnostics:
     -------
     Diagnostics
         ERROR while a non-finite recovery is latched, WARN while faults are injected
-        (naming them), while the watchdog holds the valves closed, when time was dropped in the window, or when the simulated clock
-        ran at less than :data:`SLOW_FACTOR` of ``real_time_factor``; OK otherwise.
+        (naming them), while the watchdog holds the valves closed, when time was dropped
+        in the window, or when the simulated clock ran at less than :data:`SLOW_FACTOR`
+        of ``real_time_factor``; OK otherwise.
     """
     stats, mark, now, config = inputs.stats, inputs.previous, inputs.now, inputs.config
     state, command, out = inputs.state, inputs.command, inputs.outputs

@@ -656,7 +656,8 @@ class MotorRuntime:
             The new state.
         """
         try:
-            state = self._plant().advance(self.state, self.command, duration)
+            state = self.integrator.advance(self.state, self.command, duration,
+                                            self._disturbed_constants())
             # The integrator checks phi, omega and the pressures. Of the bookkeeping
             # states, the air counters are published (diagnostics); the chamber masses
             # are neither published nor fed back into the dynamics.
@@ -674,14 +675,16 @@ class MotorRuntime:
             self.state = state
         return self.state
 
-    def _plant(self) -> FixedStepIntegrator:
-        """Return the integrator of the plant as the faults injected now make it."""
+    def _disturbed_constants(self) -> tuple | None:
+        """Return the model's constants as the faults injected now make them, or None
+        without a fault that changes the plant (the integrator is not rebuilt: only the
+        constants differ, so its compiled kernel and tolerances serve)."""
         faults = self.faults
         if SUPPLY_LOSS not in faults and LEAK not in faults:
-            return self.integrator
-        model = self.model.disturbed(
-            self.supply_pressure, self.config.fault_leak_conductance if LEAK in faults else 0.0)
-        return replace(self.integrator, model=model)
+            return None
+        return self.model.disturbed(
+            self.supply_pressure,
+            self.config.fault_leak_conductance if LEAK in faults else 0.0).constants
 
     @property
     def supply_pressure(self) -> float:

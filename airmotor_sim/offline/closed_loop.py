@@ -312,19 +312,40 @@ def pitch_time(vanes: int, speed: float) -> float:
     return 2.0 * math.pi / (vanes * abs(speed))
 
 
-def _window(result: ClosedLoopResult, t0: float, t1: float) -> np.ndarray:
+def time_window(result: ClosedLoopResult, t0: float, t1: float) -> np.ndarray:
+    """Return the mask of the samples of ``result`` in [t0, t1) (to within 1 ns)."""
     return (result.t >= t0 - 1e-9) & (result.t < t1 - 1e-9)
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, t0: float, tolerance: float) -> float:
+    """Return how long after ``t0`` the error stays within +-``tolerance``.
+
+    Parameters
+    ----------
+    t, error : numpy.ndarray
+        Sample times in s and the error at each (any unit).
+    t0 : float
+        Start of the step or disturbance, s.
+    tolerance : float
+        Half-width of the band, in the unit of ``error``.
+
+    Returns
+    -------
+    float
+        Time from ``t0`` to the first sample after the last one outside the band, s; 0
+        if none is outside, inf if the last sample is.
+    """
+    outside = np.nonzero(np.abs(error) > tolerance)[0]
+    if not len(outside):
+        return 0.0
+    if outside[-1] + 1 >= len(t):
+        return math.inf
+    return float(t[outside[-1] + 1] - t0)
 
 
 def _settling(t: np.ndarray, speed: np.ndarray, t0: float, target: float,
               band: float) -> float:
-    outside = np.abs(speed - target) > band * abs(target)
-    if not outside.any():
-        return 0.0
-    last = np.nonzero(outside)[0][-1]
-    if last + 1 >= len(t):
-        return math.inf
-    return float(t[last + 1] - t0)
+    return settling_time(t, speed - target, t0, band * abs(target))
 
 
 def mean_speed(result: ClosedLoopResult, t0: float, t1: float) -> float:
@@ -344,7 +365,7 @@ def mean_speed(result: ClosedLoopResult, t0: float, t1: float) -> float:
         window, divided by the time between them (rad/s); the plain mean of the speed
         samples if fewer than two boundaries are crossed.
     """
-    mask = _window(result, t0, t1)
+    mask = time_window(result, t0, t1)
     t, phi = result.t[mask], result.phi[mask]
     pitch = 2.0 * math.pi / result.vanes
     index = np.floor(phi / pitch)
@@ -411,12 +432,12 @@ def step_figures(result: ClosedLoopResult, t0: float, t1: float, previous: float
     StepFigures
         The figures.
     """
-    mask = _window(result, t0, t1)
+    mask = time_window(result, t0, t1)
     t = result.t[mask]
     speed = pitch_average(result.t, result.phi, pitch_time(result.vanes, target))[mask]
     direction = math.copysign(1.0, target - previous)
     overshoot = max(0.0, float(np.max((speed - target) * direction))) / abs(target - previous)
-    steady = _window(result, t1 - hold, t1)
+    steady = time_window(result, t1 - hold, t1)
     return StepFigures(settling_time=_settling(t, speed, t0, target, band),
                        overshoot=100.0 * overshoot,
                        steady_state_error=_relative_error(result, t1 - hold, t1, target),
@@ -443,7 +464,7 @@ def recovery_time(result: ClosedLoopResult, t0: float, t1: float, target: float,
     float
         Seconds (0 if it never leaves the band, inf if it does not return in the window).
     """
-    mask = _window(result, t0, t1)
+    mask = time_window(result, t0, t1)
     speed = pitch_average(result.t, result.phi, pitch_time(result.vanes, target))[mask]
     return _settling(result.t[mask], speed, t0, target, band)
 
@@ -486,7 +507,7 @@ def rest_figures(result: ClosedLoopResult, t0: float, t1: float) -> RestFigures:
     RestFigures
         The figures.
     """
-    mask = _window(result, t0, t1)
+    mask = time_window(result, t0, t1)
     speed = np.abs(result.omega[mask])
     breakaways, resting = 0, False
     for value in speed:

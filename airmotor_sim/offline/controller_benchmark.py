@@ -31,6 +31,8 @@ from airmotor_sim.offline.closed_loop import (
     mean_speed,
     pitch_average,
     pitch_time,
+    settling_time,
+    time_window,
 )
 
 #: The steps' targets (issue 5's): within SETTLING_BAND in SETTLING_TIME s, at most
@@ -150,15 +152,6 @@ def _rise_time(t: np.ndarray, speed: np.ndarray, phase: Phase) -> float:
     return float(first(0.9) - first(0.1))
 
 
-def _settling_time(t: np.ndarray, error: np.ndarray, t0: float, tolerance: float) -> float:
-    outside = np.nonzero(np.abs(error) > tolerance)[0]
-    if not len(outside):
-        return 0.0
-    if outside[-1] + 1 >= len(t):
-        return math.inf
-    return float(t[outside[-1] + 1] - t0)
-
-
 def phase_figures(result: ClosedLoopResult, phase: Phase) -> PhaseFigures:
     """Measure one phase of a run of :data:`BENCHMARK_SCENARIO`.
 
@@ -176,7 +169,7 @@ def phase_figures(result: ClosedLoopResult, phase: Phase) -> PhaseFigures:
     """
     window = pitch_time(result.vanes, phase.setpoint or phase.previous)
     speed_all = pitch_average(result.t, result.phi, window)
-    mask = (result.t >= phase.start - 1e-9) & (result.t < phase.end - 1e-9)
+    mask = time_window(result, phase.start, phase.end)
     t, speed = result.t[mask], speed_all[mask]
     error = speed - phase.setpoint
     if phase.is_step:
@@ -184,7 +177,7 @@ def phase_figures(result: ClosedLoopResult, phase: Phase) -> PhaseFigures:
         rise = _rise_time(t, speed, phase)
     else:
         excursion, rise = np.abs(error), math.nan
-    settling = _settling_time(t, error, phase.start, SETTLING_BAND * phase.reference)
+    settling = settling_time(t, error, phase.start, SETTLING_BAND * phase.reference)
     steady = mean_speed(result, phase.end - STEADY_WINDOW, phase.end) - phase.setpoint
     elapsed = t - phase.start
     dt = np.diff(t, append=phase.end)

@@ -560,8 +560,8 @@ class _KernelIntegrator:
             else Mode(sector, a_drives, stuck)
         return MotorState(start.t + duration, x, new)
 
-    def advance(self, state: MotorState, command: ValveCommand,
-                duration: float) -> MotorState:
+    def advance(self, state: MotorState, command: ValveCommand, duration: float,
+                constants: tuple | None = None) -> MotorState:
         """Integrate from ``state`` over ``duration`` seconds with constant inputs.
 
         Parameters
@@ -572,6 +572,11 @@ class _KernelIntegrator:
             Inputs, constant over the interval.
         duration : float
             Length of the interval in s (>= 0).
+        constants : tuple, optional
+            The constants of a disturbed copy of the model
+            (:meth:`AirMotorModel.disturbed`: same structure and types) to integrate
+            with instead of the model's; the tolerances stay the model's, as the copy's
+            are (its parameters are the model's).
 
         Returns
         -------
@@ -588,7 +593,8 @@ class _KernelIntegrator:
         """
         mode = state.mode
         ok, x, sector, a_drives, stuck, elapsed, _, _ = self._kernel(
-            self.model.constants, self.METHOD, state.t, state.x, mode.sector, mode.a_drives,
+            self.model.constants if constants is None else constants, self.METHOD, state.t,
+            state.x, mode.sector, mode.a_drives,
             mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
             *self._tolerances, NO_ROWS, math.inf)
         return self._result(state, duration, ok, x, sector, a_drives, stuck, elapsed)
