@@ -38,6 +38,8 @@ FAULT_SERVICE_PREFIX = '~/fault/'
 
 #: motor_node's node name (``-r __node:=NAME`` renames it).
 MOTOR_NODE = 'air_motor'
+#: The record executable's node name.
+RECORDER_NODE = 'airmotor_recorder'
 #: The task of motor_node's diagnostic status, named ``<node FQN>: <task>``.
 MOTOR_DIAGNOSTIC_TASK = 'simulated air motor'
 

@@ -18,6 +18,7 @@ from ament_index_python.packages import PackageNotFoundError, get_package_share_
 
 from airmotor_sim.config_schema import ParameterError, parse_value, unknown_name_error
 from airmotor_sim.driver.node_config import NODE_SPECS
+from airmotor_sim.interfaces import MOTOR_NODE, RECORDER_NODE
 from airmotor_sim.physics.params import PARAM_SPECS
 
 #: Parameter files of the paper's motors by number of vanes (in the package's config/).
@@ -227,12 +228,12 @@ def launch_plan(given: Mapping[str, str], config_dir: str | Path,
     ros2_control = values['ros2_control'] == 'true'
     namespace = values['namespace'] or (HARDWARE_NAMESPACE if ros2_control else '')
     nodes = [
-        NodeLaunch('motor_node', 'air_motor', motor_files + [motor_sim], namespace=namespace),
+        NodeLaunch('motor_node', MOTOR_NODE, motor_files + [motor_sim], namespace=namespace),
         NodeLaunch('speed_controller', 'speed_controller',
                    [str(config_dir / CONTROLLER_FILE), controller_sim], namespace=namespace),
     ]
     if values['record'] == 'true':
-        nodes.append(NodeLaunch('record', 'airmotor_recorder', namespace=namespace,
+        nodes.append(NodeLaunch('record', RECORDER_NODE, namespace=namespace,
                                 arguments=recorder_arguments(values['bag'], factor)))
     notes = []
     if ros2_control:
@@ -274,7 +275,7 @@ def robot_description(config_dir: str | Path, motor_file: str, hardware_namespac
     str
         The URDF.
     """
-    import xacro      # ros-jazzy-xacro on a ROS machine, the PyPI package here
+    import xacro  # ros-jazzy-xacro on a ROS machine, the PyPI package here
 
     config_dir = Path(config_dir)
     document = xacro.process_file(

@@ -45,7 +45,7 @@ from rosbags.interfaces import (
     QosReliability,
 )
 
-from airmotor_sim.interfaces import TOPIC_TYPES
+from airmotor_sim.interfaces import RECORDER_NODE, TOPIC_TYPES
 from airmotor_sim.recording.bag import (
     BagExistsError,
     BagWriter,
@@ -107,7 +107,7 @@ class Recorder(Node):
 
     def __init__(self, bag: BagWriter, topics: Sequence[str] | None = None,
                  **kwargs: object) -> None:
-        super().__init__('airmotor_recorder', **kwargs)
+        super().__init__(RECORDER_NODE, **kwargs)
         self._bag = bag
         self._plan = plan_topics(topics, partial(resolve_topic, self))
         self._subscriptions_by_topic: dict[str, tuple[Subscription, Qos]] = {}
