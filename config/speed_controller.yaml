@@ -1,20 +1,27 @@
 # PID speed controller of the air motor (airmotor_sim speed_controller node).
-# Tuned on the motor of config/motor.yaml (N = 8) and checked on N = 4 and 16 without
-# retuning: see README.md ("The speed controller") and `make bench`.
+# One set for the paper's motor (config/motor.yaml, N = 4, 8 and 16 without retuning)
+# and for the realistic motor (config/motor_realistic.yaml) as real sensors see it
+# (config/sensors_realistic.yaml): a gentle PI with a little derivative, a feedforward
+# of a rate-limited reference with a compensation of the valve's overlap, and stop rules
+# for the integral. It meets the targets (within 2 % in 0.3 s, at most 10 % overshoot)
+# on README.md's scenario and on every step of
+#   python -m airmotor_sim benchmark-controller
+# with these sensor models and with ideal ones; README.md ("The speed controller") and
+# docs/sensors.md ("What the controller needed") say what each part is for.
 # The controller output u (m) drives valve_a = u, valve_b = -u.
 # Use: ros2 run airmotor_sim speed_controller --ros-args --params-file THIS_FILE
 /**:
   ros__parameters:
-    kp: 8.0e-06  # proportional gain [m/(rad/s)]
-    ki: 0.0005  # integral gain [m/rad]
-    kd: 1.0e-07  # derivative gain on the filtered measured acceleration [m s^2/rad]
-    derivative_filter_time: 0.01  # time constant of the derivative filter [s]
+    kp: 3.0e-06  # proportional gain [m/(rad/s)]
+    ki: 0.0006  # integral gain [m/rad]
+    kd: 5.0e-08  # derivative gain on the filtered measured acceleration [m s^2/rad]
+    derivative_filter_time: 0.001  # time constant of the derivative filter [s]
     output_limit: 0.005  # largest valve opening |u| commanded [m]
-    # Off here; config/speed_controller_realistic.yaml uses them (docs/sensors.md):
-    feedforward_gain: 0.0  # valve opening per rad/s of the reference added to the PID output [m/(rad/s)]
-    dead_band_compensation: 0.0  # opening added in the reference's direction (the valve's overlap, the breakaway) [m]
-    dead_band_compensation_speed: 5.0  # below this |reference| the compensation falls linearly to 0 [rad/s]
-    setpoint_rate_limit: 0.0  # the reference follows a setpoint change at most this fast; 0 = at once [rad/s^2]
+    feedforward_gain: 1.7e-05  # valve opening per rad/s of the reference (less than the 1/37 mm per rad/s the motor needs at a steady speed: the integral supplies the rest, and more overshoots the steps) [m/(rad/s)]
+    dead_band_compensation: 0.000125  # opening added in the reference's direction: the realistic valve's 0.1 mm overlap and the breakaway; none for a position loop's setpoints [m]
+    dead_band_compensation_speed: 0.1  # below this |reference| the compensation falls linearly to 0 [rad/s]
+    setpoint_rate_limit: 300.0  # the reference follows a setpoint change at most this fast; 0 = at once [rad/s^2]
+    stop_rest_speed: 0.5  # after a stop (setpoint 0) the integral may not drive against the motion until the measured speed falls to this (then it is cleared); at reference 0 it is held while |speed| <= this [rad/s]
     control_rate: 200.0  # control loop and valve command rate [Hz]
     setpoint: 0.0  # initial speed setpoint [rad/s]
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]

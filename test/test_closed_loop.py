@@ -7,14 +7,15 @@ import pytest
 
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.offline.closed_loop import (
+    STANDARD_SCENARIO,
     TARGETS,
     ClosedLoopResult,
     Event,
     Scenario,
     mean_speed,
+    measure_standard,
     pitch_average,
     run_closed_loop,
-    standard_figures,
     step_figures,
 )
 from airmotor_sim.physics.params import MotorParams
@@ -22,7 +23,9 @@ from airmotor_sim.physics.params import MotorParams
 
 @pytest.mark.parametrize('vanes', [4, 8, 16])
 def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
-    figures = standard_figures(MotorParams(vanes=vanes).validated(), ControllerConfig())
+    run = run_closed_loop(MotorParams(vanes=vanes).validated(), ControllerConfig(),
+                          STANDARD_SCENARIO)
+    figures = measure_standard(run)
     for step in (figures.forward, figures.backward):
         assert step.settling_time <= TARGETS['settling_time']
         assert step.overshoot <= TARGETS['overshoot']
@@ -31,6 +34,11 @@ def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
     assert figures.backward_recovery <= TARGETS['recovery_time']
     assert figures.rest.peak_speed <= TARGETS['rest_speed']
     assert figures.rest.breakaways == TARGETS['rest_breakaways']
+    # The stop from 40 rad/s (load off at the same time) ends at rest without passing
+    # zero: before the speed loop's stop rules the rotor reversed by 4-7 rad/s here.
+    stopping = (run.t >= 1.6) & (run.t < 2.1)
+    assert run.omega[stopping].min() >= 0.0
+    assert run.omega[run.t >= 2.1][0] == 0.0
 
 
 def test_load_step_is_rejected_by_the_integral_and_load_is_applied() -> None:

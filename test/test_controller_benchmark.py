@@ -1,5 +1,5 @@
 """The standard controller benchmark: the figures of each phase, the command line, the
-speed loop's feedforward and reference rate limit, and the tuned file on its profile."""
+speed loop's feedforward and reference rate limit, and the defaults on the profile."""
 
 from __future__ import annotations
 
@@ -81,11 +81,13 @@ def test_the_benchmark_is_deterministic_and_gives_every_figure_of_every_phase() 
 
 
 @pytest.mark.parametrize('sensors', [True, False])
-def test_the_tuned_file_meets_the_targets_on_the_profile(sensors: bool) -> None:
+@pytest.mark.parametrize('motor', ['motor_realistic.yaml', 'motor.yaml'])
+def test_the_defaults_meet_the_targets_on_the_profile(motor: str, sensors: bool) -> None:
     params, node = _realistic(sensors)
-    config = ControllerConfig.from_mapping(read_params_file(
-        shipped_config('speed_controller_realistic.yaml'), 'speed_controller'))
-    figures = benchmark_figures(run_driver_loop(params, node, config, BENCHMARK_SCENARIO))
+    if motor == 'motor.yaml':                   # the paper's motor: valves without overlap
+        params = load_params(str(shipped_config(motor)), [])
+    figures = benchmark_figures(run_driver_loop(params, node, ControllerConfig(),
+                                                BENCHMARK_SCENARIO))
     for f in figures:
         if f.phase.is_step:
             assert f.meets_targets, f
@@ -106,11 +108,10 @@ def test_the_command_line_prints_and_writes_the_figures(tmp_path: Path, capsys) 
     assert main(['benchmark-controller', '--sensors', str(tmp_path / 'missing.yaml')]) == 2
 
 
-def test_feedforward_and_rate_limit_are_off_by_default_the_plain_pid() -> None:
-    config = ControllerConfig()
-    assert (config.feedforward_gain, config.dead_band_compensation,
-            config.setpoint_rate_limit) == (0.0, 0.0, 0.0)
-    loop, pid = SpeedLoop(config.replace(setpoint=30.0)), PID(config.gains())
+def test_without_feedforward_rate_limit_and_a_stop_the_loop_is_the_plain_pid() -> None:
+    config = ControllerConfig(feedforward_gain=0.0, dead_band_compensation=0.0,
+                              setpoint_rate_limit=0.0, setpoint=30.0)
+    loop, pid = SpeedLoop(config), PID(config.gains())
     for k in range(20):                                   # the plain PID, bit for bit
         loop.measure(0.5 * k, k * 0.005)
         assert loop.step(k * 0.005).u == pid.update(30.0, 0.5 * k)
@@ -124,7 +125,7 @@ def test_feedforward_and_rate_limit_act_as_documented() -> None:
     assert loop.feedforward(40.0) == pytest.approx(2e-5 * 40.0 + 1e-4)
     assert loop.feedforward(-2.5) == pytest.approx(-2e-5 * 2.5 - 0.5e-4)    # fading
     assert loop.feedforward(0.0) == 0.0
-    loop.set_setpoint(40.0, compensated=False)            # a position loop's setpoint
+    loop.set_setpoint(40.0, position_loop=True)            # a position loop's setpoint
     assert loop.feedforward(40.0) == pytest.approx(2e-5 * 40.0)
     loop.set_setpoint(40.0)
     references = []

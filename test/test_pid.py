@@ -202,3 +202,22 @@ def test_rejected_gain_change_keeps_the_old_gains() -> None:
         pid.set_gains(PIDGains(kp=-1.0))
     assert pid.gains.kp == 1.0
     assert pid.update(1.0, 0.0) == 1.0
+
+
+def test_integral_range_clips_the_integral_in_that_sample_only() -> None:
+    pid, free = make(kp=0.5, ki=3.0), make(kp=0.5, ki=3.0)
+    for _ in range(5):
+        pid.update(10.0, 0.0)
+        free.update(10.0, 0.0)
+    assert pid.integral == free.integral > 0.0
+    # A range below the integral clips it, and the output with it...
+    out = pid.update(10.0, 0.0, integral_range=(-math.inf, 0.0))
+    assert pid.integral == 0.0
+    assert out == pytest.approx(0.5 * 10.0)
+    # ... a range (I, I) holds it, whatever the error...
+    held = pid.integral
+    pid.update(-50.0, 0.0, integral_range=(held, held))
+    assert pid.integral == held
+    # ... and the default range leaves the integral as the plain law has it.
+    pid.update(10.0, 0.0)
+    assert pid.integral == pytest.approx(3.0 * H * 10.0)

@@ -54,7 +54,7 @@ def _run(vanes: int, steps: list[tuple[float, float]], duration: float,
             phi, omega = history[max(0, k - feedback_lag)]
             loop.measure(omega, t)
             follower.measure(JointValues(phi, omega, 0.0), t)
-        loop.set_setpoint(follower.speed_setpoint(t), compensated=False)   # as the node
+        loop.set_setpoint(follower.speed_setpoint(t), position_loop=True)   # as the node
         out = loop.step(t)
         rows.append((t, target, state.phi, state.omega))
         state = integrator.advance(state, ValveCommand(out.valve_a, out.valve_b, 0.0), h)

@@ -376,7 +376,8 @@ def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         ros_context) -> None:
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context, parameter_overrides=[
-        Parameter('setpoint', value=30.0), Parameter('use_sim_time', value=True)])
+        Parameter('setpoint', value=30.0), Parameter('use_sim_time', value=True),
+        Parameter('setpoint_rate_limit', value=0.0)])       # a constant error per sample
     executor.add_node(controller)
     motor = FakeMotor(ros_context, executor)
     clock = motor.node.create_publisher(Clock, '/clock', QOS)

@@ -78,10 +78,10 @@ class PIDGains(ConfigTable):
 
     SPECS: ClassVar[Mapping[str, ParamSpec]] = PID_SPECS
 
-    kp: float = 8.0e-6
-    ki: float = 5.0e-4
-    kd: float = 1.0e-7
-    derivative_filter_time: float = 0.01
+    kp: float = 3.0e-6
+    ki: float = 6.0e-4
+    kd: float = 5.0e-8
+    derivative_filter_time: float = 0.001
     output_limit: float = 0.005
     sample_time: float = 0.005
     anti_windup: bool = True
@@ -176,7 +176,8 @@ class PID:
         self._last_measurement = None
         self._last_error = 0.0
 
-    def update(self, setpoint: float, measurement: float, feedforward: float = 0.0) -> float:
+    def update(self, setpoint: float, measurement: float, feedforward: float = 0.0,
+               integral_range: tuple[float, float] = (-math.inf, math.inf)) -> float:
         """Advance one sample and return the new output.
 
         Parameters
@@ -187,6 +188,9 @@ class PID:
             Measured value y_k.
         feedforward : float
             F_k, added to the output before the saturation (anti-windup sees the sum).
+        integral_range : tuple of float
+            (low, high): the integral is clipped into this range in this sample
+            (``low <= 0 <= high``; the default leaves it free).
 
         Returns
         -------
@@ -217,6 +221,8 @@ class PID:
         winding_up = abs(pd + integral) > limit and error * (pd + integral) > 0.0
         if not (g.anti_windup and winding_up):
             self._integral = integral
+        low, high = integral_range
+        self._integral = min(max(self._integral, low), high)
         self._output = min(max(pd + self._integral, -limit), limit)
         self._last_measurement = measurement
         self._last_error = error

@@ -10,7 +10,8 @@ This is the core of the ``speed_controller`` node and of the offline closed loop
   (backward torque, and braking of forward motion).
 
 The PID follows a reference r that moves towards the setpoint at most
-``setpoint_rate_limit`` (rad/s^2), and its output includes a static feedforward of r,
+``setpoint_rate_limit`` (rad/s^2), from the measured speed at the first controlled
+sample, and its output includes a static feedforward of r,
 
     F = feedforward_gain r + dead_band_compensation clip(r / v_c, -1, 1),
     v_c = dead_band_compensation_speed,
@@ -20,11 +21,35 @@ and the breakaway, then the flow): the feedback only has to correct what the
 feedforward misses, and can stay gentle enough for the latency and the vane ripple of
 real measurements. Below v_c the compensation falls linearly to 0 (a step to rest
 does not end with the valve held open). A position loop's setpoints get no dead-band
-compensation at all (``set_setpoint(..., compensated=False)``): near its target the
+compensation at all (``set_setpoint(..., position_loop=True)``): near its target the
 position loop asks for small speeds of either sign, and a jump of the valve across the
 overlap at each of them makes a motor without overlap hunt around the target in
 stick-slip cycles (the integral crosses the overlap instead). docs/sensors.md has the
 figures behind it.
+
+A stop (the setpoint set to 0 while the rotor runs faster than ``stop_rest_speed``;
+a position loop's 0 within its tolerance too) changes the integral's rules until the
+rotor is measured at rest:
+
+- while it brakes, the integral may hold or lose its drive in the direction of the
+  motion but never drive against it: the braking comes from the proportional and
+  derivative terms. Through measurement and command latency the speed error stays
+  large until after the rotor has passed zero, and an integral free to wind up during
+  the braking is left pushing the rotor the other way (on a valve without overlap the
+  paper's motor reversed by 4-7 rad/s);
+- once the measured speed in the direction of the motion has fallen to
+  ``stop_rest_speed`` (or reversed), the integral is cleared: what it held during the
+  run (a load's torque, the compensation's error on this valve) is not what rest
+  needs (a setpoint 0 given with the rotor at rest clears it at once). From then on
+  the loop is the usual PID, which holds the rotor at 0 against a load too.
+
+At reference 0 the integral is also held while the measured |speed| is at most
+``stop_rest_speed``: on a valve without overlap any opening, however small, fills the
+chambers of a rotor at rest towards the stall torque, and an integral creeping on the
+residual errors of a stop opened the valve by a micrometre and broke the rotor away
+again after a second or so (a stick-slip cycle). Held, it keeps what it needs against a
+load (learnt while the load moved the rotor) and nothing more. Without both, a
+position loop's rotor at rest within the tolerance broke away the same way.
 """
 
 from __future__ import annotations
@@ -38,7 +63,7 @@ from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 
 #: Upper bounds of the PID settings for this motor (u in m, speed in rad/s): the generic
 #: PID's specs with a finite range, as every floating-point ROS parameter has, far above
-#: the tuned values (kp 8e-6, ki 5e-4, kd 1e-7, T_f 0.01 s).
+#: the tuned values (kp 3e-6, ki 6e-4, kd 5e-8, T_f 0.001 s).
 _GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
 
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
@@ -59,6 +84,11 @@ CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('setpoint_rate_limit', float, 'rad/s^2',
               'the reference follows a setpoint change at most this fast (0: at once)',
               low=0.0, high=1e6),
+    ParamSpec('stop_rest_speed', float, 'rad/s',
+              'stop rules: after a setpoint 0 the integral may not drive against the motion '
+              'until the measured speed falls to this (then it is cleared); at reference 0 '
+              'it is held while |speed| <= this',
+              low=0.0, high=1e4, low_open=True),
     ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
               low=1.0, high=2000.0),
     ParamSpec('setpoint', float, 'rad/s',
@@ -111,10 +141,11 @@ class ControllerConfig(ConfigTable):
     kd: float = _TUNED.kd
     derivative_filter_time: float = _TUNED.derivative_filter_time
     output_limit: float = _TUNED.output_limit
-    feedforward_gain: float = 0.0
-    dead_band_compensation: float = 0.0
-    dead_band_compensation_speed: float = 5.0
-    setpoint_rate_limit: float = 0.0
+    feedforward_gain: float = 1.7e-5
+    dead_band_compensation: float = 1.25e-4
+    dead_band_compensation_speed: float = 0.1
+    setpoint_rate_limit: float = 300.0
+    stop_rest_speed: float = 0.5
     control_rate: float = 1.0 / _TUNED.sample_time
     setpoint: float = 0.0
     feedback_timeout: float = 0.2
@@ -187,8 +218,9 @@ class SpeedLoop:
         self._config = config.validated()
         self._pid = PID(self._config.gains())
         self._setpoint = self._config.setpoint
-        self._compensated = True
-        self._reference = self._setpoint
+        self._position_loop = False
+        self._reference: float | None = None    # set at the first controlled sample
+        self._stopping = 0.0        # +-1: direction of the motion a stop is braking; 0: none
         self._speed: float | None = None
         self._speed_time = -math.inf
         self._status = NO_FEEDBACK
@@ -228,16 +260,16 @@ class SpeedLoop:
         self._pid.set_gains(config.gains())
         self._config = config
 
-    def set_setpoint(self, speed: float, compensated: bool = True) -> None:
+    def set_setpoint(self, speed: float, position_loop: bool = False) -> None:
         """Set the speed setpoint.
 
         Parameters
         ----------
         speed : float
             Setpoint in rad/s.
-        compensated : bool
-            False for the setpoint of a position loop: no dead-band compensation is
-            added for it (see the module docstring).
+        position_loop : bool
+            True for the setpoint of a position loop: it gets no dead-band compensation
+            (see the module docstring).
 
         Raises
         ------
@@ -246,8 +278,16 @@ class SpeedLoop:
         """
         if not math.isfinite(speed):
             raise ValueError(f'setpoint = {speed!r} rad/s: must be a finite number')
-        self._setpoint = float(speed)
-        self._compensated = compensated
+        speed = float(speed)
+        if speed != 0.0:
+            self._stopping = 0.0
+        elif self._setpoint != 0.0 and self._speed is not None:
+            if abs(self._speed) > self._config.stop_rest_speed:
+                self._stopping = math.copysign(1.0, self._speed)
+            else:
+                self._pid.reset()            # at rest already: nothing to brake
+        self._setpoint = speed
+        self._position_loop = position_loop
 
     def measure(self, speed: float, t: float) -> None:
         """Record a speed measurement.
@@ -271,16 +311,22 @@ class SpeedLoop:
 
     @property
     def reference(self) -> float:
-        """The reference the PID follows, rad/s: the setpoint, rate-limited."""
-        return self._reference
+        """The reference the PID follows, rad/s: the setpoint, rate-limited (the
+        setpoint until the first controlled sample)."""
+        return self._setpoint if self._reference is None else self._reference
 
     def _ramp(self) -> float:
         limit = self._config.setpoint_rate_limit
         if limit <= 0.0:
             self._reference = self._setpoint
-        else:
-            most = limit / self._config.control_rate
-            self._reference += min(max(self._setpoint - self._reference, -most), most)
+            return self._reference
+        if self._reference is None:
+            # The first sample starts the ramp at the measured speed: a controller
+            # started with a setpoint (or restarted beside a running motor) ramps from
+            # where the rotor is, as it does after a setpoint change.
+            self._reference = self._speed
+        most = limit / self._config.control_rate
+        self._reference += min(max(self._setpoint - self._reference, -most), most)
         return self._reference
 
     def feedforward(self, setpoint: float) -> float:
@@ -288,7 +334,7 @@ class SpeedLoop:
         without the dead-band compensation if the current setpoint is a position loop's."""
         config = self._config
         feedforward = config.feedforward_gain * setpoint
-        if not self._compensated:
+        if self._position_loop:
             return feedforward
         fraction = min(max(setpoint / config.dead_band_compensation_speed, -1.0), 1.0)
         return feedforward + config.dead_band_compensation * fraction
@@ -317,8 +363,28 @@ class SpeedLoop:
             return self._closed(NO_FEEDBACK)
         self._status = CONTROLLING
         reference = self._ramp()
-        u = self._pid.update(reference, self._speed, self.feedforward(reference))
+        u = self._pid.update(reference, self._speed, self.feedforward(reference),
+                             self._apply_stop_rules())
         return LoopOutput(*valve_commands(u), u, CONTROLLING)
+
+    @property
+    def stopping(self) -> bool:
+        """True while a stop brakes the rotor (see the module docstring)."""
+        return self._stopping != 0.0
+
+    def _apply_stop_rules(self) -> tuple[float, float]:
+        """End a stop whose rotor is at rest; return the integral's range this sample."""
+        rest_speed = self._config.stop_rest_speed
+        direction = self._stopping
+        if direction and self._speed * direction <= rest_speed:
+            self._stopping = direction = 0.0
+            self._pid.reset()
+        if direction:
+            return (0.0, math.inf) if direction > 0.0 else (-math.inf, 0.0)
+        if self._reference == 0.0 and abs(self._speed) <= rest_speed:
+            held = self._pid.integral
+            return held, held
+        return -math.inf, math.inf
 
     def _closed(self, status: str) -> LoopOutput:
         self._status = status

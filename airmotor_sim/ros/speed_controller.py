@@ -271,7 +271,7 @@ class SpeedController(Node):
     def _control(self, t: float, periods: int = 1) -> None:
         setpoint = self._joint.speed_setpoint(t, punctual=periods == 1)
         if setpoint is not None:
-            self._loop.set_setpoint(setpoint, compensated=self._joint.mode != POSITION)
+            self._loop.set_setpoint(setpoint, position_loop=self._joint.mode == POSITION)
             self._log_joint_events()
         for _ in range(periods):
             out = self._loop.step(t)
