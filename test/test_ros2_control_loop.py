@@ -203,7 +203,7 @@ def test_position_commands_settle_through_the_cascaded_position_loop(
             recent = [m for m in rig.states[-30:] if _stamp(m) > t0]
             return (len(recent) == 30 and all(m.velocity[0] == 0.0 for m in recent)
                     and abs(recent[-1].position[0] - target) <= tolerance)
-        # At rest (stuck) within the tolerance for 0.3 s: offline that takes 0.6-0.95 s
+        # At rest (stuck) within the tolerance for 0.3 s: offline that takes 1.1-1.2 s
         # and 0.3 s; over DDS on a loaded machine the last creep near the target can
         # take longer.
         rig.spin_until(settled, 10.0, f'the rotor to come to rest at {target} rad')
