@@ -279,6 +279,10 @@ async def _connect(port: int, timeout: float) -> websockets.ClientConnection:
             await asyncio.sleep(0.2)
 
 
+#: Valve commands of the controller in control (0.5 s at 200 Hz) before the session ends.
+CONTROLLED_COMMANDS = 100
+
+
 async def _view_session(port: int, namespace: str, wanted: int) -> dict:
     """Connect, check the advertisement, subscribe, collect frames until enough arrived."""
     connection = await _connect(port, timeout=30.0)
@@ -299,12 +303,21 @@ async def _view_session(port: int, namespace: str, wanted: int) -> dict:
         frames: dict[int, list[tuple[int, dict]]] = {sid: [] for sid in subscriptions}
         loop = asyncio.get_running_loop()
         deadline = loop.time() + 30.0
-        while len(frames[1]) < wanted or not frames[3]:
+        driving = None          # index of the first valve command that opens the valve
+
+        def enough() -> bool:
+            # The states wanted, diagnostics, and 0.5 s of control (a controller slow to
+            # start on a loaded machine sends closed valves, 0.0, until then).
+            return (len(frames[1]) >= wanted and bool(frames[3]) and driving is not None
+                    and len(frames[2]) - driving >= CONTROLLED_COMMANDS)
+        while not enough():
             data = await asyncio.wait_for(connection.recv(), max(0.1, deadline - loop.time()))
             if isinstance(data, bytes):
                 assert data[0] == 0x01              # message data
                 sid, stamp = struct.unpack_from('<IQ', data, 1)
                 frames[sid].append((stamp, json.loads(data[13:])))
+                if sid == 2 and driving is None and frames[2][-1][1]['data'] != 0.0:
+                    driving = len(frames[2]) - 1
     return {'channels': channels, 'frames': frames}
 
 

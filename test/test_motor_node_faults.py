@@ -26,9 +26,9 @@ from airmotor_sim.interfaces import (
     GROUND_TRUTH_JOINT_STATES,
     GROUND_TRUTH_PRESSURE_A,
     MOTOR_NODE,
-    RECORDER_NODE,
     RESET_SERVICE,
 )
+from airmotor_sim.recording.bag import recover
 
 DELAY = 0.02
 NOISE = 1000.0
@@ -38,6 +38,13 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 def _service_name(name: str) -> str:
     return '/' + MOTOR_NODE + '/' + name.removeprefix('~/')
+
+
+def _recorded_faults(directory: Path) -> int:
+    """Faults messages in the complete chunks of the bag being recorded in ``directory``."""
+    if not list((directory / 'bag').glob('*.mcap')):
+        return 0
+    return recover(directory / 'bag', directory / 'peek', overwrite=True).get('/' + FAULTS, 0)
 
 
 def _call(probe: Probe, client, request):
@@ -69,12 +76,11 @@ def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
             probe.hold(0.002, -0.002)
             spin_until(executor, lambda: len(probe.joint_states) > 50 and len(truth) > 50
                        and faults == [''], 20.0, 'measurements, ground truth and the faults')
-            # The recorder, slow to start on a loaded machine, records the faults once it
-            # reads them.
-            spin_until(executor, lambda: any(
-                info.node_name == RECORDER_NODE
-                for info in node.get_subscriptions_info_by_topic('/' + FAULTS)),
-                30.0, 'the recorder reading the faults')
+            # The recorder, slow to start on a loaded machine, has the faults in force
+            # in its bag (its chunks are flushed every second) before any is injected:
+            # a change published before its reader matched would not reach it.
+            wait_until(lambda: _recorded_faults(tmp_path) > 0, 30.0,
+                       'the faults in force in the recording')
 
             # Measurements are DELAY old, stamped with their time: the measurement
             # published with each true state is the state DELAY before it.
@@ -117,9 +123,5 @@ def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
     assert stopped.code == 0, stopped.err
     bag = read_bag(tmp_path / 'bag')
     recorded = [m.data for m in bag['/' + FAULTS]['messages']]
-    # The faults at the start ('') are in the bag if the recorder's reader matched before
-    # motor_node published them, or took them latched (test_recorder.py has that case);
-    # if it matched in between, its switch to a latched reader may come after 'leak'.
-    assert recorded[-3:] == ['leak', 'feedback_loss,leak', '']
-    assert recorded[:-3] in ([], [''])
+    assert recorded == ['', 'leak', 'feedback_loss,leak', '']
 
