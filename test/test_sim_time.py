@@ -199,7 +199,11 @@ def test_recording_a_sim_time_run_stamps_messages_with_simulated_time(
     after_clock = received > 0                     # 0 until the first /clock arrived
     assert after_clock.mean() > 0.9
     offset = (received - stamped)[after_clock]
-    assert np.all(np.abs(offset) < 0.2 * NS), offset
+    # Typically a few ms; a stall of the recorder process on a loaded machine (its
+    # executor takes /clock and the states in turn) delays a few receive times by tenths
+    # of a second of simulated time, still nothing like the system clock's offset.
+    assert np.median(np.abs(offset)) < 0.02 * NS, offset
+    assert np.all(np.abs(offset) < 2 * NS), offset
 
 
 def test_a_controller_on_a_stopped_simulated_clock_still_stops_on_sigint(
