@@ -309,7 +309,7 @@ def _shipped_config(name: str, option: str) -> str:
 
 def _run_benchmark_controller(args: argparse.Namespace) -> int:
     from airmotor_sim.control.speed_loop import ControllerConfig
-    from airmotor_sim.driver.node_config import NodeConfig
+    from airmotor_sim.driver.node_config import NodeConfig, node_parameters
     from airmotor_sim.offline.benchmarking import print_table
     from airmotor_sim.offline.closed_loop import run_driver_loop
     from airmotor_sim.offline.controller_benchmark import (
@@ -322,14 +322,13 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
     params_file = args.params or _shipped_config('motor_realistic.yaml', '--params')
     sensors_file = args.sensors or _shipped_config('sensors_realistic.yaml', '--sensors')
     params = load_params(params_file, args.set)
-    node_values = {k: v for k, v in read_params_file(params_file).items() if k in NODE_SPECS}
-    sensors = NodeConfig.from_mapping({**node_values, **{
-        k: v for k, v in read_params_file(sensors_file).items() if k in NODE_SPECS}})
+    sensors = NodeConfig.from_mapping(node_parameters(params_file, sensors_file))
     controller = (ControllerConfig.from_mapping(
         read_params_file(args.controller, node_name='speed_controller'))
         if args.controller else ControllerConfig())
     cases = [(f'sensor models of {Path(sensors_file).name}', sensors),
-             ('ideal sensors (every sensor model off)', NodeConfig.from_mapping(node_values))]
+             ('ideal sensors (every sensor model off)',
+              NodeConfig.from_mapping(node_parameters(params_file)))]
     csv_rows = []
     for label, node in cases:
         rows = figure_rows(benchmark_figures(
@@ -345,11 +344,11 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
 def _run_calibrate(args: argparse.Namespace) -> int:
     import time
 
+    from airmotor_sim.driver.node_config import node_parameters
     from airmotor_sim.offline.calibration import (
         calibrate,
         format_changes,
         format_residuals,
-        node_parameters,
         read_datasheet,
         write_params_file,
     )

@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from airmotor_sim.cli import load_params
 from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import ControllerConfig
-from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.driver.node_config import NodeConfig, node_parameters
 from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
 from airmotor_sim.harness.scenario import DRIVER_QOS, ScenarioDriver
 from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, MOTOR_NODE
@@ -51,8 +51,7 @@ SENSORS = shipped_config('sensors_realistic.yaml')
 
 def offline_rows(controller: Path) -> list[tuple[str, ...]]:
     """The benchmark offline (deterministic), with the same files."""
-    values = {**read_params_file(MOTOR), **read_params_file(SENSORS)}
-    node = NodeConfig.from_mapping({k: v for k, v in values.items() if k in NODE_SPECS})
+    node = NodeConfig.from_mapping(node_parameters(MOTOR, SENSORS))
     config = ControllerConfig.from_mapping(read_params_file(controller, 'speed_controller'))
     run = run_driver_loop(load_params(str(MOTOR), []), node, config, BENCHMARK_SCENARIO)
     return figure_rows(benchmark_figures(run))

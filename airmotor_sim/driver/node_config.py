@@ -55,12 +55,14 @@ about 40 g/s, ten times what the motor draws at full speed; the RK4 step stays s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Mapping
+from pathlib import Path
+from typing import Any, ClassVar, Mapping
 
 from airmotor_sim.config_schema import (
     ConfigTable,
     ParameterError,
     ParamSpec,
+    read_params_file,
     specs_table,
 )
 
@@ -205,3 +207,28 @@ class NodeConfig(ConfigTable):
         if self.lockstep and not self.publish_clock:
             raise ParameterError('lockstep', self.lockstep,
                                  'needs publish_clock true (lockstep runs on simulated time)')
+
+
+def node_parameters(*params_files: str | Path) -> dict[str, Any]:
+    """Return motor_node's own parameters found in params files.
+
+    Parameters
+    ----------
+    *params_files : str or Path
+        ROS 2 params files; a later file's value of a parameter overrides an earlier
+        one's. The motor's (and any other node's) parameters are left out.
+
+    Returns
+    -------
+    dict
+        Parameter name to value, for :meth:`NodeConfig.from_mapping`.
+
+    Raises
+    ------
+    ParameterError
+        If a file cannot be read or is not a params file.
+    """
+    values: dict[str, Any] = {}
+    for path in params_files:
+        values.update((k, v) for k, v in read_params_file(path).items() if k in NODE_SPECS)
+    return values

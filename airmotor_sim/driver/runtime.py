@@ -682,9 +682,8 @@ class MotorRuntime:
         faults = self.faults
         if SUPPLY_LOSS not in faults and LEAK not in faults:
             return None
-        return self.model.disturbed(
-            self.supply_pressure,
-            self.config.fault_leak_conductance if LEAK in faults else 0.0).constants
+        return self.model.disturbed_constants(
+            self.supply_pressure, self.config.fault_leak_conductance if LEAK in faults else 0.0)
 
     @property
     def supply_pressure(self) -> float:

@@ -50,7 +50,6 @@ import numpy as np
 import yaml
 from scipy.optimize import least_squares
 
-from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
 from airmotor_sim.offline.characteristics import (
     RPM_PER_RAD_S,
@@ -718,9 +717,3 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text('\n'.join(lines) + '\n')
     return path
-
-
-def node_parameters(params_file: str | Path) -> dict[str, Any]:
-    """Return motor_node's own parameters found in a params file."""
-    return {k: v for k, v in read_params_file(params_file).items() if k in NODE_SPECS}
-

@@ -573,10 +573,9 @@ class _KernelIntegrator:
         duration : float
             Length of the interval in s (>= 0).
         constants : tuple, optional
-            The constants of a disturbed copy of the model
-            (:meth:`AirMotorModel.disturbed`: same structure and types) to integrate
-            with instead of the model's; the tolerances stay the model's, as the copy's
-            are (its parameters are the model's).
+            Disturbed constants of the model (:meth:`AirMotorModel.disturbed_constants`:
+            same structure and types) to integrate with instead of the model's; the
+            tolerances stay the model's (its parameters are unchanged).
 
         Returns
         -------

@@ -42,7 +42,6 @@ The equations, with the differences from the printed paper:
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -598,15 +597,16 @@ class AirMotorModel:
                                      friction.friction_constants(params), thermo, coefficients,
                                      chambers, spools)
 
-    def disturbed(self, supply_pressure: float, leak_a: float) -> AirMotorModel:
-        """Return this model with the supply pressure in force and a leak of chamber A.
+    def disturbed_constants(self, supply_pressure: float, leak_a: float) -> tuple:
+        """Return this model's constants with the supply pressure in force and a leak of
+        chamber A.
 
-        For faults injected at run time (motor_node's ``supply_loss`` and ``leak``): the
-        copy shares everything with this model but the constants, in which both valves'
-        supply pressure is ``supply_pressure`` and chamber A leaks to the exhaust through
-        the laminar conductance ``leak_a`` (w = leak_a (P_a - P_e), like the external
-        leakage). With ``params.supply_pressure`` and 0 it computes exactly what this
-        model does.
+        For faults injected at run time (motor_node's ``supply_loss`` and ``leak``), to
+        integrate with instead of :attr:`constants` (``advance(..., constants)``): both
+        valves' supply pressure is ``supply_pressure`` and chamber A leaks to the exhaust
+        through the laminar conductance ``leak_a`` (w = leak_a (P_a - P_e), like the
+        external leakage); the rest is shared. With ``params.supply_pressure`` and 0 they
+        compute exactly what this model does.
 
         Parameters
         ----------
@@ -617,18 +617,16 @@ class AirMotorModel:
 
         Returns
         -------
-        AirMotorModel
-            The disturbed model.
+        tuple
+            The disturbed constants, of the same structure and types.
         """
         c = self.constants
         valve_a, valve_b, chambers = (list(c[C_VALVE_A]), list(c[C_VALVE_B]),
                                       list(c[C_CHAMBERS]))
         valve_a[flow.V_SUPPLY] = valve_b[flow.V_SUPPLY] = float(supply_pressure)
         chambers[CH_LEAK_A] = float(leak_a)
-        model = copy.copy(self)
-        model.constants = (c[C_GEOMETRY], tuple(valve_a), tuple(valve_b), c[C_FRICTION],
-                           c[C_THERMO], c[C_SERIES], tuple(chambers), c[C_SPOOLS])
-        return model
+        return (c[C_GEOMETRY], tuple(valve_a), tuple(valve_b), c[C_FRICTION], c[C_THERMO],
+                c[C_SERIES], tuple(chambers), c[C_SPOOLS])
 
     def initial_state(self, t: float = 0.0) -> MotorState:
         """Return the state at start or after a reset, valves closed.
