@@ -4,10 +4,11 @@ Runs the installed ``motor_node`` (config/motor.yaml) as a process. This process
 the valves at +2 mm / -2 mm at 50 Hz for a quiet window, then publishes both valve
 commands at 1 kHz per topic (a fast external controller) and at ``--rate`` (10 kHz,
 as fast as a Python publisher goes), each for ``--seconds``, from a thread of its own.
-Ticks, late ticks (interval above 1.5 periods) and dropped simulated time come from the
-node's /diagnostics over the windows between reports; *behind* is the share of the ticks
-due in the window (its length on the node clock times ``physics_rate``) that did not
-run. Baseline of each window: a bare 1 kHz sleep loop in a process of its own
+Ticks, late ticks (more than half a physics period after they were due) and dropped
+simulated time come from the node's /diagnostics over the windows between reports;
+*behind* is the share of the ticks due in the window (its length on the node clock
+times the loop's nominal rate: ``publish_rate`` with batched ticks, the default, else
+``physics_rate``) that did not run. Baseline of each window: a bare 1 kHz sleep loop in a process of its own
 (:mod:`airmotor_sim.harness.bare_loop`) measured alongside. Targets: at 1 kHz the late
 ticks at most twice the bare loop's; at 10 kHz no simulated time dropped.
 

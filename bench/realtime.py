@@ -3,16 +3,20 @@
 Runs the installed ``motor_node`` as a process (config/motor.yaml, valves +2 mm / -2 mm
 commanded at 50 Hz from this process) and measures, over a window of ``--seconds``:
 
-- late ticks (interval > 1.5 periods) as a fraction of ticks, and the 99th-percentile
-  tick interval, from the node's /diagnostics; baseline of the same window: a bare
-  1 kHz sleep loop in a process of its own (:mod:`airmotor_sim.harness.bare_loop`),
-  whose late fraction the node's is divided by (target: at most 2);
+- late ticks as a fraction of ticks, and the 99th-percentile tick interval, from the
+  node's /diagnostics; a tick is late when it comes more than half a physics period
+  (0.5 ms) after it was due: with batched ticks (the default, one per publication) its
+  interval exceeds the publish period by that much, with a tick per period it exceeds
+  1.5 periods. Baseline of the same window: a bare 1 kHz sleep loop in a process of its
+  own (:mod:`airmotor_sim.harness.bare_loop`), late by the same 0.5 ms, whose late
+  fraction the node's is divided by (target: at most 2);
 - drift of simulated time against the node clock: the change of the node-clock time of
   the last tick minus the change of the simulated time, both from /diagnostics;
 - CPU share of one core (user + system time from /proc) and peak RSS (VmHWM) of the
-  node process, beside the bare loop's CPU (what the pacing alone costs) and the CPU
-  the physics alone costs (the node's integrator advancing 1 ms ticks, in this
-  process); target: at most 10 % at the defaults;
+  node process, beside the bare loop's CPU (what a 1 kHz pacing alone costs) and the
+  CPU the physics alone costs (the node's integrator advancing one publish period per
+  call, as the batched ticks do, in this process); target: at most 10 % at the
+  defaults;
 - the joint_states rate seen by a subscriber in this process;
 - the latency from a valve command to the first joint_states that reflects it: after
   ``~/reset`` (rotor at rest, both chambers at exhaust pressure, drive torque exactly 0)
@@ -92,14 +96,15 @@ def peak_rss_mib(pid: int) -> float:
     return float('nan')
 
 
-def physics_cpu_share(vanes: int, seconds: float = 2.0) -> float:
-    """CPU s per wall s the physics alone costs at 1 kHz ticks (a baseline)."""
+def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> float:
+    """CPU s per simulated s the physics alone costs advanced as the node's batched ticks
+    advance it at the defaults, one publish period per call, back to back (a baseline)."""
     model = AirMotorModel(MotorParams(vanes=vanes).validated())
     integrator = FixedStepIntegrator(model)
     state = integrator.advance(model.initial_state(), FORWARD, 0.2)
     start = time.process_time()
-    for _ in range(int(seconds * 1000)):
-        state = integrator.advance(state, FORWARD, 1e-3)
+    for _ in range(round(seconds * publish_rate)):
+        state = integrator.advance(state, FORWARD, 1.0 / publish_rate)
     return (time.process_time() - start) / seconds
 
 
@@ -296,8 +301,8 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
     finally:
         probe.close()
         stop_process_group(motor)
-    return Row(label, 1, figures, bare, physics_cpu_share(vanes), publish_rate, latency,
-               stamp_latency)
+    return Row(label, 1, figures, bare, physics_cpu_share(vanes, publish_rate), publish_rate,
+               latency, stamp_latency)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -317,7 +322,7 @@ def four_nodes(label: str, extra: list[str], args) -> Row:
               'drift_ms': max(r['drift_ms'] for r in results),
               'peak_rss_mib': max(r['peak_rss_mib'] for r in results),
               'received_hz': min(r['received_hz'] for r in results)}
-    return Row(label, 4, summed, bare, 4 * physics_cpu_share(8), 100.0)
+    return Row(label, 4, summed, bare, 4 * physics_cpu_share(8, 100.0), 100.0)
 
 
 def relay_baseline(args) -> tuple[float, float]:

@@ -108,6 +108,19 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
         spin_until(executor, lambda: probe.joint_states[-1].velocity[0] == 0.0, 20.0,
                    'the rotor to stop')
 
+        # A command that comes while inactive is dropped: after activation the valves
+        # stay closed (the physics thread, which takes the commands, was not running).
+        assert lifecycle.change(Transition.TRANSITION_DEACTIVATE)
+        probe.publish(OPEN, -OPEN)
+        probe.spin_for(0.3)
+        mark = len(probe.joint_states)
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        spin_until(executor, lambda: probe.joint_states[mark:]
+                   and stamp_seconds(probe.joint_states[-1])
+                   - stamp_seconds(probe.joint_states[mark]) > 1.0, 20.0,
+                   '1 s of states after activation')
+        assert all(m.velocity[0] == 0.0 for m in probe.joint_states[mark:])
+
         assert lifecycle.change(Transition.TRANSITION_DEACTIVATE)
         assert lifecycle.change(Transition.TRANSITION_CLEANUP)
         assert lifecycle.state() == 'unconfigured'

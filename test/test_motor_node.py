@@ -26,7 +26,9 @@ from std_srvs.srv import Trigger
 
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
 from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.driver.diagnostics import LOOP_BATCHED
 from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -95,6 +97,25 @@ def test_joint_states_and_pressures_arrive_at_the_publish_rate(rig: Rig) -> None
     assert list(message.name) == ['rotor_joint']
     assert list(message.position) == [0.0] and list(message.velocity) == [0.0]
     assert probe.pressure_a[-1].fluid_pressure == pytest.approx(101325.0)
+
+
+def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: Rig) -> None:
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    # The inputs are the node's subscriptions in the graph, which no executor runs: the
+    # physics thread takes their messages (and they act: the rotor turns).
+    inputs = {'/valve_a/command', '/valve_b/command', '/load_torque'}
+    spin_until(rig.executor, lambda: inputs <= {name for name, _ in (
+        probe.node.get_subscriber_names_and_types_by_node(MOTOR_NODE, '/'))},
+        10.0, "the motor's input subscriptions in the graph")
+    assert not inputs & {sub.topic_name for sub in rig.motor.subscriptions}
+    status = probe.latest_diagnostics(
+        lambda s: float(diagnostic_values(s)['velocity [rad/s]']) > 10.0, 20.0,
+        'the rotor to turn')
+    values = diagnostic_values(status)
+    assert values['loop'] == LOOP_BATCHED
+    assert 80.0 < float(values['loop rate [Hz]']) < 120.0
+    assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
 
 
 def test_forward_and_reverse_speeds_match_the_offline_simulator(rig: Rig) -> None:
@@ -259,6 +280,9 @@ def test_with_use_sim_time_the_node_clock_follows_clock(rig: Rig) -> None:
     last = stamp_seconds(rig.probe.joint_states[-1])
     assert start + 0.5 < last <= published[-1]
     assert abs(rig.probe.now() - last) > 1e6                  # far from the system clock
+    # A node clock that follows /clock need not keep the wall clock's pace: every
+    # period is ticked on the wall clock, as before batched ticks.
+    assert not rig.motor.runtime.batches_ticks
 
 
 @pytest.mark.parametrize('override, message', [

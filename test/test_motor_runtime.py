@@ -47,7 +47,8 @@ def run(runtime: MotorRuntime, start_ns: int, stop_ns: int, step_ns: int = MS,
 
 
 def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
-    runtime = make_runtime()
+    # A publication every period: each tick is due one period after the last, batched or not.
+    runtime = make_runtime(NodeConfig(publish_rate=1000.0))
     command(runtime, FORWARD, 0)
     intervals_ms = [1, 1, 4, 1, 0.5, 7, 1, 1, 2, 1] * 20    # 2, 4, 7 ms are late (> 1.5)
     now = 0

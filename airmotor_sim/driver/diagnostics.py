@@ -21,6 +21,9 @@ from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 #: On the simulated clock, diagnostics warn when the achieved real-time factor is below
 #: this fraction of ``real_time_factor`` (not in lockstep, which waits by design).
 SLOW_FACTOR = 0.9
+#: The report's 'loop' value: how the physics loop ticks (driver.runtime, "Batched ticks").
+LOOP_BATCHED = 'a tick per publication (batched)'
+LOOP_PER_PERIOD = 'a tick per physics period'
 #: Tick intervals kept for the 99th percentile of a diagnostics report.
 INTERVAL_WINDOW = 10_000
 
@@ -51,11 +54,16 @@ class LoopStats:
     Attributes
     ----------
     ticks : int
-        Ticks that advanced the state.
+        Ticks of the loop that advanced the state.
+    periods : float
+        Physics periods integrated: one per tick with a tick per period; with batched
+        ticks, the time integrated in physics periods.
     late_ticks : int
-        Ticks whose interval exceeded ``LATE_FACTOR`` nominal periods.
+        Ticks whose interval exceeded their nominal interval by more than
+        ``LATE_FACTOR - 1`` physics periods (with a tick per period: ``LATE_FACTOR``
+        periods).
     lateness : float
-        Sum over late ticks of (interval - nominal period), in s.
+        Sum over late ticks of (interval - nominal interval), in s.
     dropped : float
         Time in s not integrated because a tick exceeded ``MAX_CATCH_UP``.
     publications : int
@@ -68,6 +76,7 @@ class LoopStats:
     """
 
     ticks: int = 0
+    periods: float = 0.0
     late_ticks: int = 0
     lateness: float = 0.0
     dropped: float = 0.0
@@ -82,6 +91,7 @@ class ReportMark:
 
     clock_ns: int           # node (or simulated) clock
     ticks: int
+    periods: float
     publications: int
     supplied: float         # air supplied, kg
     dropped: float          # dropped time, s
@@ -110,6 +120,8 @@ class ReportInputs:
         as the report shows them.
     last_tick_ns : int or None
         Clock time of the state, ns (None before the first tick).
+    batched : bool
+        True while the loop ticks once per publication (batched ticks).
     recoveries : int
         Non-finite states recovered from.
     fault : str or None
@@ -136,6 +148,7 @@ class ReportInputs:
     command_age: str
     lockstep: str
     last_tick_ns: int | None
+    batched: bool
     recoveries: int
     fault: str | None
     watchdog_tripped: bool
@@ -195,8 +208,10 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('real time factor', 'n/a' if math.isnan(achieved) else f'{achieved:.3f}'),
         ('real time factor setting', config.real_time_factor_text),
         ('lockstep', inputs.lockstep),
-        ('physics rate [Hz]', rate(stats.ticks - mark.ticks)),
+        ('physics rate [Hz]', rate(stats.periods - mark.periods)),
         ('physics rate setting [Hz]', f'{config.physics_rate:g}'),
+        ('loop', LOOP_BATCHED if inputs.batched else LOOP_PER_PERIOD),
+        ('loop rate [Hz]', rate(stats.ticks - mark.ticks)),
         ('publish rate [Hz]', rate(stats.publications - mark.publications)),
         ('publish rate setting [Hz]', f'{config.publish_rate:g}'),
         ('ticks', str(stats.ticks)),

@@ -30,6 +30,25 @@ valve command, warning throttles, the diagnostics window) move with the clock.
 (rclpy's jump callbacks, with the cause). A stall moves both clocks alike and stays
 dropped time.
 
+Batched ticks (:attr:`MotorRuntime.batches_ticks`, the default): when nothing needs the
+state of every physics period, the node's loop ticks once per publication (and at least
+every :data:`MAX_BATCH`), each tick integrating the periods since the last in one call,
+instead of once per period: at 1 kHz the wake-ups and the per-tick Python cost most of
+the node's CPU. Anything that changes what is integrated (an input, a reset, a fault, a
+parameter change) first has the periods due by its arrival run
+(:meth:`MotorRuntime.catch_up`: the state is advanced to the last point of the physics
+grid, one period apart from the last tick, at or before the arrival), so it acts from
+the period it arrived in, as in a loop that ticks every period; the watchdog closes the
+valves from the period its deadline falls in. What is published is therefore the same
+as with a tick per period, up to where the ticks fall. A tick per period is kept where
+the state of every period is used or the period's own clock is published: the
+simulated clock, lockstep, a sensor model that observes every period (pressure sensor
+bandwidth, sensor delay), the command dead time, an injected ``supply_loss`` (its
+pressure falls tick by tick) and a node clock that follows an external ``/clock``
+(:attr:`MotorRuntime.external_clock`). Late ticks are counted against each tick's own
+nominal interval: a tick is late when it comes more than ``LATE_FACTOR - 1`` physics
+periods after it was due.
+
 On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
 runtime is its own clock: each tick advances it, and the state, by exactly one physics
 period, so simulated time never drops and nothing is late in simulated time; how fast
@@ -98,8 +117,11 @@ from airmotor_sim.physics.model import (
 )
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
-#: A tick whose interval exceeds this many nominal periods counts as late.
+#: A tick whose interval exceeds this many nominal periods counts as late (with batched
+#: ticks: its nominal interval plus ``LATE_FACTOR - 1`` physics periods).
 LATE_FACTOR = 1.5
+#: Longest nominal interval in s of a batched tick (a publish period above it is split).
+MAX_BATCH = 0.1
 #: Longest interval in s one tick integrates; the excess is dropped (and counted).
 MAX_CATCH_UP = 0.25
 #: A repeated warning or error (bad input on one topic, a non-finite state every tick)
@@ -263,8 +285,16 @@ class MotorRuntime:
         self._watchdog_tripped = False
         self._fault: str | None = None
         self._pending: tuple[MotorParams, NodeConfig] | None = None
+        # The clock time of the state, and the clock and wall times of the last tick of
+        # the loop (with batched ticks catch_up moves the first beyond the others).
         self._last_tick_ns: int | None = None
+        self._last_wake_ns = 0
         self._last_tick_wall_ns = 0
+        # The interval after which the next tick is due, from the last tick.
+        self._nominal_ns = round(config.physics_period * _NS)
+        #: Set by the node while its clock follows an external ``/clock`` (the node
+        #: clock need not run at the wall clock's pace): then every period is ticked.
+        self.external_clock = False
         self._next_publish_ns: int | None = None
         self._events: list[LogEvent] = []
         self._wall_clock = wall_clock
@@ -487,34 +517,124 @@ class MotorRuntime:
             self._apply_pending()
         wall_ns = self._wall_clock()
         if self._last_tick_ns is None:
-            self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
+            self._last_tick_ns = self._last_wake_ns = now_ns
+            self._last_tick_wall_ns = wall_ns
             if self._report_mark is None:
                 self._report_mark = self._mark(now_ns)
-            return self._publication(now_ns)
-        if (now_ns < self._last_tick_ns or (now_ns - self._last_tick_ns)
+            return self._end_tick(now_ns)
+        if (now_ns < self._last_tick_ns or (now_ns - self._last_wake_ns)
                 - (wall_ns - self._last_tick_wall_ns) > MAX_CATCH_UP * _NS):
             self.restart_timing(now_ns)
-            return self._publication(now_ns)
-        interval = (now_ns - self._last_tick_ns) / _NS
+            return self._end_tick(now_ns)
+        interval = (now_ns - self._last_wake_ns) / _NS
         if interval == 0.0:
             return None
         for which, value in self._dead_time.due(self._last_tick_ns):
             self._inputs[which] = value
             self._command = None
-        self._last_tick_ns, self._last_tick_wall_ns = now_ns, wall_ns
+        elapsed = (now_ns - self._last_tick_ns) / _NS
+        self._last_wake_ns, self._last_tick_wall_ns = now_ns, wall_ns
         stats = self.stats
         stats.ticks += 1
         stats.longest_interval = max(stats.longest_interval, interval)
         stats.recent_intervals.append(interval)
         period = self.config.physics_period
-        if interval > LATE_FACTOR * period:
+        nominal = self._nominal_ns / _NS
+        if interval > nominal + (LATE_FACTOR - 1.0) * period:
             stats.late_ticks += 1
-            stats.lateness += interval - period
-        duration = min(interval, MAX_CATCH_UP)
-        stats.dropped += interval - duration
-        self._run_watchdog(now_ns)
+            stats.lateness += interval - nominal
+        duration = min(elapsed, MAX_CATCH_UP)
+        stats.dropped += elapsed - duration
+        self._integrate(now_ns, duration)
+        return self._end_tick(now_ns)
+
+    def _end_tick(self, now_ns: int) -> Sample | None:
+        """Decide the publication of a tick and when the next tick is due."""
+        sample = self._publication(now_ns)
+        self._nominal_ns = round(self.config.physics_period * _NS)
+        if self.batches_ticks:
+            self._nominal_ns = max(self._nominal_ns, min(self._next_publish_ns - now_ns,
+                                                         round(MAX_BATCH * _NS)))
+        return sample
+
+    def _integrate(self, until_ns: int, duration: float) -> None:
+        """Advance the state by ``duration`` s to the clock time ``until_ns``.
+
+        If the watchdog's deadline falls in the interval, the valves close from the
+        start of the physics period it falls in (with a tick per period: from the
+        start of the tick).
+        """
+        period = self.config.physics_period
+        self.stats.periods += duration / period if self.batches_ticks else 1.0
+        deadline = self._watchdog_deadline_ns()
+        if deadline is not None and deadline < until_ns:
+            period_ns = round(period * _NS)
+            first = max(0, deadline - self._last_tick_ns) // period_ns * period_ns / _NS
+            if 0.0 < first < duration:
+                self.advance(first)
+                duration -= first
+            self._run_watchdog(until_ns)
         self.advance(duration)
-        return self._publication(now_ns)
+        self._last_tick_ns = until_ns
+
+    @property
+    def batches_ticks(self) -> bool:
+        """True when the loop may tick once per publication (module docstring)."""
+        config = self.config
+        return not (config.publish_clock or config.lockstep or config.command_delay > 0.0
+                    or self.sensors.observes_ticks or SUPPLY_LOSS in self.faults
+                    or self.external_clock)
+
+    def next_tick_delay(self, now_ns: int) -> float:
+        """Return the time in s from ``now_ns`` until the next tick is due (0: now).
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time in ns.
+
+        Returns
+        -------
+        float
+            With batched ticks: until the next publication, at most :data:`MAX_BATCH`
+            after the last tick; else until one physics period after the last tick.
+        """
+        if self._last_tick_ns is None:
+            return 0.0
+        return max(0.0, (self._last_wake_ns + self._nominal_ns - now_ns) / _NS)
+
+    def catch_up(self, now_ns: int) -> None:
+        """With batched ticks, run the physics periods due by ``now_ns`` now.
+
+        Called before anything that changes what is integrated takes effect (an input,
+        a reset, a fault, a parameter change): the state is advanced over the whole
+        physics periods since the last tick that end before ``now_ns``, so the change
+        acts from the period it arrived in, as with a tick per period (a change that
+        arrives at a tick's time acts from the tick before). Parameters requested
+        before are applied first, as the first tick after their request would. Nothing
+        is done with a tick per period, before the first tick, or over an interval the
+        next tick must judge (the clock went back, or more than :data:`MAX_CATCH_UP`
+        elapsed).
+
+        Parameters
+        ----------
+        now_ns : int
+            Node-clock time in ns.
+        """
+        if self._last_tick_ns is None or not self.batches_ticks:
+            return
+        if self._pending is not None:
+            self._apply_pending()
+            if not self.batches_ticks:
+                return
+        period_ns = round(self.config.physics_period * _NS)
+        elapsed_ns = now_ns - self._last_tick_ns
+        if elapsed_ns <= period_ns or now_ns - self._last_wake_ns > MAX_CATCH_UP * _NS:
+            return
+        # The periods that end before the arrival: one that ends at it is the period the
+        # change arrived in, as a tick at that time would take it before integrating.
+        until_ns = self._last_tick_ns + (elapsed_ns - 1) // period_ns * period_ns
+        self._integrate(until_ns, (until_ns - self._last_tick_ns) / _NS)
 
     def restart_timing(self, now_ns: int, cause: str = '') -> None:
         """Take a jump of the node clock to ``now_ns``: restart the timing there.
@@ -539,7 +659,9 @@ class MotorRuntime:
         self._events.append(LogEvent(
             'warn', f'node clock jumped {direction} by {abs(jump) / _NS:.6f} s'
                     + (f' ({cause})' if cause else '') + '; restarting the loop timing'))
-        self._last_tick_ns, self._last_tick_wall_ns = now_ns, self._wall_clock()
+        self._last_tick_ns = self._last_wake_ns = now_ns
+        self._last_tick_wall_ns = self._wall_clock()
+        self._nominal_ns = round(self.config.physics_period * _NS)
         self._next_publish_ns = None
         self._dead_time.shift(jump)
         self.sensors.restart()
@@ -623,11 +745,18 @@ class MotorRuntime:
         truth, self._ground_truth = self._ground_truth, None
         return truth
 
-    def _run_watchdog(self, now_ns: int) -> None:
+    def _watchdog_deadline_ns(self) -> int | None:
+        """Return the clock time after which the watchdog trips (None: it cannot)."""
         timeout = self.config.command_timeout
-        if (timeout <= 0.0 or self._watchdog_tripped or self._last_valve_ns is None
-                or now_ns - self._last_valve_ns <= timeout * _NS):
+        if timeout <= 0.0 or self._watchdog_tripped or self._last_valve_ns is None:
+            return None
+        return self._last_valve_ns + round(timeout * _NS)
+
+    def _run_watchdog(self, now_ns: int) -> None:
+        deadline = self._watchdog_deadline_ns()
+        if deadline is None or now_ns <= deadline:
             return
+        timeout = self.config.command_timeout
         self._watchdog_tripped = True
         self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
         self._command = None
@@ -799,8 +928,9 @@ class MotorRuntime:
 
     def _mark(self, now_ns: int) -> ReportMark:
         stats = self.stats
-        return ReportMark(now_ns, stats.ticks, stats.publications, self.air_consumed()[0],
-                     stats.dropped, self.state.t, self._wall_clock())
+        return ReportMark(now_ns, stats.ticks, stats.periods, stats.publications,
+                          self.air_consumed()[0], stats.dropped, self.state.t,
+                          self._wall_clock())
 
 
     def diagnostics(self, now_ns: int) -> Diagnostics:
@@ -843,7 +973,8 @@ class MotorRuntime:
             exhausted=exhausted, watchdog=watchdog,
             command_age=('never' if self._last_valve_ns is None
                          else f'{(now_ns - self._last_valve_ns) / _NS:.3f}'),
-            lockstep=lockstep, last_tick_ns=self._last_tick_ns, recoveries=self.recoveries,
+            lockstep=lockstep, last_tick_ns=self._last_tick_ns, batched=self.batches_ticks,
+            recoveries=self.recoveries,
             fault=self._fault, watchdog_tripped=self._watchdog_tripped,
             faults=self.faults.active, supply_pressure=self.supply_pressure))
         self.stats.longest_interval = 0.0

@@ -71,9 +71,8 @@ from airmotor_sim.physics.model import (
     event_functions,
     guard,
     motion_direction_k,
+    outputs_k,
     pressure_stiffness_k,
-    spool_positions_k,
-    valve_flows_k,
 )
 
 #: RK4's stability limit on the negative real axis is 2.785 (2.83 on the imaginary axis):
@@ -308,11 +307,11 @@ SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'md
 @kernel
 def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: int,
                   a_drives: bool, valve_a: float, valve_b: float) -> None:
-    v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
+    v_a, v_b, slope, spool_a, spool_b, mdot_a, mdot_b, _, _ = outputs_k(
+        c, x, sector, a_drives, valve_a, valve_b)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
     row[5], row[6], row[7] = v_a, v_b, (x[P_A] - x[P_B]) * slope
-    spool_a, spool_b = spool_positions_k(c, x, valve_a, valve_b)
-    row[8], row[9] = valve_flows_k(c, x, v_a, v_b, spool_a, spool_b)
+    row[8], row[9] = mdot_a, mdot_b
     row[10], row[11], row[12], row[13] = x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED]
     row[14], row[15] = spool_a, spool_b
 

@@ -315,6 +315,19 @@ def spool_positions_k(c: Constants, x: Vector, valve_a: float,
 
 
 @kernel
+def outputs_k(c: Constants, x: Vector, sector: int, a_drives: bool, valve_a: float,
+              valve_b: float) -> tuple[float, float, float, float, float, float, float,
+                                       float, float]:
+    """Return V_a, V_b, dV_a/dphi, the spool displacements, the valve mass flows and the
+    chamber temperatures of a state (:meth:`AirMotorModel.outputs`, in one call)."""
+    v_a, v_b, slope = chamber_volumes_k(c, x[PHI], sector, a_drives)
+    spool_a, spool_b = spool_positions_k(c, x, valve_a, valve_b)
+    mdot_a, mdot_b = valve_flows_k(c, x, v_a, v_b, spool_a, spool_b)
+    t_a, t_b = chamber_temperatures_k(c, x, v_a, v_b)
+    return v_a, v_b, slope, spool_a, spool_b, mdot_a, mdot_b, t_a, t_b
+
+
+@kernel
 def _enthalpy_flow(flow_in: float, own_temperature: float, other_temperature: float) -> float:
     """Return T w of a flow into a chamber: the other side's temperature when it comes
     in (flow_in > 0), the chamber's own when it leaves."""
@@ -772,12 +785,8 @@ class AirMotorModel:
             Derived quantities in SI units.
         """
         x, mode = state.x, state.mode
-        v_a, v_b, slope = chamber_volumes_k(self.constants, x[PHI], mode.sector,
-                                            mode.a_drives)
-        spool_a, spool_b = spool_positions_k(self.constants, x, command.valve_a,
-                                             command.valve_b)
-        mdot_a, mdot_b = valve_flows_k(self.constants, x, v_a, v_b, spool_a, spool_b)
-        t_a, t_b = chamber_temperatures_k(self.constants, x, v_a, v_b)
+        v_a, v_b, slope, spool_a, spool_b, mdot_a, mdot_b, t_a, t_b = outputs_k(
+            self.constants, x, mode.sector, mode.a_drives, command.valve_a, command.valve_b)
         return MotorOutputs(v_a=v_a, v_b=v_b, dva_dphi=slope,
                             torque=(x[P_A] - x[P_B]) * slope, mdot_a=mdot_a, mdot_b=mdot_b,
                             temperature_a=t_a, temperature_b=t_b, spool_a=spool_a,

@@ -126,6 +126,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Drop what came while inactive (valves closed), enable publishing, start the loop."""
         with self._lock:
+            self._drop_inputs()
             self._runtime.hold()
         result = super().on_activate(state)
         self._error = None

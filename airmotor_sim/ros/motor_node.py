@@ -18,15 +18,27 @@ the runtime and publishes what it returns. Interface (relative names):
   ``~/fault/<name>`` (std_srvs/SetBool: true injects, false clears) for every fault of
   :mod:`airmotor_sim.driver.faults`.
 
-The physics loop runs in a thread of its own, paced by a sleep on the monotonic clock
-(:class:`airmotor_sim.driver.pacing.Pacer`); each tick advances the model by the elapsed
-node-clock time, or with ``publish_clock`` by one period of the node's simulated clock
-(``real_time_factor`` sets the pace; ``lockstep`` makes each publication wait for the
-controller's answer). An rclpy timer at 1 kHz costs about a quarter of a core in
-executor overhead alone, the sleep a few per cent. Subscriptions, the service,
-parameter changes and diagnostics stay on the executor; one lock serialises their
-access to the runtime. ``main()`` spins the node on rclpy's EventsExecutor (see
-:func:`main`). See ``docs/sim_time.md`` for the simulated clock.
+The physics loop runs in a thread of its own, paced by a sleep; each tick advances the
+model by the elapsed node-clock time, or with ``publish_clock`` by one period of the
+node's simulated clock (``real_time_factor`` sets the pace; ``lockstep`` makes each
+publication wait for the controller's answer). By default the loop ticks once per
+publication and each tick integrates the physics periods since the last in one call;
+an input, a reset, a fault or a parameter change first has the periods due by its
+arrival integrated (:meth:`~airmotor_sim.driver.runtime.MotorRuntime.catch_up`), so
+it acts from the period it arrived in, as with a tick per period. On the node clock
+the physics thread takes the input messages itself at each tick (no executor runs
+those subscriptions: :attr:`MotorNode.subscriptions`), each with the time DDS received
+it: on this kind of machine a wake-up of the executor per message cost more than the
+physics. Where every
+period's state is needed (the simulated clock, lockstep, the sensor models that
+observe every period, the command dead time, ``supply_loss``, ``use_sim_time``) the
+loop ticks every physics period on the monotonic clock
+(:class:`airmotor_sim.driver.pacing.Pacer`). See "Batched ticks" in
+:mod:`airmotor_sim.driver.runtime`. An rclpy timer at 1 kHz costs about a quarter of a
+core in executor overhead alone. Subscriptions, the services, parameter changes and
+diagnostics stay on the executor; one lock serialises their access to the runtime.
+``main()`` spins the node on rclpy's EventsExecutor (see :func:`main`). See
+``docs/sim_time.md`` for the simulated clock.
 
 Before it goes live (subscriptions, publishers, the loop) the node runs its loop once on
 a throwaway runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads
@@ -45,7 +57,7 @@ import sys
 import threading
 import time
 from functools import partial
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -58,6 +70,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
 from std_msgs.msg import Float64, Header, String
@@ -192,6 +205,8 @@ class MotorNode(Node):
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         self._clock_jumps: JumpHandle | None = None
+        # The input subscriptions the physics thread takes messages from itself.
+        self._taken_inputs: tuple[tuple[Input, Subscription], ...] = ()
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
@@ -214,6 +229,10 @@ class MotorNode(Node):
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), QOS)
             for which in Input}
+        # On the node clock the physics thread takes the inputs (see the module docstring);
+        # on the simulated clock the executor runs them: lockstep waits for the answer.
+        self._taken_inputs = (() if self._config.publish_clock
+                              else tuple(self._subscriptions_by_input.items()))
         self._runtime = MotorRuntime(
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
@@ -256,6 +275,7 @@ class MotorNode(Node):
             DIAGNOSTICS_PERIOD, self._publish_diagnostics,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         self._ros_time_active = self.get_clock().ros_time_is_active
+        self._runtime.external_clock = self._ros_time_active
         # The lock is held from just before a jump of the node clock until the runtime
         # has restarted its timing after it, so that no tick integrates across the jump.
         self._clock_jumps = (None if self._config.publish_clock else
@@ -289,6 +309,17 @@ class MotorNode(Node):
         super().destroy_node()
 
     @property
+    def subscriptions(self) -> Iterator[Subscription]:
+        """The subscriptions an executor runs: all but the inputs the physics thread takes.
+
+        rclpy's executors run what this property yields; the inputs on the node clock are
+        subscriptions of this node as any other (in the graph, remapped, destroyed with
+        it), whose messages the physics thread takes at each tick (:meth:`_take_inputs`).
+        """
+        taken = {sub for _, sub in getattr(self, '_taken_inputs', ())}
+        return (sub for sub in super().subscriptions if sub not in taken)
+
+    @property
     def runtime(self) -> MotorRuntime:
         """The driver core (for inspection; it is driven by this node's callbacks)."""
         return self._runtime
@@ -313,6 +344,7 @@ class MotorNode(Node):
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
         self._params, self._config = self._candidate(parameters)
         with self._lock:
+            self._runtime.catch_up(self._now_ns())
             self._runtime.request(self._params, self._config)
 
     def _startup_summary(self) -> str:
@@ -364,6 +396,7 @@ class MotorNode(Node):
                 return
             if jump.clock_change in _ROS_TIME_AFTER:
                 self._ros_time_active = _ROS_TIME_AFTER[jump.clock_change]
+                self._runtime.external_clock = self._ros_time_active
             self._runtime.restart_timing(self.get_clock().now().nanoseconds,
                                          _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
             self._log_events()
@@ -383,6 +416,7 @@ class MotorNode(Node):
                 logger.info(event.text)
 
     def _on_input(self, which: Input, message: Float64) -> None:
+        """Take an input from the executor (on the simulated clock)."""
         with self._answered:
             # The executor can still deliver a message taken before a managed node's
             # cleanup or error processing destroyed the subscription (and the runtime).
@@ -392,6 +426,38 @@ class MotorNode(Node):
             self._log_events()
             if self._config.lockstep and not self._runtime.awaiting_answer:
                 self._answered.notify_all()
+
+    def _take_waiting(self) -> list[tuple[int, Input, float]]:
+        """Take every input message waiting: (time DDS received it in ns, input, value)."""
+        arrivals = []
+        for which, sub in self._taken_inputs:
+            with sub.handle:
+                # As rclpy's executors take a message (Executor._take_subscription).
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    message, info = taken
+                    arrivals.append((info['received_timestamp'], which, message.data))
+        return arrivals
+
+    def _take_inputs(self, now_ns: int) -> None:
+        """Hand the waiting input messages to the runtime, in the order they arrived.
+
+        Each acts from the time DDS received it (with batched ticks, from the physics
+        period it arrived in), never later than ``now_ns``; when the node clock follows
+        an external ``/clock`` the receive time (system clock) is not on the node clock,
+        and every input acts from ``now_ns``.
+        """
+        arrivals = self._take_waiting()
+        if not arrivals:
+            return
+        arrivals.sort(key=lambda arrival: arrival[0])
+        for received_ns, which, value in arrivals:
+            arrival_ns = now_ns if self._ros_time_active else min(received_ns, now_ns)
+            self._runtime.catch_up(arrival_ns)
+            self._runtime.receive(which, value, arrival_ns)
+
+    def _drop_inputs(self) -> None:
+        """Drop the input messages waiting (what came while a managed node was inactive)."""
+        self._take_waiting()
 
     def _set_priority(self) -> None:
         """Put the physics thread on SCHED_FIFO at ``physics_priority`` (if not 0)."""
@@ -418,7 +484,11 @@ class MotorNode(Node):
                 self._wait_for_controller()
             while not self._stop.is_set():
                 config = self._runtime.config
-                delay = pacer.delay(config.physics_period, config.real_time_factor, catch_up)
+                if self._runtime.batches_ticks:
+                    delay = self._runtime.next_tick_delay(self._node_clock_ns())
+                else:
+                    delay = pacer.delay(config.physics_period, config.real_time_factor,
+                                        catch_up)
                 if delay > 0.0 and self._sleep(delay):
                     return
                 self._on_tick()
@@ -444,7 +514,9 @@ class MotorNode(Node):
     def _on_tick(self) -> None:
         with self._lock:
             if self._clock_publisher is None:
-                sample = self._runtime.tick(self._node_clock_ns())
+                now = self._node_clock_ns()
+                self._take_inputs(now)
+                sample = self._runtime.tick(now)
             else:
                 sample = self._runtime.tick_simulated()
             self._log_events()
@@ -561,6 +633,7 @@ class MotorNode(Node):
                 response.success = False
                 response.message = 'not configured: no fault to change'
                 return response
+            self._runtime.catch_up(self._now_ns())
             response.message = self._runtime.set_fault(name, request.data)
             self._log_events()
             self._publish_faults()
@@ -574,6 +647,7 @@ class MotorNode(Node):
                 response.success = False
                 response.message = 'not configured: nothing to reset'
                 return response
+            self._runtime.catch_up(self._now_ns())
             state = self._runtime.reset()
             self._log_events()
             self._publish_faults()

@@ -1,0 +1,214 @@
+"""Batched ticks: the loop ticks once per publication and publishes what a tick per
+physics period publishes (airmotor_sim.driver.runtime, "Batched ticks")."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import pytest
+
+from airmotor_sim.driver.diagnostics import LOOP_BATCHED, LOOP_PER_PERIOD
+from airmotor_sim.driver.faults import LEAK, SUPPLY_LOSS, VALVE_B_STUCK
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime
+from airmotor_sim.physics.params import MotorParams
+
+MS = 1_000_000
+US = 1_000
+
+Event = tuple[int, Callable[[MotorRuntime, int], object]]
+
+
+def receive(which: Input, value: float) -> Callable[[MotorRuntime, int], object]:
+    return lambda runtime, now: runtime.receive(which, value, now)
+
+
+#: What a controller and an operator do to the motor over 150 ms, at times between the
+#: periods and on them: inputs, a parameter change, a reset, a fault injected and
+#: cleared, and 65.3 ms after the last valve command the watchdog's deadline, between
+#: two periods, with the rotor turning.
+SCENARIO: list[Event] = [
+    (0, receive(Input.VALVE_A, 0.002)),
+    (0, receive(Input.VALVE_B, -0.002)),
+    (3_400 * US, receive(Input.VALVE_A, 0.001)),
+    (17_250 * US, receive(Input.VALVE_B, -0.003)),
+    (24 * MS, receive(Input.VALVE_A, 0.0025)),             # at a tick of the period grid
+    (33_900 * US, receive(Input.LOAD_TORQUE, -0.2)),
+    (41_700 * US, lambda runtime, now: runtime.request(
+        runtime.params.replace(supply_pressure=500_000.0), runtime.config)),
+    (52_200 * US, lambda runtime, now: runtime.reset()),
+    (52_200 * US, receive(Input.VALVE_A, -0.002)),
+    (55_500 * US, receive(Input.VALVE_B, 0.002)),
+    (60_500 * US, lambda runtime, now: runtime.set_fault(VALVE_B_STUCK, True)),
+    (66_600 * US, lambda runtime, now: runtime.set_fault(VALVE_B_STUCK, False)),
+    (71 * MS, receive(Input.VALVE_A, 0.003)),
+    (71 * MS, receive(Input.VALVE_B, -0.002)),
+]
+CONFIG = NodeConfig(command_timeout=0.0653)
+STOP = 150 * MS
+
+
+def per_period(events: list[Event], config: NodeConfig = CONFIG) -> tuple[MotorRuntime, list]:
+    """A tick every period; what arrives before a tick is taken before it."""
+    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    runtime.external_clock = True            # a tick per period whatever else is set
+    assert not runtime.batches_ticks
+    pending, samples = list(events), []
+    for now in range(0, STOP + 1, MS):
+        while pending and pending[0][0] <= now:
+            pending.pop(0)[1](runtime, now)
+        if (sample := runtime.tick(now)) is not None:
+            samples.append(sample)
+    return runtime, samples
+
+
+def batched(events: list[Event], config: NodeConfig = CONFIG) -> tuple[MotorRuntime, list]:
+    """As motor_node drives it: a tick when next_tick_delay says, the periods due run
+    before each change (catch_up)."""
+    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    assert runtime.batches_ticks
+    pending, samples, now = list(events), [], 0
+    while now <= STOP:
+        if (sample := runtime.tick(now)) is not None:
+            samples.append(sample)
+        due = now + round(runtime.next_tick_delay(now) * 1e9)
+        while pending and pending[0][0] <= due:
+            at, change = pending.pop(0)
+            runtime.catch_up(at)
+            change(runtime, at)
+        now = due
+    return runtime, samples
+
+
+def test_batched_ticks_publish_what_a_tick_per_period_publishes() -> None:
+    reference, expected = per_period(SCENARIO)
+    runtime, samples = batched(SCENARIO)
+    assert runtime.stats.ticks == STOP // (10 * MS)            # one per publication
+    assert reference.stats.ticks == STOP // MS
+    assert [s.stamp_ns for s in samples] == [s.stamp_ns for s in expected]
+    assert len(samples) == 16
+    # To the integrator's tolerance: a batched tick integrates its periods in one call,
+    # so the steps fall differently (a change acting one period off: 1e-3 and more).
+    for sample, reference_sample in zip(samples, expected):
+        for name in ('position', 'velocity', 'effort', 'pressure_a', 'pressure_b'):
+            assert getattr(sample, name) == pytest.approx(
+                getattr(reference_sample, name), rel=1e-5, abs=1e-6), (sample.stamp_ns, name)
+    # The scenario did what it says: the supply pressure changed, the fault came and
+    # went, and the watchdog closed the valves (from the period of its deadline, 136.3
+    # ms) with the rotor turning.
+    assert runtime.params.supply_pressure == 500_000.0
+    events = [e.text for e in runtime.drain_events()]
+    assert any('fault cleared: valve_b_stuck' in text for text in events)
+    assert any('no valve command for 0.0653 s' in text for text in events)
+    assert runtime.command.valve_a == 0.0
+    assert abs(expected[-3].velocity) > 10.0         # the sample at 130 ms
+
+
+def test_changes_between_ticks_act_from_their_period_not_from_the_next_tick() -> None:
+    # The same valve step at 3.4 ms: integrated from 3 ms, it has moved the rotor by the
+    # tick at 10 ms; had it waited for that tick it would not have.
+    step = [(0, receive(Input.VALVE_B, -0.002)), (3_400 * US, receive(Input.VALVE_A, 0.002))]
+    late = [(0, receive(Input.VALVE_B, -0.002)), (10 * MS, receive(Input.VALVE_A, 0.002))]
+    runtime, samples = batched(step)
+    _, waited = batched(late)
+    _, expected = per_period(step)
+    assert samples[1].stamp_ns == 10 * MS
+    assert samples[1].pressure_a == pytest.approx(expected[1].pressure_a, rel=1e-9)
+    assert samples[1].pressure_a > waited[1].pressure_a + 1000.0
+
+
+def test_catch_up_runs_only_whole_periods_before_the_arrival_and_only_when_batching() -> None:
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime.catch_up(5 * MS)                       # before the first tick: nothing
+    assert runtime.clock_ns == 0 and runtime.state.t == 0.0
+    runtime.receive(Input.VALVE_A, 0.002, 0)
+    runtime.tick(0)
+    runtime.catch_up(MS)                           # a change at the end of the first period
+    assert runtime.state.t == 0.0
+    runtime.catch_up(3_700 * US)
+    assert runtime.state.t == pytest.approx(0.003, abs=1e-15)
+    assert runtime.clock_ns == 3 * MS
+    runtime.catch_up(3_900 * US)                   # still in the same period
+    assert runtime.state.t == pytest.approx(0.003, abs=1e-15)
+    runtime.catch_up(round((MAX_CATCH_UP + 0.01) * 1e9))     # for the next tick to judge
+    assert runtime.clock_ns == 3 * MS
+    runtime.external_clock = True                  # a tick per period: the tick does it
+    runtime.catch_up(8 * MS)
+    assert runtime.clock_ns == 3 * MS
+
+
+def test_catch_up_applies_parameters_requested_before_it() -> None:
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime.tick(0)
+    runtime.request(runtime.params.replace(supply_pressure=400_000.0),
+                    runtime.config.replace(publish_rate=50.0))
+    runtime.catch_up(4_500 * US)
+    assert runtime.params.supply_pressure == 400_000.0
+    assert runtime.config.publish_rate == 50.0
+    assert runtime.clock_ns == 4 * MS
+
+
+def test_a_batched_tick_is_late_when_it_comes_half_a_period_after_its_publication() -> None:
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime.tick(0)
+    assert runtime.next_tick_delay(0) == pytest.approx(0.010)
+    assert runtime.next_tick_delay(4 * MS) == pytest.approx(0.006)
+    runtime.tick(10_400 * US)                      # 0.4 ms after it was due: on time
+    assert runtime.stats.late_ticks == 0
+    assert runtime.next_tick_delay(10_400 * US) == pytest.approx(0.0096)   # the grid holds
+    runtime.tick(20_600 * US)                      # 0.6 ms after: late
+    assert runtime.stats.late_ticks == 1
+    assert runtime.stats.lateness == pytest.approx(0.0006)
+    runtime.tick(29 * MS)                          # early (a slow clock): not late, no sample
+    assert runtime.stats.late_ticks == 1
+    assert runtime.next_tick_delay(29 * MS) == pytest.approx(0.001)
+
+
+def test_a_low_publish_rate_still_ticks_every_max_batch() -> None:
+    runtime = MotorRuntime(MotorParams().validated(), NodeConfig(publish_rate=2.0).validated())
+    runtime.tick(0)
+    assert runtime.next_tick_delay(0) == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize('batched_ticks', [True, False])
+def test_diagnostics_say_how_the_loop_ticks_and_count_physics_periods(
+        batched_ticks: bool) -> None:
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime.external_clock = not batched_ticks
+    runtime.receive(Input.VALVE_A, 0.002, 0)
+    now = 0
+    runtime.tick(now)
+    runtime.diagnostics(now)
+    while now < 1000 * MS:
+        now += round(runtime.next_tick_delay(now) * 1e9)
+        runtime.receive(Input.VALVE_A, 0.002, now)
+        runtime.tick(now)
+    values = dict(runtime.diagnostics(now).values)
+    assert values['loop'] == (LOOP_BATCHED if batched_ticks else LOOP_PER_PERIOD)
+    assert float(values['loop rate [Hz]']) == pytest.approx(100.0 if batched_ticks else 1000.0)
+    assert float(values['physics rate [Hz]']) == pytest.approx(1000.0)
+    assert float(values['publish rate [Hz]']) == pytest.approx(100.0)
+    assert values['late ticks'] == '0'
+
+
+@pytest.mark.parametrize('config, fault, expected', [
+    (NodeConfig(), None, True),
+    (NodeConfig(encoder_counts_per_rev=4096, velocity_noise_std=0.1), None, True),
+    (NodeConfig(), LEAK, True),
+    (NodeConfig(), VALVE_B_STUCK, True),
+    (NodeConfig(publish_rate=1000.0), None, True),
+    (NodeConfig(publish_clock=True), None, False),
+    (NodeConfig(publish_clock=True, lockstep=True), None, False),
+    (NodeConfig(command_delay=0.002), None, False),
+    (NodeConfig(pressure_sensor_bandwidth=100.0), None, False),
+    (NodeConfig(sensor_delay=0.002), None, False),
+    (NodeConfig(), SUPPLY_LOSS, False),
+])
+def test_every_period_is_ticked_where_the_state_of_every_period_is_used(
+        config: NodeConfig, fault: str | None, expected: bool) -> None:
+    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    if fault:
+        runtime.set_fault(fault, True)
+    assert runtime.batches_ticks is expected
+    runtime.external_clock = True
+    assert runtime.batches_ticks is False
