@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from pathlib import Path
 from typing import Iterator
 
@@ -20,6 +21,7 @@ from node_harness import (
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -32,7 +34,7 @@ from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
-from airmotor_sim.ros.motor_node import MotorNode
+from airmotor_sim.ros.motor_node import CDR_LE, MotorNode, float64_data
 
 FORWARD = (0.002, -0.002)
 REVERSE = (-0.002, 0.002)
@@ -116,6 +118,16 @@ def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: 
     assert values['loop'] == LOOP_BATCHED
     assert 80.0 < float(values['loop rate [Hz]']) < 120.0
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
+
+
+@pytest.mark.parametrize('value', [0.0, -0.0025, 1e300, float('inf')])
+def test_a_serialized_float64_is_read_in_either_byte_order(value: float) -> None:
+    little = serialize_message(Float64(data=value))
+    assert little[:2] == CDR_LE                       # what this machine's Fast DDS writes
+    # The same sample big-endian (encapsulation 0x0000, CDR_BE) goes through rclpy.
+    big = b'\x00\x00' + little[2:4] + struct.pack('>d', value)
+    assert float64_data(little) == value
+    assert float64_data(big) == value
 
 
 def test_forward_and_reverse_speeds_match_the_offline_simulator(rig: Rig) -> None:

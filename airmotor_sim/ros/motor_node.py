@@ -53,6 +53,7 @@ Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.ya
 from __future__ import annotations
 
 import os
+import struct
 import sys
 import threading
 import time
@@ -70,6 +71,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
@@ -140,6 +142,8 @@ LOCKSTEP_RESEND_PERIOD = 0.1
 #: process started at the same time takes about a second here), and its poll period.
 LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
+#: The encapsulation identifier of a little-endian plain-CDR sample (OMG DDS-XTypes 7.6.3).
+CDR_LE = b'\x00\x01'
 #: Longest wait in s of the physics loop that is a plain sleep (see MotorNode._sleep).
 PLAIN_SLEEP = 0.01
 #: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
@@ -153,6 +157,19 @@ _CLOCK_JUMP_CAUSES = {
 }
 #: Whether the node clock follows /clock after a change of time source.
 _ROS_TIME_AFTER = {ClockChange.ROS_TIME_ACTIVATED: True, ClockChange.ROS_TIME_DEACTIVATED: False}
+
+
+def float64_data(serialized: bytes) -> float:
+    """Return the value of a serialized std_msgs/Float64.
+
+    The inputs are taken serialized: building the Python message object was the larger
+    part of taking one. A little-endian plain-CDR sample (what Fast DDS writes on this
+    kind of machine) is the encapsulation header and the double; any other encoding is
+    deserialized by rclpy.
+    """
+    if serialized[:2] == CDR_LE and len(serialized) >= 12:
+        return struct.unpack_from('<d', serialized, 4)[0]
+    return deserialize_message(serialized, Float64).data
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -227,7 +244,7 @@ class MotorNode(Node):
         """Create the runtime (model, integrator, state) and the topics, service and timer."""
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
-                                            partial(self._on_input, which), QOS)
+                                            partial(self._on_input, which), QOS, raw=True)
             for which in Input}
         # On the node clock the physics thread takes the inputs (see the module docstring);
         # on the simulated clock the executor runs them: lockstep waits for the answer.
@@ -415,14 +432,14 @@ class MotorNode(Node):
             else:
                 logger.info(event.text)
 
-    def _on_input(self, which: Input, message: Float64) -> None:
+    def _on_input(self, which: Input, message: bytes) -> None:
         """Take an input from the executor (on the simulated clock)."""
         with self._answered:
             # The executor can still deliver a message taken before a managed node's
             # cleanup or error processing destroyed the subscription (and the runtime).
             if self._runtime is None:
                 return
-            self._runtime.receive(which, message.data, self._now_ns())
+            self._runtime.receive(which, float64_data(message), self._now_ns())
             self._log_events()
             if self._config.lockstep and not self._runtime.awaiting_answer:
                 self._answered.notify_all()
@@ -435,7 +452,8 @@ class MotorNode(Node):
                 # As rclpy's executors take a message (Executor._take_subscription).
                 while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
                     message, info = taken
-                    arrivals.append((info['received_timestamp'], which, message.data))
+                    arrivals.append((info['received_timestamp'], which,
+                                     float64_data(message)))
         return arrivals
 
     def _take_inputs(self, now_ns: int) -> None:
