@@ -8,9 +8,11 @@ Ticks, late ticks (more than half a physics period after they were due) and drop
 simulated time come from the node's /diagnostics over the windows between reports;
 *behind* is the share of the ticks due in the window (its length on the node clock
 times the loop's nominal rate: ``publish_rate`` with batched ticks, the default, else
-``physics_rate``) that did not run. Baseline of each window: a bare 1 kHz sleep loop in a process of its own
-(:mod:`airmotor_sim.harness.bare_loop`) measured alongside. Targets: at 1 kHz the late
-ticks at most twice the bare loop's; at 10 kHz no simulated time dropped.
+``physics_rate``) that did not run. Baselines of each window: bare sleep loops in
+processes of their own (:mod:`airmotor_sim.harness.bare_loop`) measured alongside, at
+1 kHz and at the node's loop rate (100 Hz: batched ticks at the default publish rate).
+Targets: at 1 kHz the late ticks at most twice the bare loop's; at 10 kHz no simulated
+time dropped.
 
 Usage (after ``make build``, in the environment of ``make env``):
     python -P bench/flood.py [--rate 10000] [--seconds 10] [--output out/bench/flood.csv]
@@ -31,6 +33,9 @@ from airmotor_sim.offline.benchmarking import load_average, machine, print_table
 
 #: Rate of the controller-like flood, commands per second per topic.
 CONTROLLER_RATE = 1000.0
+#: The node's loop rate at the defaults (batched ticks: the publish rate), the rate of
+#: the second bare loop.
+LOOP_RATE = 100.0
 
 
 def main() -> None:
@@ -52,26 +57,34 @@ def main() -> None:
         for label, rate in (('quiet, 50 Hz', 50.0), ('1 kHz per topic', CONTROLLER_RATE),
                             (f'{options.rate:g} Hz per topic', options.rate)):
             bare = BareLoopProcess(options.seconds)
+            bare_at_loop_rate = BareLoopProcess(options.seconds, LOOP_RATE)
             ticks, due, late, dropped, sent = flooder.run(options.seconds, rate)
             loop = bare.result(options.seconds + 30.0)
+            loop_at_rate = bare_at_loop_rate.result(options.seconds + 30.0)
             share = late / max(ticks, 1)
             ratio = share / loop.late_fraction if loop.late else float('inf')
+            ratio_at_rate = (share / loop_at_rate.late_fraction if loop_at_rate.late
+                             else float('inf'))
             behind = 1.0 - ticks / due
             table.append([label, f'{sent:.0f}', str(ticks), f'{100 * behind:.2f}',
                           f'{100 * share:.2f}', f'{100 * loop.late_fraction:.2f}',
-                          f'{ratio:.2f}', f'{dropped:.4f}'])
+                          f'{ratio:.2f}', f'{100 * loop_at_rate.late_fraction:.2f}',
+                          f'{ratio_at_rate:.2f}', f'{dropped:.4f}'])
             rows.append([label, sent, ticks, due, behind, late, share, loop.late_fraction,
-                         ratio, dropped])
+                         ratio, loop_at_rate.late_fraction, ratio_at_rate, dropped])
     finally:
         flooder.destroy()
         code, _ = motor.stop()
     print_table(['window', 'commands/s per topic', 'ticks', 'behind %', 'late %',
-                 'bare loop late %', 'ratio', 'dropped s'], table)
+                 'bare 1 kHz late %', 'ratio', f'bare {LOOP_RATE:g} Hz late %', 'ratio',
+                 'dropped s'], table)
     print(f'{load_average()} at the end; motor_node exit code {code}')
     rclpy.shutdown(context=context)
     write_csv(options.output, ['window', 'commands per s per topic', 'ticks', 'ticks due',
                                'behind fraction', 'late ticks', 'late fraction',
                                'bare loop late fraction', 'late ratio to bare loop',
+                               'bare loop at the loop rate late fraction',
+                               'late ratio to bare loop at the loop rate',
                                'dropped time s'], rows)
 
 

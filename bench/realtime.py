@@ -7,9 +7,10 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
   node's /diagnostics; a tick is late when it comes more than half a physics period
   (0.5 ms) after it was due: with batched ticks (the default, one per publication) its
   interval exceeds the publish period by that much, with a tick per period it exceeds
-  1.5 periods. Baseline of the same window: a bare 1 kHz sleep loop in a process of its
-  own (:mod:`airmotor_sim.harness.bare_loop`), late by the same 0.5 ms, whose late
-  fraction the node's is divided by (target: at most 2);
+  1.5 periods. Baselines of the same window: bare sleep loops in processes of their
+  own (:mod:`airmotor_sim.harness.bare_loop`), late by the same 0.5 ms, at 1 kHz (the
+  loop of a tick per period) and at the node's loop rate (the publish rate), whose
+  late fractions the node's is divided by (target: at most 2);
 - drift of simulated time against the node clock: the change of the node-clock time of
   the last tick minus the change of the simulated time, both from /diagnostics;
 - CPU share of one core (user + system time from /proc) and peak RSS (VmHWM) of the
@@ -266,6 +267,7 @@ class Row:
     nodes: int
     node: dict[str, float]
     bare: LoopFigures
+    bare_at_loop_rate: LoopFigures
     physics: float
     publish_rate: float
     latency: tuple[float, float] = (float('nan'), float('nan'))
@@ -273,13 +275,16 @@ class Row:
 
 
 def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], seconds: float,
-               publish_rate: float) -> tuple[list[dict[str, float]], LoopFigures]:
-    """Measure every motor over one window, with the bare loop running alongside."""
+               publish_rate: float) -> tuple[list[dict[str, float]], LoopFigures, LoopFigures]:
+    """Measure every motor over one window, with the bare loops running alongside: at
+    1 kHz and at the node's loop rate (the publish rate: batched ticks)."""
     for link, _ in links_and_pids:
         probe.wait(lambda link=link: link.reports, 30.0)
         link.command = FORWARD
     time.sleep(SETTLE)
     bare = BareLoopProcess(seconds)
+    bare_at_loop_rate = (BareLoopProcess(seconds, publish_rate) if publish_rate != 1000.0
+                         else None)
     results: list[dict[str, float]] = []
     threads = [threading.Thread(target=lambda link=link, pid=pid: results.append(
         window_figures(link, pid, seconds, publish_rate, probe)))
@@ -288,7 +293,9 @@ def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], second
         thread.start()
     for thread in threads:
         thread.join()
-    return results, bare.result(seconds + 30.0)
+    figures = bare.result(seconds + 30.0)
+    return results, figures, (figures if bare_at_loop_rate is None
+                              else bare_at_loop_rate.result(seconds + 30.0))
 
 
 def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) -> Row:
@@ -296,13 +303,14 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
     probe = Probe(['/'])
     try:
         link = probe.links['/']
-        (figures,), bare = run_window(probe, [(link, motor.pid)], args.seconds, publish_rate)
+        (figures,), bare, bare_at_loop_rate = run_window(probe, [(link, motor.pid)],
+                                                          args.seconds, publish_rate)
         latency, stamp_latency = latency_figures(link, args.trials, probe)
     finally:
         probe.close()
         stop_process_group(motor)
-    return Row(label, 1, figures, bare, physics_cpu_share(vanes, publish_rate), publish_rate,
-               latency, stamp_latency)
+    return Row(label, 1, figures, bare, bare_at_loop_rate,
+               physics_cpu_share(vanes, publish_rate), publish_rate, latency, stamp_latency)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -310,7 +318,7 @@ def four_nodes(label: str, extra: list[str], args) -> Row:
     motors = [start_motor(ns, extra) for ns in namespaces]
     probe = Probe(namespaces)
     try:
-        results, bare = run_window(probe, [(probe.links[ns], m.pid)
+        results, bare, bare_at_loop_rate = run_window(probe, [(probe.links[ns], m.pid)
                                            for ns, m in zip(namespaces, motors)],
                                    args.seconds, 100.0)
     finally:
@@ -322,7 +330,8 @@ def four_nodes(label: str, extra: list[str], args) -> Row:
               'drift_ms': max(r['drift_ms'] for r in results),
               'peak_rss_mib': max(r['peak_rss_mib'] for r in results),
               'received_hz': min(r['received_hz'] for r in results)}
-    return Row(label, 4, summed, bare, 4 * physics_cpu_share(8, 100.0), 100.0)
+    return Row(label, 4, summed, bare, bare_at_loop_rate, 4 * physics_cpu_share(8, 100.0),
+               100.0)
 
 
 def relay_baseline(args) -> tuple[float, float]:
@@ -355,29 +364,34 @@ def main() -> None:
     ]
     print(f'{load_average()} at the end')
     header = ('run', 'nodes', 'late_tick_fraction', 'bare_loop_late_fraction',
-              'late_ratio_to_bare_loop', 'tick_interval_p99_ms', 'drift_ms',
+              'late_ratio_to_bare_loop', 'bare_loop_at_loop_rate_late_fraction',
+              'late_ratio_to_bare_loop_at_loop_rate', 'tick_interval_p99_ms', 'drift_ms',
               'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
               'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
               'latency_p50_ms', 'latency_p99_ms', 'stamp_latency_p50_ms',
               'stamp_latency_p99_ms', 'latency_p99_target_ms',
               'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms')
     table = []
+    def ratio(late_fraction: float, bare: LoopFigures) -> float:
+        return late_fraction / bare.late_fraction if bare.late else float('inf')
+
     for r in rows:
-        n, b = r.node, r.bare
+        n, b, at_rate = r.node, r.bare, r.bare_at_loop_rate
         target = 1e3 / r.publish_rate + 2.0
         table.append((r.run, r.nodes, n['late_fraction'], b.late_fraction,
-                      n['late_fraction'] / b.late_fraction if b.late else float('inf'),
-                      n['p99_interval_ms'], n['drift_ms'], n['cpu_share'], b.cpu_share,
-                      r.physics, n['peak_rss_mib'], n['received_hz'], r.publish_rate,
+                      ratio(n['late_fraction'], b), at_rate.late_fraction,
+                      ratio(n['late_fraction'], at_rate), n['p99_interval_ms'],
+                      n['drift_ms'], n['cpu_share'], b.cpu_share, r.physics,
+                      n['peak_rss_mib'], n['received_hz'], r.publish_rate,
                       *r.latency, *r.stamp_latency, target, *relay))
-    print_table(['run', 'nodes', 'late', 'bare loop late', 'ratio', 'p99 interval ms',
-                 'drift ms', 'CPU', 'bare loop CPU', 'physics alone', 'RSS MiB',
-                 'joint_states Hz', 'latency p50/p99 ms', 'to stamp p50/p99 ms',
-                 'target ms'],
-                [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.2f}',
-                  f'{t[6]:.3f}', f'{t[7]:.1%}', f'{t[8]:.1%}', f'{t[9]:.1%}', f'{t[10]:.0f}',
-                  f'{t[11]:.1f}', f'{t[13]:.2f} / {t[14]:.2f}', f'{t[15]:.2f} / {t[16]:.2f}',
-                  f'{t[17]:g}') for t in table])
+    print_table(['run', 'nodes', 'late', 'bare 1 kHz late', 'ratio', 'bare at loop rate late',
+                 'ratio', 'p99 interval ms', 'drift ms', 'CPU', 'bare loop CPU',
+                 'physics alone', 'RSS MiB', 'joint_states Hz', 'latency p50/p99 ms',
+                 'to stamp p50/p99 ms', 'target ms'],
+                [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.3%}',
+                  f'{t[6]:.2f}', f'{t[7]:.2f}', f'{t[8]:.3f}', f'{t[9]:.1%}', f'{t[10]:.1%}',
+                  f'{t[11]:.1%}', f'{t[12]:.0f}', f'{t[13]:.1f}', f'{t[15]:.2f} / {t[16]:.2f}',
+                  f'{t[17]:.2f} / {t[18]:.2f}', f'{t[19]:g}') for t in table])
     print(f'baseline, round trip through the relay node: p50 {relay[0]:.2f} ms, '
           f'p99 {relay[1]:.2f} ms')
     write_csv(args.output, header, table)

@@ -1,11 +1,16 @@
-"""A bare 1 kHz sleep loop in a process of its own: the baseline of the real-time benchmarks.
+"""A bare sleep loop in a process of its own: the baseline of the real-time benchmarks.
 
 The loop is motor_node's physics loop with nothing in it: a thread paced by the same
 :class:`~airmotor_sim.driver.pacing.Pacer` and the same sleep, whose ticks are late by
-the node's own rule (an interval above :data:`~airmotor_sim.driver.runtime.LATE_FACTOR`
-periods). Run next to the nodes under test for the same window, it shows how late a
-loop that does no work is on this machine at this moment, so that the nodes' late
-ticks can be given as a ratio to it (bench/realtime.py, bench/flood.py).
+the node's own rule: more than :data:`LATE_MARGIN` (half the node's default physics
+period) after they were due, which at 1 kHz is an interval above
+:data:`~airmotor_sim.driver.runtime.LATE_FACTOR` periods. Run next to the nodes under
+test for the same window, it shows how late a loop that does no work is on this machine
+at this moment, so that the nodes' late ticks can be given as a ratio to it
+(bench/realtime.py, bench/flood.py): at 1 kHz, the rate of a tick per physics period,
+and at the node's own loop rate (the publish rate, with batched ticks), since a loop
+that wakes ten times less often meets a stall of the machine in a ten times larger
+share of its ticks.
 
 ``python -P -m airmotor_sim.harness.bare_loop --seconds S [--rate HZ]`` prints one JSON
 line: ticks, late ticks, late fraction and CPU share of one core.
@@ -21,8 +26,13 @@ import threading
 import time
 from dataclasses import dataclass
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.pacing import Pacer
 from airmotor_sim.driver.runtime import LATE_FACTOR
+
+#: A tick is late when it comes more than this many s after it was due (the node's rule
+#: at its default physics period).
+LATE_MARGIN = (LATE_FACTOR - 1.0) * NodeConfig().physics_period
 
 
 @dataclass(frozen=True)
@@ -64,7 +74,7 @@ def run_loop(seconds: float, rate: float = 1000.0) -> LoopFigures:
                 time.sleep(delay)
             now = time.monotonic()
             counts[0] += 1
-            counts[1] += now - last > LATE_FACTOR * period
+            counts[1] += now - last > period + LATE_MARGIN
             last = now
 
     cpu, wall = time.process_time(), time.monotonic()
