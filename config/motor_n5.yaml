@@ -34,7 +34,7 @@
     initial_pressure_a: 0.0  # absolute chamber A pressure at start and after reset; 0 = exhaust_pressure [Pa]
     initial_pressure_b: 0.0  # absolute chamber B pressure at start and after reset; 0 = exhaust_pressure [Pa]
     # motor_node's own parameters (the offline simulator ignores them):
-    physics_rate: 1000.0  # rate of the physics loop; each tick integrates the elapsed node-clock time [Hz]
+    physics_rate: 1000.0  # physics periods per second: inputs act from the period they arrive in [Hz]
     publish_rate: 100.0  # rate of joint_states and chamber pressures, at most physics_rate [Hz]
     max_step: 0.0001  # largest RK4 integration step [s]
     command_timeout: 0.5  # both valves close when no valve command came for this long; 0 disables [s]
@@ -44,6 +44,7 @@
     lockstep: false  # with publish_clock: advance one publish period only after both valve commands answered the last joint_states (read-only)
     lockstep_timeout: 1.0  # wall time to wait for that answer before carrying on with the last command [s]
     physics_priority: 0  # SCHED_FIFO priority 1-99 of the physics thread (needs CAP_SYS_NICE or an rtprio limit); 0 = normal scheduling (read-only)
+    batch_ticks: true  # tick once per publication, the periods since the last in one call; false: a tick per physics period
     # Sensor models and faults (docs/sensors.md); every sensor model is off by default:
     encoder_counts_per_rev: 0  # encoder counts per revolution of the published position; velocity from the quantised positions; 0 = ideal (read-only)
     velocity_noise_std: 0.0  # std of the Gaussian noise on the published velocity (read-only) [rad/s]

@@ -203,6 +203,7 @@ def test_diagnostics_say_how_the_loop_ticks_and_count_physics_periods(
     (NodeConfig(pressure_sensor_bandwidth=100.0), None, False),
     (NodeConfig(sensor_delay=0.002), None, False),
     (NodeConfig(), SUPPLY_LOSS, False),
+    (NodeConfig(batch_ticks=False), None, False),
 ])
 def test_every_period_is_ticked_where_the_state_of_every_period_is_used(
         config: NodeConfig, fault: str | None, expected: bool) -> None:

@@ -7,11 +7,14 @@ No rclpy here: the node declares ROS parameters from these specs.
 
 Rules:
 
-- ``physics_rate`` in [10, 10000] Hz: below 10 Hz a tick would exceed the catch-up
-  bound of the loop (:data:`airmotor_sim.driver.runtime.MAX_CATCH_UP`), above 10 kHz
-  Python cannot keep up.
-- ``publish_rate`` in (0, ``physics_rate``]: a state is published on a physics tick,
-  so there cannot be more publications than ticks.
+- ``physics_rate`` in [10, 10000] Hz: the period on whose grid inputs and changes take
+  effect (with batched ticks the loop ticks once per publication and integrates the
+  periods since the last in one call: :mod:`airmotor_sim.driver.runtime`); below 10 Hz
+  a tick would exceed the catch-up bound of the loop
+  (:data:`airmotor_sim.driver.runtime.MAX_CATCH_UP`), above 10 kHz Python cannot keep
+  up with a tick per period.
+- ``publish_rate`` in (0, ``physics_rate``]: a state is published on a tick of the
+  loop, at most one per physics period.
 - ``max_step`` in (0, 1e-3] s: it bounds the RK4 step; a tick of the physics loop
   is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
   tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
@@ -26,6 +29,10 @@ Rules:
 - ``lockstep`` (read-only) needs ``publish_clock``: simulated time waits for the
   controller, so it cannot be the wall clock.
 - ``lockstep_timeout`` in (0, 3600] s of wall time.
+- ``batch_ticks`` (default true): the loop ticks once per publication where nothing
+  needs the state of every period (:mod:`airmotor_sim.driver.runtime`, "Batched
+  ticks"); false ticks every physics period, as releases before did: shorter ticks,
+  ten times as many wake-ups.
 - ``physics_priority`` (read-only) in [0, 99]: 0 leaves the physics thread on normal
   scheduling; 1 to 99 asks for SCHED_FIFO at that priority, as ros2_control's
   ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
@@ -74,8 +81,9 @@ MAX_DELAY = 0.5
 #: Specification of every parameter of motor_node that is not a model parameter.
 NODE_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('physics_rate', float, 'Hz',
-              'rate of the physics loop: each tick integrates the time elapsed on the node '
-              'clock', low=10.0, high=10000.0),
+              'rate of the physics periods: inputs act from the period they arrive in, and '
+              'the loop integrates the time elapsed on the node clock', low=10.0,
+              high=10000.0),
     ParamSpec('publish_rate', float, 'Hz',
               'rate of joint_states and chamber pressures (at most physics_rate)',
               low=0.0, high=10000.0, low_open=True),
@@ -101,6 +109,9 @@ NODE_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('physics_priority', int, '',
               'SCHED_FIFO priority of the physics thread, 1-99 (0: normal scheduling)',
               low=0, high=99, read_only=True),
+    ParamSpec('batch_ticks', bool, '',
+              'tick once per publication, integrating the physics periods since the last '
+              'in one call (false: a tick per physics period)'),
     ParamSpec('encoder_counts_per_rev', int, '',
               'encoder counts per revolution of the published position, velocity from the '
               'quantised positions (0: ideal)', low=0, high=2**24, read_only=True),
@@ -152,6 +163,7 @@ class NodeConfig(ConfigTable):
     lockstep: bool = False
     lockstep_timeout: float = 1.0
     physics_priority: int = 0
+    batch_ticks: bool = True
     encoder_counts_per_rev: int = 0
     velocity_noise_std: float = 0.0
     pressure_noise_std: float = 0.0

@@ -30,18 +30,19 @@ valve command, warning throttles, the diagnostics window) move with the clock.
 (rclpy's jump callbacks, with the cause). A stall moves both clocks alike and stays
 dropped time.
 
-Batched ticks (:attr:`MotorRuntime.batches_ticks`, the default): when nothing needs the
-state of every physics period, the node's loop ticks once per publication (and at least
-every :data:`MAX_BATCH`), each tick integrating the periods since the last in one call,
-instead of once per period: at 1 kHz the wake-ups and the per-tick Python cost most of
-the node's CPU. Anything that changes what is integrated (an input, a reset, a fault, a
-parameter change) first has the periods due by its arrival run
-(:meth:`MotorRuntime.catch_up`: the state is advanced to the last point of the physics
-grid, one period apart from the last tick, at or before the arrival), so it acts from
-the period it arrived in, as in a loop that ticks every period; the watchdog closes the
+Batched ticks (:attr:`MotorRuntime.batches_ticks`; ``batch_ticks``, the default): when
+nothing needs the state of every physics period, the node's loop ticks once per
+publication (and at least every :data:`MAX_BATCH`), each tick integrating the periods
+since the last in one call, instead of once per period: at 1 kHz the wake-ups and the
+per-tick Python cost most of the node's CPU. Anything that changes what is integrated
+(an input, a reset, a fault, a parameter change) first has the periods due by its
+arrival run (:meth:`MotorRuntime.catch_up`: the state is advanced to the last point of
+the physics grid, whole periods from the last tick, before the arrival), so it acts
+from the period it arrived in, as in a loop that ticks every period; the watchdog closes the
 valves from the period its deadline falls in. What is published is therefore the same
-as with a tick per period, up to where the ticks fall. A tick per period is kept where
-the state of every period is used or the period's own clock is published: the
+as with a tick per period, to the integrator's tolerance (its steps fall differently).
+A tick per period is kept with ``batch_ticks`` false, and where the state of every
+period is used or the period's own clock is published: the
 simulated clock, lockstep, a sensor model that observes every period (pressure sensor
 bandwidth, sensor delay), the command dead time, an injected ``supply_loss`` (its
 pressure falls tick by tick) and a node clock that follows an external ``/clock``
@@ -581,9 +582,10 @@ class MotorRuntime:
     def batches_ticks(self) -> bool:
         """True when the loop may tick once per publication (module docstring)."""
         config = self.config
-        return not (config.publish_clock or config.lockstep or config.command_delay > 0.0
-                    or self.sensors.observes_ticks or SUPPLY_LOSS in self.faults
-                    or self.external_clock)
+        return config.batch_ticks and not (
+            config.publish_clock or config.lockstep or config.command_delay > 0.0
+            or self.sensors.observes_ticks or SUPPLY_LOSS in self.faults
+            or self.external_clock)
 
     def next_tick_delay(self, now_ns: int) -> float:
         """Return the time in s from ``now_ns`` until the next tick is due (0: now).
