@@ -29,14 +29,14 @@ it acts from the period it arrived in, as with a tick per period. On the node cl
 the physics thread takes the input messages itself at each tick (no executor runs
 those subscriptions: :attr:`MotorNode.subscriptions`), each with the time DDS received
 it: on this kind of machine a wake-up of the executor per message cost more than the
-physics. Where every
-period's state is needed (the simulated clock, lockstep, the sensor models that
-observe every period, the command dead time, ``supply_loss``, ``use_sim_time``) the
-loop ticks every physics period on the monotonic clock
-(:class:`airmotor_sim.driver.pacing.Pacer`). See "Batched ticks" in
+physics. With ``batch_ticks`` false, and where every period's state is needed (the
+simulated clock, lockstep, the sensor models that observe every period, the command
+dead time, ``supply_loss``, ``use_sim_time``), the loop ticks every physics period on
+the monotonic clock (:class:`airmotor_sim.driver.pacing.Pacer`). See "Batched ticks" in
 :mod:`airmotor_sim.driver.runtime`. An rclpy timer at 1 kHz costs about a quarter of a
-core in executor overhead alone. Subscriptions, the services, parameter changes and
-diagnostics stay on the executor; one lock serialises their access to the runtime.
+core in executor overhead alone. The input subscriptions on the simulated clock, the
+services, parameter changes and diagnostics stay on the executor; one lock serialises
+their access to the runtime.
 ``main()`` spins the node on rclpy's EventsExecutor (see :func:`main`). See
 ``docs/sim_time.md`` for the simulated clock.
 
