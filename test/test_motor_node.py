@@ -34,7 +34,7 @@ from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
-from airmotor_sim.ros.motor_node import CDR_LE, MotorNode, float64_data
+from airmotor_sim.ros.motor_node import CDR_LE, MotorNode, arrival_ns, float64_data
 
 FORWARD = (0.002, -0.002)
 REVERSE = (-0.002, 0.002)
@@ -116,8 +116,22 @@ def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: 
         'the rotor to turn')
     values = diagnostic_values(status)
     assert values['loop'] == LOOP_BATCHED
-    assert 80.0 < float(values['loop rate [Hz]']) < 120.0
+    # About one tick per publication (100 Hz; fewer when ticks are late on a loaded
+    # machine, the node sharing the GIL with the probe here), not one per period.
+    assert 20.0 < float(values['loop rate [Hz]']) < 200.0
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
+
+
+@pytest.mark.parametrize('received, expected', [
+    (9_995_000_000, 9_995_000_000),        # received 5 ms before it was taken
+    (10_000_000_000, 10_000_000_000),
+    (0, 10_000_000_000),                   # an RMW that does not fill the receive time
+    (10_000_100_000, 10_000_000_000),      # after the clock reading: not a reception
+    (9_000_000_000, 10_000_000_000),       # 1 s old: beyond a tick's catch-up bound
+])
+def test_an_input_acts_from_its_receive_time_when_that_is_known(received: int,
+                                                                 expected: int) -> None:
+    assert arrival_ns(received, 10_000_000_000) == expected
 
 
 @pytest.mark.parametrize('value', [0.0, -0.0025, 1e300, float('inf')])

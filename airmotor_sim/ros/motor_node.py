@@ -172,6 +172,19 @@ def float64_data(serialized: bytes) -> float:
     return deserialize_message(serialized, Float64).data
 
 
+def arrival_ns(received_ns: int, now_ns: int) -> int:
+    """Return the node-clock time an input taken at ``now_ns`` acts from.
+
+    The time DDS received it if that is known and recent (within
+    :data:`~airmotor_sim.driver.runtime.MAX_CATCH_UP` before ``now_ns``); else
+    ``now_ns``: an RMW that does not fill the receive time gives 0, and a time outside
+    that window cannot be a reception since the last tick.
+    """
+    if 0 <= now_ns - received_ns <= MAX_CATCH_UP * 1e9:
+        return received_ns
+    return now_ns
+
+
 def _stamp(nanoseconds: int) -> TimeMsg:
     return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
@@ -459,19 +472,19 @@ class MotorNode(Node):
     def _take_inputs(self, now_ns: int) -> None:
         """Hand the waiting input messages to the runtime, in the order they arrived.
 
-        Each acts from the time DDS received it (with batched ticks, from the physics
-        period it arrived in), never later than ``now_ns``; when the node clock follows
-        an external ``/clock`` the receive time (system clock) is not on the node clock,
-        and every input acts from ``now_ns``.
+        Each acts from the time DDS received it (:func:`arrival_ns`; with batched ticks,
+        from the physics period it arrived in); when the node clock follows an external
+        ``/clock`` the receive time (system clock) is not on the node clock, and every
+        input acts from ``now_ns``.
         """
         arrivals = self._take_waiting()
         if not arrivals:
             return
         arrivals.sort(key=lambda arrival: arrival[0])
         for received_ns, which, value in arrivals:
-            arrival_ns = now_ns if self._ros_time_active else min(received_ns, now_ns)
-            self._runtime.catch_up(arrival_ns)
-            self._runtime.receive(which, value, arrival_ns)
+            arrival = now_ns if self._ros_time_active else arrival_ns(received_ns, now_ns)
+            self._runtime.catch_up(arrival)
+            self._runtime.receive(which, value, arrival)
 
     def _drop_inputs(self) -> None:
         """Drop the input messages waiting (what came while a managed node was inactive)."""
