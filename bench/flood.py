@@ -26,6 +26,7 @@ import time
 import rclpy
 from rclpy.context import Context
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.bare_loop import BareLoopProcess
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
@@ -35,7 +36,7 @@ from airmotor_sim.offline.benchmarking import load_average, machine, print_table
 CONTROLLER_RATE = 1000.0
 #: The node's loop rate at the defaults (batched ticks: the publish rate), the rate of
 #: the second bare loop.
-LOOP_RATE = 100.0
+LOOP_RATE = NodeConfig().publish_rate
 
 
 def main() -> None:

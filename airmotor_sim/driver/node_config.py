@@ -187,6 +187,11 @@ class NodeConfig(ConfigTable):
         return 1.0 / self.physics_rate
 
     @property
+    def physics_period_ns(self) -> int:
+        """Nominal interval between physics ticks in integer ns (the clocks' unit)."""
+        return round(self.physics_period * 1_000_000_000)
+
+    @property
     def real_time_factor_text(self) -> str:
         """``real_time_factor`` as the node reports it (0 spelt out)."""
         return f'{self.real_time_factor:g}' if self.real_time_factor else '0 (as fast as possible)'
@@ -195,6 +200,11 @@ class NodeConfig(ConfigTable):
     def publish_period(self) -> float:
         """Nominal interval between publications in s."""
         return 1.0 / self.publish_rate
+
+    @property
+    def publish_period_ns(self) -> int:
+        """Nominal interval between publications in integer ns."""
+        return round(self.publish_period * 1_000_000_000)
 
     def check_relations(self) -> None:
         """Check the rules between the rates and the clock settings.

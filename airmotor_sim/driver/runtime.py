@@ -123,6 +123,7 @@ from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 LATE_FACTOR = 1.5
 #: Longest nominal interval in s of a batched tick (a publish period above it is split).
 MAX_BATCH = 0.1
+_MAX_BATCH_NS = round(MAX_BATCH * 1_000_000_000)
 #: Longest interval in s one tick integrates; the excess is dropped (and counted).
 MAX_CATCH_UP = 0.25
 #: A repeated warning or error (bad input on one topic, a non-finite state every tick)
@@ -292,7 +293,7 @@ class MotorRuntime:
         self._last_wake_ns = 0
         self._last_tick_wall_ns = 0
         # The interval after which the next tick is due, from the last tick.
-        self._nominal_ns = round(config.physics_period * _NS)
+        self._nominal_ns = config.physics_period_ns
         #: Set by the node while its clock follows an external ``/clock`` (the node
         #: clock need not run at the wall clock's pace): then every period is ticked.
         self.external_clock = False
@@ -522,11 +523,11 @@ class MotorRuntime:
             self._last_tick_wall_ns = wall_ns
             if self._report_mark is None:
                 self._report_mark = self._mark(now_ns)
-            return self._end_tick(now_ns)
+            return self._end_tick(now_ns, self.batches_ticks)
         if (now_ns < self._last_tick_ns or (now_ns - self._last_wake_ns)
                 - (wall_ns - self._last_tick_wall_ns) > MAX_CATCH_UP * _NS):
             self.restart_timing(now_ns)
-            return self._end_tick(now_ns)
+            return self._end_tick(now_ns, self.batches_ticks)
         interval = (now_ns - self._last_wake_ns) / _NS
         if interval == 0.0:
             return None
@@ -546,30 +547,29 @@ class MotorRuntime:
             stats.lateness += interval - nominal
         duration = min(elapsed, MAX_CATCH_UP)
         stats.dropped += elapsed - duration
-        self._integrate(now_ns, duration)
-        return self._end_tick(now_ns)
+        batched = self.batches_ticks
+        self._integrate(now_ns, duration, batched)
+        return self._end_tick(now_ns, batched)
 
-    def _end_tick(self, now_ns: int) -> Sample | None:
+    def _end_tick(self, now_ns: int, batched: bool) -> Sample | None:
         """Decide the publication of a tick and when the next tick is due."""
         sample = self._publication(now_ns)
-        self._nominal_ns = round(self.config.physics_period * _NS)
-        if self.batches_ticks:
-            self._nominal_ns = max(self._nominal_ns, min(self._next_publish_ns - now_ns,
-                                                         round(MAX_BATCH * _NS)))
+        period_ns = self.config.physics_period_ns
+        self._nominal_ns = (max(period_ns, min(self._next_publish_ns - now_ns, _MAX_BATCH_NS))
+                            if batched else period_ns)
         return sample
 
-    def _integrate(self, until_ns: int, duration: float) -> None:
+    def _integrate(self, until_ns: int, duration: float, batched: bool) -> None:
         """Advance the state by ``duration`` s to the clock time ``until_ns``.
 
         If the watchdog's deadline falls in the interval, the valves close from the
         start of the physics period it falls in (with a tick per period: from the
         start of the tick).
         """
-        period = self.config.physics_period
-        self.stats.periods += duration / period if self.batches_ticks else 1.0
+        self.stats.periods += duration / self.config.physics_period if batched else 1.0
         deadline = self._watchdog_deadline_ns()
         if deadline is not None and deadline < until_ns:
-            period_ns = round(period * _NS)
+            period_ns = self.config.physics_period_ns
             first = max(0, deadline - self._last_tick_ns) // period_ns * period_ns / _NS
             if 0.0 < first < duration:
                 self.advance(first)
@@ -629,14 +629,14 @@ class MotorRuntime:
             self._apply_pending()
             if not self.batches_ticks:
                 return
-        period_ns = round(self.config.physics_period * _NS)
+        period_ns = self.config.physics_period_ns
         elapsed_ns = now_ns - self._last_tick_ns
         if elapsed_ns <= period_ns or now_ns - self._last_wake_ns > MAX_CATCH_UP * _NS:
             return
         # The periods that end before the arrival: one that ends at it is the period the
         # change arrived in, as a tick at that time would take it before integrating.
         until_ns = self._last_tick_ns + (elapsed_ns - 1) // period_ns * period_ns
-        self._integrate(until_ns, (until_ns - self._last_tick_ns) / _NS)
+        self._integrate(until_ns, (until_ns - self._last_tick_ns) / _NS, batched=True)
 
     def restart_timing(self, now_ns: int, cause: str = '') -> None:
         """Take a jump of the node clock to ``now_ns``: restart the timing there.
@@ -663,7 +663,7 @@ class MotorRuntime:
                     + (f' ({cause})' if cause else '') + '; restarting the loop timing'))
         self._last_tick_ns = self._last_wake_ns = now_ns
         self._last_tick_wall_ns = self._wall_clock()
-        self._nominal_ns = round(self.config.physics_period * _NS)
+        self._nominal_ns = self.config.physics_period_ns
         self._next_publish_ns = None
         self._dead_time.shift(jump)
         self.sensors.restart()
@@ -693,14 +693,14 @@ class MotorRuntime:
         """
         if self._last_tick_ns is None:
             return self.tick(0)
-        return self.tick(self._last_tick_ns + round(self.config.physics_period * _NS))
+        return self.tick(self._last_tick_ns + self.config.physics_period_ns)
 
     def _publication(self, now_ns: int) -> Sample | None:
         truth = None
         if self.sensors.observes_ticks:
             truth = self.sample(now_ns)
             self.sensors.observe(truth)
-        period_ns = round(self.config.publish_period * _NS)
+        period_ns = self.config.publish_period_ns
         due = self._next_publish_ns
         if due is not None and now_ns < due:
             return None

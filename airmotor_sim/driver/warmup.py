@@ -27,8 +27,6 @@ from airmotor_sim.physics.params import VANE_TRANSITIONS, MotorParams
 OPENING = 0.002
 DRIVE_TIME = 0.3
 
-_NS = 1_000_000_000
-
 
 def _structure_of(params: MotorParams) -> MotorParams:
     try:
@@ -53,7 +51,7 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
     if not COMPILED:
         return
     base = _structure_of(params)
-    period_ns = round(config.physics_period * _NS)
+    period_ns = config.physics_period_ns
     ticks = round(DRIVE_TIME / config.physics_period)
     for transition in VANE_TRANSITIONS:
         motor = base.replace(vane_transition=transition)

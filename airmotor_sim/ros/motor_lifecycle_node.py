@@ -179,7 +179,6 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
             return
         self._configured = False
         self._unregister_clock_jumps()
-        self._taken_inputs = ()
         for subscription in self._subscriptions_by_input.values():
             self.destroy_subscription(subscription)
         for publisher in (*self._measured, *(self._ground_truth or ()),

@@ -235,8 +235,7 @@ class MotorNode(Node):
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         self._clock_jumps: JumpHandle | None = None
-        # The input subscriptions the physics thread takes messages from itself.
-        self._taken_inputs: tuple[tuple[Input, Subscription], ...] = ()
+        self._subscriptions_by_input: dict[Input, Subscription] = {}   # made by _set_up
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
@@ -259,10 +258,6 @@ class MotorNode(Node):
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), QOS, raw=True)
             for which in Input}
-        # On the node clock the physics thread takes the inputs (see the module docstring);
-        # on the simulated clock the executor runs them: lockstep waits for the answer.
-        self._taken_inputs = (() if self._config.publish_clock
-                              else tuple(self._subscriptions_by_input.items()))
         self._runtime = MotorRuntime(
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
@@ -346,8 +341,15 @@ class MotorNode(Node):
         subscriptions of this node as any other (in the graph, remapped, destroyed with
         it), whose messages the physics thread takes at each tick (:meth:`_take_inputs`).
         """
-        taken = {sub for _, sub in getattr(self, '_taken_inputs', ())}
+        taken = set(self._taken_inputs().values())
         return (sub for sub in super().subscriptions if sub not in taken)
+
+    def _taken_inputs(self) -> dict[Input, Subscription]:
+        """The input subscriptions the physics thread takes: all of them on the node clock,
+        none on the simulated clock (the executor runs them: lockstep waits for the
+        answer) or before they exist (within Node.__init__ too)."""
+        inputs = getattr(self, '_subscriptions_by_input', {})
+        return {} if not inputs or self._config.publish_clock else inputs
 
     @property
     def runtime(self) -> MotorRuntime:
@@ -460,7 +462,7 @@ class MotorNode(Node):
     def _take_waiting(self) -> list[tuple[int, Input, float]]:
         """Take every input message waiting: (time DDS received it in ns, input, value)."""
         arrivals = []
-        for which, sub in self._taken_inputs:
+        for which, sub in self._taken_inputs().items():
             with sub.handle:
                 # As rclpy's executors take a message (Executor._take_subscription).
                 while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
