@@ -109,6 +109,7 @@ from airmotor_sim.interfaces import (
 )
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+from airmotor_sim.ros.serialized import SerializedTemplate
 from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = MOTOR_NODE
@@ -278,14 +279,16 @@ class MotorNode(Node):
             (self._create_output(Temperature, CHAMBER_A_TEMPERATURE, QOS),
              self._create_output(Temperature, CHAMBER_B_TEMPERATURE, QOS))
             if self._params.thermal_model == 'energy' else None)
-        # The published messages, filled in place for each publication: building them
-        # anew took about 40 % of the publish path (publish serialises before it returns).
-        # A set of its own for the ground truth.
-        self._messages, self._truth = (
-            (JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
-                        effort=[0.0]),
-             FluidPressure(variance=0.0), FluidPressure(variance=0.0),
-             Temperature(variance=0.0), Temperature(variance=0.0)) for _ in range(2))
+        # The published messages as serialized templates (airmotor_sim.ros.serialized):
+        # converting Python messages was about 40 % of the publish path. The ground
+        # truth is published with the same templates, one message after the other.
+        stamp = ('header.stamp.sec', 'header.stamp.nanosec')
+        self._joint_template = SerializedTemplate(
+            JointState(name=[self._config.joint_name], position=[0.0], velocity=[0.0],
+                       effort=[0.0]), (*stamp, 'position[0]', 'velocity[0]', 'effort[0]'))
+        self._pressure_template = SerializedTemplate(FluidPressure(),
+                                                     (*stamp, 'fluid_pressure', 'variance'))
+        self._temperature_template = SerializedTemplate(Temperature(), (*stamp, 'temperature'))
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
@@ -614,28 +617,23 @@ class MotorNode(Node):
     def _publish(self, sample: Sample, ground_truth: bool = False) -> None:
         """Publish a sample on the measurement topics, or on the ground-truth ones."""
         if ground_truth:
-            (joint_states, pressure_a, pressure_b), messages = self._ground_truth, self._truth
+            joint_states, pressure_a, pressure_b = self._ground_truth
             variance = 0.0
         else:
-            (joint_states, pressure_a, pressure_b), messages = self._measured, self._messages
+            joint_states, pressure_a, pressure_b = self._measured
             variance = self._runtime.sensors.pressure_variance
-        joint, pressure_a_msg, pressure_b_msg, temperature_a, temperature_b = messages
         sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
-        for message in messages:
-            message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
-        joint.position[0], joint.velocity[0] = sample.position, sample.velocity
-        joint.effort[0] = sample.effort
-        pressure_a_msg.fluid_pressure = sample.pressure_a
-        pressure_b_msg.fluid_pressure = sample.pressure_b
-        pressure_a_msg.variance = pressure_b_msg.variance = variance
-        joint_states.publish(joint)
-        pressure_a.publish(pressure_a_msg)
-        pressure_b.publish(pressure_b_msg)
+        joint_states.publish(self._joint_template.pack(sec, nanosec, sample.position,
+                                                       sample.velocity, sample.effort))
+        pressure = self._pressure_template
+        pressure_a.publish(pressure.pack(sec, nanosec, sample.pressure_a, variance))
+        pressure_b.publish(pressure.pack(sec, nanosec, sample.pressure_b, variance))
         if self._temperatures is not None and not ground_truth:
-            temperature_a.temperature = sample.temperature_a - 273.15
-            temperature_b.temperature = sample.temperature_b - 273.15
-            self._temperatures[0].publish(temperature_a)
-            self._temperatures[1].publish(temperature_b)
+            temperature = self._temperature_template
+            self._temperatures[0].publish(
+                temperature.pack(sec, nanosec, sample.temperature_a - 273.15))
+            self._temperatures[1].publish(
+                temperature.pack(sec, nanosec, sample.temperature_b - 273.15))
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
