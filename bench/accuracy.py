@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.offline.accuracy import compare, random_case, reference_rows
 from airmotor_sim.offline.benchmarking import (
     BASELINE_RTOL,
@@ -39,8 +40,8 @@ INTERVAL = 1e-3
 SOLVERS = {
     'BS3 1e-6 (offline default)': SolverConfig(),
     'BS3 1e-9 (tight)': SolverConfig(rtol=1e-9, atol=1e-9),
-    'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
-    'RK4 max_step 1e-3': SolverConfig(method='rk4', max_step=1e-3),
+    'RK4 max_step 1e-4 (the node before issue 15)': SolverConfig(method='rk4', max_step=1e-4),
+    'RK4 node (max_step 1e-3)': SolverConfig(method='rk4', max_step=NodeConfig().max_step),
 }
 
 

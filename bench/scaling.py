@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.offline.benchmarking import (
     best_time,
     load_average,
@@ -33,7 +34,7 @@ COMMAND = ValveCommand(0.002, -0.002)
 
 
 #: The solvers of the table, by label.
-SOLVERS = {'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
+SOLVERS = {'RK4 node (max_step 1e-3)': SolverConfig(method='rk4', max_step=NodeConfig().max_step),
            'BS3 1e-6 (offline default)': SolverConfig()}
 
 

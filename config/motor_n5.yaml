@@ -36,7 +36,7 @@
     # motor_node's own parameters (the offline simulator ignores them):
     physics_rate: 1000.0  # physics periods per second: inputs act from the period they arrive in [Hz]
     publish_rate: 100.0  # rate of joint_states and chamber pressures, at most physics_rate [Hz]
-    max_step: 0.0001  # largest RK4 integration step [s]
+    max_step: 0.001  # largest RK4 integration step [s]
     command_timeout: 0.5  # both valves close when no valve command came for this long; 0 disables [s]
     joint_name: "rotor_joint"  # name of the rotor joint in joint_states (read-only)
     publish_clock: false  # run on a simulated clock published on /clock; every stamp uses it (read-only; docs/sim_time.md)

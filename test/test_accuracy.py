@@ -4,7 +4,7 @@ The targets of issue 15, for every motor in
 :data:`airmotor_sim.offline.accuracy.PARAMETER_RANGES`: mean speed within 1e-3 (relative)
 and pressures within 1 kPa of LSODA at rtol 1e-10, at the offline default (BS3,
 rtol = atol = 1e-6) and with the node's integrator at its defaults (RK4, max_step
-1e-4 s). bench/accuracy.py runs 200 motors for 0.3 s and reports the worst cases.
+1e-3 s: NodeConfig). bench/accuracy.py runs 200 motors for 0.3 s and reports the worst cases.
 
 The reference runs of the seeded motors (LSODA at rtol 1e-10 in Python, some ten
 seconds for all) are recorded in ``test/data/accuracy_reference.npz``; a test checks
@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from airmotor_sim.cli import load_params
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.offline.accuracy import compare, random_case, reference_rows
 from airmotor_sim.offline.batch import Case
@@ -88,7 +89,7 @@ def test_every_random_motor_meets_the_targets_without_tuning_a_step(
     for case, reference in cases_and_references:
         model = AirMotorModel(case.params)
         integrator = (SolverConfig().integrator(model) if solver == 'offline default'
-                      else FixedStepIntegrator(model))
+                      else FixedStepIntegrator(model, NodeConfig().max_step))
         errors = compare(case, integrator, DURATION, INTERVAL, reference)
         assert errors.mean_speed <= 1e-3, (case, errors)
         assert errors.pressure <= 1000.0, (case, errors)
@@ -109,7 +110,8 @@ def test_every_option_on_meets_the_targets_at_both_defaults(command: ValveComman
     case = Case(load_params(str(shipped_config('motor_realistic.yaml')), []), command)
     reference = reference_rows(case, INTERVAL, SAMPLES)
     model = AirMotorModel(case.params)
-    for integrator in (SolverConfig().integrator(model), FixedStepIntegrator(model)):
+    for integrator in (SolverConfig().integrator(model),
+                       FixedStepIntegrator(model, NodeConfig().max_step)):
         errors = compare(case, integrator, DURATION, INTERVAL, reference)
         assert errors.mean_speed <= 1e-3 and errors.pressure <= 1000.0, errors
         assert errors.mismatched <= 2, errors

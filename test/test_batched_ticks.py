@@ -44,7 +44,12 @@ SCENARIO: list[Event] = [
     (71 * MS, receive(Input.VALVE_A, 0.003)),
     (71 * MS, receive(Input.VALVE_B, -0.002)),
 ]
-CONFIG = NodeConfig(command_timeout=0.0653)
+#: max_step 1e-4 s, not the node's default 1e-3: the two loops place their RK4 steps
+#: differently (a tick per period starts each period at max_step, a batched tick goes on
+#: from a step the error estimate cut), which at 1e-3 s differs by the integrator's own
+#: error, up to 2e-5 in speed; at 1e-4 s that stays far below the 1e-5 the comparison
+#: needs to see a change acting one period off.
+CONFIG = NodeConfig(command_timeout=0.0653, max_step=1e-4)
 STOP = 150 * MS
 
 

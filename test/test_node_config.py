@@ -17,7 +17,7 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config'
 def test_defaults_are_valid_and_as_documented() -> None:
     config = NodeConfig().validated()
     assert (config.physics_rate, config.publish_rate, config.max_step, config.command_timeout,
-            config.joint_name) == (1000.0, 100.0, 1e-4, 0.5, 'rotor_joint')
+            config.joint_name) == (1000.0, 100.0, 1e-3, 0.5, 'rotor_joint')
     assert config.physics_period == pytest.approx(1e-3)
     assert NODE_SPECS['joint_name'].read_only
     assert (config.publish_clock, config.real_time_factor, config.lockstep,

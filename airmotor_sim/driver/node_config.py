@@ -15,10 +15,13 @@ Rules:
   up with a tick per period.
 - ``publish_rate`` in (0, ``physics_rate``]: a state is published on a tick of the
   loop, at most one per physics period.
-- ``max_step`` in (0, 1e-3] s: it bounds the RK4 step; a tick of the physics loop
-  is integrated in ceil(interval / max_step) steps, so a ``max_step`` larger than the
-  tick interval simply means one step per tick. Above 1 ms RK4 loses accuracy over a
-  vane passage at full speed.
+- ``max_step`` in (0, 1e-3] s, default 1e-3 (a physics period at the default rate): it
+  bounds the RK4 step; the step is shorter where RK4's stability limit or its error estimate asks
+  (:class:`~airmotor_sim.physics.integrators.FixedStepIntegrator`), which keeps every
+  motor of the parameter envelope within the accuracy targets at the default
+  (``test/test_accuracy.py``). Above 1 ms RK4 loses accuracy over a vane passage at
+  full speed. ``max_step`` 1e-4 s, the default of earlier releases, gives their results
+  bit for bit where no step is cut.
 - ``command_timeout`` in [0, 3600] s, 0 disables the watchdog (on the node's clock:
   simulated seconds with ``publish_clock``); the node warns at start-up when it is off.
 - ``publish_clock`` (read-only): the node keeps its own simulated clock, publishes it
@@ -155,7 +158,7 @@ class NodeConfig(ConfigTable):
 
     physics_rate: float = 1000.0
     publish_rate: float = 100.0
-    max_step: float = 1e-4
+    max_step: float = 1e-3
     command_timeout: float = 0.5
     joint_name: str = 'rotor_joint'
     publish_clock: bool = False

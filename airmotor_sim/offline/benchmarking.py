@@ -15,6 +15,7 @@ from typing import Callable, Sequence, TypeVar
 
 import numpy as np
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.offline.simulate import SolverConfig, simulate
 from airmotor_sim.offline.tables import write_table_csv
 from airmotor_sim.physics import jit
@@ -70,7 +71,7 @@ BENCH_TIMES = np.arange(1, 1001) * 1e-3
 #: the node's integrator at its defaults.
 PACKAGE_SOLVERS = {
     'BS3 1e-6 (offline default)': SolverConfig(),
-    'RK4 node (max_step 1e-4)': SolverConfig(method='rk4', max_step=1e-4),
+    'RK4 node (max_step 1e-3)': SolverConfig(method='rk4', max_step=NodeConfig().max_step),
 }
 
 

@@ -646,7 +646,8 @@ class FixedStepIntegrator(_KernelIntegrator):
     Parameters
     ----------
     max_step : float
-        Nominal (largest) step in s (the node's ``max_step``, default 1e-4).
+        Nominal (largest) step in s (default 1e-4; the node passes its ``max_step``,
+        default 1e-3).
     model, rtol, atol, event_tolerance
         As :class:`_KernelIntegrator`'s; the tolerances are those of the error estimate.
     """
