@@ -22,11 +22,14 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
 - the latency from a valve command to the first joint_states that reflects it: after
   ``~/reset`` (rotor at rest, both chambers at exhaust pressure, drive torque exactly 0)
   valve A is opened and the first joint_states with a non-zero effort ends the trial,
-  timed to its arrival here and to its stamp (the node-clock time of the tick that
-  computed it, before the outbound delivery and this process's executor).
-  Target: p99 at most one publish period + 2 ms. Baseline of the same run: the round
-  trip of a Float64 through a relay node (:mod:`airmotor_sim.harness.relay`, spun as
-  motor_node is), which is what DDS and the two processes' callbacks cost.
+  timed to its reception here (the time DDS in this process received it, from its
+  message info: what a subscriber gets, before this process's executor, which also
+  runs the diagnostics, the relay and the command timer), to this process's callback,
+  and to its stamp (the node-clock time of the tick that computed it, before the
+  outbound delivery). Target: p99 to the reception at most one publish period + 2 ms.
+  Baseline of the same run: the round trip of a Float64 through a relay node
+  (:mod:`airmotor_sim.harness.relay`, spun as motor_node is), which is what DDS and the
+  relay's callback cost, timed the same two ways.
 
 Rows: the defaults (N = 8), publish_rate 1000 Hz, N = 16, physics_priority 50
 (SCHED_FIFO, where the machine allows it), and four namespaced nodes at once (the worst
@@ -55,6 +58,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.bare_loop import BareLoopProcess, LoopFigures
 from airmotor_sim.harness.processes import (
     installed_executable,
@@ -101,7 +105,7 @@ def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> 
     """CPU s per simulated s the physics alone costs advanced as the node's batched ticks
     advance it at the defaults, one publish period per call, back to back (a baseline)."""
     model = AirMotorModel(MotorParams(vanes=vanes).validated())
-    integrator = FixedStepIntegrator(model)
+    integrator = FixedStepIntegrator(model, NodeConfig().max_step)
     state = integrator.advance(model.initial_state(), FORWARD, 0.2)
     start = time.process_time()
     for _ in range(round(seconds * publish_rate)):
@@ -123,6 +127,7 @@ class MotorLink:
     namespace: str
     command: ValveCommand = ValveCommand()
     joint_times: list[float] = field(default_factory=list)
+    joint_received: list[float] = field(default_factory=list)
     joint_stamps: list[float] = field(default_factory=list)
     joint_efforts: list[float] = field(default_factory=list)
     reports: list[tuple[int, dict[str, str]]] = field(default_factory=list)
@@ -135,8 +140,9 @@ class MotorLink:
         self.reset = self.node.create_client(Trigger, f'{ns}/air_motor/reset')
         self.node.create_timer(0.02, self.send)
 
-    def _on_joint(self, message: JointState) -> None:
+    def _on_joint(self, message: JointState, info: dict[str, int]) -> None:
         self.joint_times.append(time.monotonic())
+        self.joint_received.append(info['received_timestamp'] * 1e-9)
         self.joint_stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
         self.joint_efforts.append(message.effort[0])
 
@@ -155,7 +161,8 @@ class Probe:
         self.links = {ns: MotorLink(self.node, ns) for ns in namespaces}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.relay_in = self.node.create_publisher(Float64, RELAY_IN, QOS)
-        self.relayed: list[tuple[float, float]] = []
+        # (value, monotonic time of the callback, system time DDS received it)
+        self.relayed: list[tuple[float, float, float]] = []
         self.node.create_subscription(Float64, RELAY_OUT, self._on_relayed, QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -170,8 +177,8 @@ class Probe:
                 self.links[namespace].reports.append(
                     (stamp, {kv.key: kv.value for kv in status.values}))
 
-    def _on_relayed(self, message: Float64) -> None:
-        self.relayed.append((message.data, time.monotonic()))
+    def _on_relayed(self, message: Float64, info: dict[str, int]) -> None:
+        self.relayed.append((message.data, time.monotonic(), info['received_timestamp'] * 1e-9))
 
     def wait(self, condition, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -180,24 +187,28 @@ class Probe:
                 raise TimeoutError('no answer in time')
             time.sleep(0.001)
 
-    def relay_round_trips(self, trials: int) -> tuple[float, float]:
-        """Return (median, 99th percentile) of the round trip through the relay, ms."""
+    def relay_round_trips(self, trials: int) -> dict[str, tuple[float, float]]:
+        """Return (median, 99th percentile) of the round trip through the relay in ms,
+        to its reception by DDS here (``received``) and to this process's callback
+        (``callback``), as :func:`latency_figures` times the motor's."""
         deadline = time.monotonic() + 30.0
         while not self.relayed:               # until both directions are matched
             if time.monotonic() > deadline:
                 raise TimeoutError('the relay node did not answer')
             self.relay_in.publish(Float64(data=-1.0))
             time.sleep(0.1)
-        trips = []
+        received, callbacks = [], []
         for i in range(trials):
             count = len(self.relayed)
-            sent = time.monotonic()
+            sent, sent_clock = time.monotonic(), time.time()
             self.relay_in.publish(Float64(data=float(i)))
-            self.wait(lambda i=i, count=count: any(v == i for v, _ in self.relayed[count:]),
+            self.wait(lambda i=i, count=count: any(r[0] == i for r in self.relayed[count:]),
                       5.0)
-            trips.append((next(t for v, t in self.relayed[count:] if v == i) - sent) * 1e3)
+            _, callback, reception = next(r for r in self.relayed[count:] if r[0] == i)
+            received.append((reception - sent_clock) * 1e3)
+            callbacks.append((callback - sent) * 1e3)
             time.sleep(0.05)
-        return percentiles(trips)
+        return {'received': percentiles(received), 'callback': percentiles(callbacks)}
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -235,13 +246,14 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
     }
 
 
-def latency_figures(link: MotorLink, trials: int,
-                    probe: Probe) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Return (median, 99th percentile) command-to-joint_states latency in ms, to the
-    arrival of the first joint_states that reflects the command in this process, and to
-    its stamp (the node-clock time of the tick that computed it: the latency before
-    the outbound DDS delivery and this process's executor)."""
-    arrivals, stamps = [], []
+def latency_figures(link: MotorLink, trials: int, probe: Probe) -> dict[str, tuple[float, float]]:
+    """Return (median, 99th percentile) command-to-joint_states latency in ms, by where
+    the first joint_states that reflects the command is timed: ``received``, when DDS
+    in this process received it (its message info); ``callback``, when this process's
+    executor handed it to the subscription callback (adding the executor's queue, shared
+    with the diagnostics, the relay and the 50 Hz command timer); ``stamp``, its stamp
+    (the node-clock time of the tick that computed it, before the outbound delivery)."""
+    received, arrivals, stamps = [], [], []
     for _ in range(trials):
         link.command = ValveCommand()
         future = link.reset.call_async(Trigger.Request())
@@ -254,9 +266,11 @@ def latency_figures(link: MotorLink, trials: int,
         probe.wait(lambda: any(e > 0.0 for e in link.joint_efforts[count:]), 5.0)
         index = next(i for i in range(count, len(link.joint_efforts))
                      if link.joint_efforts[i] > 0.0)
+        received.append((link.joint_received[index] - sent_clock) * 1e3)
         arrivals.append((link.joint_times[index] - sent) * 1e3)
         stamps.append((link.joint_stamps[index] - sent_clock) * 1e3)
-    return percentiles(arrivals), percentiles(stamps)
+    return {'received': percentiles(received), 'callback': percentiles(arrivals),
+            'stamp': percentiles(stamps)}
 
 
 @dataclass
@@ -270,8 +284,11 @@ class Row:
     bare_at_loop_rate: LoopFigures
     physics: float
     publish_rate: float
-    latency: tuple[float, float] = (float('nan'), float('nan'))
-    stamp_latency: tuple[float, float] = (float('nan'), float('nan'))
+    #: By where the reply is timed (:func:`latency_figures`); empty: not measured.
+    latency: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    def latency_at(self, where: str) -> tuple[float, float]:
+        return self.latency.get(where, (float('nan'), float('nan')))
 
 
 def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], seconds: float,
@@ -305,12 +322,12 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
         link = probe.links['/']
         (figures,), bare, bare_at_loop_rate = run_window(probe, [(link, motor.pid)],
                                                           args.seconds, publish_rate)
-        latency, stamp_latency = latency_figures(link, args.trials, probe)
+        latency = latency_figures(link, args.trials, probe)
     finally:
         probe.close()
         stop_process_group(motor)
     return Row(label, 1, figures, bare, bare_at_loop_rate,
-               physics_cpu_share(vanes, publish_rate), publish_rate, latency, stamp_latency)
+               physics_cpu_share(vanes, publish_rate), publish_rate, latency)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -334,8 +351,8 @@ def four_nodes(label: str, extra: list[str], args) -> Row:
                100.0)
 
 
-def relay_baseline(args) -> tuple[float, float]:
-    """The round trip through the relay node, (median, p99) in ms."""
+def relay_baseline(args) -> dict[str, tuple[float, float]]:
+    """The round trip through the relay node, (median, p99) in ms, by where it is timed."""
     relay = subprocess.Popen(
         [sys.executable, '-P', '-m', 'airmotor_sim.harness.relay'], start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -368,9 +385,10 @@ def main() -> None:
               'late_ratio_to_bare_loop_at_loop_rate', 'tick_interval_p99_ms', 'drift_ms',
               'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
               'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
-              'latency_p50_ms', 'latency_p99_ms', 'stamp_latency_p50_ms',
-              'stamp_latency_p99_ms', 'latency_p99_target_ms',
-              'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms')
+              'latency_p50_ms', 'latency_p99_ms', 'callback_latency_p50_ms',
+              'callback_latency_p99_ms', 'stamp_latency_p50_ms', 'stamp_latency_p99_ms',
+              'latency_p99_target_ms', 'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms',
+              'relay_callback_round_trip_p50_ms', 'relay_callback_round_trip_p99_ms')
     table = []
     def ratio(late_fraction: float, bare: LoopFigures) -> float:
         return late_fraction / bare.late_fraction if bare.late else float('inf')
@@ -383,17 +401,20 @@ def main() -> None:
                       ratio(n['late_fraction'], at_rate), n['p99_interval_ms'],
                       n['drift_ms'], n['cpu_share'], b.cpu_share, r.physics,
                       n['peak_rss_mib'], n['received_hz'], r.publish_rate,
-                      *r.latency, *r.stamp_latency, target, *relay))
+                      *r.latency_at('received'), *r.latency_at('callback'),
+                      *r.latency_at('stamp'), target, *relay['received'], *relay['callback']))
     print_table(['run', 'nodes', 'late', 'bare 1 kHz late', 'ratio', 'bare at loop rate late',
                  'ratio', 'p99 interval ms', 'drift ms', 'CPU', 'bare loop CPU',
                  'physics alone', 'RSS MiB', 'joint_states Hz', 'latency p50/p99 ms',
-                 'to stamp p50/p99 ms', 'target ms'],
+                 'to callback p50/p99 ms', 'to stamp p50/p99 ms', 'target ms'],
                 [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.3%}',
                   f'{t[6]:.2f}', f'{t[7]:.2f}', f'{t[8]:.3f}', f'{t[9]:.1%}', f'{t[10]:.1%}',
                   f'{t[11]:.1%}', f'{t[12]:.0f}', f'{t[13]:.1f}', f'{t[15]:.2f} / {t[16]:.2f}',
-                  f'{t[17]:.2f} / {t[18]:.2f}', f'{t[19]:g}') for t in table])
-    print(f'baseline, round trip through the relay node: p50 {relay[0]:.2f} ms, '
-          f'p99 {relay[1]:.2f} ms')
+                  f'{t[17]:.2f} / {t[18]:.2f}', f'{t[19]:.2f} / {t[20]:.2f}', f'{t[21]:g}')
+                 for t in table])
+    print(f'baseline, round trip through the relay node: to reception p50 '
+          f'{relay["received"][0]:.2f} ms, p99 {relay["received"][1]:.2f} ms; to the callback '
+          f'p50 {relay["callback"][0]:.2f} ms, p99 {relay["callback"][1]:.2f} ms')
     write_csv(args.output, header, table)
 
 
