@@ -3,6 +3,7 @@ physics period publishes (airmotor_sim.driver.runtime, "Batched ticks")."""
 
 from __future__ import annotations
 
+import random
 from typing import Callable
 
 import pytest
@@ -10,7 +11,13 @@ import pytest
 from airmotor_sim.driver.diagnostics import LOOP_BATCHED, LOOP_PER_PERIOD
 from airmotor_sim.driver.faults import LEAK, SUPPLY_LOSS, VALVE_B_STUCK
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.driver.runtime import MAX_CATCH_UP, Input, MotorRuntime
+from airmotor_sim.driver.runtime import (
+    ESCAPE_LATE_FRACTION,
+    ESCAPE_WINDOW,
+    MAX_CATCH_UP,
+    Input,
+    MotorRuntime,
+)
 from airmotor_sim.physics.params import MotorParams
 
 MS = 1_000_000
@@ -167,6 +174,73 @@ def test_a_batched_tick_is_late_when_it_comes_half_a_period_after_its_publicatio
     runtime.tick(29 * MS)                          # early (a slow clock): not late, no sample
     assert runtime.stats.late_ticks == 1
     assert runtime.next_tick_delay(29 * MS) == pytest.approx(0.001)
+
+
+def run_late(runtime: MotorRuntime, ticks: int, late_every: int, start: int = 0) -> int:
+    """Tick ``ticks`` times when due, every ``late_every``-th 0.6 ms after (0: never);
+    return the clock time of the last tick."""
+    now = start
+    for k in range(1, ticks + 1):
+        now += round(runtime.next_tick_delay(now) * 1e9)
+        now += 600 * US if late_every and k % late_every == 0 else 0
+        runtime.tick(now)
+    return now
+
+
+def stamps_of(runtime: MotorRuntime, now: int, ticks: int) -> list[int]:
+    """The stamps of the publications of ``ticks`` more ticks on time."""
+    stamps = []
+    for _ in range(ticks):
+        now += round(runtime.next_tick_delay(now) * 1e9)
+        if (sample := runtime.tick(now)) is not None:
+            stamps.append(sample.stamp_ns)
+    return stamps
+
+
+@pytest.mark.parametrize('late_every, moves', [(4, 1), (5, 0), (0, 0)])
+def test_after_too_many_late_ticks_the_publication_times_move(late_every: int,
+                                                              moves: int) -> None:
+    # A quarter late (beyond ESCAPE_LATE_FRACTION) moves them; a fifth (at it) does not.
+    assert 1 / 4 > ESCAPE_LATE_FRACTION >= 1 / 5
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated(),
+                           rng=random.Random(7))
+    runtime.tick(0)
+    now = run_late(runtime, ESCAPE_WINDOW, late_every)
+    assert runtime.stats.grid_moves == moves
+    events = [e.text for e in runtime.drain_events()]
+    moved = [text for text in events if 'publication times moved' in text]
+    assert len(moved) == moves
+    stamps = stamps_of(runtime, now, 3)
+    intervals = [b - a for a, b in zip([now] + stamps, stamps)]
+    if moves:
+        shift = random.Random(7).randint(1, 9) * MS
+        assert moved[0] == (f'{ESCAPE_WINDOW // 4} of the last {ESCAPE_WINDOW} ticks were '
+                            f'late: publication times moved {shift / MS:g} ms later, away '
+                            'from what keeps the cores busy then')
+        # One interval longer by the move (less the lateness of the last tick, which the
+        # grid absorbs), then the publish period again.
+        assert intervals[0] == 10 * MS + shift - 600 * US and intervals[1:] == [10 * MS] * 2
+    else:
+        assert intervals[1:] == [10 * MS] * 2
+    assert dict(runtime.diagnostics(now).values)['publication times moved'] == str(moves)
+
+
+def test_the_publication_times_move_at_most_once_per_window_and_not_per_period() -> None:
+    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime.tick(0)
+    now = run_late(runtime, ESCAPE_WINDOW - 1, 1)
+    assert runtime.stats.grid_moves == 0                 # not before the window is full
+    run_late(runtime, ESCAPE_WINDOW + 1, 1, now)
+    assert runtime.stats.grid_moves == 2
+    # A tick per period (and a publish period of one physics period) keeps them.
+    for runtime in (MotorRuntime(MotorParams().validated(), CONFIG.validated()),
+                    MotorRuntime(MotorParams().validated(),
+                                 NodeConfig(publish_rate=1000.0).validated())):
+        runtime.external_clock = runtime.config.publish_rate == 100.0
+        runtime.tick(0)
+        run_late(runtime, 2 * ESCAPE_WINDOW, 1)
+        assert runtime.stats.late_ticks == 2 * ESCAPE_WINDOW
+        assert runtime.stats.grid_moves == 0
 
 
 def test_a_low_publish_rate_still_ticks_every_max_batch() -> None:

@@ -29,6 +29,7 @@ from std_srvs.srv import Trigger
 from airmotor_sim.cli import NODE_PARAMETER_NAMES
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.diagnostics import LOOP_BATCHED
+from airmotor_sim.driver.pacing import PHYSICS_TIME_SLICE_NS, time_slice
 from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
@@ -120,6 +121,8 @@ def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: 
     # machine, the node sharing the GIL with the probe here), not one per period.
     assert 20.0 < float(values['loop rate [Hz]']) < 200.0
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
+    # On normal scheduling, with the short time slices it asked the kernel for.
+    assert time_slice(rig.motor._physics.native_id) == PHYSICS_TIME_SLICE_NS
 
 
 @pytest.mark.parametrize('received, expected', [

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import threading
+
 import pytest
 
-from airmotor_sim.driver.pacing import Pacer
+from airmotor_sim.driver.pacing import Pacer, request_time_slice, time_slice
 
 
 class FakeClock:
@@ -51,3 +54,30 @@ def test_without_catch_up_a_tick_one_period_late_restarts_the_grid() -> None:
     clock.now += 0.0035                             # 2.5 periods late
     assert pacer.delay(1e-3, 1.0) == 0.0
     assert pacer.delay(1e-3, 1.0) == pytest.approx(1e-3)
+
+
+def test_a_thread_gets_the_time_slice_it_asks_for_and_stays_on_normal_scheduling() -> None:
+    asked: dict[str, object] = {}
+    requested, done = threading.Event(), threading.Event()
+
+    def physics() -> None:
+        asked['taken'] = request_time_slice(300_000)
+        asked['nice'] = os.getpriority(os.PRIO_PROCESS, 0)
+        requested.set()
+        done.wait(5.0)
+        # The kernel clamps a request to its bounds, 0.1 to 100 ms.
+        asked['clamped'] = request_time_slice(10) and time_slice()
+
+    thread = threading.Thread(target=physics)
+    thread.start()
+    try:
+        assert requested.wait(5.0)
+        assert asked['taken'] is True
+        assert time_slice(thread.native_id) == 300_000
+        assert os.sched_getscheduler(thread.native_id) == os.SCHED_OTHER
+        assert asked['nice'] == os.getpriority(os.PRIO_PROCESS, 0)
+        assert time_slice() != 300_000                # only that thread's slice changed
+    finally:
+        done.set()
+        thread.join()
+    assert asked['clamped'] == 100_000

@@ -68,6 +68,9 @@ class LoopStats:
         Time in s not integrated because a tick exceeded ``MAX_CATCH_UP``.
     publications : int
         Samples handed out for publishing.
+    grid_moves : int
+        Times the batched loop moved its publication times to escape late ticks
+        (:data:`airmotor_sim.driver.runtime.ESCAPE_LATE_FRACTION`).
     longest_interval : float
         Longest tick interval in s since the last diagnostics report.
     recent_intervals : deque of float
@@ -81,6 +84,7 @@ class LoopStats:
     lateness: float = 0.0
     dropped: float = 0.0
     publications: int = 0
+    grid_moves: int = 0
     longest_interval: float = 0.0
     recent_intervals: deque = field(default_factory=lambda: deque(maxlen=INTERVAL_WINDOW))
 
@@ -216,6 +220,7 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('publish rate setting [Hz]', f'{config.publish_rate:g}'),
         ('ticks', str(stats.ticks)),
         ('late ticks', str(stats.late_ticks)),
+        ('publication times moved', str(stats.grid_moves)),
         ('lateness [s]', f'{stats.lateness:.6f}'),
         ('longest tick interval [s]', f'{stats.longest_interval:.6f}'),
         ('tick interval p99 [s]', percentile_text(stats.recent_intervals, 0.99)),

@@ -12,15 +12,96 @@ On the node clock a late tick integrates the time it was late, so nothing is mad
 lost wall time can only be made up by running ticks back to back: the node allows
 :data:`SIMULATED_CATCH_UP`, which absorbs the wake-up jitter of sub-millisecond sleeps
 at high real-time factors.
+
+:func:`request_time_slice` asks Linux for short time slices for the physics thread on
+normal scheduling: since Linux 6.12 the EEVDF scheduler gives a thread that asks for a
+shorter slice an earlier deadline, so that when it wakes it preempts a thread that has
+run for a while instead of waiting for it (``sched_attr.sched_runtime`` of a
+SCHED_OTHER thread; earlier kernels accept and ignore it). On two cores shared with
+three other motor nodes and their subscribers this halved the late ticks here
+(docs/performance.md). No privilege is needed, unlike ``physics_priority``.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
+import platform
 import time
 from typing import Callable
 
 #: Wall time in s that the simulated clock makes up by running ticks back to back.
 SIMULATED_CATCH_UP = 0.05
+#: The time slice in ns the physics thread asks for (EEVDF's shortest is 0.1 ms).
+PHYSICS_TIME_SLICE_NS = 100_000
+#: Linux's sched_setattr and sched_getattr system call numbers, by machine.
+_SCHED_ATTR_CALLS = {'x86_64': (314, 315), 'aarch64': (274, 275), 'riscv64': (274, 275),
+                     'armv7l': (380, 381), 'i686': (351, 352)}
+
+
+class _SchedAttr(ctypes.Structure):
+    """Linux's ``struct sched_attr`` (include/uapi/linux/sched/types.h)."""
+
+    _fields_ = [('size', ctypes.c_uint32), ('sched_policy', ctypes.c_uint32),
+                ('sched_flags', ctypes.c_uint64), ('sched_nice', ctypes.c_int32),
+                ('sched_priority', ctypes.c_uint32), ('sched_runtime', ctypes.c_uint64),
+                ('sched_deadline', ctypes.c_uint64), ('sched_period', ctypes.c_uint64),
+                ('sched_util_min', ctypes.c_uint32), ('sched_util_max', ctypes.c_uint32)]
+
+
+def _sched_attr_calls() -> tuple[int, int] | None:
+    if not hasattr(os, 'sched_getscheduler') or platform.system() != 'Linux':
+        return None
+    return _SCHED_ATTR_CALLS.get(platform.machine())
+
+
+def time_slice(thread_id: int = 0) -> int | None:
+    """Return the time slice in ns a thread asked for (0: the kernel's default).
+
+    Parameters
+    ----------
+    thread_id : int
+        Native thread id (``threading.Thread.native_id``); 0: the calling thread.
+
+    Returns
+    -------
+    int or None
+        ``sched_attr.sched_runtime`` of a thread on normal scheduling; None where it
+        cannot be read (not Linux, an unknown machine, another scheduling policy).
+    """
+    calls = _sched_attr_calls()
+    if calls is None:
+        return None
+    attr = _SchedAttr()
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.syscall(calls[1], thread_id, ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
+        return None
+    return attr.sched_runtime if attr.sched_policy == os.SCHED_OTHER else None
+
+
+def request_time_slice(slice_ns: int = PHYSICS_TIME_SLICE_NS) -> bool:
+    """Ask for time slices of ``slice_ns`` for the calling thread (module docstring).
+
+    The thread stays on normal scheduling at its nice value.
+
+    Parameters
+    ----------
+    slice_ns : int
+        Requested slice in ns (Linux takes 0.1 to 100 ms).
+
+    Returns
+    -------
+    bool
+        True if the kernel took the request; False where it cannot be made (not Linux,
+        an unknown machine) or was refused.
+    """
+    calls = _sched_attr_calls()
+    if calls is None:
+        return False
+    attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), sched_policy=os.SCHED_OTHER,
+                      sched_nice=os.getpriority(os.PRIO_PROCESS, 0),
+                      sched_runtime=slice_ns)
+    return ctypes.CDLL(None, use_errno=True).syscall(calls[0], 0, ctypes.byref(attr), 0) == 0
 
 
 class Pacer:

@@ -50,6 +50,18 @@ pressure falls tick by tick) and a node clock that follows an external ``/clock`
 nominal interval: a tick is late when it comes more than ``LATE_FACTOR - 1`` physics
 periods after it was due.
 
+Escaping a busy moment (batched ticks only): where several nodes, or a node and the
+subscribers it wakes, share few cores, whether a tick comes on time depends on its
+phase: a node whose ticks fall where another process is busy (another node's tick, a
+subscriber taking its publication, a controller's burst of commands) is late on most
+of them, one a few milliseconds away on almost none. When more than
+:data:`ESCAPE_LATE_FRACTION` of the :data:`ESCAPE_WINDOW` ticks since the last check were
+late, the loop moves its publication times later by a random whole number of physics
+periods within a publish period (the next interval between publications is that much
+longer; the rate stays), at most once per :data:`ESCAPE_WINDOW` ticks. Diagnostics
+count the moves (``publication times moved``); each is logged. With a tick per period
+the publication times stay on the physics grid and nothing moves.
+
 On the simulated clock (``publish_clock``, :meth:`MotorRuntime.tick_simulated`) the
 runtime is its own clock: each tick advances it, and the state, by exactly one physics
 period, so simulated time never drops and nothing is late in simulated time; how fast
@@ -73,6 +85,7 @@ from __future__ import annotations
 
 import enum
 import math
+import random
 import time
 from dataclasses import dataclass, fields, replace
 from typing import Callable, Mapping
@@ -124,6 +137,11 @@ LATE_FACTOR = 1.5
 #: Longest nominal interval in s of a batched tick (a publish period above it is split).
 MAX_BATCH = 0.1
 _MAX_BATCH_NS = round(MAX_BATCH * 1_000_000_000)
+#: Batched ticks: the loop moves its publication times when more than this fraction of
+#: the last :data:`ESCAPE_WINDOW` ticks were late (module docstring).
+ESCAPE_LATE_FRACTION = 0.2
+#: Ticks over which late ticks are counted for a move (1 s at the default publish rate).
+ESCAPE_WINDOW = 100
 #: Longest interval in s one tick integrates; the excess is dropped (and counted).
 MAX_CATCH_UP = 0.25
 #: A repeated warning or error (bad input on one topic, a non-finite state every tick)
@@ -265,11 +283,15 @@ class MotorRuntime:
     wall_clock : callable, optional
         Monotonic wall clock in integer ns, for the achieved real-time factor
         (default :func:`time.monotonic_ns`).
+    rng : random.Random, optional
+        Draws how far the publication times move to escape late ticks (module
+        docstring; default: seeded by the operating system).
     """
 
     def __init__(self, params: MotorParams, config: NodeConfig,
                  topics: Mapping[Input, str] | None = None,
-                 wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
+                 wall_clock: Callable[[], int] = time.monotonic_ns,
+                 rng: random.Random | None = None) -> None:
         self.params = params
         self.config = config
         warning = check_integrable(params, config)
@@ -298,6 +320,9 @@ class MotorRuntime:
         #: clock need not run at the wall clock's pace): then every period is ticked.
         self.external_clock = False
         self._next_publish_ns: int | None = None
+        # Batched ticks: ticks and late ticks since the last escape check.
+        self._rng = rng or random.Random()
+        self._window_ticks = self._window_late = 0
         self._events: list[LogEvent] = []
         self._wall_clock = wall_clock
         # Lockstep: valve inputs that have not answered the last published state yet,
@@ -542,22 +567,44 @@ class MotorRuntime:
         stats.recent_intervals.append(interval)
         period = self.config.physics_period
         nominal = self._nominal_ns / _NS
-        if interval > nominal + (LATE_FACTOR - 1.0) * period:
+        late = interval > nominal + (LATE_FACTOR - 1.0) * period
+        if late:
             stats.late_ticks += 1
             stats.lateness += interval - nominal
         duration = min(elapsed, MAX_CATCH_UP)
         stats.dropped += elapsed - duration
         batched = self.batches_ticks
         self._integrate(now_ns, duration, batched)
-        return self._end_tick(now_ns, batched)
+        return self._end_tick(now_ns, batched, late)
 
-    def _end_tick(self, now_ns: int, batched: bool) -> Sample | None:
-        """Decide the publication of a tick and when the next tick is due."""
+    def _end_tick(self, now_ns: int, batched: bool, late: bool | None = None) -> Sample | None:
+        """Decide the publication of a tick and when the next tick is due (``late``: of a
+        tick that advanced the state, whether it was late)."""
         sample = self._publication(now_ns)
+        if batched and late is not None:
+            self._escape_late_ticks(late)
         period_ns = self.config.physics_period_ns
         self._nominal_ns = (max(period_ns, min(self._next_publish_ns - now_ns, _MAX_BATCH_NS))
                             if batched else period_ns)
         return sample
+
+    def _escape_late_ticks(self, late: bool) -> None:
+        """Count a batched tick; move the publication times after too many late ones."""
+        self._window_ticks += 1
+        self._window_late += late
+        if self._window_ticks < ESCAPE_WINDOW:
+            return
+        late_ticks, self._window_ticks, self._window_late = self._window_late, 0, 0
+        periods = self.config.publish_period_ns // self.config.physics_period_ns
+        if late_ticks <= ESCAPE_LATE_FRACTION * ESCAPE_WINDOW or periods < 2:
+            return
+        shift_ns = self._rng.randint(1, periods - 1) * self.config.physics_period_ns
+        self._next_publish_ns += shift_ns
+        self.stats.grid_moves += 1
+        self._events.append(LogEvent(
+            'info', f'{late_ticks} of the last {ESCAPE_WINDOW} ticks were late: publication '
+                    f'times moved {shift_ns / 1e6:g} ms later, away from what keeps the '
+                    'cores busy then'))
 
     def _integrate(self, until_ns: int, duration: float, batched: bool) -> None:
         """Advance the state by ``duration`` s to the clock time ``until_ns``.

@@ -81,7 +81,12 @@ from std_srvs.srv import SetBool, Trigger
 from airmotor_sim.config_schema import ParameterError, ParamSpec
 from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
-from airmotor_sim.driver.pacing import SIMULATED_CATCH_UP, Pacer
+from airmotor_sim.driver.pacing import (
+    PHYSICS_TIME_SLICE_NS,
+    SIMULATED_CATCH_UP,
+    Pacer,
+    request_time_slice,
+)
 from airmotor_sim.driver.runtime import (
     MAX_CATCH_UP,
     Input,
@@ -496,9 +501,14 @@ class MotorNode(Node):
         self._take_waiting()
 
     def _set_priority(self) -> None:
-        """Put the physics thread on SCHED_FIFO at ``physics_priority`` (if not 0)."""
+        """Put the physics thread on SCHED_FIFO at ``physics_priority``; at 0, keep it on
+        normal scheduling with short time slices (:func:`request_time_slice`)."""
         priority = self._config.physics_priority
         if priority == 0:
+            taken = request_time_slice()
+            self.get_logger().debug(
+                f'physics thread: time slices of {PHYSICS_TIME_SLICE_NS / 1e6:g} ms '
+                + ('requested' if taken else 'not available here'))
             return
         try:
             # pid 0: the calling thread (Linux schedules threads one by one).
