@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
 
 from airmotor_sim.ros.serialized import MAX_FIELDS, SerializedTemplate
@@ -32,8 +32,8 @@ def test_a_packed_joint_state_is_the_message_with_those_values(name: str) -> Non
         expected = JointState(name=[name], position=[position], velocity=[velocity],
                               effort=[effort])
         expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
-        assert packed == serialize_message(expected)
         message = deserialize_message(packed, JointState)
+        assert message == expected
         assert (message.header.stamp.sec, message.header.stamp.nanosec) == (sec, nanosec)
         assert message.name == [name] and message.header.frame_id == ''
         assert list(message.position) == [position]

@@ -19,7 +19,7 @@ import struct
 from copy import deepcopy
 from typing import Any, Sequence
 
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 #: struct codes of the numeric field types a template can write (ROS IDL type names):
 #: four bytes or more, so that a field can be told from the other bytes by its value.
@@ -94,7 +94,8 @@ class SerializedTemplate:
     ------
     ValueError
         If a path names no fixed-size numeric field, a field cannot be located in the
-        serialized message, or the template does not serialize as the message would.
+        serialized message, or the bytes it writes do not deserialize to the message with
+        those values.
     """
 
     def __init__(self, message: Any, fields: Sequence[str]) -> None:
@@ -133,10 +134,11 @@ class SerializedTemplate:
             values.append(value)
         for path, value in zip(self.fields, values):
             _assign(message, path, value)
-        if self.pack(*values) != serialize_message(message):
+        # Compared as messages: the serializer need not write its padding bytes alike.
+        if deserialize_message(self.pack(*values), self.message_type) != message:
             raise ValueError(f'a {self.message_type.__name__} with new values in '
-                             f'{", ".join(self.fields)} does not serialize as the template '
-                             'writes it')
+                             f'{", ".join(self.fields)} does not deserialize from the bytes '
+                             'the template writes')
 
     def pack(self, *values: float | int) -> bytes:
         """Return the serialized message with ``values`` in the fields, in their order.
