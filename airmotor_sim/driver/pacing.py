@@ -25,6 +25,7 @@ three other motor nodes and their subscribers this halved the late ticks here
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import platform
 import time
@@ -47,6 +48,11 @@ class _SchedAttr(ctypes.Structure):
                 ('sched_priority', ctypes.c_uint32), ('sched_runtime', ctypes.c_uint64),
                 ('sched_deadline', ctypes.c_uint64), ('sched_period', ctypes.c_uint64),
                 ('sched_util_min', ctypes.c_uint32), ('sched_util_max', ctypes.c_uint32)]
+
+
+@functools.cache
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(None, use_errno=True)
 
 
 def _sched_attr_calls() -> tuple[int, int] | None:
@@ -73,8 +79,7 @@ def time_slice(thread_id: int = 0) -> int | None:
     if calls is None:
         return None
     attr = _SchedAttr()
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.syscall(calls[1], thread_id, ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
+    if _libc().syscall(calls[1], thread_id, ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
         return None
     return attr.sched_runtime if attr.sched_policy == os.SCHED_OTHER else None
 
@@ -101,7 +106,7 @@ def request_time_slice(slice_ns: int = PHYSICS_TIME_SLICE_NS) -> bool:
     attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), sched_policy=os.SCHED_OTHER,
                       sched_nice=os.getpriority(os.PRIO_PROCESS, 0),
                       sched_runtime=slice_ns)
-    return ctypes.CDLL(None, use_errno=True).syscall(calls[0], 0, ctypes.byref(attr), 0) == 0
+    return _libc().syscall(calls[0], 0, ctypes.byref(attr), 0) == 0
 
 
 class Pacer:

@@ -981,7 +981,6 @@ class MotorRuntime:
                           self.air_consumed()[0], stats.dropped, self.state.t,
                           self._wall_clock())
 
-
     def diagnostics(self, now_ns: int) -> Diagnostics:
         """Summarise the loop and the motor since the previous call.
 
