@@ -176,6 +176,27 @@ def test_a_batched_tick_is_late_when_it_comes_half_a_period_after_its_publicatio
     assert runtime.next_tick_delay(29 * MS) == pytest.approx(0.001)
 
 
+@pytest.mark.parametrize('wake_up_us', [100, 900])
+def test_batched_ticks_keep_the_publish_rate_at_a_publication_per_physics_period(
+        wake_up_us: int) -> None:
+    # Every wake-up comes wake_up_us after it was due (a sleep overshoots): the next tick
+    # is still due on the publish grid, less than a period later, not a period after
+    # the wake-up (which published at 1 / (1 ms + wake-up)).
+    runtime = MotorRuntime(MotorParams().validated(),
+                           NodeConfig(publish_rate=1000.0, max_step=1e-3).validated())
+    assert runtime.batches_ticks
+    runtime.tick(0)
+    now, stamps = 0, []
+    while now < 1_000 * MS:
+        now += round(runtime.next_tick_delay(now) * 1e9) + wake_up_us * US
+        if (sample := runtime.tick(now)) is not None:
+            stamps.append(sample.stamp_ns)
+    assert len(stamps) == 1000
+    assert {stamp % MS for stamp in stamps} == {wake_up_us * US}
+    assert runtime.stats.late_ticks == (1000 if wake_up_us > 500 else 0)
+    assert runtime.state.t == pytest.approx(now / 1e9)
+
+
 def run_late(runtime: MotorRuntime, ticks: int, late_every: int, start: int = 0) -> int:
     """Tick ``ticks`` times when due, every ``late_every``-th 0.6 ms after (0: never);
     return the clock time of the last tick."""

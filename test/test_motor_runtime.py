@@ -47,7 +47,8 @@ def run(runtime: MotorRuntime, start_ns: int, stop_ns: int, step_ns: int = MS,
 
 
 def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
-    # A publication every period: each tick is due one period after the last, batched or not.
+    # A publication every period: each tick is due at the next publication, on its grid
+    # (a period after the last tick, 0.5 ms after the early one at 0.5 ms).
     runtime = make_runtime(NodeConfig(publish_rate=1000.0))
     command(runtime, FORWARD, 0)
     intervals_ms = [1, 1, 4, 1, 0.5, 7, 1, 1, 2, 1] * 20    # 2, 4, 7 ms are late (> 1.5)
@@ -60,7 +61,7 @@ def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
     assert runtime.state.t == pytest.approx(total, abs=1e-12)
     assert runtime.stats.ticks == len(intervals_ms)
     assert runtime.stats.late_ticks == 3 * 20
-    assert runtime.stats.lateness == pytest.approx(20 * (0.003 + 0.006 + 0.001))
+    assert runtime.stats.lateness == pytest.approx(20 * (0.003 + 0.0065 + 0.001))
     assert runtime.stats.dropped == 0.0
     values = dict(runtime.diagnostics(now).values)
     assert float(values['clock time of the state [s]']) == pytest.approx(total, abs=1e-6)
@@ -463,7 +464,8 @@ def test_lockstep_timeout_runs_free_until_a_valve_command_arrives() -> None:
     assert dict(runtime.diagnostics(runtime.clock_ns).values)['lockstep'].startswith(
         'running free')
     runtime.receive(Input.VALVE_B, -0.002, runtime.clock_ns)
-    assert runtime.drain_events() == [LogEvent('info', 'lockstep resumed: valve_b/command answered')]
+    assert runtime.drain_events() == [
+        LogEvent('info', 'lockstep resumed: valve_b/command answered')]
     samples = [runtime.tick_simulated() for _ in range(10)]
     assert samples[-1] is not None and runtime.awaiting_answer
 

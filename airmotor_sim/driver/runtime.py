@@ -583,9 +583,11 @@ class MotorRuntime:
         sample = self._publication(now_ns)
         if batched and late is not None:
             self._escape_late_ticks(late)
-        period_ns = self.config.physics_period_ns
-        self._nominal_ns = (max(period_ns, min(self._next_publish_ns - now_ns, _MAX_BATCH_NS))
-                            if batched else period_ns)
+        # Batched: until the next publication on its grid, even where that is less than
+        # a physics period away (a tick that woke late, a publish period of one physics
+        # period), so that the publish rate stays exact; _publication keeps it ahead.
+        self._nominal_ns = (min(self._next_publish_ns - now_ns, _MAX_BATCH_NS) if batched
+                            else self.config.physics_period_ns)
         return sample
 
     def _escape_late_ticks(self, late: bool) -> None:
