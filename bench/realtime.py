@@ -23,10 +23,11 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
   ``~/reset`` (rotor at rest, both chambers at exhaust pressure, drive torque exactly 0)
   valve A is opened and the first joint_states with a non-zero effort ends the trial,
   timed to its reception here (the time DDS in this process received it, from its
-  message info: what a subscriber gets, before this process's executor, which also
-  runs the diagnostics, the relay and the command timer), to this process's callback,
-  and to its stamp (the node-clock time of the tick that computed it, before the
-  outbound delivery). Target: p99 to the reception at most one publish period + 2 ms.
+  message info: what a subscriber gets), to its taking by this process's intake thread
+  (every 0.5 ms, kept serialized: a light subscriber, not an executor deserializing
+  each of 1000 messages a second on the two cores the node runs on), and to its stamp
+  (the node-clock time of the tick that computed it, before the outbound delivery).
+  Target: p99 to the reception at most one publish period + 2 ms.
   Baseline of the same run: the round trip of a Float64 through a relay node
   (:mod:`airmotor_sim.harness.relay`, spun as motor_node is), which is what DDS and the
   relay's callback cost, timed the same two ways.
@@ -54,6 +55,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -82,6 +85,8 @@ FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs
 #: on normal scheduling and says so).
 PRIORITY = ['-p', 'physics_priority:=50']
+#: Period in s of the intake thread's taking of joint_states (QOS keeps the last 10).
+INTAKE_PERIOD = 0.0005
 #: Time from the start of a node to its window: discovery, the kernel loaded, the
 #: start-up transient of the motor.
 SETTLE = 2.0
@@ -119,32 +124,55 @@ def percentiles(values: list[float]) -> tuple[float, float]:
     return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
 
 
+def take_waiting(subscription: Subscription) -> list[tuple[bytes, float, float]]:
+    """Take every message waiting on a raw subscription, as rclpy's executors take one:
+    (the message serialized, monotonic time taken, system time DDS received it in s)."""
+    taken = []
+    with subscription.handle:
+        while (message := subscription.handle.take_message(subscription.msg_type,
+                                                           True)) is not None:
+            taken.append((message[0], time.monotonic(), message[1]['received_timestamp'] * 1e-9))
+    return taken
+
+
 @dataclass
 class MotorLink:
-    """This process's view of one motor node: command publishers and what it receives."""
+    """This process's view of one motor node: command publishers and what it receives.
+
+    joint_states is taken by :class:`Probe`'s intake thread as it was serialized, and
+    decoded only where a trial looks at it (:meth:`message`): at 1 kHz, an executor
+    that deserializes each one costs this process most of a core, which on two cores
+    is taken from the node under test.
+    """
 
     node: Node
+    intake: Node
     namespace: str
     command: ValveCommand = ValveCommand()
+    #: Monotonic time this process took each joint_states.
     joint_times: list[float] = field(default_factory=list)
+    #: System time DDS in this process received it (its message info).
     joint_received: list[float] = field(default_factory=list)
-    joint_stamps: list[float] = field(default_factory=list)
-    joint_efforts: list[float] = field(default_factory=list)
+    joint_messages: list[bytes] = field(default_factory=list)
     reports: list[tuple[int, dict[str, str]]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         ns = self.namespace.rstrip('/')
         self.valve_a = self.node.create_publisher(Float64, f'{ns}/valve_a/command', QOS)
         self.valve_b = self.node.create_publisher(Float64, f'{ns}/valve_b/command', QOS)
-        self.node.create_subscription(JointState, f'{ns}/joint_states', self._on_joint, QOS)
+        self.joint_states = self.intake.create_subscription(
+            JointState, f'{ns}/joint_states', lambda _: None, QOS, raw=True)
         self.reset = self.node.create_client(Trigger, f'{ns}/air_motor/reset')
         self.node.create_timer(0.02, self.send)
 
-    def _on_joint(self, message: JointState, info: dict[str, int]) -> None:
-        self.joint_times.append(time.monotonic())
-        self.joint_received.append(info['received_timestamp'] * 1e-9)
-        self.joint_stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
-        self.joint_efforts.append(message.effort[0])
+    def take_joint_states(self) -> None:
+        for message, taken, received in take_waiting(self.joint_states):
+            self.joint_times.append(taken)
+            self.joint_received.append(received)
+            self.joint_messages.append(message)
+
+    def message(self, index: int) -> JointState:
+        return deserialize_message(self.joint_messages[index], JointState)
 
     def send(self) -> None:
         self.valve_a.publish(Float64(data=self.command.valve_a))
@@ -158,16 +186,29 @@ class Probe:
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node('realtime_bench', context=self.context)
-        self.links = {ns: MotorLink(self.node, ns) for ns in namespaces}
+        # Its subscriptions are taken by the intake thread, not by an executor.
+        self.intake = Node('realtime_bench_intake', context=self.context)
+        self.links = {ns: MotorLink(self.node, self.intake, ns) for ns in namespaces}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.relay_in = self.node.create_publisher(Float64, RELAY_IN, QOS)
-        # (value, monotonic time of the callback, system time DDS received it)
+        # (value, monotonic time taken, system time DDS received it)
         self.relayed: list[tuple[float, float, float]] = []
-        self.node.create_subscription(Float64, RELAY_OUT, self._on_relayed, QOS)
+        self.relay_out = self.intake.create_subscription(Float64, RELAY_OUT, lambda _: None,
+                                                         QOS, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
+        self.stopping = threading.Event()
+        self.intake_thread = threading.Thread(target=self._take, daemon=True)
+        self.intake_thread.start()
+
+    def _take(self) -> None:
+        while not self.stopping.wait(INTAKE_PERIOD):
+            for link in self.links.values():
+                link.take_joint_states()
+            self.relayed.extend((deserialize_message(message, Float64).data, taken, received)
+                                for message, taken, received in take_waiting(self.relay_out))
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
@@ -176,9 +217,6 @@ class Probe:
             if namespace in self.links:
                 self.links[namespace].reports.append(
                     (stamp, {kv.key: kv.value for kv in status.values}))
-
-    def _on_relayed(self, message: Float64, info: dict[str, int]) -> None:
-        self.relayed.append((message.data, time.monotonic(), info['received_timestamp'] * 1e-9))
 
     def wait(self, condition, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -189,29 +227,32 @@ class Probe:
 
     def relay_round_trips(self, trials: int) -> dict[str, tuple[float, float]]:
         """Return (median, 99th percentile) of the round trip through the relay in ms,
-        to its reception by DDS here (``received``) and to this process's callback
-        (``callback``), as :func:`latency_figures` times the motor's."""
+        to its reception by DDS here (``received``) and to its taking by the intake
+        thread (``taken``), as :func:`latency_figures` times the motor's."""
         deadline = time.monotonic() + 30.0
         while not self.relayed:               # until both directions are matched
             if time.monotonic() > deadline:
                 raise TimeoutError('the relay node did not answer')
             self.relay_in.publish(Float64(data=-1.0))
             time.sleep(0.1)
-        received, callbacks = [], []
+        received, taken = [], []
         for i in range(trials):
             count = len(self.relayed)
             sent, sent_clock = time.monotonic(), time.time()
             self.relay_in.publish(Float64(data=float(i)))
             self.wait(lambda i=i, count=count: any(r[0] == i for r in self.relayed[count:]),
                       5.0)
-            _, callback, reception = next(r for r in self.relayed[count:] if r[0] == i)
+            _, taken_at, reception = next(r for r in self.relayed[count:] if r[0] == i)
             received.append((reception - sent_clock) * 1e3)
-            callbacks.append((callback - sent) * 1e3)
+            taken.append((taken_at - sent) * 1e3)
             time.sleep(0.05)
-        return {'received': percentiles(received), 'callback': percentiles(callbacks)}
+        return {'received': percentiles(received), 'taken': percentiles(taken)}
 
     def close(self) -> None:
+        self.stopping.set()
+        self.intake_thread.join()
         self.executor.shutdown()
+        self.intake.destroy_node()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -249,27 +290,35 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
 def latency_figures(link: MotorLink, trials: int, probe: Probe) -> dict[str, tuple[float, float]]:
     """Return (median, 99th percentile) command-to-joint_states latency in ms, by where
     the first joint_states that reflects the command is timed: ``received``, when DDS
-    in this process received it (its message info); ``callback``, when this process's
-    executor handed it to the subscription callback (adding the executor's queue, shared
-    with the diagnostics, the relay and the 50 Hz command timer); ``stamp``, its stamp
-    (the node-clock time of the tick that computed it, before the outbound delivery)."""
-    received, arrivals, stamps = [], [], []
+    in this process received it (its message info); ``taken``, when this process's
+    intake thread took it (adding up to its period); ``stamp``, its stamp (the
+    node-clock time of the tick that computed it, before the outbound delivery)."""
+    received, taken, stamps = [], [], []
     for _ in range(trials):
         link.command = ValveCommand()
         future = link.reset.call_async(Trigger.Request())
         probe.wait(future.done, 5.0)
         time.sleep(0.05)
-        count = len(link.joint_times)
+        cursor = len(link.joint_times)
         sent, sent_clock = time.monotonic(), time.time()
         link.command = ValveCommand(0.002, 0.0)
         link.send()
-        probe.wait(lambda: any(e > 0.0 for e in link.joint_efforts[count:]), 5.0)
-        index = next(i for i in range(count, len(link.joint_efforts))
-                     if link.joint_efforts[i] > 0.0)
-        received.append((link.joint_received[index] - sent_clock) * 1e3)
-        arrivals.append((link.joint_times[index] - sent) * 1e3)
-        stamps.append((link.joint_stamps[index] - sent_clock) * 1e3)
-    return {'received': percentiles(received), 'callback': percentiles(arrivals),
+        deadline = sent + 5.0
+        while True:
+            if cursor < len(link.joint_times):
+                message = link.message(cursor)
+                if message.effort[0] > 0.0:
+                    break
+                cursor += 1
+            elif time.monotonic() > deadline:
+                raise TimeoutError('no joint_states reflected the command in time')
+            else:
+                time.sleep(INTAKE_PERIOD)
+        stamp = message.header.stamp
+        received.append((link.joint_received[cursor] - sent_clock) * 1e3)
+        taken.append((link.joint_times[cursor] - sent) * 1e3)
+        stamps.append((stamp.sec + stamp.nanosec * 1e-9 - sent_clock) * 1e3)
+    return {'received': percentiles(received), 'taken': percentiles(taken),
             'stamp': percentiles(stamps)}
 
 
@@ -385,10 +434,10 @@ def main() -> None:
               'late_ratio_to_bare_loop_at_loop_rate', 'tick_interval_p99_ms', 'drift_ms',
               'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
               'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
-              'latency_p50_ms', 'latency_p99_ms', 'callback_latency_p50_ms',
-              'callback_latency_p99_ms', 'stamp_latency_p50_ms', 'stamp_latency_p99_ms',
+              'latency_p50_ms', 'latency_p99_ms', 'taken_latency_p50_ms',
+              'taken_latency_p99_ms', 'stamp_latency_p50_ms', 'stamp_latency_p99_ms',
               'latency_p99_target_ms', 'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms',
-              'relay_callback_round_trip_p50_ms', 'relay_callback_round_trip_p99_ms')
+              'relay_taken_round_trip_p50_ms', 'relay_taken_round_trip_p99_ms')
     table = []
     def ratio(late_fraction: float, bare: LoopFigures) -> float:
         return late_fraction / bare.late_fraction if bare.late else float('inf')
@@ -401,20 +450,20 @@ def main() -> None:
                       ratio(n['late_fraction'], at_rate), n['p99_interval_ms'],
                       n['drift_ms'], n['cpu_share'], b.cpu_share, r.physics,
                       n['peak_rss_mib'], n['received_hz'], r.publish_rate,
-                      *r.latency_at('received'), *r.latency_at('callback'),
-                      *r.latency_at('stamp'), target, *relay['received'], *relay['callback']))
+                      *r.latency_at('received'), *r.latency_at('taken'),
+                      *r.latency_at('stamp'), target, *relay['received'], *relay['taken']))
     print_table(['run', 'nodes', 'late', 'bare 1 kHz late', 'ratio', 'bare at loop rate late',
                  'ratio', 'p99 interval ms', 'drift ms', 'CPU', 'bare loop CPU',
                  'physics alone', 'RSS MiB', 'joint_states Hz', 'latency p50/p99 ms',
-                 'to callback p50/p99 ms', 'to stamp p50/p99 ms', 'target ms'],
+                 'taken p50/p99 ms', 'to stamp p50/p99 ms', 'target ms'],
                 [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.3%}',
                   f'{t[6]:.2f}', f'{t[7]:.2f}', f'{t[8]:.3f}', f'{t[9]:.1%}', f'{t[10]:.1%}',
                   f'{t[11]:.1%}', f'{t[12]:.0f}', f'{t[13]:.1f}', f'{t[15]:.2f} / {t[16]:.2f}',
                   f'{t[17]:.2f} / {t[18]:.2f}', f'{t[19]:.2f} / {t[20]:.2f}', f'{t[21]:g}')
                  for t in table])
     print(f'baseline, round trip through the relay node: to reception p50 '
-          f'{relay["received"][0]:.2f} ms, p99 {relay["received"][1]:.2f} ms; to the callback '
-          f'p50 {relay["callback"][0]:.2f} ms, p99 {relay["callback"][1]:.2f} ms')
+          f'{relay["received"][0]:.2f} ms, p99 {relay["received"][1]:.2f} ms; taken '
+          f'p50 {relay["taken"][0]:.2f} ms, p99 {relay["taken"][1]:.2f} ms')
     write_csv(args.output, header, table)
 
 
