@@ -28,9 +28,12 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
   each of 1000 messages a second on the two cores the node runs on), and to its stamp
   (the node-clock time of the tick that computed it, before the outbound delivery).
   Target: p99 to the reception at most one publish period + 2 ms.
-  Baseline of the same run: the round trip of a Float64 through a relay node
-  (:mod:`airmotor_sim.harness.relay`, spun as motor_node is), which is what DDS and the
-  relay's callback cost, timed the same two ways.
+  Baseline of the same moments: before each trial, the round trip of a Float64
+  through a relay node (:mod:`airmotor_sim.harness.relay`, spun as motor_node is),
+  which is what DDS and the relay's callback cost, timed the same two ways;
+- the share of the machine's CPU time stolen by the host (a virtual machine's
+  hypervisor) in the window and in the latency trials: lateness no process here can
+  see or avoid.
 
 Rows: the defaults (N = 8), publish_rate 1000 Hz, N = 16, physics_priority 50
 (SCHED_FIFO, where the machine allows it), and four namespaced nodes at once (the worst
@@ -72,6 +75,7 @@ from airmotor_sim.harness.relay import RELAY_IN, RELAY_OUT
 from airmotor_sim.offline.benchmarking import (
     load_average,
     machine,
+    machine_cpu_times,
     print_table,
     process_cpu_seconds,
     write_csv,
@@ -116,6 +120,13 @@ def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> 
     for _ in range(round(seconds * publish_rate)):
         state = integrator.advance(state, FORWARD, 1.0 / publish_rate)
     return (time.process_time() - start) / seconds
+
+
+def stolen_share(since: tuple[int, int]) -> float:
+    """Return the share of the machine's CPU time stolen by the host since ``since``
+    (:func:`machine_cpu_times`)."""
+    total, stolen = machine_cpu_times()
+    return (stolen - since[1]) / max(1, total - since[0])
 
 
 def percentiles(values: list[float]) -> tuple[float, float]:
@@ -225,28 +236,25 @@ class Probe:
                 raise TimeoutError('no answer in time')
             time.sleep(0.001)
 
-    def relay_round_trips(self, trials: int) -> dict[str, tuple[float, float]]:
-        """Return (median, 99th percentile) of the round trip through the relay in ms,
-        to its reception by DDS here (``received``) and to its taking by the intake
-        thread (``taken``), as :func:`latency_figures` times the motor's."""
+    def await_relay(self) -> None:
+        """Wait until the relay node answers (both directions matched)."""
         deadline = time.monotonic() + 30.0
-        while not self.relayed:               # until both directions are matched
+        while not self.relayed:
             if time.monotonic() > deadline:
                 raise TimeoutError('the relay node did not answer')
             self.relay_in.publish(Float64(data=-1.0))
             time.sleep(0.1)
-        received, taken = [], []
-        for i in range(trials):
-            count = len(self.relayed)
-            sent, sent_clock = time.monotonic(), time.time()
-            self.relay_in.publish(Float64(data=float(i)))
-            self.wait(lambda i=i, count=count: any(r[0] == i for r in self.relayed[count:]),
-                      5.0)
-            _, taken_at, reception = next(r for r in self.relayed[count:] if r[0] == i)
-            received.append((reception - sent_clock) * 1e3)
-            taken.append((taken_at - sent) * 1e3)
-            time.sleep(0.05)
-        return {'received': percentiles(received), 'taken': percentiles(taken)}
+
+    def relay_round_trip(self, value: float) -> tuple[float, float]:
+        """Return the round trip of ``value`` through the relay in ms, to its reception by
+        DDS here and to its taking by the intake thread, as :func:`latency_figures`
+        times the motor's."""
+        count = len(self.relayed)
+        sent, sent_clock = time.monotonic(), time.time()
+        self.relay_in.publish(Float64(data=value))
+        self.wait(lambda: any(r[0] == value for r in self.relayed[count:]), 5.0)
+        _, taken, received = next(r for r in self.relayed[count:] if r[0] == value)
+        return (received - sent_clock) * 1e3, (taken - sent) * 1e3
 
     def close(self) -> None:
         self.stopping.set()
@@ -262,11 +270,12 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
     """Measure one window of a motor that is already running forward."""
     link.reports.clear()
     probe.wait(lambda: link.reports, 5.0)
-    cpu0, wall0 = process_cpu_seconds(pid), time.monotonic()
+    cpu0, wall0, machine0 = process_cpu_seconds(pid), time.monotonic(), machine_cpu_times()
     first = link.reports[-1]
     received0 = len(link.joint_times)
     time.sleep(seconds)
     cpu = (process_cpu_seconds(pid) - cpu0) / (time.monotonic() - wall0)
+    stolen = stolen_share(machine0)
     received = [t for t in link.joint_times[received0:] if t >= wall0]
     probe.wait(lambda: link.reports[-1][0] > first[0] + seconds * 0.9e9, 5.0)
     last = link.reports[-1]
@@ -284,6 +293,7 @@ def window_figures(link: MotorLink, pid: int, seconds: float, publish_rate: floa
         'cpu_share': cpu,
         'peak_rss_mib': peak_rss_mib(pid),
         'received_hz': (len(received) - 1) / (received[-1] - received[0]),
+        'stolen_share': stolen,
     }
 
 
@@ -292,12 +302,19 @@ def latency_figures(link: MotorLink, trials: int, probe: Probe) -> dict[str, tup
     the first joint_states that reflects the command is timed: ``received``, when DDS
     in this process received it (its message info); ``taken``, when this process's
     intake thread took it (adding up to its period); ``stamp``, its stamp (the
-    node-clock time of the tick that computed it, before the outbound delivery)."""
-    received, taken, stamps = [], [], []
-    for _ in range(trials):
+    node-clock time of the tick that computed it, before the outbound delivery). Before
+    each trial, a round trip through the relay node (``relay received``, ``relay
+    taken``): the baseline of the same moments."""
+    times: dict[str, list[float]] = {key: [] for key in (
+        'received', 'taken', 'stamp', 'relay received', 'relay taken')}
+    probe.await_relay()
+    for trial in range(trials):
         link.command = ValveCommand()
         future = link.reset.call_async(Trigger.Request())
         probe.wait(future.done, 5.0)
+        relay_received, relay_taken = probe.relay_round_trip(float(trial))
+        times['relay received'].append(relay_received)
+        times['relay taken'].append(relay_taken)
         time.sleep(0.05)
         cursor = len(link.joint_times)
         sent, sent_clock = time.monotonic(), time.time()
@@ -315,11 +332,10 @@ def latency_figures(link: MotorLink, trials: int, probe: Probe) -> dict[str, tup
             else:
                 time.sleep(INTAKE_PERIOD)
         stamp = message.header.stamp
-        received.append((link.joint_received[cursor] - sent_clock) * 1e3)
-        taken.append((link.joint_times[cursor] - sent) * 1e3)
-        stamps.append((stamp.sec + stamp.nanosec * 1e-9 - sent_clock) * 1e3)
-    return {'received': percentiles(received), 'taken': percentiles(taken),
-            'stamp': percentiles(stamps)}
+        times['received'].append((link.joint_received[cursor] - sent_clock) * 1e3)
+        times['taken'].append((link.joint_times[cursor] - sent) * 1e3)
+        times['stamp'].append((stamp.sec + stamp.nanosec * 1e-9 - sent_clock) * 1e3)
+    return {key: percentiles(values) for key, values in times.items()}
 
 
 @dataclass
@@ -335,6 +351,8 @@ class Row:
     publish_rate: float
     #: By where the reply is timed (:func:`latency_figures`); empty: not measured.
     latency: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: Share of the machine's CPU time stolen by the host during the latency trials.
+    trials_stolen_share: float = float('nan')
 
     def latency_at(self, where: str) -> tuple[float, float]:
         return self.latency.get(where, (float('nan'), float('nan')))
@@ -371,12 +389,14 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
         link = probe.links['/']
         (figures,), bare, bare_at_loop_rate = run_window(probe, [(link, motor.pid)],
                                                           args.seconds, publish_rate)
+        machine0 = machine_cpu_times()
         latency = latency_figures(link, args.trials, probe)
+        stolen = stolen_share(machine0)
     finally:
         probe.close()
         stop_process_group(motor)
     return Row(label, 1, figures, bare, bare_at_loop_rate,
-               physics_cpu_share(vanes, publish_rate), publish_rate, latency)
+               physics_cpu_share(vanes, publish_rate), publish_rate, latency, stolen)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -400,17 +420,11 @@ def four_nodes(label: str, extra: list[str], args) -> Row:
                100.0)
 
 
-def relay_baseline(args) -> dict[str, tuple[float, float]]:
-    """The round trip through the relay node, (median, p99) in ms, by where it is timed."""
-    relay = subprocess.Popen(
+def start_relay() -> subprocess.Popen:
+    """Start the relay node of the latency baseline."""
+    return subprocess.Popen(
         [sys.executable, '-P', '-m', 'airmotor_sim.harness.relay'], start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    probe = Probe([])
-    try:
-        return probe.relay_round_trips(args.trials)
-    finally:
-        probe.close()
-        stop_process_group(relay)
 
 
 def main() -> None:
@@ -420,50 +434,60 @@ def main() -> None:
     parser.add_argument('--output', default='out/bench/realtime.csv')
     args = parser.parse_args()
     print(f'{machine()}; window {args.seconds:g} s; {load_average()} at the start')
-    relay = relay_baseline(args)
-    rows = [
-        single('defaults (N = 8)', [], 8, 100.0, args),
-        single('publish_rate 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
-        single('N = 16', ['-p', 'vanes:=16'], 16, 100.0, args),
-        single('physics_priority 50', PRIORITY, 8, 100.0, args),
-        four_nodes('4 nodes (worst node, CPU summed)', [], args),
-    ]
+    relay = start_relay()
+    try:
+        rows = [
+            single('defaults (N = 8)', [], 8, 100.0, args),
+            single('publish_rate 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
+            single('N = 16', ['-p', 'vanes:=16'], 16, 100.0, args),
+            single('physics_priority 50', PRIORITY, 8, 100.0, args),
+            four_nodes('4 nodes (worst node, CPU summed)', [], args),
+        ]
+    finally:
+        stop_process_group(relay)
     print(f'{load_average()} at the end')
     header = ('run', 'nodes', 'late_tick_fraction', 'bare_loop_late_fraction',
               'late_ratio_to_bare_loop', 'bare_loop_at_loop_rate_late_fraction',
               'late_ratio_to_bare_loop_at_loop_rate', 'tick_interval_p99_ms', 'drift_ms',
               'node_cpu_share', 'bare_loop_cpu_share', 'physics_only_cpu_share',
-              'peak_rss_MiB', 'received_joint_states_Hz', 'publish_rate_Hz',
-              'latency_p50_ms', 'latency_p99_ms', 'taken_latency_p50_ms',
+              'peak_rss_MiB', 'received_joint_states_Hz', 'window_stolen_share',
+              'publish_rate_Hz', 'latency_p50_ms', 'latency_p99_ms', 'taken_latency_p50_ms',
               'taken_latency_p99_ms', 'stamp_latency_p50_ms', 'stamp_latency_p99_ms',
               'latency_p99_target_ms', 'relay_round_trip_p50_ms', 'relay_round_trip_p99_ms',
-              'relay_taken_round_trip_p50_ms', 'relay_taken_round_trip_p99_ms')
-    table = []
+              'relay_taken_round_trip_p50_ms', 'relay_taken_round_trip_p99_ms',
+              'trials_stolen_share')
+
     def ratio(late_fraction: float, bare: LoopFigures) -> float:
         return late_fraction / bare.late_fraction if bare.late else float('inf')
 
+    table = []
     for r in rows:
         n, b, at_rate = r.node, r.bare, r.bare_at_loop_rate
-        target = 1e3 / r.publish_rate + 2.0
         table.append((r.run, r.nodes, n['late_fraction'], b.late_fraction,
                       ratio(n['late_fraction'], b), at_rate.late_fraction,
                       ratio(n['late_fraction'], at_rate), n['p99_interval_ms'],
                       n['drift_ms'], n['cpu_share'], b.cpu_share, r.physics,
-                      n['peak_rss_mib'], n['received_hz'], r.publish_rate,
+                      n['peak_rss_mib'], n['received_hz'], n['stolen_share'], r.publish_rate,
                       *r.latency_at('received'), *r.latency_at('taken'),
-                      *r.latency_at('stamp'), target, *relay['received'], *relay['taken']))
+                      *r.latency_at('stamp'), 1e3 / r.publish_rate + 2.0,
+                      *r.latency_at('relay received'), *r.latency_at('relay taken'),
+                      r.trials_stolen_share))
     print_table(['run', 'nodes', 'late', 'bare 1 kHz late', 'ratio', 'bare at loop rate late',
                  'ratio', 'p99 interval ms', 'drift ms', 'CPU', 'bare loop CPU',
-                 'physics alone', 'RSS MiB', 'joint_states Hz', 'latency p50/p99 ms',
-                 'taken p50/p99 ms', 'to stamp p50/p99 ms', 'target ms'],
+                 'physics alone', 'RSS MiB', 'joint_states Hz', 'stolen'],
                 [(t[0], str(t[1]), f'{t[2]:.3%}', f'{t[3]:.3%}', f'{t[4]:.2f}', f'{t[5]:.3%}',
                   f'{t[6]:.2f}', f'{t[7]:.2f}', f'{t[8]:.3f}', f'{t[9]:.1%}', f'{t[10]:.1%}',
-                  f'{t[11]:.1%}', f'{t[12]:.0f}', f'{t[13]:.1f}', f'{t[15]:.2f} / {t[16]:.2f}',
-                  f'{t[17]:.2f} / {t[18]:.2f}', f'{t[19]:.2f} / {t[20]:.2f}', f'{t[21]:g}')
+                  f'{t[11]:.1%}', f'{t[12]:.0f}', f'{t[13]:.1f}', f'{t[14]:.2%}')
                  for t in table])
-    print(f'baseline, round trip through the relay node: to reception p50 '
-          f'{relay["received"][0]:.2f} ms, p99 {relay["received"][1]:.2f} ms; taken '
-          f'p50 {relay["taken"][0]:.2f} ms, p99 {relay["taken"][1]:.2f} ms')
+    print(f'latency ({args.trials} trials; baseline: a round trip through the relay node '
+          'before each)')
+    print_table(['run', 'p50 / p99 ms', 'target ms', 'taken p50 / p99 ms',
+                 'to stamp p50 / p99 ms', 'relay p50 / p99 ms', 'relay taken p50 / p99 ms',
+                 'stolen'],
+                [(t[0], f'{t[16]:.2f} / {t[17]:.2f}', f'{t[22]:g}', f'{t[18]:.2f} / {t[19]:.2f}',
+                  f'{t[20]:.2f} / {t[21]:.2f}', f'{t[23]:.2f} / {t[24]:.2f}',
+                  f'{t[25]:.2f} / {t[26]:.2f}', f'{t[27]:.2%}')
+                 for t in table if t[1] == 1])
     write_csv(args.output, header, table)
 
 

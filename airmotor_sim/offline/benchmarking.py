@@ -95,6 +95,18 @@ def process_cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def machine_cpu_times() -> tuple[int, int]:
+    """Return the machine's CPU time so far, all and stolen (by the hypervisor from this
+    virtual machine), in clock ticks summed over the CPUs, from /proc/stat (Linux).
+
+    The stolen share of a window, (stolen change) / (all change), is time the machine's
+    threads were ready to run and the host ran something else: on a virtual machine the
+    one source of lateness a benchmark cannot see in its own processes.
+    """
+    fields = [int(v) for v in Path('/proc/stat').read_text().split('\n', 1)[0].split()[1:9]]
+    return sum(fields), fields[7]
+
+
 def peak_rss_mib() -> float:
     """Return the peak resident set size of this process in MiB."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
