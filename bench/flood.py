@@ -12,7 +12,8 @@ times the loop's nominal rate: ``publish_rate`` with batched ticks, the default,
 processes of their own (:mod:`airmotor_sim.harness.bare_loop`) measured alongside, at
 1 kHz and at the node's loop rate (100 Hz: batched ticks at the default publish rate).
 Targets: at 1 kHz the late ticks at most twice the bare loop's; at 10 kHz no simulated
-time dropped.
+time dropped. *Stolen*: the share of the machine's CPU time the host (a virtual
+machine's hypervisor) took in the window, lateness no process here can avoid.
 
 Usage (after ``make build``, in the environment of ``make env``):
     python -P bench/flood.py [--rate 10000] [--seconds 10] [--output out/bench/flood.csv]
@@ -30,7 +31,14 @@ from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.bare_loop import BareLoopProcess
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.offline.benchmarking import load_average, machine, print_table, write_csv
+from airmotor_sim.offline.benchmarking import (
+    load_average,
+    machine,
+    machine_cpu_times,
+    print_table,
+    stolen_share,
+    write_csv,
+)
 
 #: Rate of the controller-like flood, commands per second per topic.
 CONTROLLER_RATE = 1000.0
@@ -59,7 +67,9 @@ def main() -> None:
                             (f'{options.rate:g} Hz per topic', options.rate)):
             bare = BareLoopProcess(options.seconds)
             bare_at_loop_rate = BareLoopProcess(options.seconds, LOOP_RATE)
+            machine0 = machine_cpu_times()
             ticks, due, late, dropped, sent = flooder.run(options.seconds, rate)
+            stolen = stolen_share(machine0)
             loop = bare.result(options.seconds + 30.0)
             loop_at_rate = bare_at_loop_rate.result(options.seconds + 30.0)
             share = late / max(ticks, 1)
@@ -70,15 +80,15 @@ def main() -> None:
             table.append([label, f'{sent:.0f}', str(ticks), f'{100 * behind:.2f}',
                           f'{100 * share:.2f}', f'{100 * loop.late_fraction:.2f}',
                           f'{ratio:.2f}', f'{100 * loop_at_rate.late_fraction:.2f}',
-                          f'{ratio_at_rate:.2f}', f'{dropped:.4f}'])
+                          f'{ratio_at_rate:.2f}', f'{dropped:.4f}', f'{100 * stolen:.2f}'])
             rows.append([label, sent, ticks, due, behind, late, share, loop.late_fraction,
-                         ratio, loop_at_rate.late_fraction, ratio_at_rate, dropped])
+                         ratio, loop_at_rate.late_fraction, ratio_at_rate, dropped, stolen])
     finally:
         flooder.destroy()
         code, _ = motor.stop()
     print_table(['window', 'commands/s per topic', 'ticks', 'behind %', 'late %',
                  'bare 1 kHz late %', 'ratio', f'bare {LOOP_RATE:g} Hz late %', 'ratio',
-                 'dropped s'], table)
+                 'dropped s', 'stolen %'], table)
     print(f'{load_average()} at the end; motor_node exit code {code}')
     rclpy.shutdown(context=context)
     write_csv(options.output, ['window', 'commands per s per topic', 'ticks', 'ticks due',
@@ -86,7 +96,7 @@ def main() -> None:
                                'bare loop late fraction', 'late ratio to bare loop',
                                'bare loop at the loop rate late fraction',
                                'late ratio to bare loop at the loop rate',
-                               'dropped time s'], rows)
+                               'dropped time s', 'stolen share'], rows)
 
 
 if __name__ == '__main__':

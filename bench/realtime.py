@@ -78,6 +78,7 @@ from airmotor_sim.offline.benchmarking import (
     machine_cpu_times,
     print_table,
     process_cpu_seconds,
+    stolen_share,
     write_csv,
 )
 from airmotor_sim.physics.integrators import FixedStepIntegrator
@@ -120,13 +121,6 @@ def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> 
     for _ in range(round(seconds * publish_rate)):
         state = integrator.advance(state, FORWARD, 1.0 / publish_rate)
     return (time.process_time() - start) / seconds
-
-
-def stolen_share(since: tuple[int, int]) -> float:
-    """Return the share of the machine's CPU time stolen by the host since ``since``
-    (:func:`machine_cpu_times`)."""
-    total, stolen = machine_cpu_times()
-    return (stolen - since[1]) / max(1, total - since[0])
 
 
 def percentiles(values: list[float]) -> tuple[float, float]:

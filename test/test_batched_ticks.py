@@ -268,6 +268,7 @@ def test_a_low_publish_rate_still_ticks_every_max_batch() -> None:
     runtime = MotorRuntime(MotorParams().validated(), NodeConfig(publish_rate=2.0).validated())
     runtime.tick(0)
     assert runtime.next_tick_delay(0) == pytest.approx(0.1)
+    assert dict(runtime.diagnostics(0).values)['loop rate setting [Hz]'] == '10'
 
 
 @pytest.mark.parametrize('batched_ticks', [True, False])
@@ -286,6 +287,7 @@ def test_diagnostics_say_how_the_loop_ticks_and_count_physics_periods(
     values = dict(runtime.diagnostics(now).values)
     assert values['loop'] == (LOOP_BATCHED if batched_ticks else LOOP_PER_PERIOD)
     assert float(values['loop rate [Hz]']) == pytest.approx(100.0 if batched_ticks else 1000.0)
+    assert values['loop rate setting [Hz]'] == ('100' if batched_ticks else '1000')
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0)
     assert float(values['publish rate [Hz]']) == pytest.approx(100.0)
     assert values['late ticks'] == '0'

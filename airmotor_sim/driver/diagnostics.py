@@ -126,6 +126,9 @@ class ReportInputs:
         Clock time of the state, ns (None before the first tick).
     batched : bool
         True while the loop ticks once per publication (batched ticks).
+    loop_rate_setting : float
+        Ticks per second the loop is due to run, Hz
+        (:attr:`~airmotor_sim.driver.runtime.MotorRuntime.loop_rate_setting`).
     recoveries : int
         Non-finite states recovered from.
     fault : str or None
@@ -153,6 +156,7 @@ class ReportInputs:
     lockstep: str
     last_tick_ns: int | None
     batched: bool
+    loop_rate_setting: float
     recoveries: int
     fault: str | None
     watchdog_tripped: bool
@@ -216,6 +220,7 @@ def report(inputs: ReportInputs) -> Diagnostics:
         ('physics rate setting [Hz]', f'{config.physics_rate:g}'),
         ('loop', LOOP_BATCHED if inputs.batched else LOOP_PER_PERIOD),
         ('loop rate [Hz]', rate(stats.ticks - mark.ticks)),
+        ('loop rate setting [Hz]', f'{inputs.loop_rate_setting:g}'),
         ('publish rate [Hz]', rate(stats.publications - mark.publications)),
         ('publish rate setting [Hz]', f'{config.publish_rate:g}'),
         ('ticks', str(stats.ticks)),

@@ -636,6 +636,14 @@ class MotorRuntime:
             or self.sensors.observes_ticks or SUPPLY_LOSS in self.faults
             or self.external_clock)
 
+    @property
+    def loop_rate_setting(self) -> float:
+        """Ticks per second the loop is due to run, Hz: with batched ticks the publish
+        rate, at least 1 / :data:`MAX_BATCH`; else the physics rate."""
+        config = self.config
+        return (max(config.publish_rate, 1.0 / MAX_BATCH) if self.batches_ticks
+                else config.physics_rate)
+
     def next_tick_delay(self, now_ns: int) -> float:
         """Return the time in s from ``now_ns`` until the next tick is due (0: now).
 
@@ -1024,7 +1032,7 @@ class MotorRuntime:
             command_age=('never' if self._last_valve_ns is None
                          else f'{(now_ns - self._last_valve_ns) / _NS:.3f}'),
             lockstep=lockstep, last_tick_ns=self._last_tick_ns, batched=self.batches_ticks,
-            recoveries=self.recoveries,
+            loop_rate_setting=self.loop_rate_setting, recoveries=self.recoveries,
             fault=self._fault, watchdog_tripped=self._watchdog_tripped,
             faults=self.faults.active, supply_pressure=self.supply_pressure))
         self.stats.longest_interval = 0.0

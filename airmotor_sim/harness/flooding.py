@@ -16,8 +16,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from airmotor_sim.driver.diagnostics import LOOP_PER_PERIOD
-from airmotor_sim.driver.runtime import MAX_BATCH
 from airmotor_sim.harness.scenario import motor_status_beside
 from airmotor_sim.interfaces import DIAGNOSTICS, VALVE_A_COMMAND, VALVE_B_COMMAND
 
@@ -81,8 +79,9 @@ class Flooder:
         stop.set()
         thread.join()
         ticks = int(last['ticks']) - int(first['ticks'])
-        due = (float(last['clock time of the state [s]'])
-               - float(first['clock time of the state [s]'])) * nominal_loop_rate(last)
+        due = ((float(last['clock time of the state [s]'])
+                - float(first['clock time of the state [s]']))
+               * float(last['loop rate setting [Hz]']))
         late = int(last['late ticks']) - int(first['late ticks'])
         dropped = float(last['dropped time [s]']) - float(first['dropped time [s]'])
         return ticks, due, late, dropped, sent[0] / (time.monotonic() - start)
@@ -91,15 +90,6 @@ class Flooder:
         self.executor.shutdown()
         self.node.destroy_node()
         self.spinner.join(timeout=5.0)
-
-
-def nominal_loop_rate(report: dict[str, str]) -> float:
-    """Return the ticks per second the motor's loop is due to run, from a diagnostics
-    report: the publish rate (at least 1 / MAX_BATCH) with batched ticks, else the
-    physics rate."""
-    if report['loop'] == LOOP_PER_PERIOD:
-        return float(report['physics rate setting [Hz]'])
-    return max(float(report['publish rate setting [Hz]']), 1.0 / MAX_BATCH)
 
 
 def wait_for_report(reports: list, timeout: float = 30.0) -> None:

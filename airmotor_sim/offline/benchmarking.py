@@ -107,6 +107,13 @@ def machine_cpu_times() -> tuple[int, int]:
     return sum(fields), fields[7]
 
 
+def stolen_share(since: tuple[int, int]) -> float:
+    """Return the share of the machine's CPU time stolen by the host since ``since``, a
+    reading of :func:`machine_cpu_times`."""
+    total, stolen = machine_cpu_times()
+    return (stolen - since[1]) / max(1, total - since[0])
+
+
 def peak_rss_mib() -> float:
     """Return the peak resident set size of this process in MiB."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
