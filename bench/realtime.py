@@ -185,7 +185,10 @@ class MotorLink:
 
 
 class Probe:
-    """A node in this process, spun in a thread, linked to any number of motors."""
+    """This process's side, linked to any number of motors: a node spun by an executor
+    in a thread (command timers, reset clients, /diagnostics, the relay's input) and a
+    node whose subscriptions (joint_states, the relay's reply) an intake thread takes
+    every :data:`INTAKE_PERIOD`."""
 
     def __init__(self, namespaces: list[str]) -> None:
         self.context = Context()

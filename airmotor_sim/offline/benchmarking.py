@@ -100,8 +100,8 @@ def machine_cpu_times() -> tuple[int, int]:
     virtual machine), in clock ticks summed over the CPUs, from /proc/stat (Linux).
 
     The stolen share of a window, (stolen change) / (all change), is time the machine's
-    threads were ready to run and the host ran something else: on a virtual machine the
-    one source of lateness a benchmark cannot see in its own processes.
+    threads were ready to run and the host ran something else: on a virtual machine,
+    lateness that no process on it can see in its own figures or avoid.
     """
     fields = [int(v) for v in Path('/proc/stat').read_text().split('\n', 1)[0].split()[1:9]]
     return sum(fields), fields[7]
