@@ -59,7 +59,6 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -85,6 +84,7 @@ from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.ros.motor_node import QOS
+from airmotor_sim.ros.support import take_waiting
 
 FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs
@@ -129,17 +129,6 @@ def percentiles(values: list[float]) -> tuple[float, float]:
     return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
 
 
-def take_waiting(subscription: Subscription) -> list[tuple[bytes, float, float]]:
-    """Take every message waiting on a raw subscription, as rclpy's executors take one:
-    (the message serialized, monotonic time taken, system time DDS received it in s)."""
-    taken = []
-    with subscription.handle:
-        while (message := subscription.handle.take_message(subscription.msg_type,
-                                                           True)) is not None:
-            taken.append((message[0], time.monotonic(), message[1]['received_timestamp'] * 1e-9))
-    return taken
-
-
 @dataclass
 class MotorLink:
     """This process's view of one motor node: command publishers and what it receives.
@@ -171,9 +160,11 @@ class MotorLink:
         self.node.create_timer(0.02, self.send)
 
     def take_joint_states(self) -> None:
-        for message, taken, received in take_waiting(self.joint_states):
+        messages = take_waiting(self.joint_states)
+        taken = time.monotonic()
+        for message, info in messages:
             self.joint_times.append(taken)
-            self.joint_received.append(received)
+            self.joint_received.append(info['received_timestamp'] * 1e-9)
             self.joint_messages.append(message)
 
     def message(self, index: int) -> JointState:
@@ -215,8 +206,11 @@ class Probe:
         while not self.stopping.wait(INTAKE_PERIOD):
             for link in self.links.values():
                 link.take_joint_states()
-            self.relayed.extend((deserialize_message(message, Float64).data, taken, received)
-                                for message, taken, received in take_waiting(self.relay_out))
+            messages = take_waiting(self.relay_out)
+            taken = time.monotonic()
+            self.relayed.extend((deserialize_message(message, Float64).data, taken,
+                                 info['received_timestamp'] * 1e-9)
+                                for message, info in messages)
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec

@@ -115,7 +115,12 @@ from airmotor_sim.interfaces import (
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.serialized import SerializedTemplate
-from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
+from airmotor_sim.ros.support import (
+    accept_exponent_doubles,
+    declare_from_spec,
+    run_node,
+    take_waiting,
+)
 
 NODE_NAME = MOTOR_NODE
 
@@ -467,17 +472,11 @@ class MotorNode(Node):
             if self._config.lockstep and not self._runtime.awaiting_answer:
                 self._answered.notify_all()
 
-    def _take_waiting(self) -> list[tuple[int, Input, float]]:
+    def _take_input_messages(self) -> list[tuple[int, Input, float]]:
         """Take every input message waiting: (time DDS received it in ns, input, value)."""
-        arrivals = []
-        for which, sub in self._taken_inputs().items():
-            with sub.handle:
-                # As rclpy's executors take a message (Executor._take_subscription).
-                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                    message, info = taken
-                    arrivals.append((info['received_timestamp'], which,
-                                     float64_data(message)))
-        return arrivals
+        return [(info['received_timestamp'], which, float64_data(message))
+                for which, sub in self._taken_inputs().items()
+                for message, info in take_waiting(sub)]
 
     def _take_inputs(self, now_ns: int) -> None:
         """Hand the waiting input messages to the runtime, in the order they arrived.
@@ -487,7 +486,7 @@ class MotorNode(Node):
         ``/clock`` the receive time (system clock) is not on the node clock, and every
         input acts from ``now_ns``.
         """
-        arrivals = self._take_waiting()
+        arrivals = self._take_input_messages()
         if not arrivals:
             return
         arrivals.sort(key=lambda arrival: arrival[0])
@@ -498,7 +497,7 @@ class MotorNode(Node):
 
     def _drop_inputs(self) -> None:
         """Drop the input messages waiting (what came while a managed node was inactive)."""
-        self._take_waiting()
+        self._take_input_messages()
 
     def _set_priority(self) -> None:
         """Put the physics thread on SCHED_FIFO at ``physics_priority``; at 0, keep it on

@@ -43,6 +43,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_file
 from airmotor_sim.interfaces import fully_qualified_name
@@ -53,6 +54,30 @@ _ROS_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
 _INT64 = 2 ** 63 - 1
 #: Longest time in s the executor waits before the main thread looks at signals.
 SIGNAL_POLL_PERIOD = 0.1
+
+
+def take_waiting(subscription: Subscription) -> list[tuple[Any, dict[str, int]]]:
+    """Take every message waiting on a subscription that no executor runs.
+
+    As rclpy's executors take a message (``Executor._take_subscription``).
+
+    Parameters
+    ----------
+    subscription : rclpy.subscription.Subscription
+        Its messages come serialized (bytes) if it was created with ``raw=True``.
+
+    Returns
+    -------
+    list of (message, dict)
+        Each message with its message info (``received_timestamp``: system time in ns
+        when DDS in this process received it; ``source_timestamp``), oldest first.
+    """
+    taken = []
+    with subscription.handle:
+        while (message := subscription.handle.take_message(subscription.msg_type,
+                                                           subscription.raw)) is not None:
+            taken.append(message)
+    return taken
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
