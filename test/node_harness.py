@@ -146,12 +146,13 @@ class Probe:
         return float(np.diff(positions)[kept].sum() / np.diff(stamps)[kept].sum())
 
     def latest_diagnostics(self, condition: Callable, timeout: float, what: str):
-        """Spin until a /diagnostics status of the motor satisfies ``condition``; return it."""
+        """Spin until a /diagnostics status of the motor satisfies ``condition``; return
+        the newest that does (of those received so far)."""
         found = []
         name = motor_status_beside(self.node)
 
         def check() -> bool:
-            for array in self.diagnostics:
+            for array in reversed(self.diagnostics):
                 for status in array.status:
                     if status.name == name and condition(status):
                         found.append(status)
