@@ -11,10 +11,19 @@ seconds for all) are recorded in ``test/data/accuracy_reference.npz``; a test ch
 that the record is that of today's seeded draws and recomputes one of them.
 Regenerate it with ``python -P test/test_accuracy.py`` after a change of the model or of
 the draws.
+
+The record is compared within tolerances, never bit for bit: the draws are exact, but
+what is derived from them (the load torque from the stall torque, an inertia through
+``exp``) and every solver result go through numpy and libm functions whose last bits
+differ between CPUs (SIMD paths, libm versions). Strings and integers are compared
+exactly, floats to :data:`CASE_RTOL`, the live reference run to :data:`REFERENCE_RTOL`,
+far inside any effect a change of the model or of the draws has.
 """
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +44,12 @@ COUNT = 30
 DURATION = 0.15
 INTERVAL = 1e-3
 SAMPLES = round(DURATION / INTERVAL)
+#: Relative tolerance of a recorded case's float values (derived ones differ in the last
+#: bits between CPUs).
+CASE_RTOL = 1e-12
+#: Tolerances of a live reference run against its record: a hundred times LSODA's rtol
+#: (a CPU whose libm differs in the last bit steps differently, within the tolerance).
+REFERENCE_RTOL, REFERENCE_ATOL = 1e-8, 1e-6
 
 
 def random_cases() -> list[Case]:
@@ -43,10 +58,33 @@ def random_cases() -> list[Case]:
     return [random_case(rng) for _ in range(COUNT)]
 
 
+def case_values(case: Case) -> dict[str, object]:
+    """A case as plain values: every parameter and the three inputs."""
+    command = case.command
+    return {**case.params.as_dict(), 'valve_a': command.valve_a,
+            'valve_b': command.valve_b, 'load_torque': command.load_torque}
+
+
+def case_differences(recorded: dict[str, object], today: dict[str, object]) -> list[str]:
+    """Return what differs between a recorded and today's case beyond :data:`CASE_RTOL`.
+
+    Strings, integers and booleans must be equal; floats within :data:`CASE_RTOL`.
+    """
+    differences = [f'{name}: recorded {recorded.get(name)!r}, today {value!r}'
+                   for name, value in today.items()
+                   if not (isinstance(value, float) and isinstance(recorded.get(name), float)
+                           and math.isclose(value, recorded[name], rel_tol=CASE_RTOL,
+                                            abs_tol=1e-300))
+                   and recorded.get(name) != value]
+    return differences + [f'{name}: recorded, not drawn today' for name in recorded
+                          if name not in today]
+
+
 def reference_runs(cases: list[Case]) -> dict[str, np.ndarray]:
-    """What the record holds: each case's repr and :func:`reference_rows` (rows, sectors)."""
+    """What the record holds: each case's values (JSON) and :func:`reference_rows`
+    (rows, sectors)."""
     runs = [reference_rows(case, INTERVAL, SAMPLES) for case in cases]
-    return {'cases': np.array([repr(case) for case in cases]),
+    return {'cases': np.array([json.dumps(case_values(case)) for case in cases]),
             'rows': np.stack([rows for rows, _ in runs]),
             'sectors': np.stack([sectors for _, sectors in runs])}
 
@@ -55,8 +93,12 @@ def reference_runs(cases: list[Case]) -> dict[str, np.ndarray]:
 def cases_and_references() -> list:
     cases = random_cases()
     recorded = np.load(REFERENCE)
-    assert list(recorded['cases']) == [repr(case) for case in cases], \
-        'the seeded draws changed: regenerate test/data/accuracy_reference.npz'
+    assert len(recorded['cases']) == len(cases)
+    for index, (text, case) in enumerate(zip(recorded['cases'], cases)):
+        differences = case_differences(json.loads(str(text)), case_values(case))
+        assert not differences, (f'case {index} of the seeded draws changed '
+                                 f'(regenerate test/data/accuracy_reference.npz): '
+                                 + '; '.join(differences))
     return [(case, (rows, sectors)) for case, rows, sectors
             in zip(cases, recorded['rows'], recorded['sectors'])]
 
@@ -64,8 +106,18 @@ def cases_and_references() -> list:
 def test_the_recorded_reference_is_the_reference_solvers(cases_and_references) -> None:
     case, (rows, sectors) = cases_and_references[0]
     live_rows, live_sectors = reference_rows(case, INTERVAL, SAMPLES)
-    np.testing.assert_allclose(live_rows, rows, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(live_rows, rows, rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL)
     assert np.array_equal(live_sectors, sectors)
+
+
+def test_a_recorded_case_differing_beyond_the_last_bits_is_seen() -> None:
+    today = case_values(random_cases()[0])
+    last_bit = {**today, 'load_torque': math.nextafter(today['load_torque'], math.inf)}
+    assert case_differences(last_bit, today) == []
+    changed = {**today, 'inertia': today['inertia'] * (1.0 + 1e-9)}
+    assert [d.split(':')[0] for d in case_differences(changed, today)] == ['inertia']
+    assert case_differences({**today, 'vanes': today['vanes'] + 1}, today)
+    assert case_differences({**today, 'vane_transition': 'other'}, today)
 
 
 def test_the_random_set_covers_what_the_targets_are_stated_for(cases_and_references) -> None:

@@ -3,7 +3,11 @@
 ``test/data/paper_model_reference.npz`` holds full trajectories and right-hand sides
 computed by :func:`reference_runs` with the model as it was before any option beyond
 the paper existed (commit 793051d). Every later option defaults to off; these tests
-compare today's model with that record exactly, not within a tolerance. States and
+compare today's model with that record to :data:`RTOL` of each column's scale. Not bit
+for bit: numpy's and libm's results differ in the last bits between CPUs (SIMD paths,
+libm versions), and the record was made on one of them; a change of the model, even of
+one rounding in a formula, moves the trajectories by far more (the last test shows the
+comparison sees a change of 1e-9). States and
 sample columns added since (the valve spools) are not part of the record: the paper's
 eight states and fourteen columns are.
 
@@ -21,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.integrators import SAMPLE_COLUMNS, FixedStepIntegrator
 from airmotor_sim.physics.model import (
     AirMotorModel,
     ValveCommand,
@@ -31,6 +35,9 @@ from airmotor_sim.physics.model import (
 from airmotor_sim.physics.params import MotorParams
 
 REFERENCE = Path(__file__).resolve().parent / 'data' / 'paper_model_reference.npz'
+#: Tolerance of a value against its record, relative to the largest magnitude of its
+#: column (last-bit differences between CPUs grow over a run, but not to this).
+RTOL = 1e-11
 
 #: (vanes, vane_transition, volume_model) of the recorded runs.
 CASES = [(n, t, 'exact') for n in (4, 5, 8, 16) for t in ('paper', 'conservative')] + [
@@ -73,17 +80,32 @@ def reference_runs() -> dict[str, np.ndarray]:
     return runs
 
 
+def mismatches(rows: np.ndarray, recorded: np.ndarray) -> int:
+    """Return how many values of ``rows`` differ from ``recorded`` by more than
+    :data:`RTOL` of their column's largest magnitude (or differ in shape: all)."""
+    if rows.shape != recorded.shape:
+        return rows.size
+    scale = np.max(np.abs(recorded), axis=0)
+    return int(np.count_nonzero(np.abs(rows - recorded) > RTOL * scale))
+
+
 def test_every_trajectory_and_right_hand_side_is_the_recorded_one() -> None:
     recorded = np.load(REFERENCE)
     today = reference_runs()
     assert sorted(recorded.files) == sorted(today)
     for name, rows in today.items():
-        assert np.array_equal(rows, recorded[name]), name
+        assert mismatches(rows, recorded[name]) == 0, name
 
 
-def test_the_comparison_would_see_a_change_in_the_last_bit() -> None:
+def test_the_comparison_ignores_the_last_bits_and_sees_a_change_of_a_billionth() -> None:
     recorded = np.load(REFERENCE)
     name = f'{CASES[0][0]}-{CASES[0][1]}-{CASES[0][2]}-forward'
+    column = SAMPLE_COLUMNS.index('omega')
+    row = int(np.argmax(np.abs(recorded[name][:, column])))        # the fastest sample
+    last_bits = recorded[name].copy()
+    last_bits[row, column] = np.nextafter(np.nextafter(last_bits[row, column], np.inf),
+                                          np.inf)
+    assert mismatches(last_bits, recorded[name]) == 0
     changed = recorded[name].copy()
-    changed[-1, 2] = np.nextafter(changed[-1, 2], np.inf)
-    assert not np.array_equal(changed, recorded[name])
+    changed[row, column] *= 1.0 + 1e-9
+    assert mismatches(changed, recorded[name]) == 1
