@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
+from airmotor_sim import shipped_config
 from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.simulate import (
@@ -266,13 +267,13 @@ class _ProgressLine:
 def _run_characteristics(args: argparse.Namespace) -> int:
     import time
 
-    from airmotor_sim.offline.characteristics import (
-        characteristics,
+    from airmotor_sim.characteristics.measure import characteristics
+    from airmotor_sim.characteristics.report import (
         format_summary_table,
-        normal_density,
+        plot_characteristics,
         write_tables,
     )
-    from airmotor_sim.offline.plotting import plot_characteristics
+    from airmotor_sim.characteristics.units import normal_density
     params = load_params(args.params, args.overrides)
     start = time.perf_counter()
     curves = characteristics(params, args.supply_pressure, args.opening, args.points,
@@ -294,33 +295,30 @@ def _run_characteristics(args: argparse.Namespace) -> int:
     return 0
 
 
-def _shipped_config(name: str, option: str) -> str:
-    """Return the installed config/``name`` (where ``ros2 pkg prefix`` finds it), the
-    default of the command-line ``option``."""
-    from ament_index_python.packages import get_package_share_directory
+def _default_file(name: str, option: str) -> str:
+    """Return the shipped config/``name``, the default of the command-line ``option``, or
+    raise the ParameterError that asks for the option when the package is not installed."""
     try:
-        share = get_package_share_directory('airmotor_sim')
+        return str(shipped_config(name))
     except (LookupError, OSError):
         raise ParameterError(option, None, f'not given, and the shipped config/{name} was '
                              'not found (is the package installed and sourced?): give '
                              f'{option} FILE') from None
-    return str(Path(share) / 'config' / name)
 
 
 def _run_benchmark_controller(args: argparse.Namespace) -> int:
     from airmotor_sim.control.speed_loop import ControllerConfig
     from airmotor_sim.driver.node_config import NodeConfig, node_parameters
-    from airmotor_sim.offline.benchmarking import print_table
-    from airmotor_sim.offline.closed_loop import run_driver_loop
-    from airmotor_sim.offline.controller_benchmark import (
+    from airmotor_sim.evaluation.controller_benchmark import (
         BENCHMARK_SCENARIO,
         COLUMNS,
         benchmark_figures,
         figure_rows,
     )
-    from airmotor_sim.offline.tables import write_table_csv
-    params_file = args.params or _shipped_config('motor_realistic.yaml', '--params')
-    sensors_file = args.sensors or _shipped_config('sensors_realistic.yaml', '--sensors')
+    from airmotor_sim.evaluation.runners import run_driver_loop
+    from airmotor_sim.offline.tables import print_table, write_table_csv
+    params_file = args.params or _default_file('motor_realistic.yaml', '--params')
+    sensors_file = args.sensors or _default_file('sensors_realistic.yaml', '--sensors')
     params = load_params(params_file, args.set)
     sensors = NodeConfig.from_mapping(node_parameters(params_file, sensors_file))
     controller = (ControllerConfig.from_mapping(
@@ -344,15 +342,15 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
 def _run_calibrate(args: argparse.Namespace) -> int:
     import time
 
-    from airmotor_sim.driver.node_config import node_parameters
-    from airmotor_sim.offline.calibration import (
-        calibrate,
+    from airmotor_sim.characteristics.calibrate import calibrate
+    from airmotor_sim.characteristics.datasheet import read_datasheet
+    from airmotor_sim.characteristics.report import (
         format_changes,
         format_residuals,
-        read_datasheet,
         write_params_file,
     )
-    base_file = args.base or _shipped_config('motor_realistic.yaml', '--base')
+    from airmotor_sim.driver.node_config import node_parameters
+    base_file = args.base or _default_file('motor_realistic.yaml', '--base')
     base = load_params(base_file, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()

@@ -23,16 +23,16 @@ import time
 import numpy as np
 
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.offline.accuracy import compare, random_case, reference_rows
-from airmotor_sim.offline.benchmarking import (
+from airmotor_sim.harness.host import load_average, machine
+from airmotor_sim.offline.accuracy import (
     BASELINE_RTOL,
     REFERENCE_RTOL,
-    load_average,
-    machine,
-    print_table,
-    write_csv,
+    compare,
+    random_case,
+    reference_rows,
 )
 from airmotor_sim.offline.simulate import SolverConfig
+from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.model import AirMotorModel
 
 INTERVAL = 1e-3
@@ -87,7 +87,7 @@ def main() -> None:
         rows.append((label, *worst, missing, left_out, per_second * 1e3, baseline / per_second))
     print_table(header, [(r[0], f'{r[1]:.1e}', f'{r[2]:.0f}', f'{r[3]:.1e}', str(r[4]),
                           str(r[5]), f'{r[6]:.2f}', f'{r[7]:.1f}x') for r in rows])
-    write_csv(args.output, header, rows)
+    print(f'wrote {write_table_csv(args.output, header, rows)}')
 
 
 if __name__ == '__main__':

@@ -21,18 +21,11 @@ import time
 
 import numpy as np
 
+from airmotor_sim.harness.host import load_average, machine, peak_rss_mib
+from airmotor_sim.offline.accuracy import BASELINE_RTOL, REFERENCE_RTOL, adaptive_run
 from airmotor_sim.offline.batch import grid, run_batch
-from airmotor_sim.offline.benchmarking import (
-    BASELINE_RTOL,
-    REFERENCE_RTOL,
-    adaptive_run,
-    load_average,
-    machine,
-    peak_rss_mib,
-    print_table,
-    write_csv,
-)
 from airmotor_sim.offline.simulate import SolverConfig
+from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
@@ -77,7 +70,7 @@ def main() -> None:
              worst, peak_rss_mib())]
     print_table(header, [(r[0], str(r[1]), f'{r[2]:.2f}', f'{r[3]:.1f}', f'{r[4]:.1f}x',
                           f'{r[5]:.1e}', f'{r[6]:.0f}') for r in rows])
-    write_csv(args.output, header, rows)
+    print(f'wrote {write_table_csv(args.output, header, rows)}')
 
 
 if __name__ == '__main__':

@@ -17,11 +17,13 @@ import argparse
 import os
 import time
 
+from airmotor_sim.characteristics.calibrate import calibrate
+from airmotor_sim.characteristics.datasheet import read_datasheet
+from airmotor_sim.characteristics.measure import characteristics
 from airmotor_sim.cli import load_params
+from airmotor_sim.harness.host import machine
 from airmotor_sim.harness.processes import shipped_config
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
-from airmotor_sim.offline.calibration import calibrate, read_datasheet
-from airmotor_sim.offline.characteristics import characteristics
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 PRESSURES = [g * 1e5 + 101325.0 for g in (3.0, 4.0, 5.0, 6.3, 7.0)]
 
@@ -61,7 +63,7 @@ def main() -> None:
                      f'{result.evaluations} sets, worst residual {worst:.2%}'))
     header = ('task', 'input', 'workers', 'wall s', 'x 1 worker', 'note')
     print_table(header, rows)
-    write_csv(args.output, header, rows)
+    print(f'wrote {write_table_csv(args.output, header, rows)}')
 
 
 if __name__ == '__main__':

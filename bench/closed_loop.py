@@ -1,7 +1,7 @@
 """Closed-loop figures of the tuned speed controller for N = 4, 8 and 16, with targets.
 
-Runs the scenario of :data:`airmotor_sim.offline.closed_loop.STANDARD_SCENARIO` (0 -> 40 rad/s,
--1 N m load, stop and rest, 0 -> -30 rad/s, +1 N m load) offline and deterministic, model
+Runs the scenario of :data:`airmotor_sim.evaluation.scenario.STANDARD_SCENARIO` (0 -> 40
+rad/s, -1 N m load, stop and rest, 0 -> -30 rad/s, +1 N m load) offline and deterministic, model
 and PID in one process:
 
 - ``PID``: the defaults of config/speed_controller.yaml, feedback every sample;
@@ -29,16 +29,10 @@ import time
 import numpy as np
 
 from airmotor_sim.control.speed_loop import ControllerConfig, LoopOutput, valve_commands
-from airmotor_sim.offline.benchmarking import write_csv
-from airmotor_sim.offline.closed_loop import (
-    STANDARD_SCENARIO,
-    TARGETS,
-    ClosedLoopResult,
-    StandardFigures,
-    measure_standard,
-    run_closed_loop,
-    run_loop,
-)
+from airmotor_sim.evaluation.metrics import StandardFigures, measure_standard
+from airmotor_sim.evaluation.runners import ClosedLoopResult, run_closed_loop, run_loop
+from airmotor_sim.evaluation.scenario import STANDARD_SCENARIO, TARGETS
+from airmotor_sim.offline.tables import write_table_csv
 from airmotor_sim.physics.params import MotorParams
 
 VANES = (4, 8, 16)
@@ -167,7 +161,7 @@ def main() -> int:
             rows.append(row(vanes, 'DDS: two nodes', measure_standard(run_over_dds(vanes)),
                             math.nan))
     print_table(rows)
-    write_csv(args.output, COLUMNS, rows)
+    print(f'wrote {write_table_csv(args.output, COLUMNS, rows)}')
     return 0
 
 

@@ -4,7 +4,7 @@ The installed motor_node with config/motor_realistic.yaml and the sensor models 
 config/sensors_realistic.yaml (two params files, as a user would give them) and the
 installed speed_controller with config/speed_controller.yaml (or ``--controller FILE``),
 in real time; this
-process plays :data:`airmotor_sim.offline.controller_benchmark.BENCHMARK_SCENARIO`:
+process plays :data:`airmotor_sim.evaluation.controller_benchmark.BENCHMARK_SCENARIO`:
 setpoints on speed_setpoint, the load on load_torque, the supply drop as a parameter
 change of motor_node (``supply_pressure``, as ``ros2 param set`` does). The figures are
 taken on ``ground_truth/joint_states`` (the true state the sensor models measure), so
@@ -33,17 +33,17 @@ from airmotor_sim.cli import load_params
 from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.driver.node_config import NodeConfig, node_parameters
-from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
-from airmotor_sim.harness.scenario import DRIVER_QOS, ScenarioDriver
-from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, MOTOR_NODE
-from airmotor_sim.offline.benchmarking import print_table, write_csv
-from airmotor_sim.offline.closed_loop import ClosedLoopResult, run_driver_loop
-from airmotor_sim.offline.controller_benchmark import (
+from airmotor_sim.evaluation.controller_benchmark import (
     BENCHMARK_SCENARIO,
     COLUMNS,
     benchmark_figures,
     figure_rows,
 )
+from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
+from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
+from airmotor_sim.harness.scenario import DRIVER_QOS, ScenarioDriver
+from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, MOTOR_NODE
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 MOTOR = shipped_config('motor_realistic.yaml')
 SENSORS = shipped_config('sensors_realistic.yaml')
@@ -116,8 +116,10 @@ def main() -> None:
         rclpy.shutdown(context=context)
     print('over DDS, the installed motor_node and speed_controller in real time:')
     print_table(COLUMNS, over_dds)
-    write_csv(args.output, ('case', *COLUMNS),
-              [('offline', *row) for row in offline] + [('dds', *row) for row in over_dds])
+    written = write_table_csv(args.output, ('case', *COLUMNS),
+                              [('offline', *row) for row in offline]
+                              + [('dds', *row) for row in over_dds])
+    print(f'wrote {written}')
 
 
 if __name__ == '__main__':

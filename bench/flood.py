@@ -30,15 +30,9 @@ from rclpy.context import Context
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.bare_loop import BareLoopProcess
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
+from airmotor_sim.harness.host import load_average, machine, machine_cpu_times, stolen_share
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.offline.benchmarking import (
-    load_average,
-    machine,
-    machine_cpu_times,
-    print_table,
-    stolen_share,
-    write_csv,
-)
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 #: Rate of the controller-like flood, commands per second per topic.
 CONTROLLER_RATE = 1000.0
@@ -91,12 +85,12 @@ def main() -> None:
                  'dropped s', 'stolen %'], table)
     print(f'{load_average()} at the end; motor_node exit code {code}')
     rclpy.shutdown(context=context)
-    write_csv(options.output, ['window', 'commands per s per topic', 'ticks', 'ticks due',
-                               'behind fraction', 'late ticks', 'late fraction',
-                               'bare loop late fraction', 'late ratio to bare loop',
-                               'bare loop at the loop rate late fraction',
-                               'late ratio to bare loop at the loop rate',
-                               'dropped time s', 'stolen share'], rows)
+    written = write_table_csv(options.output, [
+        'window', 'commands per s per topic', 'ticks', 'ticks due', 'behind fraction',
+        'late ticks', 'late fraction', 'bare loop late fraction', 'late ratio to bare loop',
+        'bare loop at the loop rate late fraction', 'late ratio to bare loop at the loop rate',
+        'dropped time s', 'stolen share'], rows)
+    print(f'wrote {written}')
 
 
 if __name__ == '__main__':

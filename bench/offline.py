@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import argparse
 
-from airmotor_sim.offline.benchmarking import (
+from airmotor_sim.harness.host import best_time, load_average, machine
+from airmotor_sim.offline.accuracy import (
     BASELINE_RTOL,
     BENCH_COMMAND,
     BENCH_DURATION,
@@ -30,15 +31,11 @@ from airmotor_sim.offline.benchmarking import (
     PACKAGE_SOLVERS,
     REFERENCE_RTOL,
     adaptive_run,
-    best_time,
-    load_average,
-    machine,
     package_run,
-    print_table,
     run_errors,
-    write_csv,
 )
 from airmotor_sim.offline.simulate import SolverConfig
+from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.params import MotorParams
 
 #: The package's solvers of the table, by label: the offline default, a tight tolerance
@@ -72,7 +69,7 @@ def main() -> None:
                              t_base / wall, *run_errors(run, reference)))
     print_table(header, [(str(r[0]), r[1], r[2], f'{r[3]:.2f}', f'{r[4]:.1f}x', f'{r[5]:.1e}',
                           f'{r[6]:.1f}') for r in rows])
-    write_csv(args.output, header, rows)
+    print(f'wrote {write_table_csv(args.output, header, rows)}')
 
 
 if __name__ == '__main__':

@@ -30,9 +30,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from airmotor_sim.cli import load_params
+from airmotor_sim.harness.host import best_time, machine, process_cpu_seconds
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.interfaces import VALVE_A_COMMAND, VALVE_B_COMMAND
-from airmotor_sim.offline.benchmarking import (
+from airmotor_sim.offline.accuracy import (
     BASELINE_RTOL,
     BENCH_COMMAND,
     BENCH_DURATION,
@@ -40,15 +41,11 @@ from airmotor_sim.offline.benchmarking import (
     PACKAGE_SOLVERS,
     REFERENCE_RTOL,
     adaptive_run,
-    best_time,
-    machine,
     package_run,
-    print_table,
-    process_cpu_seconds,
     run_errors,
-    write_csv,
 )
 from airmotor_sim.offline.simulate import SolverConfig
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 PROFILES = ('motor.yaml', 'motor_realistic.yaml')
 
@@ -122,8 +119,9 @@ def main() -> None:
     print_table(('profile', 'motor_node CPU [% of a core]'),
                 [(name, f'{100 * share:.1f}') for name, share in cpu.items()])
     print(f'realistic / paper CPU: {ratio:.2f} (target <= 1.5)')
-    write_csv(args.output, header + ('node_cpu_share',),
-              [row + (cpu[row[0]],) for row in rows])
+    written = write_table_csv(args.output, header + ('node_cpu_share',),
+                              [row + (cpu[row[0]],) for row in rows])
+    print(f'wrote {written}')
 
 
 if __name__ == '__main__':

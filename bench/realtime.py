@@ -65,21 +65,20 @@ from std_srvs.srv import Trigger
 
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.bare_loop import BareLoopProcess, LoopFigures
+from airmotor_sim.harness.host import (
+    load_average,
+    machine,
+    machine_cpu_times,
+    process_cpu_seconds,
+    stolen_share,
+)
 from airmotor_sim.harness.processes import (
     installed_executable,
     shipped_config,
     stop_process_group,
 )
 from airmotor_sim.harness.relay import RELAY_IN, RELAY_OUT
-from airmotor_sim.offline.benchmarking import (
-    load_average,
-    machine,
-    machine_cpu_times,
-    print_table,
-    process_cpu_seconds,
-    stolen_share,
-    write_csv,
-)
+from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -479,7 +478,7 @@ def main() -> None:
                   f'{t[20]:.2f} / {t[21]:.2f}', f'{t[23]:.2f} / {t[24]:.2f}',
                   f'{t[25]:.2f} / {t[26]:.2f}', f'{t[27]:.2%}')
                  for t in table if t[1] == 1])
-    write_csv(args.output, header, table)
+    print(f'wrote {write_table_csv(args.output, header, table)}')
 
 
 if __name__ == '__main__':

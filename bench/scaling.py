@@ -19,14 +19,9 @@ from __future__ import annotations
 import argparse
 
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.offline.benchmarking import (
-    best_time,
-    load_average,
-    machine,
-    print_table,
-    write_csv,
-)
+from airmotor_sim.harness.host import best_time, load_average, machine
 from airmotor_sim.offline.simulate import SolverConfig, simulate
+from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
@@ -65,7 +60,7 @@ def main() -> None:
               'relative_to_N8_exact', 'mean_speed_rad_s')
     print_table(header, [(r[0], r[1], str(r[2]), str(r[3]), f'{r[4]:.2f}', f'{r[5]:.2f}',
                           f'{r[6]:.2f}') for r in rows])
-    write_csv(args.output, header, rows)
+    print(f'wrote {write_table_csv(args.output, header, rows)}')
 
 
 if __name__ == '__main__':

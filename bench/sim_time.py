@@ -30,11 +30,13 @@ import rclpy
 from rclpy.context import Context
 from realtime import cpu_seconds
 
+from airmotor_sim.evaluation.metrics import step_figures
+from airmotor_sim.evaluation.scenario import TARGETS, Event, Scenario
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
+from airmotor_sim.harness.host import machine
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import run_lockstep, run_scenario
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
-from airmotor_sim.offline.closed_loop import TARGETS, Event, Scenario, step_figures
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 SETPOINT = 40.0
 
@@ -126,8 +128,10 @@ def main() -> None:
     print_table(['factor', 'achieved', 'settling s', 'overshoot %', 'ss error %',
                  'targets met', 'same as factor 0'], table)
     rclpy.shutdown(context=context)
-    write_csv(options.output, ['table', 'case', 'achieved factor', 'cpu share', 'settling s',
-                               'overshoot %', 'steady-state error %', 'targets met'], rows)
+    written = write_table_csv(options.output, [
+        'table', 'case', 'achieved factor', 'cpu share', 'settling s', 'overshoot %',
+        'steady-state error %', 'targets met'], rows)
+    print(f'wrote {written}')
 
 
 if __name__ == '__main__':

@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from airmotor_sim.offline.benchmarking import machine, print_table
+from airmotor_sim.harness.host import machine
 from airmotor_sim.offline.soak import soak
+from airmotor_sim.offline.tables import print_table
 from airmotor_sim.physics.params import MotorParams
 
 

@@ -25,8 +25,9 @@ import tempfile
 import rclpy
 from rclpy.context import Context
 
+from airmotor_sim.harness.host import machine
 from airmotor_sim.harness.startup import measure_start
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 COLD = 'cold (empty kernel cache)'
 WARM = 'warm (cached kernels)'
@@ -59,7 +60,7 @@ def main() -> None:
              f'{1e3 * max(t.largest_gap for t in times):.1f}']
             for label, times in runs.items()]
     print_table(header, rows)
-    write_csv(options.output, header, rows)
+    print(f'wrote {write_table_csv(options.output, header, rows)}')
 
 
 if __name__ == '__main__':

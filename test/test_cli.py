@@ -79,3 +79,10 @@ def test_bad_input_gives_one_error_line(tmp_path: Path, args: list, message: str
 def test_non_finite_valve_command_is_refused(tmp_path: Path) -> None:
     proc = run_cli('simulate', '--duration', '0.01', '--valve-a', 'nan', cwd=tmp_path)
     assert proc.returncode == 2 and 'not a finite number' in proc.stderr
+
+
+def test_characteristics_malformed_pressure_list_is_refused(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(['characteristics', '--output', 'x', '--supply-pressure', '4e5,abc'])
+    assert exit_info.value.code == 2
+    assert "must be a comma-separated list of absolute pressures" in capsys.readouterr().err

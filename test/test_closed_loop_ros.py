@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.evaluation.runners import run_closed_loop
 from airmotor_sim.harness.demo import DURATION, PHASES, demo_scenario, phase_table
 from airmotor_sim.harness.processes import start_loop
 from airmotor_sim.harness.scenario import ScenarioDriver
-from airmotor_sim.offline.closed_loop import run_closed_loop
 from airmotor_sim.physics.params import MotorParams
 
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s

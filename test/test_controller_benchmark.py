@@ -15,9 +15,7 @@ from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.pid import PID
 from airmotor_sim.control.speed_loop import ControllerConfig, SpeedLoop
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.harness.processes import shipped_config
-from airmotor_sim.offline.closed_loop import ClosedLoopResult, run_driver_loop
-from airmotor_sim.offline.controller_benchmark import (
+from airmotor_sim.evaluation.controller_benchmark import (
     BENCHMARK_SCENARIO,
     COLUMNS,
     PHASES,
@@ -25,6 +23,8 @@ from airmotor_sim.offline.controller_benchmark import (
     benchmark_figures,
     phase_figures,
 )
+from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
+from airmotor_sim.harness.processes import shipped_config
 
 
 def _first_order(tau: float, step: float, vanes: int = 1000) -> ClosedLoopResult:

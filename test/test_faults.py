@@ -18,7 +18,9 @@ from airmotor_sim.driver.diagnostics import Level
 from airmotor_sim.driver.faults import FAULTS, UnknownFaultError
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.runtime import Input, MotorRuntime
-from airmotor_sim.offline.closed_loop import Event, Scenario, mean_speed, run_driver_loop
+from airmotor_sim.evaluation.metrics import mean_speed
+from airmotor_sim.evaluation.runners import run_driver_loop
+from airmotor_sim.evaluation.scenario import Event, Scenario
 from airmotor_sim.physics.model import SPOOL_A, SPOOL_B
 from airmotor_sim.physics.params import MotorParams
 

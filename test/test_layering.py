@@ -5,7 +5,9 @@ The layers, lowest first (a module imports only from its own layer or below):
     config_schema, interfaces             rules of configuration values, ROS names
     physics                               the model; numpy/scipy/numba only
     control, driver, recording            PID and speed loop; real-time runtime; bags
-    offline                               simulate, batch, compare, closed loop, figures
+    offline                               simulate, batch, compare, soak, accuracy, figures
+    evaluation, characteristics           closed-loop scenarios, runners and figures;
+                                          catalogue characteristics and calibration
     cli, __main__, __init__               the offline command line and the package API
     ros                                   everything that imports rclpy
     harness                               processes, scenario driver, demo
@@ -38,9 +40,10 @@ LAYERS = {
     'physics': 1,
     'control': 2, 'driver': 2, 'recording': 2,
     'offline': 3,
-    'cli': 4, '__main__': 4, '__init__': 4,
-    'ros': 5,
-    'harness': 6,
+    'evaluation': 4, 'characteristics': 4,
+    'cli': 5, '__main__': 5, '__init__': 5,
+    'ros': 6,
+    'harness': 7,
 }
 #: Imports across parts of one layer that are allowed (everything else is not).
 SIDEWAYS = {('__main__', 'cli')}
@@ -58,6 +61,8 @@ FORBIDDEN_THIRD_PARTY = {
     'driver': {'rclpy', 'rosbags', 'matplotlib'},
     'recording': {'rclpy'},
     'offline': {'rclpy', 'rosbags'},
+    'evaluation': {'rclpy', 'rosbags', 'matplotlib'},
+    'characteristics': {'rclpy', 'rosbags'},
     'cli': {'rclpy'},
 }
 

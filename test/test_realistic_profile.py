@@ -18,15 +18,11 @@ from sensor_msgs.msg import Temperature
 
 from airmotor_sim.cli import load_params
 from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.evaluation.metrics import mean_speed
+from airmotor_sim.evaluation.runners import run_closed_loop
+from airmotor_sim.evaluation.scenario import BACKWARD_SPEED, FORWARD_SPEED, STANDARD_SCENARIO
 from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.interfaces import CHAMBER_A_TEMPERATURE, CHAMBER_B_TEMPERATURE
-from airmotor_sim.offline.closed_loop import (
-    BACKWARD_SPEED,
-    FORWARD_SPEED,
-    STANDARD_SCENARIO,
-    mean_speed,
-    run_closed_loop,
-)
 from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams

@@ -24,9 +24,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from airmotor_sim.control.speed_loop import ControllerConfig
+from airmotor_sim.evaluation.metrics import step_figures
+from airmotor_sim.evaluation.runners import ClosedLoopResult
+from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import shipped_config, start_loop, stop_process_group
 from airmotor_sim.harness.scenario import spin_until
-from airmotor_sim.offline.closed_loop import TARGETS, ClosedLoopResult, step_figures
 from airmotor_sim.ros.launch_config import robot_description
 
 STANDIN = Path(__file__).resolve().parent / 'ros2_control_standin.py'
@@ -171,7 +173,7 @@ def test_velocity_commands_reach_and_hold_within_the_speed_controllers_targets(
     for value in (30.0, -20.0):
         t0 = rig.command('velocity', value)
         # Reached and held: within +-2 % and the speed loop's steady-state error for its
-        # hold time. How fast is the offline tests' (test_closed_loop.py) and the bench's:
+        # hold time. How fast is the offline tests' (test_evaluation_runners.py) and the bench's:
         # over DDS on a shared machine it follows the machine's load (README, "Tuning and
         # figures"), so the test waits for the condition.
         rig.settle(t0, previous, value)

@@ -18,9 +18,10 @@ from rclpy.time import Time
 from recording_helpers import read_bag, recorder_running, wait_until
 from rosgraph_msgs.msg import Clock
 
+from airmotor_sim.evaluation.metrics import step_figures
+from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import run_lockstep
-from airmotor_sim.offline.closed_loop import TARGETS, step_figures
 
 NS = 1_000_000_000
 SETPOINT = 40.0

@@ -1,7 +1,7 @@
 """The speed loop of the air motor: PID, valve mapping, feedback watchdog.
 
 This is the core of the ``speed_controller`` node and of the offline closed loop
-(:mod:`airmotor_sim.offline.closed_loop`); it has no ROS dependency. Per control sample:
+(:mod:`airmotor_sim.evaluation.runners`); it has no ROS dependency. Per control sample:
 
 - no measurement for longer than ``feedback_timeout``: both valves closed, the
   integral held (:meth:`PID.hold`), until a measurement arrives;

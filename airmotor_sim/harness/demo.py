@@ -20,16 +20,11 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 
+from airmotor_sim.evaluation.metrics import mean_speed, rest_figures, step_figures
+from airmotor_sim.evaluation.runners import ClosedLoopResult
+from airmotor_sim.evaluation.scenario import Event, Scenario
 from airmotor_sim.harness.processes import NodeProcess
 from airmotor_sim.harness.scenario import run_scenario
-from airmotor_sim.offline.closed_loop import (
-    ClosedLoopResult,
-    Event,
-    Scenario,
-    mean_speed,
-    rest_figures,
-    step_figures,
-)
 from airmotor_sim.recording.bag import BagExistsError, prepare_output
 from airmotor_sim.recording.runs import format_run_summary, load_run, plot_overview
 

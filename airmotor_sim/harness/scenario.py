@@ -4,9 +4,9 @@ The two installed executables run as the user would run them (``ros2 run``), eac
 its own process group; :class:`ScenarioDriver` is a node in the caller's process that
 publishes ``speed_setpoint`` and ``load_torque`` and records ``joint_states`` and
 ``valve_a/command`` (and the motor's latest ``/diagnostics``). :func:`run_scenario` plays a
-:class:`~airmotor_sim.offline.closed_loop.Scenario` in real time and returns the recording as a
-:class:`~airmotor_sim.offline.closed_loop.ClosedLoopResult`, so the offline figures
-(:func:`~airmotor_sim.offline.closed_loop.measure_standard`) apply to it unchanged.
+:class:`~airmotor_sim.evaluation.scenario.Scenario` in real time and returns the recording as
+a :class:`~airmotor_sim.evaluation.runners.ClosedLoopResult`, so the offline figures
+(:func:`~airmotor_sim.evaluation.metrics.measure_standard`) apply to it unchanged.
 :func:`run_lockstep` runs the two nodes in lockstep on the motor's simulated clock.
 """
 
@@ -26,6 +26,8 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from airmotor_sim.evaluation.runners import ClosedLoopResult
+from airmotor_sim.evaluation.scenario import Scenario
 from airmotor_sim.harness.processes import (
     NodeProcess,
     shipped_config,
@@ -43,7 +45,6 @@ from airmotor_sim.interfaces import (
     fully_qualified_name,
     motor_status_name,
 )
-from airmotor_sim.offline.closed_loop import ClosedLoopResult, Scenario
 
 #: Deep, reliable queues on the driver's side so that no sample is dropped.
 DRIVER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -8,6 +8,12 @@ reference (:class:`~airmotor_sim.physics.integrators.AdaptiveIntegrator`, LSODA 
 tight tolerance, the same events) and returns the errors the accuracy targets are
 stated in. Used by ``test/test_accuracy.py`` (some tens of motors, short runs) and
 ``bench/accuracy.py`` (hundreds).
+
+The offline benchmarks (bench/offline.py, batch.py, realistic.py) time one run
+(:data:`BENCH_COMMAND` for :data:`BENCH_DURATION`) with the package's solvers
+(:data:`PACKAGE_SOLVERS`, :func:`package_run`) against the same adaptive solver at the
+baseline's and the reference's tolerance (:func:`adaptive_run`) and state its errors
+(:func:`run_errors`).
 """
 
 from __future__ import annotations
@@ -19,8 +25,10 @@ from typing import Protocol
 import numpy as np
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.offline.batch import Case
-from airmotor_sim.offline.soak import stall_torque
+from airmotor_sim.offline.simulate import SolverConfig, simulate
+from airmotor_sim.offline.soak import held_rotor_torque
 from airmotor_sim.physics.integrators import AdaptiveIntegrator
 from airmotor_sim.physics.model import (
     AirMotorModel,
@@ -105,7 +113,7 @@ def random_case(rng: np.random.Generator) -> Case:
             continue
         spool = params.max_spool_displacement
         valve_a, valve_b = (float(v) for v in rng.uniform(-spool, spool, 2))
-        load = LOAD_SHARE * stall_torque(AirMotorModel(params))
+        load = LOAD_SHARE * held_rotor_torque(AirMotorModel(params))
         return Case(params, ValveCommand(valve_a, valve_b, float(rng.uniform(-load, load))))
 
 
@@ -146,6 +154,27 @@ class Errors:
     samples: int
 
 
+#: Relative tolerances of LSODA as the baseline (what a user would otherwise write) and
+#: as the reference the errors are measured against.
+BASELINE_RTOL = 1e-6
+REFERENCE_RTOL = 1e-10
+
+
+def _adaptive_states(params: MotorParams, command: ValveCommand, times: np.ndarray,
+                     rtol: float) -> list[MotorState]:
+    """Run solve_ivp (LSODA, events at vane passages) from rest; the states at ``times``."""
+    model = AirMotorModel(params)
+    return AdaptiveIntegrator(model, method='LSODA', rtol=rtol).trajectory(
+        model.initial_state(), command, times)
+
+
+def adaptive_run(params: MotorParams, command: ValveCommand, times: np.ndarray,
+                 rtol: float) -> np.ndarray:
+    """Run solve_ivp (LSODA, events at vane passages); rows (t, omega, p_a)."""
+    return np.array([(s.t, s.omega, s.p_a)
+                     for s in _adaptive_states(params, command, times, rtol)])
+
+
 def reference_rows(case: Case, interval: float, count: int,
                    rtol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
     """Return the reference's (t, omega, p_a, p_b) rows at the sample times and sectors.
@@ -168,9 +197,8 @@ def reference_rows(case: Case, interval: float, count: int,
     sectors : numpy.ndarray
         The sector index at each sample.
     """
-    model = AirMotorModel(case.params)
-    states = AdaptiveIntegrator(model, method='LSODA', rtol=rtol).trajectory(
-        model.initial_state(), case.command, interval * np.arange(1, count + 1))
+    states = _adaptive_states(case.params, case.command, interval * np.arange(1, count + 1),
+                              rtol)
     return (np.array([(s.t, s.omega, s.p_a, s.p_b) for s in states]),
             np.array([s.mode.sector for s in states]))
 
@@ -216,3 +244,31 @@ def compare(case: Case, integrator: Sampler, duration: float, interval: float = 
         speed=float(np.max(np.abs(rows[:, 2] - ref[:, 1]))
                     / max(np.max(np.abs(ref[:, 1])), 1.0)),
         mismatched=int(np.count_nonzero(~same)), samples=count)
+
+
+#: The offline benchmarks' run: 1 s from rest, valve A at +2 mm and B at -2 mm, 1 ms samples.
+BENCH_COMMAND = ValveCommand(0.002, -0.002)
+BENCH_DURATION = 1.0
+BENCH_TIMES = np.arange(1, 1001) * 1e-3
+
+
+#: The package's solvers the offline benchmarks time, by label: the offline default and
+#: the node's integrator at its defaults.
+PACKAGE_SOLVERS = {
+    'BS3 1e-6 (offline default)': SolverConfig(),
+    'RK4 node (max_step 1e-3)': SolverConfig(method='rk4', max_step=NodeConfig().max_step),
+}
+
+
+def package_run(params: MotorParams, solver: SolverConfig) -> np.ndarray:
+    """Run the package's simulator over the benchmark run; rows (t, omega, p_a)."""
+    result = simulate(params, BENCH_COMMAND, BENCH_DURATION, solver)
+    return np.column_stack([result['t'], result['omega'], result['p_a']])[1:]
+
+
+def run_errors(run: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """Return the relative mean-speed error over the second half and max |p_a error| (Pa)."""
+    half = run[:, 0] >= BENCH_DURATION / 2
+    mean_ref = reference[half, 1].mean()
+    return (float(abs(run[half, 1].mean() - mean_ref) / abs(mean_ref)),
+            float(np.max(np.abs(run[:, 2] - reference[:, 2]))))

@@ -1,5 +1,6 @@
-"""Figures of a simulated run, in the layout of the paper's Figures 5-8, of a comparison,
-and of a motor's catalogue characteristics.
+"""Figures of a simulated run, in the layout of the paper's Figures 5-8, and of a
+comparison of the volume models (a motor's catalogue figure is
+:func:`airmotor_sim.characteristics.report.plot_characteristics`).
 
 Figures are built with matplotlib's object API (:class:`matplotlib.figure.Figure`), which
 draws to a file without pyplot, so that importing this module leaves the user's
@@ -9,19 +10,11 @@ matplotlib backend as it was.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from airmotor_sim.offline.characteristics import (
-    RPM_PER_RAD_S,
-    RUNNING,
-    Characteristic,
-    gauge_bar,
-    normal_litres_per_minute,
-)
 from airmotor_sim.offline.compare import Comparison
 from airmotor_sim.offline.simulate import SimulationResult
 from airmotor_sim.physics.fourier import chamber_series
@@ -124,65 +117,3 @@ def plot_comparison(comparison: Comparison, path: str | Path) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80, pil_kwargs={'optimize': True})
-
-
-def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
-                         title: str = '') -> None:
-    """Write a catalogue-style PNG: torque, power and air consumption against speed.
-
-    One curve per supply pressure through its operating points by increasing load: dots
-    where the motor runs, crosses where it stalled (at zero speed), and a square at zero
-    speed for the air consumed with the rotor held (leakage). Speed in rpm.
-
-    Parameters
-    ----------
-    curves : sequence of Characteristic
-        The result of :func:`airmotor_sim.offline.characteristics.characteristics`.
-    path : str or Path
-        Output PNG file (90 dpi); its directory is created if needed.
-    title : str
-        Figure title; by default it names N, the opening and the models.
-    """
-    params = curves[0].params
-    if not title:
-        title = (f'N = {params.vanes}, valves at {curves[0].opening * 1e3:g} mm, '
-                 f'{params.flow_model} flow, {params.thermal_model} thermal model, '
-                 f'{params.vane_transition} vane transition')
-    colors = colormaps['viridis'](np.linspace(0.0, 0.85, len(curves)))
-    fig = Figure(figsize=(7, 9))
-    ax_m, ax_p, ax_q = fig.subplots(3, 1, sharex=True)
-    for color, curve in zip(colors, curves):
-        r = curve.params.gas_constant
-        rpm = np.array([p.speed for p in curve.points]) * RPM_PER_RAD_S
-        panels = ((ax_m, [p.torque for p in curve.points]),
-                  (ax_p, [p.power for p in curve.points]),
-                  (ax_q, [normal_litres_per_minute(p.air_consumption, r)
-                          for p in curve.points]))
-        runs = np.array([p.status == RUNNING for p in curve.points])
-        label = (f'{curve.params.supply_pressure / 1e5:.3g} bar abs '
-                 f'({gauge_bar(curve.params):.2f} bar g)')
-        for ax, values in panels:
-            values = np.array(values)
-            ax.plot(rpm, values, '-', color=color, lw=1.2,
-                    label=label if ax is ax_m else None)
-            ax.plot(rpm[runs], values[runs], 'o', color=color, ms=3)
-            ax.plot(rpm[~runs], values[~runs], 'x', color=color, ms=6)
-        ax_q.plot([0.0], [normal_litres_per_minute(curve.summary.air_at_standstill, r)], 's',
-                  color=color, ms=5, mfc='none')
-    top_speed = max(p.speed for c in curves for p in c.points) * RPM_PER_RAD_S
-    ax_m.set_ylabel('torque [N m]')
-    ax_p.set_ylabel('power [W]')
-    ax_q.set_ylabel('air consumption [Nl/min, ANR]')
-    ax_q.set_xlabel('speed [rpm]')
-    for ax in (ax_m, ax_p, ax_q):
-        ax.grid(True, alpha=0.3)
-        ax.set_xlim(-0.02 * top_speed, 1.03 * top_speed)
-        ax.set_ylim(bottom=0.0)
-    ax_m.legend(loc='upper right', fontsize=8)
-    ax_q.text(0.02, 0.95, 'dots: running, crosses: stalled, squares: rotor held (leakage)',
-              transform=ax_q.transAxes, fontsize=7, va='top')
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90, pil_kwargs={'optimize': True})

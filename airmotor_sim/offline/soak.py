@@ -63,7 +63,7 @@ class SoakReport:
     all_finite: bool
 
 
-def stall_torque(model: AirMotorModel) -> float:
+def held_rotor_torque(model: AirMotorModel) -> float:
     """Return the torque in N m at rest with chamber A at supply and B at exhaust pressure."""
     params = model.params
     state = model.initial_state()
@@ -77,7 +77,7 @@ def soak(params: MotorParams, duration: float, seed: int = 0,
     """Drive the model with random commands for ``duration`` simulated seconds.
 
     Each command holds both spool displacements uniform in ±``max_spool_displacement``
-    and a load torque uniform in ± the stall torque (:func:`stall_torque`) for a time
+    and a load torque uniform in ± the held rotor's torque (:func:`held_rotor_torque`) for a time
     uniform in :data:`HOLD_RANGE`.
 
     Parameters
@@ -104,7 +104,7 @@ def soak(params: MotorParams, duration: float, seed: int = 0,
     model = AirMotorModel(params)
     integrator = FixedStepIntegrator(model, max_step=max_step)
     rng = np.random.default_rng(seed)
-    spool, load = params.max_spool_displacement, stall_torque(model)
+    spool, load = params.max_spool_displacement, held_rotor_torque(model)
     state = model.initial_state()
     initial_mass = state.x[M_A] + state.x[M_B]
     commands, worst = 0, 0.0

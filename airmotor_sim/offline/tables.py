@@ -1,4 +1,5 @@
-"""CSV tables: the one writer of every table the package and its benchmarks write."""
+"""Tables: the one CSV writer of every table the package and its benchmarks write, and
+the one printer of a table as aligned text."""
 
 from __future__ import annotations
 
@@ -32,3 +33,11 @@ def write_table_csv(path: str | Path, header: Sequence[str],
         writer.writerow(header)
         writer.writerows(rows)
     return path
+
+
+def print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """Print rows of strings as an aligned table."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    print('  '.join(h.rjust(w) for h, w in zip(header, widths)))
+    for row in rows:
+        print('  '.join(c.rjust(w) for c, w in zip(row, widths)))

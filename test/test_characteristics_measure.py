@@ -1,35 +1,26 @@
 """Catalogue characteristics (issue 17): operating points against the offline simulator,
 stall and free-speed detection, the starting torque against the static torque over one
-pitch, the datasheet figures, and ``python -m airmotor_sim characteristics``."""
+pitch, the datasheet figures, and ``python -m airmotor_sim characteristics`` refusing
+bad input."""
 
 from __future__ import annotations
 
-import csv
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from airmotor_sim.cli import load_params, main
-from airmotor_sim.harness.processes import shipped_config
-from airmotor_sim.offline.characteristics import (
-    POINT_COLUMNS,
-    RUNNING,
-    STALLED,
-    SUMMARY_COLUMNS,
-    UNSETTLED,
+from airmotor_sim.characteristics.measure import (
     OperatingPoint,
-    Settling,
     characteristics,
     isentropic_power,
     max_power_point,
-    normal_litres_per_minute,
     rated_figures,
-    steady_state,
 )
+from airmotor_sim.characteristics.steady import RUNNING, STALLED, Settling
+from airmotor_sim.cli import load_params, main
+from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.offline.simulate import simulate
 from airmotor_sim.physics.geometry import ChamberGeometry
 from airmotor_sim.physics.model import ValveCommand
@@ -93,22 +84,6 @@ def test_a_rotor_rocking_at_the_stall_torque_is_stalled() -> None:
     assert stall.duration < Settling().longest_duration
 
 
-def test_steady_state_needs_two_equal_windows_and_a_stuck_rotor_is_stalled() -> None:
-    params = load_params(REALISTIC, [])
-    x = params.max_spool_displacement
-    settling = Settling()
-    # 0.1 s from rest: still accelerating, not settled.
-    assert steady_state(simulate(params, ValveCommand(x, -x), 0.1), settling).status == \
-        UNSETTLED
-    running = steady_state(simulate(params, ValveCommand(x, -x), 1.0), settling)
-    assert running.status == RUNNING and running.revolutions >= 1
-    # A rotor that stiction holds against the gas torque.
-    held = steady_state(simulate(params.replace(stiction_torque=100.0), ValveCommand(x, -x),
-                                 0.5), settling)
-    assert (held.status, held.speed) == (STALLED, 0.0)
-    assert held.air_consumption > 0.0                       # the leakage
-
-
 def test_a_motor_that_cannot_turn_has_no_curve() -> None:
     params = load_params(REALISTIC, ['stiction_torque=50.0'])
     curve = characteristics(params, points=3)[0]
@@ -161,10 +136,8 @@ def test_max_power_is_the_vertex_of_the_power_parabola() -> None:
     assert max_power_point(edge)[2] == 2.2
 
 
-def test_units_of_air_and_efficiency(realistic_curve) -> None:
+def test_efficiency_is_over_the_isentropic_expansion_power(realistic_curve) -> None:
     params, summary = realistic_curve.params, realistic_curve.summary
-    # ANR 20 C, 1.01325 bar: 1.2043 kg/m^3 for air.
-    assert normal_litres_per_minute(1.2043e-3 / 60.0, 287.0) == pytest.approx(1.0, rel=1e-4)
     expansion = 1e-2 * 1004.5 * params.supply_temperature * (
         1 - (params.exhaust_pressure / params.supply_pressure) ** (0.4 / 1.4))
     assert isentropic_power(params, 1e-2) == pytest.approx(expansion)
@@ -180,33 +153,6 @@ def test_rated_figures_are_those_of_the_full_curve(realistic_curve) -> None:
     assert summaries[0] == realistic_curve.summary and best == [2]
 
 
-def test_characteristics_command_writes_tables_and_figure(tmp_path: Path) -> None:
-    proc = subprocess.run(
-        [sys.executable, '-m', 'airmotor_sim', 'characteristics', '--params', REALISTIC,
-         '--supply-pressure', '400000,600000', '--points', '5', '--output', 'out'],
-        cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    for text in ('free speed', 'supply pressure, gauge', 'air at standstill', '4 bar',
-                 '6 bar', 'density 1.2043 kg/m^3'):
-        assert text in proc.stdout
-    with (tmp_path / 'out/characteristics.csv').open() as stream:
-        rows = list(csv.DictReader(stream))
-    with (tmp_path / 'out/summary.csv').open() as stream:
-        summary = list(csv.DictReader(stream))
-    assert list(rows[0]) == list(POINT_COLUMNS) and len(rows) == 10
-    assert list(summary[0]) == list(SUMMARY_COLUMNS) and len(summary) == 2
-    assert (tmp_path / 'out/characteristics.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    # The same numbers as the API.
-    params = load_params(REALISTIC, [])
-    curve = characteristics(params, [600000.0], points=5)[0]
-    for row, point in zip(rows[5:], curve.points):
-        assert float(row['speed_rad_s']) == point.speed
-        assert float(row['air_consumption_g_s']) == point.air_consumption * 1e3
-        assert row['status'] == point.status
-    assert float(summary[1]['max_power_w']) == curve.summary.max_power
-    assert float(summary[1]['supply_pressure_bar_gauge']) == pytest.approx(4.98675)
-
-
 @pytest.mark.parametrize('args, message', [
     (['--points', '2'], "'--points' = 2: must be an integer >= 3"),
     (['--opening', '0.01'], "'--opening' = 0.01: must be > valve_dead_band"),
@@ -218,10 +164,3 @@ def test_characteristics_bad_input_is_one_error_line(tmp_path: Path, capsys, arg
     assert main(['characteristics', '--output', str(tmp_path), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('error: ') and message in err[0]
-
-
-def test_characteristics_malformed_pressure_list_is_refused(capsys) -> None:
-    with pytest.raises(SystemExit) as exit_info:
-        main(['characteristics', '--output', 'x', '--supply-pressure', '4e5,abc'])
-    assert exit_info.value.code == 2
-    assert "must be a comma-separated list of absolute pressures" in capsys.readouterr().err

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import time
 
-from airmotor_sim.offline.benchmarking import machine_cpu_times, stolen_share
+from airmotor_sim.harness.host import machine_cpu_times, stolen_share
 
 
 def test_machine_cpu_times_advance_by_the_wall_time_on_every_cpu() -> None:

@@ -1,7 +1,7 @@
 """The standard controller benchmark: speed steps, a load step and a supply drop.
 
 A speed controller is run on a motor through motor_node's driver core with its sensor
-models (:func:`~airmotor_sim.offline.closed_loop.run_driver_loop`), over
+models (:func:`~airmotor_sim.evaluation.runners.run_driver_loop`), over
 :data:`BENCHMARK_SCENARIO`, and each phase (:data:`PHASES`) is measured
 (:func:`phase_figures`): rise time, settling time, overshoot, steady error, IAE, ITAE
 and the air used. The default motor is the realistic profile
@@ -11,7 +11,7 @@ runs the same scenario over DDS on the installed nodes. docs/sensors.md gives th
 figures, with the ideal plant beside them.
 
 Every figure is taken on the true speed averaged over one vane pitch (as the figures of
-:mod:`airmotor_sim.offline.closed_loop`: the torque ripple of the vanes is not the
+:mod:`airmotor_sim.evaluation.metrics`: the torque ripple of the vanes is not the
 controller's to remove), with the pitch at the phase's setpoint (the previous one for
 setpoint 0).
 """
@@ -24,16 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from airmotor_sim.offline.closed_loop import (
-    ClosedLoopResult,
-    Event,
-    Scenario,
+from airmotor_sim.evaluation.metrics import (
     mean_speed,
     pitch_average,
     pitch_time,
     settling_time,
     time_window,
 )
+from airmotor_sim.evaluation.runners import ClosedLoopResult
+from airmotor_sim.evaluation.scenario import LOAD_STEP, Event, Scenario
 
 #: The steps' targets (issue 5's): within SETTLING_BAND in SETTLING_TIME s, at most
 #: MAX_OVERSHOOT % of the step beyond the setpoint.
@@ -42,8 +41,8 @@ SETTLING_TIME = 0.3
 MAX_OVERSHOOT = 10.0
 #: Length of the steady-state window at the end of each phase, s.
 STEADY_WINDOW = 0.3
-#: The load step (against the motion at -20 rad/s) and the supply drop (absolute Pa).
-LOAD_STEP = 1.0
+#: The supply drop (absolute Pa); the load step is the standard scenario's LOAD_STEP,
+#: against the motion at -20 rad/s.
 SUPPLY_BEFORE = 600_000.0
 SUPPLY_AFTER = 400_000.0
 

@@ -34,62 +34,34 @@ The model is measured the way a motor is on a test stand (docs/characteristics.m
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable, NamedTuple, Sequence
+from typing import Sequence
 
 import numpy as np
 
+from airmotor_sim.characteristics.steady import (
+    RUNNING,
+    STALLED,
+    HeldState,
+    Progress,
+    RunCounter,
+    Settling,
+    SteadyState,
+    held_state,
+    run_until_settled,
+    steady_state,
+)
 from airmotor_sim.config_schema import ParameterError
-from airmotor_sim.offline.batch import Case, run_batch
+from airmotor_sim.offline.batch import Case
 from airmotor_sim.offline.simulate import SimulationResult, SolverConfig
-from airmotor_sim.offline.tables import write_table_csv
-from airmotor_sim.physics.flow import ISO_REFERENCE_TEMPERATURE
 from airmotor_sim.physics.friction import friction_constants, sliding_torque
 from airmotor_sim.physics.geometry import ChamberGeometry
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
-#: Pressure of the ANR reference atmosphere of normal volumes (1.01325 bar); its
-#: temperature is ISO 8778's 20 C (:data:`NORMAL_TEMPERATURE`).
-NORMAL_PRESSURE = 101325.0
-#: Temperature of the ANR reference atmosphere, 293.15 K.
-NORMAL_TEMPERATURE = ISO_REFERENCE_TEMPERATURE
 #: A stiction torque that holds the rotor against any gas torque: the largest the
 #: parameter allows (N m), thousands of times a vane motor's stall torque.
 HOLDING_TORQUE = PARAM_SPECS['stiction_torque'].high
-
-RUNNING, STALLED, UNSETTLED = 'running', 'stalled', 'unsettled'
-
-#: Progress callback: (runs done, runs planned so far).
-Progress = Callable[[int, int], None]
-
-
-@dataclass(frozen=True)
-class Settling:
-    """When a simulated operating point counts as steady.
-
-    Attributes
-    ----------
-    tolerance : float
-        Largest relative difference between the mean speeds of the last two windows.
-    window : float
-        Shortest averaging window in s; a window is a whole number of revolutions.
-    first_duration : float
-        Simulated time of the free-speed run from rest in s (doubled until settled).
-    longest_duration : float
-        Longest simulated time of a run in s; a point not settled by then is reported
-        as unsettled.
-    held_duration : float
-        Simulated time of a held-rotor run in s (doubled until the torque has settled).
-    """
-
-    tolerance: float = 1e-3
-    window: float = 0.1
-    first_duration: float = 1.0
-    longest_duration: float = 64.0
-    held_duration: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -231,27 +203,6 @@ class Characteristic:
     summary: Summary
 
 
-def normal_density(gas_constant: float) -> float:
-    """Return the density of the gas at the ANR reference atmosphere in kg/m^3.
-
-    Parameters
-    ----------
-    gas_constant : float
-        Specific gas constant R in J/(kg K).
-
-    Returns
-    -------
-    float
-        NORMAL_PRESSURE / (R NORMAL_TEMPERATURE): 1.2043 kg/m^3 for air (R = 287).
-    """
-    return NORMAL_PRESSURE / (gas_constant * NORMAL_TEMPERATURE)
-
-
-def normal_litres_per_minute(mass_flow: float, gas_constant: float) -> float:
-    """Return a mass flow in kg/s as normal litres per minute (ANR, 20 C, 1.01325 bar)."""
-    return mass_flow / normal_density(gas_constant) * 60e3
-
-
 def isentropic_power(params: MotorParams, mass_flow: float) -> float:
     """Return the isentropic expansion power of a mass flow in W.
 
@@ -286,149 +237,6 @@ def zero_speed_friction(params: MotorParams) -> float:
     return float(sliding_torque(friction_constants(params), 0.0, 1.0))
 
 
-def _crossing_time(t: np.ndarray, phi: np.ndarray, level: float) -> float:
-    """Return the time of the last upward crossing of phi = level (linear interpolation)."""
-    below = np.flatnonzero(phi < level)
-    i = int(below[-1])
-    return float(t[i] + (level - phi[i]) / (phi[i + 1] - phi[i]) * (t[i + 1] - t[i]))
-
-
-class SteadyState(NamedTuple):
-    """What :func:`steady_state` finds in a run (speed rad/s, flow kg/s, pressures Pa)."""
-
-    status: str
-    speed: float
-    air_consumption: float
-    p_a: float
-    p_b: float
-    revolutions: int
-
-
-class HeldState(NamedTuple):
-    """The end of a held-rotor run: STALLED (settled) or UNSETTLED, the static torque in
-    N m, the supply flow in kg/s, the chamber pressures in Pa."""
-
-    status: str
-    torque: float
-    air_consumption: float
-    p_a: float
-    p_b: float
-
-
-def steady_state(result: SimulationResult, settling: Settling) -> SteadyState:
-    """Detect the steady state of a run and measure it.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        A run with constant inputs.
-    settling : Settling
-        The tolerance and the shortest window.
-
-    Returns
-    -------
-    SteadyState
-        The status, the mean speed, supply flow and chamber pressures, the revolutions
-        in the window. Stalled: over the last half of the run the rotor
-        stays within one vane pitch, at rest or rocking about an angle (the Stribeck
-        friction's fall with speed can keep it rocking against the chambers' gas spring);
-        speed 0, flow and pressures over the last quarter. Running: the mean speed over
-        the last n whole revolutions, n the fewest that span ``settling.window``, differs
-        from the mean over the n revolutions before by at most the tolerance. Otherwise
-        unsettled, with the last window's figures (NaN if not even one revolution).
-    """
-    t, phi = result['t'], result['phi']
-    supplied = result['m_supplied']
-    tail = t >= 0.75 * t[-1]
-    if np.ptp(phi[t >= 0.5 * t[-1]]) < 2.0 * math.pi / result.params.vanes:
-        span = t[-1] - t[tail][0]
-        air = (supplied[-1] - supplied[tail][0]) / span if span > 0.0 else 0.0
-        return SteadyState(STALLED, 0.0, float(air), float(np.mean(result['p_a'][tail])),
-                           float(np.mean(result['p_b'][tail])), 0)
-    revolution = 2.0 * math.pi
-    available = math.floor((phi[-1] - np.min(phi)) / revolution)
-    if available < 1:
-        return SteadyState(UNSETTLED, math.nan, math.nan, math.nan, math.nan, 0)
-    t_end = float(t[-1])
-    last = t_end - _crossing_time(t, phi, phi[-1] - revolution)
-    count = max(1, math.ceil(settling.window / last))
-    status = UNSETTLED
-    if available >= 2 * count:
-        start = _crossing_time(t, phi, phi[-1] - count * revolution)
-        before = _crossing_time(t, phi, phi[-1] - 2 * count * revolution)
-        speed = count * revolution / (t_end - start)
-        speed_before = count * revolution / (start - before)
-        if abs(speed - speed_before) <= settling.tolerance * abs(speed):
-            status = RUNNING
-    else:
-        count = available
-        start = _crossing_time(t, phi, phi[-1] - count * revolution)
-        speed = count * revolution / (t_end - start)
-    air = (supplied[-1] - np.interp(start, t, supplied)) / (t_end - start)
-    window = t >= start
-    return SteadyState(status, float(speed), float(air),
-                       float(np.mean(result['p_a'][window])),
-                       float(np.mean(result['p_b'][window])), count)
-
-
-def _held_torque(result: SimulationResult, settling: Settling) -> HeldState:
-    """Return the end of a held-rotor run: settled if the torque changed by at most the
-    tolerance over the last quarter of the run."""
-    t, torque, supplied = result['t'], result['torque'], result['m_supplied']
-    i = int(np.searchsorted(t, 0.75 * t[-1]))
-    settled = abs(torque[-1] - torque[i]) <= settling.tolerance * abs(torque[-1])
-    air = (supplied[-1] - supplied[i]) / (t[-1] - t[i])
-    return HeldState(STALLED if settled else UNSETTLED, float(torque[-1]), float(air),
-                     float(result['p_a'][-1]), float(result['p_b'][-1]))
-
-
-class _Counter:
-    """Counts finished runs against planned ones and reports both (thread-safe)."""
-
-    def __init__(self, progress: Progress | None) -> None:
-        self.progress = progress
-        self.done = 0
-        self.planned = 0
-        self.lock = threading.Lock()
-
-    def plan(self, count: int) -> None:
-        with self.lock:
-            self.planned += count
-
-    def __call__(self) -> None:
-        with self.lock:
-            self.done += 1
-            done, planned = self.done, self.planned
-        if self.progress is not None:
-            self.progress(done, planned)
-
-
-def _run_until_settled(cases: list[Case], durations: list[float],
-                       measure: Callable[[SimulationResult], SteadyState | HeldState],
-                       settling: Settling, solver: SolverConfig, workers: int | None,
-                       counter: _Counter) -> list[tuple[SteadyState | HeldState, float]]:
-    """Run every case; repeat the unsettled ones with twice the time, up to the longest.
-
-    Returns (measurement, simulated duration) per case.
-    """
-    results: list = [None] * len(cases)
-    durations = list(durations)
-    pending = list(range(len(cases)))
-    while pending:
-        counter.plan(len(pending))
-        measured = run_batch([cases[i] for i in pending], [durations[i] for i in pending],
-                             solver, workers, summary=measure, progress=counter)
-        retry = []
-        for i, measurement in zip(pending, measured):
-            results[i] = (measurement, durations[i])
-            if measurement.status == UNSETTLED and \
-                    2.0 * durations[i] <= settling.longest_duration:
-                durations[i] *= 2.0
-                retry.append(i)
-        pending = retry
-    return results
-
-
 def _operating_point(fraction: float, torque: float,
                      measured: tuple[SteadyState, float]) -> OperatingPoint:
     state, duration = measured
@@ -446,7 +254,7 @@ def _pitch_angles(params: MotorParams, angles: int) -> np.ndarray:
 
 def _free_and_held(params_list: Sequence[MotorParams], opening: float, angles: int,
                    settling: Settling, solver: SolverConfig, workers: int | None,
-                   counter: _Counter) -> list[tuple[OperatingPoint, StartingTorque]]:
+                   counter: RunCounter) -> list[tuple[OperatingPoint, StartingTorque]]:
     """Run the free-speed point from rest and the held rotor at the pitch angles."""
     command = ValveCommand(opening, -opening, 0.0)
     cases, durations, angle_sets = [], [], []
@@ -465,10 +273,10 @@ def _free_and_held(params_list: Sequence[MotorParams], opening: float, angles: i
 
     def measure(result: SimulationResult) -> SteadyState | HeldState:
         if result.params.stiction_torque == HOLDING_TORQUE:
-            return _held_torque(result, settling)
+            return held_state(result, settling)
         return steady_state(result, settling)
 
-    measured = _run_until_settled(cases, durations, measure, settling, solver, workers,
+    measured = run_until_settled(cases, durations, measure, settling, solver, workers,
                                   counter)
     out = []
     per_params = 1 + angles
@@ -494,7 +302,7 @@ def _loaded_points(params_list: Sequence[MotorParams], opening: float,
                    bases: Sequence[tuple[OperatingPoint, StartingTorque]],
                    fractions: Sequence[Sequence[float]], settling: Settling,
                    solver: SolverConfig, workers: int | None,
-                   counter: _Counter) -> list[list[OperatingPoint]]:
+                   counter: RunCounter) -> list[list[OperatingPoint]]:
     """Run the loaded points of each motor, each started near its expected state."""
     cases, durations, where = [], [], []
     for n, (params, (free, starting), wanted) in enumerate(zip(params_list, bases,
@@ -517,7 +325,7 @@ def _loaded_points(params_list: Sequence[MotorParams], opening: float,
                                                   + revolution),
                                  settling.longest_duration))
             where.append((n, fraction, load))
-    measured = _run_until_settled(cases, durations, lambda r: steady_state(r, settling),
+    measured = run_until_settled(cases, durations, lambda r: steady_state(r, settling),
                                   settling, solver, workers, counter)
     out: list[list[OperatingPoint]] = [[] for _ in params_list]
     for (n, fraction, load), result in zip(where, measured):
@@ -673,7 +481,7 @@ def rated_figures(params_list: Sequence[MotorParams], opening: float,
         The grid index of each motor's most powerful point (a guess for the next call).
     """
     grid = _check(params_list, opening, points, angles)
-    counter = _Counter(None)
+    counter = RunCounter(None)
     bases = _free_and_held(params_list, opening, angles, settling, solver, workers, counter)
     middle = (points - 1) // 2
     guesses = [middle] * len(params_list) if guesses is None else list(guesses)
@@ -754,7 +562,7 @@ def characteristics(params: MotorParams, supply_pressures: Sequence[float] | Non
     params_list = [params.replace(supply_pressure=float(p)) for p in pressures]
     opening = params.max_spool_displacement if opening is None else opening
     grid = _check(params_list, opening, points, angles)
-    counter = _Counter(progress)
+    counter = RunCounter(progress)
     bases = _free_and_held(params_list, opening, angles, settling, solver, workers, counter)
     # A motor that does not run free, or whose static torque does not overcome its
     # friction, has no curve: its free-speed point (stalled) is all there is.
@@ -768,120 +576,3 @@ def characteristics(params: MotorParams, supply_pressures: Sequence[float] | Non
         out.append(Characteristic(motor, opening, starting, curve,
                                   summarize_characteristic(motor, starting, free, curve)))
     return out
-
-
-#: Columns of characteristics.csv: one row per supply pressure and load point.
-POINT_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_gauge', 'load_fraction',
-                 'status', 'speed_rad_s', 'speed_rpm', 'torque_nm', 'power_w',
-                 'air_consumption_g_s', 'air_consumption_nl_min', 'efficiency',
-                 'revolutions', 'simulated_s')
-#: Columns of summary.csv: one row per supply pressure.
-SUMMARY_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_abs',
-                   'supply_pressure_bar_gauge', 'free_speed_rad_s', 'free_speed_rpm',
-                   'stall_torque_nm', 'starting_torque_min_nm', 'starting_torque_mean_nm',
-                   'max_power_w', 'speed_at_max_power_rad_s', 'speed_at_max_power_rpm',
-                   'torque_at_max_power_nm', 'air_at_max_power_g_s', 'air_at_max_power_nl_min',
-                   'air_at_free_speed_g_s', 'air_at_free_speed_nl_min',
-                   'air_at_standstill_g_s', 'air_at_standstill_nl_min',
-                   'specific_air_nl_per_kj', 'efficiency_at_max_power')
-
-RPM_PER_RAD_S = 30.0 / math.pi
-
-
-def gauge_bar(params: MotorParams) -> float:
-    """Return the supply pressure in bar above the exhaust (ambient) pressure."""
-    return (params.supply_pressure - params.exhaust_pressure) / 1e5
-
-
-def point_rows(curves: Sequence[Characteristic]) -> list[list]:
-    """Return the rows of characteristics.csv (:data:`POINT_COLUMNS`)."""
-    rows = []
-    for curve in curves:
-        params = curve.params
-        for p in curve.points:
-            rows.append([
-                params.supply_pressure, gauge_bar(params), p.load_fraction, p.status,
-                p.speed, p.speed * RPM_PER_RAD_S, p.torque, p.power,
-                p.air_consumption * 1e3,
-                normal_litres_per_minute(p.air_consumption, params.gas_constant),
-                efficiency(params, p.power, p.air_consumption), p.revolutions, p.duration])
-    return rows
-
-
-def summary_row(curve: Characteristic) -> list[float]:
-    """Return the row of summary.csv (:data:`SUMMARY_COLUMNS`) of one curve."""
-    s, params = curve.summary, curve.params
-    r = params.gas_constant
-
-    def nl_min(mass_flow: float) -> float:
-        return normal_litres_per_minute(mass_flow, r)
-
-    return [s.supply_pressure, s.supply_pressure / 1e5, gauge_bar(params), s.free_speed,
-            s.free_speed * RPM_PER_RAD_S, s.stall_torque, s.starting_torque_min,
-            s.starting_torque_mean, s.max_power, s.speed_at_max_power,
-            s.speed_at_max_power * RPM_PER_RAD_S, s.torque_at_max_power,
-            s.air_at_max_power * 1e3, nl_min(s.air_at_max_power), s.air_at_free_speed * 1e3,
-            nl_min(s.air_at_free_speed), s.air_at_standstill * 1e3,
-            nl_min(s.air_at_standstill),
-            (nl_min(s.air_at_max_power) / 60.0 / (s.max_power / 1e3) if s.max_power > 0.0
-             else math.nan),
-            s.efficiency_at_max_power]
-
-
-#: Rows of the printed table: label, unit, summary.csv column, scale, format.
-_TABLE_ROWS = (
-    ('supply pressure, absolute', 'bar', 'supply_pressure_bar_abs', 1.0, '.2f'),
-    ('supply pressure, gauge', 'bar', 'supply_pressure_bar_gauge', 1.0, '.2f'),
-    ('free speed', 'rpm', 'free_speed_rpm', 1.0, '.0f'),
-    ('stall torque', 'N m', 'stall_torque_nm', 1.0, '.3f'),
-    ('starting torque, minimum', 'N m', 'starting_torque_min_nm', 1.0, '.3f'),
-    ('starting torque, mean', 'N m', 'starting_torque_mean_nm', 1.0, '.3f'),
-    ('maximum power', 'W', 'max_power_w', 1.0, '.1f'),
-    ('speed at maximum power', 'rpm', 'speed_at_max_power_rpm', 1.0, '.0f'),
-    ('torque at maximum power', 'N m', 'torque_at_max_power_nm', 1.0, '.3f'),
-    ('air at maximum power', 'g/s', 'air_at_max_power_g_s', 1.0, '.3f'),
-    ('air at maximum power', 'Nl/min', 'air_at_max_power_nl_min', 1.0, '.1f'),
-    ('air at free speed', 'g/s', 'air_at_free_speed_g_s', 1.0, '.3f'),
-    ('air at free speed', 'Nl/min', 'air_at_free_speed_nl_min', 1.0, '.1f'),
-    ('air at standstill', 'Nl/min', 'air_at_standstill_nl_min', 1.0, '.2f'),
-    ('specific air consumption', 'Nl/kJ', 'specific_air_nl_per_kj', 1.0, '.2f'),
-    ('efficiency at maximum power', '%', 'efficiency_at_max_power', 100.0, '.1f'),
-)
-
-
-def format_summary_table(curves: Sequence[Characteristic]) -> str:
-    """Return the datasheet figures as a text table, one column per supply pressure.
-
-    A figure the curve does not have (no running point) shows as ``-``.
-    """
-    rows = [dict(zip(SUMMARY_COLUMNS, summary_row(c))) for c in curves]
-    header = f"{'':<29s}{'unit':<8s}" + ''.join(
-        f"{f'{c.params.supply_pressure / 1e5:.3g} bar':>12s}" for c in curves)
-    lines = [header, '-' * len(header)]
-    for label, unit, column, scale, spec in _TABLE_ROWS:
-        cells = (format(row[column] * scale, spec) if math.isfinite(row[column]) else '-'
-                 for row in rows)
-        lines.append(f'{label:<29s}{unit:<8s}' + ''.join(f'{c:>12s}' for c in cells))
-    return '\n'.join(lines)
-
-
-def write_tables(curves: Sequence[Characteristic], directory: str | Path) -> list[Path]:
-    """Write characteristics.csv and summary.csv into a directory.
-
-    Parameters
-    ----------
-    curves : sequence of Characteristic
-        The curves of one motor at its supply pressures.
-    directory : str or Path
-        Output directory, created if needed.
-
-    Returns
-    -------
-    list of Path
-        The files written.
-    """
-    directory = Path(directory)
-    return [write_table_csv(directory / 'characteristics.csv', POINT_COLUMNS,
-                            point_rows(curves)),
-            write_table_csv(directory / 'summary.csv', SUMMARY_COLUMNS,
-                            [summary_row(c) for c in curves])]

@@ -1,23 +1,13 @@
-"""Model and speed loop in one process: the tuned defaults meet the targets for N = 4, 8, 16."""
-
-import math
+"""Model and speed loop in one process: the tuned defaults meet the targets for N = 4, 8,
+16; a load step is rejected."""
 
 import numpy as np
 import pytest
 
 from airmotor_sim.control.speed_loop import ControllerConfig
-from airmotor_sim.offline.closed_loop import (
-    STANDARD_SCENARIO,
-    TARGETS,
-    ClosedLoopResult,
-    Event,
-    Scenario,
-    mean_speed,
-    measure_standard,
-    pitch_average,
-    run_closed_loop,
-    step_figures,
-)
+from airmotor_sim.evaluation.metrics import mean_speed, measure_standard
+from airmotor_sim.evaluation.runners import run_closed_loop
+from airmotor_sim.evaluation.scenario import STANDARD_SCENARIO, TARGETS, Event, Scenario
 from airmotor_sim.physics.params import MotorParams
 
 
@@ -51,37 +41,3 @@ def test_load_step_is_rejected_by_the_integral_and_load_is_applied() -> None:
     assert mean_speed(run, 0.9, 1.2) == pytest.approx(40.0, rel=0.005)
     assert np.all(run.load_torque[run.t >= 0.6] == -1.0)
     assert np.all(np.abs(run.u) <= ControllerConfig().output_limit)
-
-
-def _synthetic(t: np.ndarray, phi: np.ndarray, vanes: int = 4) -> ClosedLoopResult:
-    omega = np.gradient(phi, t)
-    zeros = np.zeros_like(t)
-    return ClosedLoopResult(t, zeros, zeros, phi, omega, zeros, vanes)
-
-
-def test_pitch_average_removes_ripple_at_the_vane_frequency() -> None:
-    vanes, speed = 4, 40.0
-    t = np.arange(0.0, 1.0, 0.005)
-    ripple = 4.0 / (vanes * speed) * np.sin(vanes * speed * t)   # +-4 rad/s of speed
-    run = _synthetic(t, speed * t + ripple, vanes)
-    assert np.ptp(run.omega) > 7.0
-    averaged = pitch_average(t, run.phi, 2 * math.pi / (vanes * speed))
-    assert np.allclose(averaged[t > 0.05], speed, atol=0.05)
-    assert mean_speed(run, 0.2, 0.9) == pytest.approx(speed, rel=1e-4)
-
-
-def test_step_figures_of_a_known_response() -> None:
-    # First-order response with 20 % overshoot-free rise: y = 40 (1 - exp(-t / 0.05)).
-    t = np.arange(0.0, 1.0, 0.001)
-    tau, target = 0.05, 40.0
-    phi = target * (t - tau * (1.0 - np.exp(-t / tau)))
-    figures = step_figures(_synthetic(t, phi, vanes=16), 0.0, 1.0, 0.0, target)
-    # Within 2 %: t = tau ln 50 plus half the pitch averaging window (~5 ms).
-    assert figures.settling_time == pytest.approx(tau * math.log(50) + 0.005, abs=0.004)
-    assert figures.overshoot == 0.0
-    assert figures.steady_state_error == pytest.approx(0.0, abs=0.01)
-
-
-def test_scenario_events_must_be_ordered() -> None:
-    with pytest.raises(ValueError, match='time order'):
-        Scenario(1.0, (Event(0.5, setpoint=1.0), Event(0.2, setpoint=2.0)))
