@@ -28,12 +28,11 @@ import time
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from realtime import cpu_seconds
 
 from airmotor_sim.evaluation.metrics import step_figures
 from airmotor_sim.evaluation.scenario import TARGETS, Event, Scenario
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
-from airmotor_sim.harness.host import machine
+from airmotor_sim.harness.host import machine, process_cpu_seconds
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import run_lockstep, run_scenario
 from airmotor_sim.offline.tables import print_table, write_table_csv
@@ -48,9 +47,9 @@ def motor_alone(context: Context, seconds: float, extra: list[str]) -> tuple[str
     driver = Flooder(context)
     try:
         wait_for_report(driver.reports)
-        start_cpu, start = cpu_seconds(motor.process.pid), time.monotonic()
+        start_cpu, start = process_cpu_seconds(motor.process.pid), time.monotonic()
         driver.run(seconds, 10.0)             # valves held open at 10 Hz
-        share = (cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
+        share = (process_cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
         factor = driver.reports[-1].get('real time factor', 'n/a')
     finally:
         driver.destroy()
