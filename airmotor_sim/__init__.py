@@ -1,9 +1,10 @@
 """Simulation of an N-vane air motor (Luo, Wang et al., WCE 2008) for ROS 2 Jazzy.
 
-The physics core (``params``, ``geometry``, ``fourier``, ``flow``, ``friction``,
-``model``, ``integrators``, ``simulate``, ``compare``) imports no ROS module; the nodes
-translate between ROS topics and this core. :func:`shipped_config` finds the parameter
-files the package installs, for every part that defaults to one.
+The functional core (``physics``, ``control``, ``driver``, ``recording``, ``offline``,
+``evaluation``, ``characteristics``) imports no rclpy; the nodes in ``ros`` translate
+between ROS topics and this core (the layers: test/test_layering.py).
+:func:`shipped_config` finds the parameter files the package installs, for every part
+that defaults to one.
 """
 
 from pathlib import Path

@@ -18,6 +18,7 @@ NORMAL_PRESSURE = 101325.0
 #: Temperature of the ANR reference atmosphere, 293.15 K.
 NORMAL_TEMPERATURE = ISO_REFERENCE_TEMPERATURE
 
+#: Revolutions per minute in one rad/s.
 RPM_PER_RAD_S = 30.0 / math.pi
 
 
