@@ -267,7 +267,7 @@ class _ProgressLine:
 def _run_characteristics(args: argparse.Namespace) -> int:
     import time
 
-    from airmotor_sim.characteristics.measure import characteristics
+    from airmotor_sim.characteristics.measure import measure_characteristics
     from airmotor_sim.characteristics.report import (
         format_summary_table,
         plot_characteristics,
@@ -276,9 +276,9 @@ def _run_characteristics(args: argparse.Namespace) -> int:
     from airmotor_sim.characteristics.units import normal_density
     params = load_params(args.params, args.overrides)
     start = time.perf_counter()
-    curves = characteristics(params, args.supply_pressure, args.opening, args.points,
-                             workers=args.workers,
-                             progress=_ProgressLine('characteristics'))
+    curves = measure_characteristics(params, args.supply_pressure, args.opening, args.points,
+                                     workers=args.workers,
+                                     progress=_ProgressLine('characteristics'))
     wall = time.perf_counter() - start
     written = write_tables(curves, args.output)
     written.append(Path(args.output) / 'characteristics.png')

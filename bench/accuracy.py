@@ -27,7 +27,7 @@ from airmotor_sim.harness.host import load_average, machine
 from airmotor_sim.offline.accuracy import (
     BASELINE_RTOL,
     REFERENCE_RTOL,
-    compare,
+    integrator_errors,
     random_case,
     reference_rows,
 )
@@ -78,7 +78,7 @@ def main() -> None:
             start = time.perf_counter()
             integrator.sample(model.initial_state(), case.command, INTERVAL, count)
             wall += time.perf_counter() - start
-            errors = compare(case, integrator, args.duration, INTERVAL, reference)
+            errors = integrator_errors(case, integrator, args.duration, INTERVAL, reference)
             worst = [max(worst[0], errors.mean_speed), max(worst[1], errors.pressure),
                      max(worst[2], errors.speed)]
             missing += errors.mean_speed > 1e-3 or errors.pressure > 1000.0

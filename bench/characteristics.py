@@ -19,7 +19,7 @@ import time
 
 from airmotor_sim.characteristics.calibrate import calibrate
 from airmotor_sim.characteristics.datasheet import read_datasheet
-from airmotor_sim.characteristics.measure import characteristics
+from airmotor_sim.characteristics.measure import measure_characteristics
 from airmotor_sim.cli import load_params
 from airmotor_sim.harness.host import machine
 from airmotor_sim.harness.processes import shipped_config
@@ -41,13 +41,13 @@ def main() -> None:
     args = parser.parse_args()
     print(machine())
     realistic = load_params(str(shipped_config('motor_realistic.yaml')), [])
-    characteristics(realistic, PRESSURES[:1], points=3)          # warm up the kernels
+    measure_characteristics(realistic, PRESSURES[:1], points=3)  # warm up the kernels
     rows = []
     for name in ('motor.yaml', 'motor_realistic.yaml'):
         params = load_params(str(shipped_config(name)), [])
         wall = {}
         for workers in (1, os.cpu_count() or 1):
-            wall[workers], curves = timed(lambda w=workers: characteristics(
+            wall[workers], curves = timed(lambda w=workers: measure_characteristics(
                 params, PRESSURES, workers=w))
         runs = sum(len(c.points) for c in curves)
         for workers, seconds in wall.items():

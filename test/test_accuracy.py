@@ -23,7 +23,7 @@ import pytest
 from airmotor_sim.cli import load_params
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.processes import shipped_config
-from airmotor_sim.offline.accuracy import compare, random_case, reference_rows
+from airmotor_sim.offline.accuracy import integrator_errors, random_case, reference_rows
 from airmotor_sim.offline.batch import Case
 from airmotor_sim.offline.simulate import SolverConfig
 from airmotor_sim.physics.integrators import FixedStepIntegrator
@@ -90,7 +90,7 @@ def test_every_random_motor_meets_the_targets_without_tuning_a_step(
         model = AirMotorModel(case.params)
         integrator = (SolverConfig().integrator(model) if solver == 'offline default'
                       else FixedStepIntegrator(model, NodeConfig().max_step))
-        errors = compare(case, integrator, DURATION, INTERVAL, reference)
+        errors = integrator_errors(case, integrator, DURATION, INTERVAL, reference)
         assert errors.mean_speed <= 1e-3, (case, errors)
         assert errors.pressure <= 1000.0, (case, errors)
         # Samples left out of the pressure check: only where a vane passage of the run
@@ -112,7 +112,7 @@ def test_every_option_on_meets_the_targets_at_both_defaults(command: ValveComman
     model = AirMotorModel(case.params)
     for integrator in (SolverConfig().integrator(model),
                        FixedStepIntegrator(model, NodeConfig().max_step)):
-        errors = compare(case, integrator, DURATION, INTERVAL, reference)
+        errors = integrator_errors(case, integrator, DURATION, INTERVAL, reference)
         assert errors.mean_speed <= 1e-3 and errors.pressure <= 1000.0, errors
         assert errors.mismatched <= 2, errors
     assert np.max(np.abs(reference[0][:, 1])) > 10.0                 # it runs

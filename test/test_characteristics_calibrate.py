@@ -14,7 +14,7 @@ from node_harness import Probe, start_motor_node, stop
 
 from airmotor_sim.characteristics.calibrate import TOLERANCE, CalibrationError, calibrate
 from airmotor_sim.characteristics.datasheet import read_datasheet
-from airmotor_sim.characteristics.measure import characteristics, rated_figures
+from airmotor_sim.characteristics.measure import measure_characteristics, rated_figures
 from airmotor_sim.characteristics.units import RPM_PER_RAD_S, normal_density
 from airmotor_sim.cli import load_params, main
 from airmotor_sim.config_schema import read_params_file
@@ -77,7 +77,7 @@ def test_round_trip_reproduces_every_figure(known, tmp_path: Path, capsys) -> No
     assert set(NODE_SPECS) <= set(values)
     assert calibrated.supply_pressure == RATED
     # The characteristic of the written file gives the datasheet's figures.
-    model = characteristics(calibrated)[0].summary
+    model = measure_characteristics(calibrated)[0].summary
     for name in ('free_speed', 'max_power', 'speed_at_max_power', 'air_at_max_power',
                  'air_at_free_speed'):
         assert getattr(model, name) == pytest.approx(getattr(figures, name), rel=TOLERANCE), \

@@ -13,9 +13,9 @@ import pytest
 
 from airmotor_sim.characteristics.measure import (
     OperatingPoint,
-    characteristics,
     isentropic_power,
     max_power_point,
+    measure_characteristics,
     rated_figures,
 )
 from airmotor_sim.characteristics.steady import RUNNING, STALLED, Settling
@@ -33,7 +33,7 @@ PAPER = str(shipped_config('motor.yaml'))
 def realistic_curve():
     """The realistic profile at its 6 bar, five load points (0, 1/4, ..., stall)."""
     params = load_params(REALISTIC, [])
-    return characteristics(params, points=5)[0]
+    return measure_characteristics(params, points=5)[0]
 
 
 def _whole_revolution_means(params, load: float, duration: float) -> tuple[float, float]:
@@ -79,14 +79,14 @@ def test_a_rotor_rocking_at_the_stall_torque_is_stalled() -> None:
     # about an angle for good (the Stribeck friction falls with speed: negative damping
     # against the gas spring of the chambers) without turning: stalled, not unsettled.
     params = load_params(REALISTIC, ['supply_pressure=801325.0'])
-    stall = characteristics(params, points=3)[0].points[-1]
+    stall = measure_characteristics(params, points=3)[0].points[-1]
     assert stall.status == STALLED and stall.speed == 0.0
     assert stall.duration < Settling().longest_duration
 
 
 def test_a_motor_that_cannot_turn_has_no_curve() -> None:
     params = load_params(REALISTIC, ['stiction_torque=50.0'])
-    curve = characteristics(params, points=3)[0]
+    curve = measure_characteristics(params, points=3)[0]
     assert [p.status for p in curve.points] == [STALLED]
     assert math.isnan(curve.summary.max_power) and curve.summary.free_speed == 0.0
 
@@ -94,7 +94,7 @@ def test_a_motor_that_cannot_turn_has_no_curve() -> None:
 @pytest.mark.parametrize('params_file', [PAPER, REALISTIC])
 def test_starting_torque_is_the_static_torque_over_one_pitch(params_file: str) -> None:
     params = load_params(params_file, [])
-    starting = characteristics(params, points=3, angles=24)[0].starting
+    starting = measure_characteristics(params, points=3, angles=24)[0].starting
     geometry = ChamberGeometry(params)
     pitch = 2 * math.pi / params.vanes
     low, high = geometry.sector_bounds(0, True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.characteristics.measure import characteristics
+from airmotor_sim.characteristics.measure import measure_characteristics
 from airmotor_sim.characteristics.report import DATASHEET_COLUMNS, POINT_COLUMNS
 from airmotor_sim.cli import load_params
 from airmotor_sim.harness.processes import shipped_config
@@ -36,7 +36,7 @@ def test_characteristics_command_writes_tables_and_figure(tmp_path: Path) -> Non
     assert (tmp_path / 'out/characteristics.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     # The same numbers as the API.
     params = load_params(REALISTIC, [])
-    curve = characteristics(params, [600000.0], points=5)[0]
+    curve = measure_characteristics(params, [600000.0], points=5)[0]
     for row, point in zip(rows[5:], curve.points):
         assert float(row['speed_rad_s']) == point.speed
         assert float(row['air_consumption_g_s']) == point.air_consumption * 1e3

@@ -460,7 +460,7 @@ def rated_figures(params_list: Sequence[MotorParams], opening: float,
     The free-speed point, the held rotor, and the points of the load grid around the
     maximum power: three points centred on the guess, extended one point at a time
     until the most powerful running point has a measured neighbour on each side. The
-    figures are those :func:`characteristics` gives with the same grid.
+    figures are those :func:`measure_characteristics` gives with the same grid.
 
     Parameters
     ----------
@@ -471,7 +471,7 @@ def rated_figures(params_list: Sequence[MotorParams], opening: float,
     guesses : sequence of int, optional
         Grid index of the expected maximum power per motor; default the middle.
     points, angles, settling, solver, workers
-        See :func:`characteristics`.
+        See :func:`measure_characteristics`.
 
     Returns
     -------
@@ -521,11 +521,13 @@ def rated_figures(params_list: Sequence[MotorParams], opening: float,
     return summaries, best_indices
 
 
-def characteristics(params: MotorParams, supply_pressures: Sequence[float] | None = None,
-                    opening: float | None = None, points: int = 20, angles: int = 24,
-                    settling: Settling = Settling(), solver: SolverConfig = SolverConfig(),
-                    workers: int | None = None,
-                    progress: Progress | None = None) -> list[Characteristic]:
+def measure_characteristics(params: MotorParams,
+                            supply_pressures: Sequence[float] | None = None,
+                            opening: float | None = None, points: int = 20,
+                            angles: int = 24, settling: Settling = Settling(),
+                            solver: SolverConfig = SolverConfig(),
+                            workers: int | None = None,
+                            progress: Progress | None = None) -> list[Characteristic]:
     """Measure the catalogue characteristics of a motor at each supply pressure.
 
     Parameters

@@ -154,7 +154,7 @@ def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
     Parameters
     ----------
     curves : sequence of Characteristic
-        The result of :func:`airmotor_sim.characteristics.measure.characteristics`.
+        The result of :func:`airmotor_sim.characteristics.measure.measure_characteristics`.
     path : str or Path
         Output PNG file (90 dpi); its directory is created if needed.
     title : str

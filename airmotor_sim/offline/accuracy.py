@@ -3,7 +3,7 @@
 :data:`PARAMETER_RANGES` is the envelope of motors for which the offline solver's
 accuracy is stated (docs/model.md, "Integration"): small to mid-size vane motors around
 the paper's, from 3 to 24 vanes. :func:`random_case` draws a motor and a constant
-command inside it; :func:`compare` runs it with a given integrator and with the
+command inside it; :func:`integrator_errors` runs it with a given integrator and with the
 reference (:class:`~airmotor_sim.physics.integrators.AdaptiveIntegrator`, LSODA at a
 tight tolerance, the same events) and returns the errors the accuracy targets are
 stated in. Used by ``test/test_accuracy.py`` (some tens of motors, short runs) and
@@ -118,7 +118,8 @@ def random_case(rng: np.random.Generator) -> Case:
 
 
 class Sampler(Protocol):
-    """What :func:`compare` runs: an integrator's ``sample`` (Fixed or ErrorControlled)."""
+    """What :func:`integrator_errors` runs: an integrator's ``sample`` (Fixed or
+    ErrorControlled)."""
 
     def sample(self, state: MotorState, command: ValveCommand, interval: float,
                count: int) -> tuple[np.ndarray, MotorState]: ...
@@ -203,8 +204,9 @@ def reference_rows(case: Case, interval: float, count: int,
             np.array([s.mode.sector for s in states]))
 
 
-def compare(case: Case, integrator: Sampler, duration: float, interval: float = 1e-3,
-            reference: tuple[np.ndarray, np.ndarray] | None = None) -> Errors:
+def integrator_errors(case: Case, integrator: Sampler, duration: float,
+                      interval: float = 1e-3,
+                      reference: tuple[np.ndarray, np.ndarray] | None = None) -> Errors:
     """Run ``integrator`` on ``case`` and return its errors against the reference.
 
     Parameters
