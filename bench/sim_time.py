@@ -28,13 +28,14 @@ import time
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from realtime import cpu_seconds
 
+from airmotor_sim.evaluation.metrics import step_figures
+from airmotor_sim.evaluation.scenario import TARGETS, Event, Scenario
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
+from airmotor_sim.harness.host import machine, process_cpu_seconds
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import run_lockstep, run_scenario
-from airmotor_sim.offline.benchmarking import machine, print_table, write_csv
-from airmotor_sim.offline.closed_loop import TARGETS, Event, Scenario, step_figures
+from airmotor_sim.offline.tables import print_table, write_table_csv
 
 SETPOINT = 40.0
 
@@ -46,9 +47,9 @@ def motor_alone(context: Context, seconds: float, extra: list[str]) -> tuple[str
     driver = Flooder(context)
     try:
         wait_for_report(driver.reports)
-        start_cpu, start = cpu_seconds(motor.process.pid), time.monotonic()
+        start_cpu, start = process_cpu_seconds(motor.process.pid), time.monotonic()
         driver.run(seconds, 10.0)             # valves held open at 10 Hz
-        share = (cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
+        share = (process_cpu_seconds(motor.process.pid) - start_cpu) / (time.monotonic() - start)
         factor = driver.reports[-1].get('real time factor', 'n/a')
     finally:
         driver.destroy()
@@ -126,8 +127,10 @@ def main() -> None:
     print_table(['factor', 'achieved', 'settling s', 'overshoot %', 'ss error %',
                  'targets met', 'same as factor 0'], table)
     rclpy.shutdown(context=context)
-    write_csv(options.output, ['table', 'case', 'achieved factor', 'cpu share', 'settling s',
-                               'overshoot %', 'steady-state error %', 'targets met'], rows)
+    written = write_table_csv(options.output, [
+        'table', 'case', 'achieved factor', 'cpu share', 'settling s', 'overshoot %',
+        'steady-state error %', 'targets met'], rows)
+    print(f'wrote {written}')
 
 
 if __name__ == '__main__':
