@@ -17,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.driver.runtime import MAX_CATCH_UP
+from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
 from airmotor_sim.harness.processes import installed_executable, stop_process_group
 from airmotor_sim.harness.scenario import motor_status_beside, spin_until
 

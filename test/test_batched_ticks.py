@@ -10,14 +10,9 @@ import pytest
 
 from airmotor_sim.driver.diagnostics import LOOP_BATCHED, LOOP_PER_PERIOD
 from airmotor_sim.driver.faults import LEAK, SUPPLY_LOSS, VALVE_B_STUCK
+from airmotor_sim.driver.loop_clock import ESCAPE_LATE_FRACTION, ESCAPE_WINDOW, MAX_CATCH_UP
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.driver.runtime import (
-    ESCAPE_LATE_FRACTION,
-    ESCAPE_WINDOW,
-    MAX_CATCH_UP,
-    Input,
-    MotorRuntime,
-)
+from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.physics.params import MotorParams
 
 MS = 1_000_000

@@ -15,7 +15,7 @@ import pytest
 
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.driver.diagnostics import Level
-from airmotor_sim.driver.faults import FAULTS, UnknownFaultError
+from airmotor_sim.driver.faults import FAULT_NAMES, UnknownFaultError
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.offline.closed_loop import Event, Scenario, mean_speed, run_driver_loop
@@ -153,19 +153,19 @@ def test_faults_are_reported_logged_once_and_cleared_by_reset() -> None:
     runtime = runtime_for()
     runtime.drain_events()
     assert runtime.diagnostics(runtime.clock_ns).level == Level.OK
-    for name in FAULTS:
+    for name in FAULT_NAMES:
         assert runtime.set_fault(name, True).startswith(f'fault injected: {name} (')
     assert runtime.set_fault('leak', True) == 'leak already injected'
     events = runtime.drain_events()
-    assert [e.level for e in events] == ['warn'] * len(FAULTS)
+    assert [e.level for e in events] == ['warn'] * len(FAULT_NAMES)
     report = runtime.diagnostics(runtime.clock_ns)
     assert report.level == Level.WARN
-    assert report.message == 'faults injected: ' + ', '.join(FAULTS)
-    assert dict(report.values)['faults injected'] == ', '.join(FAULTS)
+    assert report.message == 'faults injected: ' + ', '.join(FAULT_NAMES)
+    assert dict(report.values)['faults injected'] == ', '.join(FAULT_NAMES)
     runtime.reset()
     assert runtime.faults.active == ()
     texts = [e.text for e in runtime.drain_events()]
-    assert texts == [f'fault cleared: {name}' for name in FAULTS] + [
+    assert texts == [f'fault cleared: {name}' for name in FAULT_NAMES] + [
         'reset to the initial state, valves closed']
     assert runtime.diagnostics(runtime.clock_ns).level == Level.OK
     assert runtime.set_fault('leak', False) == 'leak already clear'

@@ -8,14 +8,10 @@ import pytest
 
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.diagnostics import Level
+from airmotor_sim.driver.events import LOG_THROTTLE_INTERVAL, LogEvent
+from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.driver.runtime import (
-    LOG_THROTTLE_INTERVAL,
-    MAX_CATCH_UP,
-    Input,
-    LogEvent,
-    MotorRuntime,
-)
+from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.physics.integrators import AdaptiveIntegrator, FixedStepIntegrator
 from airmotor_sim.physics.model import MotorState, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -231,7 +227,7 @@ def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> Non
     events = runtime.drain_events()
     assert events and events[0].level == 'error', events
     assert 'no step down to the shortest allowed' in events[0].text
-    assert runtime.state.is_finite() and runtime.fault is not None
+    assert runtime.state.is_finite() and runtime.latched_error is not None
     # The load stays, so every tick ends so: one error a second, not one a tick.
     run(runtime, 4 * MS, 1500 * MS)
     events = [e for e in runtime.drain_events() if e.level == 'error']
@@ -244,7 +240,7 @@ def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> Non
     runtime = make_runtime()
     command(runtime, {Input.LOAD_TORQUE: 1.0, Input.VALVE_A: 0.003}, 0)
     run(runtime, 0, 20 * MS)
-    assert runtime.fault is None and runtime.state.is_finite()
+    assert runtime.latched_error is None and runtime.state.is_finite()
 
 
 def test_a_motor_too_stiff_to_integrate_in_real_time_is_refused() -> None:

@@ -16,7 +16,7 @@ import pytest
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.node_config import MAX_DELAY, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.runtime import Input, MotorRuntime
-from airmotor_sim.driver.sensors import Sample, SensorChain, quantised_angle
+from airmotor_sim.driver.sensors import Sample, SensorChain, SensorSettings, quantised_angle
 from airmotor_sim.harness.processes import shipped_config
 from airmotor_sim.physics.params import MotorParams
 
@@ -124,7 +124,7 @@ def test_encoder_quantises_the_position_and_the_velocity_comes_from_it() -> None
 
 def test_pressure_sensor_is_a_first_order_lag() -> None:
     bandwidth, tick = 20.0, 1e-3
-    chain = SensorChain(NodeConfig(pressure_sensor_bandwidth=bandwidth))
+    chain = SensorChain(SensorSettings.of(NodeConfig(pressure_sensor_bandwidth=bandwidth)))
     assert chain.observes_ticks
 
     def sample(k: int, pressure: float) -> Sample:

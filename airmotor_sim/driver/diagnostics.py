@@ -21,7 +21,7 @@ from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 #: On the simulated clock, diagnostics warn when the achieved real-time factor is below
 #: this fraction of ``real_time_factor`` (not in lockstep, which waits by design).
 SLOW_FACTOR = 0.9
-#: The report's 'loop' value: how the physics loop ticks (driver.runtime, "Batched ticks").
+#: The report's 'loop' value: how the physics loop ticks (driver.loop_clock, "Batched ticks").
 LOOP_BATCHED = 'a tick per publication (batched)'
 LOOP_PER_PERIOD = 'a tick per physics period'
 #: Tick intervals kept for the 99th percentile of a diagnostics report.
@@ -70,7 +70,7 @@ class LoopStats:
         Samples handed out for publishing.
     grid_moves : int
         Times the batched loop moved its publication times to escape late ticks
-        (:data:`airmotor_sim.driver.runtime.ESCAPE_LATE_FRACTION`).
+        (:data:`airmotor_sim.driver.loop_clock.ESCAPE_LATE_FRACTION`).
     longest_interval : float
         Longest tick interval in s since the last diagnostics report.
     recent_intervals : deque of float
@@ -131,8 +131,8 @@ class ReportInputs:
         (:attr:`~airmotor_sim.driver.runtime.MotorRuntime.loop_rate_setting`).
     recoveries : int
         Non-finite states recovered from.
-    fault : str or None
-        The latched non-finite fault, if any.
+    latched_error : str or None
+        The latched error of a non-finite state, if any.
     watchdog_tripped : bool
         True while the watchdog holds the valves closed.
     faults : tuple of str
@@ -158,7 +158,7 @@ class ReportInputs:
     batched: bool
     loop_rate_setting: float
     recoveries: int
-    fault: str | None
+    latched_error: str | None
     watchdog_tripped: bool
     faults: tuple[str, ...]
     supply_pressure: float
@@ -263,8 +263,9 @@ def report(inputs: ReportInputs) -> Diagnostics:
     ]
     values += [(name, str(getattr(inputs.params, name))) for name, spec in PARAM_SPECS.items()
                if spec.kind is not float]
-    if inputs.fault is not None:
-        level, message = Level.ERROR, f'recovered from a non-finite state: {inputs.fault}'
+    if inputs.latched_error is not None:
+        level, message = (Level.ERROR,
+                          f'recovered from a non-finite state: {inputs.latched_error}')
     elif inputs.faults:
         level, message = Level.WARN, 'faults injected: ' + ', '.join(inputs.faults)
     elif inputs.watchdog_tripped:

@@ -1,8 +1,8 @@
-"""What a real driver measures and when its commands act: the sensor models, without ROS.
+"""What a real driver measures: the sensor models, without ROS.
 
 :class:`SensorChain` turns the true state of each publication into the measurement a
-real driver would publish, in this order (each stage off by default, and with every
-stage off the measurement IS the true sample, bit for bit):
+real driver would publish, in this order (each model off by default, and with every
+model off the measurement IS the true sample, bit for bit):
 
 1. pressure sensor lag (``pressure_sensor_bandwidth`` f > 0): a first-order lag
    dy/dt = 2 pi f (P - y) of each chamber pressure, advanced at every physics tick with
@@ -17,19 +17,19 @@ stage off the measurement IS the true sample, bit for bit):
    period T; 0 at the first publication and after a reset);
 4. noise (``velocity_noise_std``, ``pressure_noise_std``): Gaussian, from numpy's
    PCG64 generator seeded with ``noise_seed``; per publication one draw for the
-   velocity, then one for each pressure, of the stages that are on. The same seed and
+   velocity, then one for each pressure, of the models that are on. The same seed and
    the same sequence of states give the same measurements.
 
-The effort (drive torque) and the temperatures go through the delay only.
-
-:class:`CommandDeadTime` holds the valve commands for ``command_delay`` before they act.
+The effort (drive torque) and the temperatures go through the delay only. The chain is
+the first half of the measurement stage (:mod:`airmotor_sim.driver.measurement`); the
+valve commands' dead time is the command stage's
+(:class:`~airmotor_sim.driver.command.CommandDeadTime`).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Hashable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -69,6 +69,42 @@ class Sample:
     temperature_b: float
 
 
+@dataclass(frozen=True)
+class SensorSettings:
+    """What the sensor models read of the node's settings (``NODE_SPECS``, all read-only).
+
+    Attributes
+    ----------
+    encoder_counts_per_rev : int
+        Encoder counts per revolution (0: ideal).
+    velocity_noise_std, pressure_noise_std : float
+        Standard deviations of the noise, rad/s and Pa.
+    pressure_sensor_bandwidth : float
+        Bandwidth of the pressure sensors' lag, Hz (0: ideal).
+    sensor_delay : float
+        Age of the published state, s.
+    noise_seed : int
+        Seed of the noise generator.
+    on : bool
+        True if a model changes the measurements (then ground truth is published).
+    """
+
+    encoder_counts_per_rev: int
+    velocity_noise_std: float
+    pressure_noise_std: float
+    pressure_sensor_bandwidth: float
+    sensor_delay: float
+    noise_seed: int
+    on: bool
+
+    @classmethod
+    def of(cls, config: NodeConfig) -> SensorSettings:
+        """Return the sensor settings of validated node settings."""
+        return cls(config.encoder_counts_per_rev, config.velocity_noise_std,
+                   config.pressure_noise_std, config.pressure_sensor_bandwidth,
+                   config.sensor_delay, config.noise_seed, config.sensors_on)
+
+
 def quantised_angle(phi: float, counts_per_rev: int) -> float:
     """Return the angle an encoder of ``counts_per_rev`` counts reads at ``phi`` (rad)."""
     step = 2.0 * math.pi / counts_per_rev
@@ -80,17 +116,17 @@ class SensorChain:
 
     Parameters
     ----------
-    config : NodeConfig
-        Validated settings (the sensor parameters are read-only: one chain per node).
+    settings : SensorSettings
+        The models' settings (read-only: one chain per node).
     """
 
-    def __init__(self, config: NodeConfig) -> None:
-        self.config = config
-        self._lag_rate = 2.0 * math.pi * config.pressure_sensor_bandwidth
-        self._delay_ns = round(config.sensor_delay * _NS)
-        #: The stages 1-2 need every physics tick's state, not only the published ones.
+    def __init__(self, settings: SensorSettings) -> None:
+        self.settings = settings
+        self._lag_rate = 2.0 * math.pi * settings.pressure_sensor_bandwidth
+        self._delay_ns = round(settings.sensor_delay * _NS)
+        #: The models 1-2 need every physics tick's state, not only the published ones.
         self.observes_ticks = self._lag_rate > 0.0 or self._delay_ns > 0
-        self._rng = np.random.Generator(np.random.PCG64(config.noise_seed))
+        self._rng = np.random.Generator(np.random.PCG64(settings.noise_seed))
         self._history: deque[Sample] = deque()
         self._lagged: tuple[float, float] | None = None
         self._last_tick_ns: int | None = None
@@ -144,24 +180,24 @@ class SensorChain:
             during the first ``sensor_delay`` after a start or :meth:`restart`: there is
             no state that old yet.
         """
-        config = self.config
+        settings = self.settings
         sample = truth
         if self.observes_ticks:
             sample = self._history[0]
             if truth.stamp_ns - sample.stamp_ns < self._delay_ns:
                 return None
-        counts = config.encoder_counts_per_rev
+        counts = settings.encoder_counts_per_rev
         if counts > 0:
             position = quantised_angle(sample.position, counts)
             previous, self._last_count = self._last_count, (sample.stamp_ns, position)
             elapsed = 0 if previous is None else sample.stamp_ns - previous[0]
             velocity = (position - previous[1]) * _NS / elapsed if elapsed > 0 else 0.0
             sample = replace(sample, position=position, velocity=velocity)
-        if config.velocity_noise_std > 0.0:
+        if settings.velocity_noise_std > 0.0:
             sample = replace(sample, velocity=sample.velocity
-                             + config.velocity_noise_std * self._rng.standard_normal())
-        if config.pressure_noise_std > 0.0:
-            noise_a, noise_b = config.pressure_noise_std * self._rng.standard_normal(2)
+                             + settings.velocity_noise_std * self._rng.standard_normal())
+        if settings.pressure_noise_std > 0.0:
+            noise_a, noise_b = settings.pressure_noise_std * self._rng.standard_normal(2)
             sample = replace(sample, pressure_a=sample.pressure_a + float(noise_a),
                              pressure_b=sample.pressure_b + float(noise_b))
         return sample
@@ -169,43 +205,4 @@ class SensorChain:
     @property
     def pressure_variance(self) -> float:
         """Variance of the published pressures in Pa^2 (the FluidPressure field)."""
-        return self.config.pressure_noise_std ** 2
-
-
-class CommandDeadTime:
-    """Valve commands held for ``command_delay`` before they act.
-
-    Parameters
-    ----------
-    delay : float
-        Dead time in s (0: :meth:`push` is not to be used, commands act at once).
-    """
-
-    def __init__(self, delay: float) -> None:
-        self.delay_ns = round(delay * _NS)
-        self._queue: deque[tuple[int, Hashable, float]] = deque()
-
-    def push(self, which: Hashable, value: float, arrival_ns: int) -> None:
-        """Queue a command that arrived at ``arrival_ns``."""
-        self._queue.append((arrival_ns + self.delay_ns, which, value))
-
-    def due(self, start_ns: int) -> list[tuple[Hashable, float]]:
-        """Return, oldest first, the commands that act over a tick starting at ``start_ns``.
-
-        A command acts over every tick whose interval starts at or after arrival +
-        delay, so that with delay 0 it would act from the tick after its arrival, as an
-        undelayed one does.
-        """
-        released = []
-        while self._queue and self._queue[0][0] <= start_ns:
-            _, which, value = self._queue.popleft()
-            released.append((which, value))
-        return released
-
-    def shift(self, jump_ns: int) -> None:
-        """Move the queued commands' times by a jump of the clock."""
-        self._queue = deque((due + jump_ns, which, value) for due, which, value in self._queue)
-
-    def clear(self) -> None:
-        """Drop every queued command (the valves closed, or a reset)."""
-        self._queue.clear()
+        return self.settings.pressure_noise_std ** 2

@@ -4,7 +4,7 @@ The loop is motor_node's physics loop with nothing in it: a thread paced by the 
 :class:`~airmotor_sim.driver.pacing.Pacer` and the same sleep, whose ticks are late by
 the node's own rule: more than :data:`LATE_MARGIN` (half the node's default physics
 period) after they were due, which at 1 kHz is an interval above
-:data:`~airmotor_sim.driver.runtime.LATE_FACTOR` periods. Run next to the nodes under
+:data:`~airmotor_sim.driver.loop_clock.LATE_FACTOR` periods. Run next to the nodes under
 test for the same window, it shows how late a loop that does no work is on this machine
 at this moment, so that the nodes' late ticks can be given as a ratio to it
 (bench/realtime.py, bench/flood.py): at 1 kHz, the rate of a tick per physics period,
@@ -26,9 +26,9 @@ import threading
 import time
 from dataclasses import dataclass
 
+from airmotor_sim.driver.loop_clock import LATE_FACTOR
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.pacing import Pacer
-from airmotor_sim.driver.runtime import LATE_FACTOR
 
 #: A tick is late when it comes more than this many s after it was due (the node's rule
 #: at its default physics period).

@@ -60,6 +60,8 @@ PHI, OMEGA, P_A, P_B, M_A, M_B, M_SUPPLIED, M_EXHAUSTED = range(8)
 SPOOL_A, SPOOL_A_RATE, SPOOL_B, SPOOL_B_RATE = range(8, 12)
 #: Length of the continuous state.
 STATE_SIZE = 12
+#: Each valve's spool position and velocity slots, by the valve's letter.
+_SPOOL_SLOTS = {'a': (SPOOL_A, SPOOL_A_RATE), 'b': (SPOOL_B, SPOOL_B_RATE)}
 
 Vector = tuple[float, ...]
 
@@ -816,6 +818,44 @@ class AirMotorModel:
         """
         return volume_jump_k(self.constants, x, old.sector, old.a_drives, new.sector,
                              new.a_drives)
+
+    def spool_position(self, state: MotorState, valve: str) -> float:
+        """Return the spool displacement of valve ``valve`` ('a' or 'b') in m."""
+        return state.x[_SPOOL_SLOTS[valve][0]]
+
+    def hold_spool(self, state: MotorState, valve: str) -> MotorState:
+        """Return ``state`` with the spool of valve ``valve`` ('a' or 'b') stopped.
+
+        For a spool stuck where it is (motor_node's ``valve_a_stuck`` and
+        ``valve_b_stuck``): its velocity is 0, everything else is kept.
+        """
+        rate = _SPOOL_SLOTS[valve][1]
+        x = state.x
+        return MotorState(state.t, x[:rate] + (0.0,) + x[rate + 1:], state.mode)
+
+    def rebase(self, state: MotorState, command: ValveCommand) -> MotorState:
+        """Carry a state of another model (other parameters) over to this one.
+
+        phi, omega, pressures, chamber masses, air counters and spools carry over; the
+        sector and the stiction mode are recomputed because geometry and friction may
+        differ.
+
+        Parameters
+        ----------
+        state : MotorState
+            The state under the previous parameters.
+        command : ValveCommand
+            The inputs in force (the load torque decides stiction).
+
+        Returns
+        -------
+        MotorState
+            The same continuous state with this model's mode.
+        """
+        a_drives = state.mode.a_drives
+        sector = self.geometry.sector_of(state.x[PHI], a_drives)
+        mode = self.settle_mode(state.x, Mode(sector, a_drives, stuck=False), command)
+        return MotorState(state.t, state.x, mode)
 
 
 def apply_command(model: AirMotorModel, state: MotorState,

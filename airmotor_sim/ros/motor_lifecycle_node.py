@@ -199,9 +199,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def _on_tick(self) -> None:
         super()._on_tick()
-        fault = self._runtime.fault
-        if fault is not None and self._error is None:
-            self._error = fault
+        latched_error = self._runtime.latched_error
+        if latched_error is not None and self._error is None:
+            self._error = latched_error
             self._stop.set()
 
     def _supervise(self) -> None:

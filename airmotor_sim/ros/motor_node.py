@@ -79,7 +79,8 @@ from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
-from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
+from airmotor_sim.driver.faults import FAULT_NAMES
+from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import (
     PHYSICS_TIME_SLICE_NS,
@@ -88,7 +89,6 @@ from airmotor_sim.driver.pacing import (
     request_time_slice,
 )
 from airmotor_sim.driver.runtime import (
-    MAX_CATCH_UP,
     Input,
     MotorRuntime,
     Sample,
@@ -187,7 +187,7 @@ def arrival_ns(received_ns: int, now_ns: int) -> int:
     """Return the node-clock time an input taken at ``now_ns`` acts from.
 
     The time DDS received it if that is known and recent (within
-    :data:`~airmotor_sim.driver.runtime.MAX_CATCH_UP` before ``now_ns``); else
+    :data:`~airmotor_sim.driver.loop_clock.MAX_CATCH_UP` before ``now_ns``); else
     ``now_ns``: an RMW that does not fill the receive time gives 0, and a time outside
     that window cannot be a reception since the last tick.
     """
