@@ -17,6 +17,10 @@ from airmotor_sim.physics.model import (
     P_A,
     P_B,
     PHI,
+    SPOOL_A,
+    SPOOL_A_RATE,
+    SPOOL_B,
+    SPOOL_B_RATE,
     AirMotorModel,
     Mode,
     MotorState,
@@ -260,3 +264,26 @@ def test_initial_state_uses_exhaust_pressure_by_default() -> None:
     state = model.initial_state()
     assert state.p_a == state.p_b == 1.2e5
     assert state.mode.a_drives and state.mode.stuck
+
+
+def test_a_held_spool_keeps_its_position_and_stops() -> None:
+    model = model_with(valve_bandwidth=80.0, valve_damping=0.7)
+    state = run(model, ValveCommand(0.002, -0.002), 0.005)[-1]
+    assert state.x[SPOOL_A_RATE] != 0.0 and state.x[SPOOL_B_RATE] != 0.0
+    held = model.hold_spool(state, 'a')
+    assert held.x[SPOOL_A_RATE] == 0.0 and held.x[SPOOL_B_RATE] == state.x[SPOOL_B_RATE]
+    assert held.x[:SPOOL_A_RATE] == state.x[:SPOOL_A_RATE]
+    assert (held.t, held.mode) == (state.t, state.mode)
+    assert model.spool_position(held, 'a') == state.x[SPOOL_A]
+    assert model.spool_position(held, 'b') == state.x[SPOOL_B]
+
+
+def test_a_state_rebased_on_other_parameters_keeps_its_values_and_gets_their_mode() -> None:
+    model = model_with()
+    moving = run(model, ValveCommand(0.002, -0.002), 0.05)[-1]
+    rebased = model_with(stiction_torque=1e3).rebase(moving, ValveCommand())
+    assert (rebased.t, rebased.x, rebased.mode) == (moving.t, moving.x, moving.mode)
+    rest = model.initial_state()
+    assert rest.mode.stuck
+    free = model_with(stiction_torque=0.0).rebase(rest, ValveCommand(load_torque=1.0))
+    assert (free.t, free.x) == (rest.t, rest.x) and not free.mode.stuck

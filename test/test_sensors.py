@@ -1,8 +1,9 @@
-"""motor_node's sensor models and command dead time in the driver core, without ROS.
+"""motor_node's sensor models in the driver core, without ROS.
 
 Off by default (the publications are the true state, bit for bit), noise statistics and
 seeding, encoder quantisation and the velocity from it, the pressure sensor's lag, the
-sensor delay (stamps and values), the command dead time, the ground truth, bad values.
+sensor delay (stamps and values), the command dead time as the publications show it
+(the stage itself: test_command.py), the ground truth, bad values.
 """
 
 from __future__ import annotations
@@ -171,18 +172,6 @@ def test_command_delay_is_a_dead_time_of_the_valve_commands() -> None:
         assert late.stamp_ns - early.stamp_ns == round(delay * 1e9)
         assert late.position == pytest.approx(early.position, rel=1e-12, abs=1e-12)
         assert late.pressure_a == pytest.approx(early.pressure_a, rel=1e-12)
-
-
-def test_command_delay_is_cleared_when_the_watchdog_closes_the_valves() -> None:
-    runtime = MotorRuntime(MotorParams().validated(),
-                           NodeConfig(publish_clock=True, command_delay=0.4,
-                                      command_timeout=0.2))
-    runtime.tick_simulated()
-    runtime.receive(Input.VALVE_A, 0.002, runtime.clock_ns)
-    for _ in range(600):
-        runtime.tick_simulated()
-    assert runtime.command.valve_a == 0.0                   # tripped at 0.2 s, never opened
-    assert runtime.state.omega == 0.0
 
 
 def test_ground_truth_equals_the_run_without_sensor_models() -> None:

@@ -1,9 +1,12 @@
-"""The real-time motor runtime without ROS: node settings, tick, watchdog, pacing,
-diagnostics report.
+"""The real-time motor runtime without ROS: a pipeline of stages, node settings, pacing,
+diagnostics report, warm-up.
 
 ``motor_node`` is a thin shell around :class:`~airmotor_sim.driver.runtime.MotorRuntime`;
 everything that decides what the motor does between two messages lives here and is
-tested without DDS.
+tested without DDS. The runtime composes the stages: ``command`` (inputs to the valve
+command), ``plant`` (model, integrator, state), ``measurement`` (sensor models of
+``sensors`` and output faults) and ``loop_clock`` (tick timing); ``faults`` says what
+every fault does and which stage applies it, ``events`` carries what the node logs.
 
 May import: :mod:`airmotor_sim.physics`, :mod:`airmotor_sim.config_schema`,
 :mod:`airmotor_sim.interfaces`. Never rclpy.

@@ -9,9 +9,9 @@ Rules:
 
 - ``physics_rate`` in [10, 10000] Hz: the period on whose grid inputs and changes take
   effect (with batched ticks the loop ticks once per publication and integrates the
-  periods since the last in one call: :mod:`airmotor_sim.driver.runtime`); below 10 Hz
-  a tick would exceed the catch-up bound of the loop
-  (:data:`airmotor_sim.driver.runtime.MAX_CATCH_UP`), above 10 kHz Python cannot keep
+  periods since the last in one call: :mod:`airmotor_sim.driver.loop_clock`); below
+  10 Hz a tick would exceed the catch-up bound of the loop
+  (:data:`airmotor_sim.driver.loop_clock.MAX_CATCH_UP`), above 10 kHz Python cannot keep
   up with a tick per period.
 - ``publish_rate`` in (0, ``physics_rate``]: a state is published on a tick of the
   loop, at most one per physics period.
@@ -33,7 +33,7 @@ Rules:
   controller, so it cannot be the wall clock.
 - ``lockstep_timeout`` in (0, 3600] s of wall time.
 - ``batch_ticks`` (default true): the loop ticks once per publication where nothing
-  needs the state of every period (:mod:`airmotor_sim.driver.runtime`, "Batched
+  needs the state of every period (:mod:`airmotor_sim.driver.loop_clock`, "Batched
   ticks"); false ticks every physics period, as releases before did: shorter ticks,
   ten times as many wake-ups.
 - ``physics_priority`` (read-only) in [0, 99]: 0 leaves the physics thread on normal
@@ -41,6 +41,13 @@ Rules:
   ``thread_priority`` does (it needs CAP_SYS_NICE or an rtprio limit; refused, the
   node says so once and runs on normal scheduling). Not with ``real_time_factor`` 0: a
   real-time thread that never sleeps would starve the other programs of its core.
+
+Each stage of the driver reads its own sub-table of these settings (``of(config)`` of
+:class:`~airmotor_sim.driver.command.CommandSettings`,
+:class:`~airmotor_sim.driver.plant.PlantSettings`,
+:class:`~airmotor_sim.driver.sensors.SensorSettings`,
+:class:`~airmotor_sim.driver.loop_clock.ClockSettings`); the table stays one, as the
+node's ROS parameters are one namespace.
 
 Sensor models (:mod:`airmotor_sim.driver.sensors`), all read-only and off by default
 (then every publication is exactly the ideal one):

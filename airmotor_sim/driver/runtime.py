@@ -121,12 +121,12 @@ class MotorRuntime:
 
     @property
     def params(self) -> MotorParams:
-        """The model parameters in force."""
+        """The model parameters in force (the plant's)."""
         return self.plant.params
 
     @property
     def model(self) -> AirMotorModel:
-        """The model in force."""
+        """The model in force (the plant's)."""
         return self.plant.model
 
     @property
@@ -189,35 +189,14 @@ class MotorRuntime:
     # Inputs --------------------------------------------------------------------------
 
     def receive(self, which: Input, value: float, now_ns: int) -> None:
-        """Take a new input value; it acts from the next tick on.
-
-        A non-finite value is ignored, a spool displacement beyond
-        ``max_spool_displacement`` clamped (:mod:`airmotor_sim.driver.command`); a valve
-        command feeds the watchdog and, if the watchdog had closed the valves, reopens
-        control.
-
-        Parameters
-        ----------
-        which : Input
-            Which input.
-        value : float
-            Spool displacement in m (valves) or torque in N m (load).
-        now_ns : int
-            Node-clock time of arrival in ns.
-        """
+        """Take the value of an input that arrived at ``now_ns``; it acts from the next
+        tick on (:meth:`CommandStage.receive
+        <airmotor_sim.driver.command.CommandStage.receive>`)."""
         self.inputs.receive(which, value, now_ns)
 
     def lockstep_timed_out(self, waited: float) -> None:
-        """Lockstep: the answer did not come; carry on with the last command, unpaced.
-
-        Until the next valve command arrives, states are published without waiting for
-        an answer; then lockstep resumes (both are reported as events).
-
-        Parameters
-        ----------
-        waited : float
-            Wall time waited, in s (for the message).
-        """
+        """Lockstep: no answer within ``waited`` s of wall time; carry on with the last
+        command, unpaced, until the next valve command (:mod:`airmotor_sim.driver.command`)."""
         self.inputs.lockstep_timed_out(waited, self.state.t)
 
     def hold(self) -> None:
@@ -235,24 +214,16 @@ class MotorRuntime:
     # Parameters ----------------------------------------------------------------------
 
     def request(self, params: MotorParams, config: NodeConfig) -> None:
-        """Schedule validated parameters to take effect at the start of the next tick.
-
-        Parameters
-        ----------
-        params : MotorParams
-            The complete new model parameter set (validated).
-        config : NodeConfig
-            The complete new loop settings (validated).
-        """
+        """Schedule complete, validated new parameters and loop settings to take effect
+        at the start of the next tick (or of a :meth:`catch_up`)."""
         self._pending = (params, config)
 
     def _apply_pending(self) -> None:
         params, config = self._pending
         self._pending = None
-        changes = [_spec_text(f.name, getattr(params, f.name)) for f in fields(MotorParams)
-                   if getattr(params, f.name) != getattr(self.params, f.name)]
-        changes += [_spec_text(f.name, getattr(config, f.name)) for f in fields(NodeConfig)
-                    if getattr(config, f.name) != getattr(self.config, f.name)]
+        changes = [_spec_text(f.name, getattr(new, f.name))
+                   for old, new in ((self.params, params), (self.config, config))
+                   for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)]
         if (params, config.physics_rate) != (self.params, self.config.physics_rate):
             warning = check_integrable(params, config)
             if warning:
@@ -268,22 +239,10 @@ class MotorRuntime:
     # The loop ------------------------------------------------------------------------
 
     def tick(self, now_ns: int) -> Sample | None:
-        """Run one tick of the physics loop at node-clock time ``now_ns``.
-
-        Applies pending parameters, advances the state by the time elapsed since the
-        previous tick (:mod:`airmotor_sim.driver.loop_clock` for late and dropped time)
-        and decides whether a sample is due for publishing.
-
-        Parameters
-        ----------
-        now_ns : int
-            Node-clock time in ns.
-
-        Returns
-        -------
-        Sample or None
-            The state to publish, stamped ``now_ns``, when a publication is due.
-        """
+        """Run one tick of the physics loop at node-clock time ``now_ns``: apply pending
+        parameters, advance the state by the time elapsed since the previous tick
+        (:mod:`airmotor_sim.driver.loop_clock` for late and dropped time) and return the
+        measurement to publish, stamped ``now_ns``, if a publication is due (else None)."""
         if self._pending is not None:
             self._apply_pending()
         loop_clock = self.loop_clock
@@ -306,15 +265,9 @@ class MotorRuntime:
         return self._end_tick(now_ns, batched, advanced=True)
 
     def tick_simulated(self) -> Sample | None:
-        """Run one tick on the simulated clock: advance it and the state by one period.
-
-        The first tick is at time 0 and publishes the initial state.
-
-        Returns
-        -------
-        Sample or None
-            As :meth:`tick`.
-        """
+        """Run one tick on the simulated clock: advance it and the state by one period
+        (the first tick is at time 0 and publishes the initial state); return as
+        :meth:`tick`."""
         last = self.loop_clock.last_tick_ns
         if last is None:
             return self.tick(0)
@@ -352,20 +305,10 @@ class MotorRuntime:
             self.measurement.restart()
 
     def next_tick_delay(self, now_ns: int) -> float:
-        """Return the time in s from ``now_ns`` until the next tick is due (0: now).
-
-        Parameters
-        ----------
-        now_ns : int
-            Node-clock time in ns.
-
-        Returns
-        -------
-        float
-            With batched ticks: until the next publication, at most
-            :data:`~airmotor_sim.driver.loop_clock.MAX_BATCH` after the last tick; else
-            until one physics period after the last tick.
-        """
+        """Return the time in s from ``now_ns`` until the next tick is due (0: now): with
+        batched ticks until the next publication, at most
+        :data:`~airmotor_sim.driver.loop_clock.MAX_BATCH` after the last tick; else until
+        one physics period after the last tick."""
         return self.loop_clock.next_tick_delay(now_ns)
 
     def catch_up(self, now_ns: int) -> None:
@@ -380,11 +323,6 @@ class MotorRuntime:
         is done with a tick per period, before the first tick, or over an interval the
         next tick must judge (the clock went back, or more than
         :data:`~airmotor_sim.driver.loop_clock.MAX_CATCH_UP` elapsed).
-
-        Parameters
-        ----------
-        now_ns : int
-            Node-clock time in ns.
         """
         if self.loop_clock.last_tick_ns is None or not self.batches_ticks:
             return
@@ -402,16 +340,9 @@ class MotorRuntime:
 
         The time since the last tick is not integrated and not counted as late or
         dropped; the publish grid restarts; the clock times the stages keep move by
-        the jump. One warning says by how much the clock jumped (and why, if given).
-        Called by :meth:`tick` for a jump it sees, and by the node for one rclpy
+        the jump. One warning says by how much the clock jumped (and why: ``cause``, if
+        given). Called by :meth:`tick` for a jump it sees, and by the node for one rclpy
         reports (a change of time source is seen even when the times are close).
-
-        Parameters
-        ----------
-        now_ns : int
-            Node-clock time after the jump, ns.
-        cause : str
-            What made the clock jump, for the message (empty: unknown).
         """
         jump = self.loop_clock.restart(now_ns, cause)
         if jump is None:
@@ -448,16 +379,9 @@ class MotorRuntime:
     # Resets and faults ---------------------------------------------------------------
 
     def reset(self) -> MotorState:
-        """Go back to the initial state with both valves closed; clear a latched error
-        and every injected fault.
-
-        The load torque is kept: it is the environment's, not the driver's.
-
-        Returns
-        -------
-        MotorState
-            The new state.
-        """
+        """Go back to the initial state with both valves closed, clear a latched error
+        and every injected fault; return the new state. The load torque is kept: it is
+        the environment's, not the driver's."""
         for name in self.faults.active:
             self.set_fault(name, False)
         self.plant.reset()
@@ -467,28 +391,13 @@ class MotorRuntime:
         return self.state
 
     def set_fault(self, name: str, injected: bool) -> str:
-        """Inject (``injected`` True) or clear a fault; it acts from the next tick on.
+        """Inject (``injected`` True) or clear fault ``name``; it acts from the next tick
+        on, applied by the stage it affects (:data:`airmotor_sim.driver.faults.FAULT_TABLE`).
 
         A change is logged once (an event); setting a fault to what it is changes
-        nothing. The stage the fault affects applies it
-        (:data:`airmotor_sim.driver.faults.FAULT_TABLE`).
-
-        Parameters
-        ----------
-        name : str
-            One of :data:`airmotor_sim.driver.faults.FAULT_NAMES`.
-        injected : bool
-            True to inject, False to clear.
-
-        Returns
-        -------
-        str
-            What was done, one line (the answer of the node's service).
-
-        Raises
-        ------
-        UnknownFaultError
-            If ``name`` is not a fault (nothing changes).
+        nothing. Returns what was done, one line (the answer of the node's service).
+        Raises :class:`~airmotor_sim.driver.faults.UnknownFaultError` (nothing changes)
+        if ``name`` is not a fault.
         """
         if not self.faults.set(name, injected):
             return f'{name} already {"injected" if injected else "clear"}'
@@ -529,19 +438,9 @@ class MotorRuntime:
                           self.loop_clock.wall_clock())
 
     def diagnostics(self, now_ns: int) -> Diagnostics:
-        """Summarise the loop and the motor since the previous call.
-
-        Parameters
-        ----------
-        now_ns : int
-            Node-clock time in ns.
-
-        Returns
-        -------
-        Diagnostics
-            The status of :func:`~airmotor_sim.driver.diagnostics.report`; the
-            window's longest interval and percentile restart afterwards.
-        """
+        """Summarise the loop and the motor since the previous call, at node-clock time
+        ``now_ns``: the status of :func:`~airmotor_sim.driver.diagnostics.report`; the
+        window's longest interval and percentile restart afterwards."""
         supplied, exhausted = self.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
