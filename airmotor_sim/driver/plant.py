@@ -38,7 +38,6 @@ from airmotor_sim.physics.model import (
     M_EXHAUSTED,
     M_SUPPLIED,
     AirMotorModel,
-    MotorState,
     ValveCommand,
 )
 from airmotor_sim.physics.params import MotorParams

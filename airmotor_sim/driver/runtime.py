@@ -166,7 +166,9 @@ class MotorRuntime:
 
     @property
     def awaiting_answer(self) -> bool:
-        """Lockstep: True while a valve topic has not answered the last published state."""
+        """Lockstep: True while a valve topic has not answered the last published state
+        (:attr:`CommandStage.awaiting_answer
+        <airmotor_sim.driver.command.CommandStage.awaiting_answer>`)."""
         return self.inputs.awaiting_answer
 
     @property
@@ -314,15 +316,14 @@ class MotorRuntime:
     def catch_up(self, now_ns: int) -> None:
         """With batched ticks, run the physics periods due by ``now_ns`` now.
 
-        Called before anything that changes what is integrated takes effect (an input,
-        a reset, a fault, a parameter change): the state is advanced over the whole
-        physics periods since the last tick that end before ``now_ns``, so the change
-        acts from the period it arrived in, as with a tick per period (a change that
-        arrives at a tick's time acts from the tick before). Parameters requested
-        before are applied first, as the first tick after their request would. Nothing
-        is done with a tick per period, before the first tick, or over an interval the
-        next tick must judge (the clock went back, or more than
-        :data:`~airmotor_sim.driver.loop_clock.MAX_CATCH_UP` elapsed).
+        Called before anything that changes what is integrated takes effect, so that it
+        acts from the period it arrived in (:mod:`airmotor_sim.driver.loop_clock`,
+        "Batched ticks"; a change that arrives at a tick's time acts from the tick
+        before). Parameters requested before are applied first, as the first tick after
+        their request would. Nothing is done with a tick per period, before the first
+        tick, or over an interval the next tick must judge
+        (:meth:`LoopClock.catch_up_until
+        <airmotor_sim.driver.loop_clock.LoopClock.catch_up_until>`).
         """
         if self.loop_clock.last_tick_ns is None or not self.batches_ticks:
             return
