@@ -62,13 +62,13 @@ def test_a_clock_jump_is_one_that_outruns_the_wall_clock_or_goes_back() -> None:
     assert loop.jumped(10 * MS + round(MAX_CATCH_UP * 1e9) + 1, 0)
     wall[0] = 1000 * MS                                       # a stall: both moved
     assert not loop.jumped(1010 * MS, wall[0])
-    assert loop.restart(5000 * MS, 'use_sim_time') == 4990 * MS
+    assert loop.restart_timing(5000 * MS, 'use_sim_time') == 4990 * MS
     assert loop.last_tick_ns == 5000 * MS
     (event,) = log.drain()
     assert event.text == ('node clock jumped forward by 4.990000 s (use_sim_time); '
                           'restarting the loop timing')
     loop.forget()
-    assert loop.restart(0, '') is None and log.drain() == []
+    assert loop.restart_timing(0, '') is None and log.drain() == []
 
 
 def test_catch_up_runs_to_the_last_whole_period_before_the_arrival() -> None:

@@ -139,9 +139,9 @@ class CommandStage:
         self.settings = settings
         self._topics = topics
         self._log = log
-        self._inputs = {i: 0.0 for i in Input}
-        # The inputs as a ValveCommand, built when first asked for after a change: every
-        # assignment to _inputs or _held resets it.
+        self._values = {i: 0.0 for i in Input}
+        # The values as a ValveCommand, built when first asked for after a change: every
+        # assignment to _values or _held resets it.
         self._command: ValveCommand | None = None
         self._held: dict[Input, float] = {}          # stuck valves: the opening they hold
         self._last_valve_ns: int | None = None
@@ -166,9 +166,9 @@ class CommandStage:
         """The inputs the model integrates with now (watchdog, clamping, dead time and
         stuck valves applied)."""
         if self._command is None:                 # built once per change, not per tick
-            inputs = {**self._inputs, **self._held} if self._held else self._inputs
-            self._command = ValveCommand(inputs[Input.VALVE_A], inputs[Input.VALVE_B],
-                                         inputs[Input.LOAD_TORQUE])
+            values = {**self._values, **self._held} if self._held else self._values
+            self._command = ValveCommand(values[Input.VALVE_A], values[Input.VALVE_B],
+                                         values[Input.LOAD_TORQUE])
         return self._command
 
     @property
@@ -194,7 +194,7 @@ class CommandStage:
         if not math.isfinite(value):
             self._log.throttled('warn', (which, 'non-finite'), now_ns,
                                 f'ignored non-finite value {value!r} on {topic} '
-                                f'(keeping {self._inputs[which]!r})')
+                                f'(keeping {self._values[which]!r})')
             return
         if which is not Input.LOAD_TORQUE:
             limit = self.settings.max_spool_displacement
@@ -211,13 +211,13 @@ class CommandStage:
             if self._dead_time.delay_ns > 0:
                 self._dead_time.push(which, value, now_ns)
                 return
-        self._inputs[which] = value
+        self._values[which] = value
         self._command = None
 
     def release_due(self, start_ns: int) -> None:
         """Let the delayed commands act that are due over a tick starting at ``start_ns``."""
         for which, value in self._dead_time.due(start_ns):
-            self._inputs[which] = value
+            self._values[which] = value
             self._command = None
 
     # The watchdog ----------------------------------------------------------------------
@@ -235,7 +235,7 @@ class CommandStage:
         if deadline is None or now_ns <= deadline:
             return
         self._watchdog_tripped = True
-        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._values[Input.VALVE_A] = self._values[Input.VALVE_B] = 0.0
         self._command = None
         self._dead_time.clear()
         self._log.add('warn', f'no valve command for {self.settings.command_timeout:g} s '
@@ -267,7 +267,7 @@ class CommandStage:
     def close_valves(self) -> None:
         """Close both valves and forget the last command (a reset or a recovery; the
         load torque stays: it is the environment's)."""
-        self._inputs[Input.VALVE_A] = self._inputs[Input.VALVE_B] = 0.0
+        self._values[Input.VALVE_A] = self._values[Input.VALVE_B] = 0.0
         self._command = None
         self._last_valve_ns = None
         self._watchdog_tripped = False

@@ -43,7 +43,7 @@ class Stage(enum.Enum):
 
 
 @dataclass(frozen=True)
-class Fault:
+class FaultSpec:
     """What one fault does.
 
     Attributes
@@ -66,14 +66,14 @@ SENSOR_FREEZE = 'sensor_freeze'
 LEAK = 'leak'
 #: Every fault by name, in the order they are reported, with what it does (module
 #: docstring).
-FAULT_TABLE: dict[str, Fault] = {
-    VALVE_A_STUCK: Fault(Stage.COMMAND, 'the spool of valve A holds its opening'),
-    VALVE_B_STUCK: Fault(Stage.COMMAND, 'the spool of valve B holds its opening'),
-    SUPPLY_LOSS: Fault(Stage.PLANT, 'the supply pressure falls to the exhaust pressure'),
-    FEEDBACK_LOSS: Fault(Stage.MEASUREMENT, 'no joint_states or pressures are published'),
-    SENSOR_FREEZE: Fault(Stage.MEASUREMENT,
+FAULT_TABLE: dict[str, FaultSpec] = {
+    VALVE_A_STUCK: FaultSpec(Stage.COMMAND, 'the spool of valve A holds its opening'),
+    VALVE_B_STUCK: FaultSpec(Stage.COMMAND, 'the spool of valve B holds its opening'),
+    SUPPLY_LOSS: FaultSpec(Stage.PLANT, 'the supply pressure falls to the exhaust pressure'),
+    FEEDBACK_LOSS: FaultSpec(Stage.MEASUREMENT, 'no joint_states or pressures are published'),
+    SENSOR_FREEZE: FaultSpec(Stage.MEASUREMENT,
                          'the measurements are published with frozen values'),
-    LEAK: Fault(Stage.PLANT, 'chamber A leaks to the exhaust'),
+    LEAK: FaultSpec(Stage.PLANT, 'chamber A leaks to the exhaust'),
 }
 #: Every fault's name, in the order they are reported.
 FAULT_NAMES = tuple(FAULT_TABLE)

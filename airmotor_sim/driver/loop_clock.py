@@ -16,9 +16,9 @@ A clock that jumps is not a late tick: when the node clock goes back, or goes fo
 more than :data:`MAX_CATCH_UP` beyond the wall (monotonic) time elapsed since the last
 tick (an external ``/clock`` that starts at 5000 s, ``use_sim_time`` switched, the
 system clock set), the runtime restarts its timing at the new time
-(:meth:`LoopClock.restart`): one warning, the jump is neither integrated nor counted as
-late or dropped, and the times the stages keep (last valve command, warning throttles,
-the diagnostics window) move with the clock.
+(:meth:`LoopClock.restart_timing`): one warning, the jump is neither integrated nor
+counted as late or dropped, and the times the stages keep (last valve command, warning
+throttles, the diagnostics window) move with the clock.
 :meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing` does the same for a
 jump the node is told of (rclpy's jump callbacks, with the cause). A stall moves both
 clocks alike and stays dropped time.
@@ -182,7 +182,7 @@ class LoopClock:
         return (now_ns < self.last_tick_ns or (now_ns - self._last_wake_ns)
                 - (wall_ns - self._last_tick_wall_ns) > _MAX_CATCH_UP_NS)
 
-    def restart(self, now_ns: int, cause: str) -> int | None:
+    def restart_timing(self, now_ns: int, cause: str) -> int | None:
         """Restart the timing at ``now_ns`` after a jump of the node clock; warn once.
 
         Returns

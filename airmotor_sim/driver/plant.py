@@ -162,9 +162,9 @@ class Plant:
         #: The latched error of the last non-finite state, None until one and after
         #: :meth:`reset`.
         self.latched_error: str | None = None
-        # Air drawn and exhausted before the last restart, in kg (the state's counters
-        # restart with the state).
-        self._air_before_restart = [0.0, 0.0]
+        # Air drawn and exhausted before the last return to the initial state, in kg
+        # (the state's counters start again from 0 with it).
+        self._air_before_initial = [0.0, 0.0]
         # The plant faults: the model time supply_loss was injected at, and the leak.
         self._supply_lost_at: float | None = None
         self._leaking = False
@@ -210,7 +210,7 @@ class Plant:
         except NonFiniteStateError as exc:
             self.recoveries += 1
             self.latched_error = str(exc)
-            self.restart()
+            self.reinitialise()
             # A cause that stays (a load no step can follow) recurs every tick.
             self._log.throttled('error', _STATE_NON_FINITE, now_ns,
                                 f'{exc}; valves closed and state reset to the initial state')
@@ -256,26 +256,26 @@ class Plant:
         self.state = self.model.hold_spool(self.state, valve)
         return self.model.spool_position(self.state, valve)
 
-    def restart(self) -> None:
+    def reinitialise(self) -> None:
         """Go back to the initial state at the current model time (the air counted so
         far is kept)."""
         x = self.state.x
         if math.isfinite(x[M_SUPPLIED]) and math.isfinite(x[M_EXHAUSTED]):
-            self._air_before_restart[0] += x[M_SUPPLIED]
-            self._air_before_restart[1] += x[M_EXHAUSTED]
+            self._air_before_initial[0] += x[M_SUPPLIED]
+            self._air_before_initial[1] += x[M_EXHAUSTED]
         self.state = self.model.initial_state(self.state.t)
 
     def reset(self) -> None:
-        """:meth:`restart` and clear the latched error (a new one is reported at once)."""
-        self.restart()
+        """:meth:`reinitialise` and clear the latched error (a new one is reported at once)."""
+        self.reinitialise()
         self.latched_error = None
         self._log.forget(_STATE_NON_FINITE)
 
     def air_consumed(self) -> tuple[float, float]:
         """Return the air drawn from supply and given to exhaust since start, in kg."""
         x = self.state.x
-        return (self._air_before_restart[0] + x[M_SUPPLIED],
-                self._air_before_restart[1] + x[M_EXHAUSTED])
+        return (self._air_before_initial[0] + x[M_SUPPLIED],
+                self._air_before_initial[1] + x[M_EXHAUSTED])
 
     def sample(self, stamp_ns: int, command: ValveCommand) -> Sample:
         """Return the current state's outputs (the ground truth) stamped ``stamp_ns``."""

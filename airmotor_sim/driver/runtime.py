@@ -345,7 +345,7 @@ class MotorRuntime:
         given). Called by :meth:`tick` for a jump it sees, and by the node for one rclpy
         reports (a change of time source is seen even when the times are close).
         """
-        jump = self.loop_clock.restart(now_ns, cause)
+        jump = self.loop_clock.restart_timing(now_ns, cause)
         if jump is None:
             return
         self.inputs.shift(jump)
@@ -445,17 +445,17 @@ class MotorRuntime:
         supplied, exhausted = self.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
-        inputs = self.inputs
-        command = inputs.command
+        stage = self.inputs
+        command = stage.command
         status = report(ReportInputs(
             params=self.params, config=self.config, stats=self.stats, previous=mark,
             now=now_mark, state=self.state, command=command,
             outputs=self.model.outputs(self.state, command), supplied=supplied,
-            exhausted=exhausted, watchdog=inputs.watchdog_status(),
-            command_age=inputs.command_age(now_ns), lockstep=inputs.lockstep_status(),
+            exhausted=exhausted, watchdog=stage.watchdog_status(),
+            command_age=stage.command_age(now_ns), lockstep=stage.lockstep_status(),
             last_tick_ns=self.loop_clock.last_tick_ns, batched=self.batches_ticks,
             loop_rate_setting=self.loop_rate_setting, recoveries=self.recoveries,
-            latched_error=self.latched_error, watchdog_tripped=inputs.watchdog_tripped,
+            latched_error=self.latched_error, watchdog_tripped=stage.watchdog_tripped,
             faults=self.faults.active, supply_pressure=self.supply_pressure))
         self.stats.longest_interval = 0.0
         self.stats.recent_intervals.clear()
