@@ -33,7 +33,7 @@ physics. With ``batch_ticks`` false, and where every period's state is needed (t
 simulated clock, lockstep, the sensor models that observe every period, the command
 dead time, ``supply_loss``, ``use_sim_time``), the loop ticks every physics period on
 the monotonic clock (:class:`airmotor_sim.driver.pacing.Pacer`). See "Batched ticks" in
-:mod:`airmotor_sim.driver.runtime`. An rclpy timer at 1 kHz costs about a quarter of a
+:mod:`airmotor_sim.driver.loop_clock`. An rclpy timer at 1 kHz costs about a quarter of a
 core in executor overhead alone. The input subscriptions on the simulated clock, the
 services, parameter changes and diagnostics stay on the executor; one lock serialises
 their access to the runtime.
@@ -88,12 +88,9 @@ from airmotor_sim.driver.pacing import (
     Pacer,
     request_time_slice,
 )
-from airmotor_sim.driver.runtime import (
-    Input,
-    MotorRuntime,
-    Sample,
-    check_integrable,
-)
+from airmotor_sim.driver.plant import check_integrable
+from airmotor_sim.driver.runtime import Input, MotorRuntime
+from airmotor_sim.driver.sensors import Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
