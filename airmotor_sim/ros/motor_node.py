@@ -33,7 +33,7 @@ physics. With ``batch_ticks`` false, and where every period's state is needed (t
 simulated clock, lockstep, the sensor models that observe every period, the command
 dead time, ``supply_loss``, ``use_sim_time``), the loop ticks every physics period on
 the monotonic clock (:class:`airmotor_sim.driver.pacing.Pacer`). See "Batched ticks" in
-:mod:`airmotor_sim.driver.runtime`. An rclpy timer at 1 kHz costs about a quarter of a
+:mod:`airmotor_sim.driver.loop_clock`. An rclpy timer at 1 kHz costs about a quarter of a
 core in executor overhead alone. The input subscriptions on the simulated clock, the
 services, parameter changes and diagnostics stay on the executor; one lock serialises
 their access to the runtime.
@@ -79,7 +79,8 @@ from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec
-from airmotor_sim.driver.faults import FAULTS as FAULT_NAMES
+from airmotor_sim.driver.faults import FAULT_NAMES
+from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
 from airmotor_sim.driver.pacing import (
     PHYSICS_TIME_SLICE_NS,
@@ -87,13 +88,9 @@ from airmotor_sim.driver.pacing import (
     Pacer,
     request_time_slice,
 )
-from airmotor_sim.driver.runtime import (
-    MAX_CATCH_UP,
-    Input,
-    MotorRuntime,
-    Sample,
-    check_integrable,
-)
+from airmotor_sim.driver.plant import check_integrable
+from airmotor_sim.driver.runtime import Input, MotorRuntime
+from airmotor_sim.driver.sensors import Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
@@ -187,7 +184,7 @@ def arrival_ns(received_ns: int, now_ns: int) -> int:
     """Return the node-clock time an input taken at ``now_ns`` acts from.
 
     The time DDS received it if that is known and recent (within
-    :data:`~airmotor_sim.driver.runtime.MAX_CATCH_UP` before ``now_ns``); else
+    :data:`~airmotor_sim.driver.loop_clock.MAX_CATCH_UP` before ``now_ns``); else
     ``now_ns``: an RMW that does not fill the receive time gives 0, and a time outside
     that window cannot be a reception since the last tick.
     """
