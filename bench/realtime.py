@@ -84,7 +84,7 @@ from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.ros.motor_node import QOS
-from airmotor_sim.ros.support import take_waiting
+from airmotor_sim.ros.rclpy_fast_path import take_waiting
 
 FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from pathlib import Path
 from typing import Iterator
 
@@ -21,7 +20,6 @@ from node_harness import (
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -35,7 +33,7 @@ from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
-from airmotor_sim.ros.motor_node import CDR_LE, MotorNode, arrival_ns, float64_data
+from airmotor_sim.ros.motor_node import MotorNode
 
 FORWARD = (0.002, -0.002)
 REVERSE = (-0.002, 0.002)
@@ -123,28 +121,6 @@ def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: 
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
     # On normal scheduling, with the short time slices it asked the kernel for.
     assert time_slice(rig.motor._physics.native_id) == PHYSICS_TIME_SLICE_NS
-
-
-@pytest.mark.parametrize('received, expected', [
-    (9_995_000_000, 9_995_000_000),        # received 5 ms before it was taken
-    (10_000_000_000, 10_000_000_000),
-    (0, 10_000_000_000),                   # an RMW that does not fill the receive time
-    (10_000_100_000, 10_000_000_000),      # after the clock reading: not a reception
-    (9_000_000_000, 10_000_000_000),       # 1 s old: beyond a tick's catch-up bound
-])
-def test_an_input_acts_from_its_receive_time_when_that_is_known(received: int,
-                                                                 expected: int) -> None:
-    assert arrival_ns(received, 10_000_000_000) == expected
-
-
-@pytest.mark.parametrize('value', [0.0, -0.0025, 1e300, float('inf')])
-def test_a_serialized_float64_is_read_in_either_byte_order(value: float) -> None:
-    little = serialize_message(Float64(data=value))
-    assert little[:2] == CDR_LE                       # what this machine's Fast DDS writes
-    # The same sample big-endian (encapsulation 0x0000, CDR_BE) goes through rclpy.
-    big = b'\x00\x00' + little[2:4] + struct.pack('>d', value)
-    assert float64_data(little) == value
-    assert float64_data(big) == value
 
 
 def test_forward_and_reverse_speeds_match_the_offline_simulator(rig: Rig) -> None:

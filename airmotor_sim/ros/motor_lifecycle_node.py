@@ -44,6 +44,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.driver.runtime import Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.ros.motor_node import ALL_SPECS, NODE_NAME, MotorNode
@@ -70,7 +71,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def __init__(self, **kwargs: Any) -> None:
         Node.__init__(self, NODE_NAME, **kwargs)
-        self._init_threading()
+        self._init_physics()
         self._configured = False
         self._active = False
         self._error: str | None = None
@@ -125,8 +126,8 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Drop what came while inactive (valves closed), enable publishing, start the loop."""
-        with self._lock:
-            self._drop_inputs()
+        with self._physics.lock:
+            self._physics.drop_inputs()
             self._runtime.hold()
         result = super().on_activate(state)
         self._error = None
@@ -169,21 +170,22 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def _halt(self) -> None:
         self._active = False
-        self._stop_physics()
+        self._physics.stop()
         if self._configured:
-            with self._lock:
+            with self._physics.lock:
                 self._runtime.hold()
 
     def _tear_down(self) -> None:
         if not self._configured:
             return
         self._configured = False
-        self._unregister_clock_jumps()
+        self._physics.detach()
+        self.hidden_subscriptions = self._physics.taken_subscriptions
         for subscription in self._subscriptions_by_input.values():
             self.destroy_subscription(subscription)
-        for publisher in (*self._measured, *(self._ground_truth or ()),
-                          *(self._temperatures or ()), self._faults, self._diagnostics,
-                          self._clock_publisher):
+        for publisher in (*self._measured.publishers,
+                          *(self._ground_truth.publishers if self._ground_truth else ()),
+                          self._faults, self._diagnostics, self._clock_publisher):
             if publisher is not None:
                 self.destroy_lifecycle_publisher(publisher)
         for service in (self._reset_service, *self._fault_services):
@@ -191,18 +193,15 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         self.destroy_timer(self._diagnostics_timer)
         self._runtime = None
 
-    def _run_physics(self) -> None:
-        try:
-            super()._run_physics()
-        except Exception as exc:                # reported through ErrorProcessing
-            self._error = f'physics loop failed: {exc!r}'
+    def _on_physics_failure(self, error: Exception) -> None:
+        self._error = f'physics loop failed: {error!r}'   # reported through ErrorProcessing
 
-    def _on_tick(self) -> None:
-        super()._on_tick()
+    def _publish_tick(self, sample: Sample | None, truth: Sample | None) -> None:
+        super()._publish_tick(sample, truth)
         fault = self._runtime.fault
         if fault is not None and self._error is None:
             self._error = fault
-            self._stop.set()
+            self._physics.request_stop()
 
     def _supervise(self) -> None:
         if self._active and self._error is not None:

@@ -13,6 +13,7 @@
   can be told apart;
 - :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
   nodes' ``main()`` and ``record``).
+- :func:`time_message`: a builtin_interfaces/Time from nanoseconds;
 - :func:`message_class` and :func:`resolve_topic`: a message type's Python class and a
   topic's fully qualified name, for the nodes that take topics by name (``record``,
   ``live_view``).
@@ -33,6 +34,7 @@ from contextlib import contextmanager
 from typing import Any, Callable, Collection, Iterator, Mapping, Sequence
 
 import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -43,7 +45,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rclpy.subscription import Subscription
 
 from airmotor_sim.config_schema import ParameterError, ParamSpec, read_params_file
 from airmotor_sim.interfaces import fully_qualified_name
@@ -56,28 +57,9 @@ _INT64 = 2 ** 63 - 1
 SIGNAL_POLL_PERIOD = 0.1
 
 
-def take_waiting(subscription: Subscription) -> list[tuple[Any, dict[str, int]]]:
-    """Take every message waiting on a subscription that no executor runs.
-
-    As rclpy's executors take a message (``Executor._take_subscription``).
-
-    Parameters
-    ----------
-    subscription : rclpy.subscription.Subscription
-        Its messages come serialized (bytes) if it was created with ``raw=True``.
-
-    Returns
-    -------
-    list of (message, dict)
-        Each message with its message info (``received_timestamp``: system time in ns
-        when DDS in this process received it; ``source_timestamp``), oldest first.
-    """
-    taken = []
-    with subscription.handle:
-        while (message := subscription.handle.take_message(subscription.msg_type,
-                                                           subscription.raw)) is not None:
-            taken.append(message)
-    return taken
+def time_message(nanoseconds: int) -> TimeMsg:
+    """Return the builtin_interfaces/Time of a time in ns (a stamp, a /clock reading)."""
+    return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
