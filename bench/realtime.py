@@ -83,14 +83,14 @@ from airmotor_sim.offline.benchmarking import (
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
-from airmotor_sim.ros.motor_node import QOS
+from airmotor_sim.ros.qos import TOPIC_QOS
 from airmotor_sim.ros.rclpy_fast_path import take_waiting
 
 FORWARD = ValveCommand(0.002, -0.002)
 #: SCHED_FIFO for the physics thread (where the machine allows it; else the node runs
 #: on normal scheduling and says so).
 PRIORITY = ['-p', 'physics_priority:=50']
-#: Period in s of the intake thread's taking of joint_states (QOS keeps the last 10).
+#: Period in s of the intake thread's taking of joint_states (TOPIC_QOS keeps the last 10).
 INTAKE_PERIOD = 0.0005
 #: Time from the start of a node to its window: discovery, the kernel loaded, the
 #: start-up transient of the motor.
@@ -152,10 +152,10 @@ class MotorLink:
 
     def __post_init__(self) -> None:
         ns = self.namespace.rstrip('/')
-        self.valve_a = self.node.create_publisher(Float64, f'{ns}/valve_a/command', QOS)
-        self.valve_b = self.node.create_publisher(Float64, f'{ns}/valve_b/command', QOS)
+        self.valve_a = self.node.create_publisher(Float64, f'{ns}/valve_a/command', TOPIC_QOS)
+        self.valve_b = self.node.create_publisher(Float64, f'{ns}/valve_b/command', TOPIC_QOS)
         self.joint_states = self.intake.create_subscription(
-            JointState, f'{ns}/joint_states', lambda _: None, QOS, raw=True)
+            JointState, f'{ns}/joint_states', lambda _: None, TOPIC_QOS, raw=True)
         self.reset = self.node.create_client(Trigger, f'{ns}/air_motor/reset')
         self.node.create_timer(0.02, self.send)
 
@@ -189,11 +189,11 @@ class Probe:
         self.intake = Node('realtime_bench_intake', context=self.context)
         self.links = {ns: MotorLink(self.node, self.intake, ns) for ns in namespaces}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.relay_in = self.node.create_publisher(Float64, RELAY_IN, QOS)
+        self.relay_in = self.node.create_publisher(Float64, RELAY_IN, TOPIC_QOS)
         # (value, monotonic time taken, system time DDS received it)
         self.relayed: list[tuple[float, float, float]] = []
         self.relay_out = self.intake.create_subscription(Float64, RELAY_OUT, lambda _: None,
-                                                         QOS, raw=True)
+                                                         TOPIC_QOS, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)

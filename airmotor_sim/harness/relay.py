@@ -18,7 +18,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from airmotor_sim.ros.motor_node import QOS
+from airmotor_sim.ros.qos import TOPIC_QOS
 from airmotor_sim.ros.support import run_node
 
 #: Topics of the relay, relative.
@@ -30,8 +30,8 @@ class RelayNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('relay', **kwargs)
-        self._out = self.create_publisher(Float64, RELAY_OUT, QOS)
-        self.create_subscription(Float64, RELAY_IN, self._out.publish, QOS)
+        self._out = self.create_publisher(Float64, RELAY_OUT, TOPIC_QOS)
+        self.create_subscription(Float64, RELAY_IN, self._out.publish, TOPIC_QOS)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -57,7 +57,7 @@ except ImportError:  # pragma: no cover - exercised by a subprocess test
     foxglove = None
 
 #: Best effort matches reliable and best-effort publishers alike.
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: Period in s of the look for topics of unknown type in the ROS graph.
 GRAPH_POLL_PERIOD = 0.5
 
@@ -128,7 +128,7 @@ class LiveView(Node):
             return
         channel = foxglove.Channel(topic, schema=json_schema(msgtype, self._typestore))
         self.create_subscription(subscribed_class, topic,
-                                 partial(self._forward, channel, msgtype), QOS, raw=True)
+                                 partial(self._forward, channel, msgtype), VIEW_QOS, raw=True)
 
     def _forward(self, channel: Any, msgtype: str, data: bytes) -> None:
         if not channel.has_sinks():

@@ -10,7 +10,8 @@ the runtime and publishes what it returns. Interface (relative names):
 - publishes ``joint_states`` (sensor_msgs/JointState), ``chamber_a/pressure``,
   ``chamber_b/pressure`` (sensor_msgs/FluidPressure, absolute Pa) and ``/diagnostics``
   (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
-  ``/clock`` (rosgraph_msgs/Clock) at every physics tick;
+  ``/clock`` (rosgraph_msgs/Clock) at every physics tick; with ``thermal_model`` energy,
+  ``chamber_a/temperature``, ``chamber_b/temperature`` (sensor_msgs/Temperature, deg C);
 - with a sensor model on (:mod:`airmotor_sim.driver.sensors`), also the true state on
   ``ground_truth/joint_states`` and ``ground_truth/chamber_{a,b}/pressure``;
 - publishes the injected faults on ``faults`` (std_msgs/String, transient local);
@@ -18,17 +19,12 @@ the runtime and publishes what it returns. Interface (relative names):
   ``~/fault/<name>`` (std_srvs/SetBool: true injects, false clears) for every fault of
   :mod:`airmotor_sim.driver.faults`.
 
-The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`:
-pacing, taking the inputs, lockstep, priority, clock jumps), which on the node clock takes
-the input messages itself, serialized (:mod:`airmotor_sim.ros.rclpy_fast_path`), and
-publishes through serialized templates (:mod:`airmotor_sim.ros.serialized`). The input
-subscriptions on the simulated clock, the services, parameter changes and diagnostics
-stay on the executor; ``main()`` spins the node on rclpy's EventsExecutor (see
-:func:`main`). See ``docs/sim_time.md`` for the simulated clock.
-
-Before it goes live (subscriptions, publishers, the loop) the node runs its loop once on
-a throwaway runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads
-every kernel then.
+The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`),
+which on the node clock takes the inputs itself (:mod:`airmotor_sim.ros.rclpy_fast_path`).
+The inputs on the simulated clock, the services, parameter changes and diagnostics stay
+on the executor. Before anything goes live, the node runs its loop once on a throwaway
+runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads every kernel
+then. See ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
 ``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
@@ -47,7 +43,7 @@ from rclpy.clock import ClockType
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
@@ -77,6 +73,7 @@ from airmotor_sim.interfaces import (
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.physics_thread import PhysicsThread
+from airmotor_sim.ros.qos import CLOCK_QOS, LATCHED_QOS, TOPIC_QOS
 from airmotor_sim.ros.rclpy_fast_path import HiddenSubscriptions, float64_data
 from airmotor_sim.ros.sample_topics import SampleTopics
 from airmotor_sim.ros.support import (
@@ -92,22 +89,6 @@ NODE_NAME = MOTOR_NODE
 ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
 #: Default value of every declared parameter (every parameter has one).
 ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
-
-#: Reliable, keep last 10, volatile: every message reaches a recorder (issue 6) and a
-#: late joiner gets no stale command. Publishers of the command topics must be
-#: reliable too (the ROS 2 default).
-QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: /clock as rclcpp's ClockQoS and rclpy's TimeSource: best effort, keep last 1 (a
-#: clock reader wants the newest time, not every one).
-CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
-#: The faults topic: reliable, transient local, keep last 1 (a late joiner, a recorder
-#: too, gets the faults in force).
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class MotorNode(HiddenSubscriptions):
@@ -172,26 +153,26 @@ class MotorNode(HiddenSubscriptions):
         """Create the runtime (model, integrator, state), the topics, services and timer."""
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
-                                            partial(self._on_input, which), QOS, raw=True)
+                                            partial(self._on_input, which), TOPIC_QOS, raw=True)
             for which in Input}
         self._runtime = MotorRuntime(
             self._params, self._config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
         self._measured = SampleTopics(
-            self._create_output, QOS, self._config.joint_name, JOINT_STATES,
+            self._create_output, TOPIC_QOS, self._config.joint_name, JOINT_STATES,
             CHAMBER_A_PRESSURE, CHAMBER_B_PRESSURE,
             # thermal_model is read-only: the temperature topics exist for the node's life.
             (CHAMBER_A_TEMPERATURE, CHAMBER_B_TEMPERATURE)
             if self._params.thermal_model == 'energy' else None)
         # The sensor models are read-only: the ground-truth topics exist for the node's life.
         self._ground_truth = (
-            SampleTopics(self._create_output, QOS, self._config.joint_name,
+            SampleTopics(self._create_output, TOPIC_QOS, self._config.joint_name,
                          GROUND_TRUTH_JOINT_STATES, GROUND_TRUTH_PRESSURE_A,
                          GROUND_TRUTH_PRESSURE_B)
             if self._config.sensors_on else None)
         self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
         self._faults_published: tuple[str, ...] = ()
-        self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, QOS)
+        self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, TOPIC_QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
                                  if self._config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)

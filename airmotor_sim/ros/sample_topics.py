@@ -1,4 +1,4 @@
-"""A motor state (:class:`~airmotor_sim.driver.runtime.Sample`) on its topics, as motor_node sends it.
+"""A motor state (:class:`~airmotor_sim.driver.runtime.Sample`) on motor_node's topics.
 
 One set of topics is the measured state (``joint_states``, ``chamber_{a,b}/pressure`` and,
 with the energy model, ``chamber_{a,b}/temperature``); another, with a sensor model on,

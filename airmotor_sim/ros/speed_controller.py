@@ -67,12 +67,11 @@ from airmotor_sim.interfaces import (
     VALVE_A_COMMAND,
     VALVE_B_COMMAND,
 )
+from airmotor_sim.ros.qos import TOPIC_QOS
 from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = 'speed_controller'
 
-#: Reliable, keep last 10, like the motor node's topics.
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: joint_commands as JointStateTopicSystem publishes them (rclcpp::QoS(1)): reliable,
 #: keep last 1 (only the newest command matters).
 JOINT_COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -117,10 +116,10 @@ class SpeedController(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
 
-        self._valve_a = self.create_publisher(Float64, VALVE_A_COMMAND, QOS)
-        self._valve_b = self.create_publisher(Float64, VALVE_B_COMMAND, QOS)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, QOS)
-        self.create_subscription(Float64, SPEED_SETPOINT, self._on_setpoint, QOS)
+        self._valve_a = self.create_publisher(Float64, VALVE_A_COMMAND, TOPIC_QOS)
+        self._valve_b = self.create_publisher(Float64, VALVE_B_COMMAND, TOPIC_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, TOPIC_QOS)
+        self.create_subscription(Float64, SPEED_SETPOINT, self._on_setpoint, TOPIC_QOS)
         self.create_subscription(JointState, JOINT_COMMANDS, self._on_joint_commands,
                                  JOINT_COMMANDS_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
