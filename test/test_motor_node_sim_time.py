@@ -1,4 +1,4 @@
-"""Simulated time over DDS: /clock, real_time_factor, lockstep, sim-time recording."""
+"""motor_node on its simulated clock over DDS: /clock, real_time_factor, lockstep, recording."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""speed_controller node over DDS: topics, feedback watchdog, bad input, parameters, reset.
+"""airmotor_sim.ros.speed_controller over DDS: topics, feedback watchdog, bad input,
+parameters, reset.
 
 The test plays the motor: it publishes joint_states itself and records the valve
 commands. Real rclpy, one context and domain per test.

@@ -1,4 +1,5 @@
-"""The installed ``record`` executable against publishers created by the test, over DDS.
+"""airmotor_sim.ros.recorder_node: the installed ``record`` executable over DDS, against
+publishers created by the test.
 
 Every message a reliable publisher got acknowledged before the stop signal must be in
 the bag: the test waits for the acknowledgements (the messages are then in the
