@@ -8,7 +8,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
+from airmotor_sim.config_schema import (
+    ParameterError,
+    parse_value,
+    read_params_file,
+    shipped_config,
+)
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.simulate import (
     METHODS,
@@ -297,14 +302,12 @@ def _run_characteristics(args: argparse.Namespace) -> int:
 def _shipped_config(name: str, option: str) -> str:
     """Return the installed config/``name`` (where ``ros2 pkg prefix`` finds it), the
     default of the command-line ``option``."""
-    from ament_index_python.packages import get_package_share_directory
     try:
-        share = get_package_share_directory('airmotor_sim')
+        return str(shipped_config(name))
     except (LookupError, OSError):
         raise ParameterError(option, None, f'not given, and the shipped config/{name} was '
                              'not found (is the package installed and sourced?): give '
                              f'{option} FILE') from None
-    return str(Path(share) / 'config' / name)
 
 
 def _run_benchmark_controller(args: argparse.Namespace) -> int:

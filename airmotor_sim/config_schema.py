@@ -3,7 +3,8 @@
 Every configuration table of the package (the motor's physical parameters, the node's
 run-time settings, the controller's gains and settings) is a tuple of :class:`ParamSpec`
 and is built with :func:`from_mapping`, so that one rule set, one error type and one
-"did you mean" hint serve them all. Imports only the standard library and PyYAML.
+"did you mean" hint serve them all. Imports only the standard library and PyYAML
+(and, where the installed params files are looked up, ament_index_python).
 """
 
 from __future__ import annotations
@@ -203,6 +204,18 @@ def read_params_file(path: str | Path, node_name: str = 'air_motor') -> dict[str
                                  f"section '{key}' must hold a 'ros__parameters' mapping")
         merged.update(section['ros__parameters'])
     return merged
+
+
+def shipped_config(name: str) -> Path:
+    """Return an installed parameter file of the package (``share/airmotor_sim/config``).
+
+    Raises
+    ------
+    LookupError
+        If the package is not installed (or its install space not sourced).
+    """
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory('airmotor_sim')) / 'config' / name
 
 
 def specs_table(*specs: ParamSpec) -> dict[str, ParamSpec]:

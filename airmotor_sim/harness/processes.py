@@ -15,7 +15,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from ament_index_python.packages import get_package_prefix
+
+from airmotor_sim.config_schema import shipped_config
 
 PACKAGE = 'airmotor_sim'
 
@@ -23,11 +25,6 @@ PACKAGE = 'airmotor_sim'
 def installed_executable(name: str) -> Path:
     """Return a console script of the package where ``ros2 run`` looks for it."""
     return Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE / name
-
-
-def shipped_config(name: str) -> Path:
-    """Return an installed parameter file of the package (``share/airmotor_sim/config``)."""
-    return Path(get_package_share_directory(PACKAGE)) / 'config' / name
 
 
 def stop_process_group(process: subprocess.Popen, sig: int = signal.SIGINT,
