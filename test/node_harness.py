@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import subprocess
 import time
 from typing import Callable, Sequence
 
@@ -18,7 +17,6 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
 from airmotor_sim.driver.runtime import MAX_CATCH_UP
-from airmotor_sim.harness.processes import installed_executable, stop_process_group
 from airmotor_sim.harness.scenario import motor_status_beside, spin_until
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -185,12 +183,3 @@ def periods_per_revolution(angles: Sequence[float], values: Sequence[float],
     return float(np.fft.rfftfreq(len(grid), 1.0 / points_per_revolution)[np.argmax(spectrum)])
 
 
-def start_motor_node(*ros_args: str) -> subprocess.Popen:
-    """Start the installed executable in its own process group, output captured."""
-    return subprocess.Popen([str(installed_executable('motor_node')), '--ros-args', *ros_args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-
-
-#: Stop a process group started by :func:`start_motor_node` (rc, out, err).
-stop = stop_process_group

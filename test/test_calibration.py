@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 import yaml
-from node_harness import Probe, start_motor_node, stop
+from node_harness import Probe
 
 from airmotor_sim.cli import load_params, main
 from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.offline.calibration import (
     TOLERANCE,
     CalibrationError,
@@ -190,7 +190,7 @@ def test_example_datasheet_is_calibrated_and_runs_in_motor_node(tmp_path: Path,
     # The README's worked example, end to end: calibrate, then motor_node on the file.
     assert main(['calibrate', EXAMPLE, '--output', str(tmp_path / 'motor.yaml')]) == 0
     sheet = read_datasheet(EXAMPLE, load_params(REALISTIC, []))
-    process = start_motor_node('--params-file', str(tmp_path / 'motor.yaml'))
+    motor = NodeProcess('motor_node', ['--params-file', str(tmp_path / 'motor.yaml')])
     try:
         probe = Probe(ros_context, executor)
         probe.wait_for_subscribers(timeout=20.0)
@@ -198,8 +198,8 @@ def test_example_datasheet_is_calibrated_and_runs_in_motor_node(tmp_path: Path,
         probe.wait_for_samples(1.5)
         speed = probe.mean_speed(1.0)
     finally:
-        rc, _, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
     # The node integrates with its own 0.1 ms step on the wall clock: within 3 %.
     assert speed == pytest.approx(sheet.figures['free_speed'], rel=0.03)
     assert math.isfinite(speed)

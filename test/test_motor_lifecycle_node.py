@@ -3,15 +3,14 @@ the real process (what ``ros2 lifecycle set /air_motor ...`` calls)."""
 
 from __future__ import annotations
 
-import subprocess
 
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
-from airmotor_sim.harness.processes import installed_executable, shipped_config
-from node_harness import Probe, spin_until, stamp_seconds, stop
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
+from node_harness import Probe, spin_until, stamp_seconds
 
 OPEN = 0.003
 
@@ -46,11 +45,9 @@ class Lifecycle:
             for name, value in values.items()])).results
 
 
-def _start(*ros_args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [str(installed_executable('motor_lifecycle_node')), '--ros-args', '--params-file',
-         str(shipped_config('motor.yaml')), *ros_args],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+def _start(*ros_args: str) -> NodeProcess:
+    return NodeProcess('motor_lifecycle_node',
+                       ['--params-file', str(shipped_config('motor.yaml')), *ros_args])
 
 
 def _no_state_for(probe: Probe, seconds: float) -> bool:
@@ -127,7 +124,7 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
         assert lifecycle.change(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
         assert lifecycle.state() == 'finalized'
     finally:
-        code, output, _ = stop(process)
+        code, output = process.stop()
     assert code == 0, output
     assert 'Traceback' not in output
     assert ("configure refused: parameter 'publish_rate' = 2000.0: must be <= physics_rate"
@@ -160,7 +157,7 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
     except TimeoutError as exc:         # with what the node said
         waited_in_vain = exc
     finally:
-        code, output, _ = stop(process)
+        code, output = process.stop()
     assert waited_in_vain is None, f'{waited_in_vain}:\n{output}'
     assert code == 0, output
     assert 'Traceback' not in output

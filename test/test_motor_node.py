@@ -13,7 +13,6 @@ from node_harness import (
     QOS,
     Probe,
     diagnostic_values,
-    installed_executable,
     spin_until,
     stamp_seconds,
 )
@@ -28,7 +27,7 @@ from airmotor_sim.cli import NODE_PARAMETER_NAMES
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.diagnostics import LOOP_BATCHED
 from airmotor_sim.driver.pacing import PHYSICS_TIME_SLICE_NS, time_slice
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import installed_executable, shipped_config
 from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand

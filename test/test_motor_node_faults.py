@@ -12,13 +12,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from node_harness import Probe, stamp_seconds, start_motor_node, stop
+from node_harness import Probe, stamp_seconds
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from recording_helpers import read_bag, recorder_running, wait_until
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
+from airmotor_sim.harness.processes import NodeProcess
 from airmotor_sim.harness.scenario import spin_until
 from airmotor_sim.interfaces import (
     FAULT_SERVICE_PREFIX,
@@ -56,9 +57,10 @@ def _call(probe: Probe, client, request):
 
 def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
                                                           tmp_path: Path) -> None:
-    process = start_motor_node('-p', f'sensor_delay:={DELAY}', '-p',
-                               f'pressure_noise_std:={NOISE}', '-p', 'encoder_counts_per_rev:=4096',
-                               '-p', 'command_timeout:=0.0')
+    motor = NodeProcess('motor_node', ['-p', f'sensor_delay:={DELAY}', '-p',
+                                       f'pressure_noise_std:={NOISE}', '-p',
+                                       'encoder_counts_per_rev:=4096', '-p',
+                                       'command_timeout:=0.0'])
     try:
         with recorder_running('-o', 'bag', '--topics', FAULTS, '/diagnostics',
                               cwd=tmp_path) as stopped:
@@ -116,9 +118,8 @@ def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
                        10.0, 'the faults cleared and joint_states back')
             wait_until(lambda: (tmp_path / 'bag').exists(), 10.0, 'the bag')
     finally:
-        code, out, err = stop(process)
-    assert code == 0, err
-    log = out + err
+        code, log = motor.stop()
+    assert code == 0, log
     assert log.count('fault injected: leak') == 1 and log.count('fault cleared: leak') == 1
     assert stopped.code == 0, stopped.err
     bag = read_bag(tmp_path / 'bag')

@@ -10,25 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from node_harness import (
-    Probe,
-    installed_executable,
-    periods_per_revolution,
-    spin_until,
-    stamp_seconds,
-    start_motor_node,
-    stop,
-)
+from node_harness import Probe, periods_per_revolution, spin_until, stamp_seconds
 
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
 
 
 def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
         ros_context, executor) -> None:
     # 5 vanes from the shipped file: the chamber pressure ripples 5 times per revolution.
     # Publishing at 500 Hz resolves the ripple (about 43 Hz at this speed).
-    process = start_motor_node('--params-file', str(shipped_config('motor_n5.yaml')),
-                               '-p', 'publish_rate:=500.0')
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor_n5.yaml')),
+                                       '-p', 'publish_rate:=500.0'])
     try:
         probe = Probe(ros_context, executor)
         probe.wait_for_subscribers(timeout=20.0)
@@ -39,10 +31,10 @@ def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
         spin_until(executor, lambda: bool(probe.pressure_a) and stamp_seconds(
             probe.pressure_a[-1]) >= stamp_seconds(samples[-1]), 10.0, 'chamber_a/pressure')
     finally:
-        rc, out, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
-    assert 'Traceback' not in err
-    assert 'air motor ready: vanes = 5' in err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
+    assert 'Traceback' not in output
+    assert 'air motor ready: vanes = 5' in output
     speed = float(np.mean([m.velocity[0] for m in samples]))
     assert speed > 50.0
     by_stamp = {stamp_seconds(m): m.fluid_pressure for m in probe.pressure_a}
@@ -54,14 +46,14 @@ def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
 
 
 def test_installed_node_exits_zero_on_sigterm(ros_context, executor) -> None:
-    process = start_motor_node('--params-file', str(shipped_config('motor.yaml')))
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
     try:
         probe = Probe(ros_context, executor)
         probe.wait_for_samples(0.1, timeout=20.0)
     finally:
-        rc, out, err = stop(process, signal.SIGTERM)
-    assert rc == 0, err
-    assert 'Traceback' not in err
+        rc, output = motor.stop(signal.SIGTERM)
+    assert rc == 0, output
+    assert 'Traceback' not in output
 
 
 #: Start-up files that break a rule, and what the one error line must say.
@@ -88,17 +80,17 @@ def test_invalid_start_up_gives_one_error_line_and_exit_code_2(
         path = tmp_path / f'motor_{index}.yaml'
         if yaml_text is not None:
             path.write_text(f'/**:\n  ros__parameters:\n    {yaml_text}\n')
-        processes.append(start_motor_node('--params-file', str(path)))
+        processes.append(NodeProcess('motor_node', ['--params-file', str(path)]))
     wrong = []
-    for process, (yaml_text, message) in zip(processes, INVALID_START_UPS):
+    for motor, (yaml_text, message) in zip(processes, INVALID_START_UPS):
         try:
-            process.wait(timeout=60.0)
+            motor.process.wait(timeout=60.0)
         finally:
-            rc, out, err = stop(process)
-        lines = err.strip().splitlines()
+            rc, output = motor.stop()
+        lines = output.strip().splitlines()
         if not (rc == 2 and len(lines) == 1 and '[ERROR]' in lines[0]
                 and message in lines[0]):
-            wrong.append(f'{yaml_text!r}: exit code {rc}, said {err!r}')
+            wrong.append(f'{yaml_text!r}: exit code {rc}, said {output!r}')
     assert not wrong, '\n'.join(wrong)
 
 
@@ -122,17 +114,17 @@ def _fifo_threads(pid: int) -> list[int]:
 
 @pytest.mark.skipif(not _fifo_permitted(), reason='this environment does not allow SCHED_FIFO')
 def test_physics_priority_puts_the_physics_thread_on_sched_fifo(ros_context, executor) -> None:
-    process = start_motor_node('-p', 'physics_priority:=50')
+    motor = NodeProcess('motor_node', ['-p', 'physics_priority:=50'])
     try:
         probe = Probe(ros_context, executor)
         probe.wait_for_samples(0.2, timeout=20.0)
-        threads = _fifo_threads(process.pid)
+        threads = _fifo_threads(motor.process.pid)
         priorities = [os.sched_getparam(tid).sched_priority for tid in threads]
     finally:
-        rc, out, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
     assert priorities == [50]                 # the physics thread only
-    assert 'physics thread on SCHED_FIFO, priority 50' in err
+    assert 'physics thread on SCHED_FIFO, priority 50' in output
 
 
 def test_a_refused_physics_priority_is_reported_and_the_node_runs_on(
@@ -140,16 +132,14 @@ def test_a_refused_physics_priority_is_reported_and_the_node_runs_on(
     # Without CAP_SYS_NICE (root) or with an rtprio limit of 0 (anyone else).
     prefix = (['setpriv', '--bounding-set=-sys_nice'] if os.geteuid() == 0
               else ['prlimit', '--rtprio=0'])
-    process = subprocess.Popen([*prefix, str(installed_executable('motor_node')), '--ros-args', '-p',
-                                'physics_priority:=50'], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    motor = NodeProcess('motor_node', ['-p', 'physics_priority:=50'], prefix=prefix)
     try:
         probe = Probe(ros_context, executor)
         probe.wait_for_samples(0.2, timeout=20.0)
-        threads = _fifo_threads(process.pid)
+        threads = _fifo_threads(motor.process.pid)
     finally:
-        rc, out, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
     assert threads == []
     assert ('physics_priority = 50: SCHED_FIFO refused ([Errno 1] Operation not permitted); '
-            'the physics thread runs on normal scheduling') in err
+            'the physics thread runs on normal scheduling') in output

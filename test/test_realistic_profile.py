@@ -12,13 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from node_harness import Probe, diagnostic_values, spin_until, start_motor_node, stop
+from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
 from sensor_msgs.msg import Temperature
 
 from airmotor_sim.cli import load_params
 from airmotor_sim.control.speed_loop import ControllerConfig
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.interfaces import CHAMBER_A_TEMPERATURE, CHAMBER_B_TEMPERATURE
 from airmotor_sim.offline.closed_loop import (
     BACKWARD_SPEED,
@@ -97,7 +97,7 @@ def test_speed_controller_reaches_its_setpoints_on_the_profile() -> None:
 
 def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
         ros_context, executor) -> None:
-    process = start_motor_node('--params-file', str(REALISTIC))
+    motor = NodeProcess('motor_node', ['--params-file', str(REALISTIC)])
     temperatures: dict[str, list[Temperature]] = {CHAMBER_A_TEMPERATURE: [],
                                                   CHAMBER_B_TEMPERATURE: []}
     try:
@@ -113,8 +113,8 @@ def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
             lambda s: float(diagnostic_values(s)['velocity [rad/s]']) > 10.0, 10.0,
             'diagnostics of the running motor')
     finally:
-        rc, _, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
     assert speed > 10.0
     for received in temperatures.values():
         celsius = [m.temperature for m in received]
@@ -126,7 +126,7 @@ def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
 
 
 def test_the_paper_motor_has_no_temperature_topics(ros_context, executor) -> None:
-    process = start_motor_node('--params-file', str(shipped_config('motor.yaml')))
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
     node = Node('watcher', context=ros_context)
     executor.add_node(node)
     try:
@@ -135,8 +135,8 @@ def test_the_paper_motor_has_no_temperature_topics(ros_context, executor) -> Non
         assert node.count_publishers(CHAMBER_A_TEMPERATURE) == 0
         assert node.count_publishers('/joint_states') == 1
     finally:
-        rc, _, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
 
 
 @pytest.mark.parametrize('vanes', [3, 4, 16])

@@ -4,24 +4,17 @@ installed ``record`` records it, and the bag is read back, summarised and plotte
 from __future__ import annotations
 
 import signal
-import subprocess
 from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from recording_helpers import (
-    installed_executable,
-    read_bag,
-    read_metadata,
-    recorder_running,
-    stop_process,
-)
+from recording_helpers import read_bag, read_metadata, recorder_running
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import start_loop
 from airmotor_sim.harness.scenario import spin_until
 from airmotor_sim.recording.runs import (
     air_consumption,
@@ -33,13 +26,6 @@ from airmotor_sim.recording.runs import (
 SETPOINT = 40.0
 HOLD = 1.5             # s recorded after the speed has reached the setpoint
 SETPOINT_PERIOD = 0.2  # s between setpoint messages, as a user's script sends them
-
-
-def _start_node(executable: str, params_file: str) -> subprocess.Popen:
-    params = shipped_config(params_file)
-    return subprocess.Popen([str(installed_executable(executable)), '--ros-args',
-                             '--params-file', str(params)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 def _stamp_ns(msg) -> int:
@@ -82,8 +68,7 @@ class Driver:
 
 
 def test_closed_loop_run_with_the_real_nodes(tmp_path: Path, ros_context) -> None:
-    motor = _start_node('motor_node', 'motor.yaml')
-    controller = _start_node('speed_controller', 'speed_controller.yaml')
+    motor, controller = start_loop()
     driver = Driver(ros_context)
     try:
         with recorder_running('-o', 'run', cwd=tmp_path) as stopped:
@@ -103,12 +88,11 @@ def test_closed_loop_run_with_the_real_nodes(tmp_path: Path, ros_context) -> Non
                                        > HOLD * 1e9 and driver.diagnostics >= diagnostics + 3),
                               HOLD + 10.0, 'the hold time and three /diagnostics reports')
     finally:
-        codes = {name: stop_process(proc, signal.SIGINT)
-                 for name, proc in (('motor_node', motor), ('speed_controller', controller))}
+        codes = {node.name: node.stop(signal.SIGINT, timeout=20.0) for node in (motor, controller)}
         driver.destroy()
     assert stopped.code == 0 and 'Traceback' not in stopped.err, stopped.err
-    for name, (code, _, err) in codes.items():
-        assert code == 0, f'{name}: {err}'
+    for name, (code, output) in codes.items():
+        assert code == 0, f'{name}: {output}'
 
     bag = tmp_path / 'run'
     topics = read_bag(bag)

@@ -69,15 +69,18 @@ class NodeProcess:
         The executable's own arguments, before ``--ros-args`` (``record -o DIR``).
     env : mapping of str to str, optional
         Environment variables to set for it, over this process's environment.
+    prefix : sequence of str
+        A command that runs the executable (``prlimit --rtprio=0``).
     """
 
     def __init__(self, executable: str, ros_args: Sequence[str] = (),
-                 args: Sequence[str] = (), env: Mapping[str, str] | None = None) -> None:
+                 args: Sequence[str] = (), env: Mapping[str, str] | None = None,
+                 prefix: Sequence[str] = ()) -> None:
         self.name = executable
         self._log = tempfile.TemporaryFile(mode='w+')
         self._output: str | None = None
         self.process = subprocess.Popen(
-            [str(installed_executable(executable)), *args, '--ros-args', *ros_args],
+            [*prefix, str(installed_executable(executable)), *args, '--ros-args', *ros_args],
             stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True,
             env={**os.environ, **env} if env else None)
 

@@ -12,13 +12,14 @@
   node's own logger name (:func:`remapped_name`), so that two nodes failing in one launch
   can be told apart;
 - :func:`stop_on_signals` makes SIGINT and SIGTERM only ask a spin loop to stop (the
-  nodes' ``main()`` and ``record``).
+  nodes' ``main()`` and ``record``);
 - :func:`time_message`: a builtin_interfaces/Time from nanoseconds;
 - :func:`message_class` and :func:`resolve_topic`: a message type's Python class and a
   topic's fully qualified name, for the nodes that take topics by name (``record``,
   ``live_view``).
 
-No node imports another: both nodes use these.
+The nodes share these instead of importing each other (only motor_lifecycle_node
+imports motor_node, whose subclass it is).
 """
 
 from __future__ import annotations
