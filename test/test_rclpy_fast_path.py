@@ -31,6 +31,7 @@ from airmotor_sim.ros.rclpy_fast_path import (
 )
 
 TOPIC = 'fast_path/value'
+MARKER_TOPIC = 'fast_path/marker'
 
 
 @pytest.mark.parametrize('received, expected', [
@@ -80,19 +81,24 @@ def test_an_executor_leaves_a_hidden_subscription_to_take_waiting(ros_context,
         node.hidden_subscriptions = frozenset({hidden})
         seen: list[Float64] = []
         visible = node.create_subscription(Float64, TOPIC, seen.append, QOS)
-        assert list(node.subscriptions) == [visible]
+        marks: list[Float64] = []
+        marker = node.create_subscription(Float64, MARKER_TOPIC, marks.append, QOS)
+        assert list(node.subscriptions) == [visible, marker]
         publisher = node.create_publisher(Float64, TOPIC, QOS)
+        marking = node.create_publisher(Float64, MARKER_TOPIC, QOS)
         executor.add_node(node)
-        spin_until(executor, lambda: publisher.get_subscription_count() == 2, 10.0,
-                   'both subscriptions matched')
+        spin_until(executor, lambda: publisher.get_subscription_count() == 2
+                   and marking.get_subscription_count() == 1, 10.0, 'the subscriptions matched')
         before = time.time_ns()
         publisher.publish(Float64(data=0.0025))
+        spin_until(executor, lambda: bool(seen), 10.0, 'the message on the visible subscription')
+        # An executor that ran the hidden subscription would have taken its message by
+        # the time it runs the marker's, published after it; then it never comes here.
+        marking.publish(Float64(data=1.0))
+        spin_until(executor, lambda: bool(marks), 10.0, 'the marker')
         taken: list = []
-        # The executor runs the visible subscription; the hidden one's message waits to
-        # be taken (if the executor took it, it would never come here).
-        spin_until(executor, lambda: bool(seen and (taken.extend(take_waiting(hidden))
-                                                    or taken)),
-                   10.0, 'the message on both subscriptions')
+        spin_until(executor, lambda: bool(taken.extend(take_waiting(hidden)) or taken), 10.0,
+                   'the message on the hidden subscription')
         after = time.time_ns()
         assert called == []
         [(message, info)] = taken
