@@ -8,8 +8,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from airmotor_sim import shipped_config
-from airmotor_sim.config_schema import ParameterError, parse_value, read_params_file
+from airmotor_sim.config_schema import (
+    ParameterError,
+    parse_value,
+    read_params_file,
+    shipped_config,
+)
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.simulate import (
     METHODS,

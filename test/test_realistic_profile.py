@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from node_harness import Probe, diagnostic_values, spin_until, start_motor_node, stop
+from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
 from sensor_msgs.msg import Temperature
 
@@ -21,7 +21,7 @@ from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.evaluation.metrics import mean_speed
 from airmotor_sim.evaluation.runners import run_closed_loop
 from airmotor_sim.evaluation.scenario import BACKWARD_SPEED, FORWARD_SPEED, STANDARD_SCENARIO
-from airmotor_sim.harness.processes import shipped_config
+from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.interfaces import CHAMBER_A_TEMPERATURE, CHAMBER_B_TEMPERATURE
 from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
@@ -93,7 +93,7 @@ def test_speed_controller_reaches_its_setpoints_on_the_profile() -> None:
 
 def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
         ros_context, executor) -> None:
-    process = start_motor_node('--params-file', str(REALISTIC))
+    motor = NodeProcess('motor_node', ['--params-file', str(REALISTIC)])
     temperatures: dict[str, list[Temperature]] = {CHAMBER_A_TEMPERATURE: [],
                                                   CHAMBER_B_TEMPERATURE: []}
     try:
@@ -109,8 +109,8 @@ def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
             lambda s: float(diagnostic_values(s)['velocity [rad/s]']) > 10.0, 10.0,
             'diagnostics of the running motor')
     finally:
-        rc, _, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
     assert speed > 10.0
     for received in temperatures.values():
         celsius = [m.temperature for m in received]
@@ -122,7 +122,7 @@ def test_motor_node_runs_the_profile_and_publishes_chamber_temperatures(
 
 
 def test_the_paper_motor_has_no_temperature_topics(ros_context, executor) -> None:
-    process = start_motor_node('--params-file', str(shipped_config('motor.yaml')))
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml'))])
     node = Node('watcher', context=ros_context)
     executor.add_node(node)
     try:
@@ -131,8 +131,8 @@ def test_the_paper_motor_has_no_temperature_topics(ros_context, executor) -> Non
         assert node.count_publishers(CHAMBER_A_TEMPERATURE) == 0
         assert node.count_publishers('/joint_states') == 1
     finally:
-        rc, _, err = stop(process, signal.SIGINT)
-    assert rc == 0, err
+        rc, output = motor.stop(signal.SIGINT)
+    assert rc == 0, output
 
 
 @pytest.mark.parametrize('vanes', [3, 4, 16])
