@@ -378,3 +378,11 @@ def test_live_view_serves_the_motor_topics_at_the_motor_rate(ros_domain_id) -> N
 def test_the_layouts_are_installed_with_the_config() -> None:
     assert {p.name for p in LAYOUTS.iterdir()} == {
         p.name for p in (SOURCE / 'layouts').iterdir()}
+
+
+def test_the_recording_doc_lists_the_topics_live_view_serves_by_default() -> None:
+    text = (SOURCE / 'docs' / 'recording.md').read_text()
+    section = text[text.index('| `topics` |'):text.index('**Encoding: JSON.**')]
+    assert f'| `topics` | the {len(LiveViewConfig().topics)} topics below |' in section
+    paragraph = section[section.index('**Topics.**'):section.index('Each is one')]
+    assert set(re.findall(r"`([\w/]+)`", paragraph)) == set(LiveViewConfig().topics)

@@ -133,6 +133,9 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
     assert ("configure refused: parameter 'publish_rate' = 2000.0: must be <= physics_rate"
             in output)
     assert output.count('air motor ready') == 1 and 'configured (inactive)' in output
+    # Every transition says what it did, cleanup and shutdown too.
+    assert 'unconfigured: topics destroyed; configure to run again' in output
+    assert 'finalized: physics stopped, topics destroyed' in output
 
 
 def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(

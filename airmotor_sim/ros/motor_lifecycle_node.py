@@ -147,12 +147,14 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Destroy what configure created."""
         self._tear_down()
+        self.get_logger().info('unconfigured: topics destroyed; configure to run again')
         return super().on_cleanup(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop and destroy everything, from whichever state."""
         self._halt()
         self._tear_down()
+        self.get_logger().info('finalized: physics stopped, topics destroyed')
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
