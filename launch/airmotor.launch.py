@@ -1,23 +1,31 @@
 """Launch the simulated air motor and its speed controller, optionally recording a bag.
 
     ros2 launch airmotor_sim airmotor.launch.py [vanes:=8] [record:=false] [bag:=DIR]
-        [real_time_factor:=F] [namespace:=NS] [description:=false] [ros2_control:=false]
+        [real_time_factor:=F] [namespace:=NS] [params_file:=FILE] [sensors:=ideal]
+        [lifecycle:=false] [live_view:=false] [live_view_port:=8765]
+        [description:=false] [ros2_control:=false]
 
 motor_node (node ``air_motor``) gets ``config/motor.yaml`` of the installed package, or
 ``motor_n4.yaml``/``motor_n5.yaml``/``motor_n16.yaml`` for vanes:=4/5/16, or motor.yaml
-with ``vanes`` set to any other N; speed_controller gets ``config/speed_controller.yaml``.
+with ``vanes`` set to any other N, then ``config/sensors_realistic.yaml`` with
+sensors:=realistic, then params_file:=FILE, one's own (later files override);
+lifecycle:=true starts the managed motor_lifecycle_node in its place.
+speed_controller gets ``config/speed_controller.yaml``.
 With record:=true the ``record`` executable writes the default topics to the bag
-directory ``bag`` (default: rosbag2_<date>-<time> in the current directory).
+directory ``bag`` (default: rosbag2_<date>-<time> in the current directory); with
+live_view:=true live_view serves them to the Foxglove app on live_view_port.
 With real_time_factor:=F the motor runs on its simulated clock at F times the wall
 clock (0: as fast as possible) and publishes it on /clock; the controller and the
-recorder follow /clock (docs/sim_time.md). namespace:=NS puts the motor, the controller
-and the recorder in NS. description:=true also runs robot_state_publisher with
-urdf/airmotor.urdf.xacro where it is installed; ros2_control:=true makes the motor and
-the controller (in namespace airmotor) the hardware of ros2_control: ros2_control_node
-with config/ros2_controllers.yaml, robot_state_publisher and the controller spawners
-(README.md, "Using it with ros2_control").
+recorder follow /clock (docs/sim_time.md). namespace:=NS (left, /left and /left/ are
+the same) puts the motor, the controller, the recorder and live_view in NS.
+description:=true also runs robot_state_publisher with urdf/airmotor.urdf.xacro where
+it is installed; ros2_control:=true makes the motor and the controller (in namespace
+airmotor unless NS is given) the hardware of ros2_control: ros2_control_node with
+config/ros2_controllers.yaml, robot_state_publisher and the controller spawners
+(docs/launch.md; README.md, "Using it with ros2_control").
 Publish a setpoint with e.g.
 ``ros2 topic pub --once /speed_setpoint std_msgs/msg/Float64 "{data: 40.0}"``.
+``ros2 launch airmotor_sim airmotor.launch.py --show-args`` lists the arguments.
 
 The arguments and the nodes are those of :mod:`airmotor_sim.ros.launch_config`; this
 file only turns them into launch actions.

@@ -4,6 +4,8 @@ checked against the nodes' parameters and the shipped params files."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -16,12 +18,13 @@ from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.processes import shipped_config
-from airmotor_sim.interfaces import JOINT_COMMANDS, JOINT_STATES
+from airmotor_sim.interfaces import JOINT_COMMANDS, JOINT_STATES, fully_qualified_name
 from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.ros.launch_config import (
     DESCRIPTION_FILE,
     HARDWARE_NAMESPACE,
     ROS2_CONTROLLERS_FILE,
+    normalised_namespace,
     robot_description,
 )
 
@@ -62,7 +65,7 @@ def test_joint_and_rotor_inertia_follow_the_nodes_parameters() -> None:
 
 
 def test_ros2_control_block_drives_the_motor_through_the_topic_plugin() -> None:
-    system = _ros2_control(_xacro())
+    system = _ros2_control(_xacro(hardware_namespace=HARDWARE_NAMESPACE))
     hardware = system.find('hardware')
     assert hardware.findtext('plugin') == PLUGIN
     params = {p.get('name'): p.text for p in hardware.findall('param')}
@@ -92,9 +95,46 @@ def test_mock_hardware_switches_to_generic_system_and_namespace_sets_the_topics(
     assert topics['joint_states_topic'] == '/' + JOINT_STATES
 
 
+def _plugin_topics(text: str) -> tuple[str, str]:
+    params = {p.get('name'): p.text for p in _ros2_control(text).find('hardware').findall('param')}
+    return params['joint_commands_topic'], params['joint_states_topic']
+
+
+#: Spellings of one namespace, and of none, as users write them.
+SPELLINGS = ['left', '/left', '/left/', 'left/', 'robot/left', '/robot/left/', '', '/']
+
+
+@pytest.mark.parametrize('namespace', SPELLINGS)
+def test_every_spelling_of_the_namespace_gives_the_topics_of_the_nodes_in_it(
+        namespace: str) -> None:
+    # Where rcl puts a node's relative topics in that namespace (fully_qualified_name is
+    # the node FQN rule, the same for a topic name); the launch file's spelling too.
+    expected = (fully_qualified_name(namespace, JOINT_COMMANDS),
+                fully_qualified_name(namespace, JOINT_STATES))
+    assert _plugin_topics(_xacro(hardware_namespace=namespace)) == expected
+    assert _plugin_topics(_xacro(hardware_namespace=normalised_namespace(namespace))) == expected
+
+
+@pytest.mark.parametrize('arguments, namespace', [
+    ([], ''), (['hardware_namespace:='], ''), (['hardware_namespace:=/left'], 'left'),
+    (['hardware_namespace:=left/'], 'left'), (['hardware_namespace:=/'], ''),
+])
+def test_the_xacro_command_line_takes_the_namespace_empty_for_the_root(
+        arguments: list[str], namespace: str) -> None:
+    config = shipped_config('motor.yaml').parent
+    result = subprocess.run(
+        [str(Path(sys.executable).parent / 'xacro'),
+         str(config.parent / 'urdf' / DESCRIPTION_FILE), f'motor_params:={config / "motor.yaml"}',
+         f'controller_params:={config / "speed_controller.yaml"}', *arguments],
+        capture_output=True, text=True, timeout=60.0, check=True)
+    assert _plugin_topics(result.stdout) == (fully_qualified_name(namespace, JOINT_COMMANDS),
+                                             fully_qualified_name(namespace, JOINT_STATES))
+
+
 def test_the_launch_files_description_is_the_xacros(tmp_path: Path) -> None:
     config = shipped_config('motor.yaml').parent
-    assert robot_description(config, str(config / 'motor.yaml'), HARDWARE_NAMESPACE) == _xacro()
+    assert robot_description(config, str(config / 'motor.yaml'), HARDWARE_NAMESPACE) == _xacro(
+        hardware_namespace=HARDWARE_NAMESPACE)
     # Another motor's params file: its values, not the shipped ones.
     other = tmp_path / 'motor.yaml'
     other.write_text(yaml.safe_dump({'/**': {'ros__parameters': {

@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import os
+import re
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -15,24 +16,36 @@ from urdf_parser_py.urdf import URDF
 
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.interfaces import JOINT_COMMANDS, JOINT_STATES
+from airmotor_sim.interfaces import (
+    JOINT_COMMANDS,
+    JOINT_STATES,
+    MOTOR_NODE,
+    fully_qualified_name,
+)
+from airmotor_sim.recording.live import NODE_NAME as LIVE_VIEW_NODE
+from airmotor_sim.recording.live import LiveViewConfig
 from airmotor_sim.ros.launch_config import (
     CONTROLLER_FILE,
     CONTROLLER_MANAGER,
     DEFAULT_MOTOR_FILE,
     HARDWARE_NAMESPACE,
     LAUNCH_ARGUMENTS,
+    MOTOR_EXECUTABLES,
     ROBOT_STATE_PUBLISHER,
     ROS2_CONTROLLERS_FILE,
+    SENSOR_FILES,
     VANE_FILES,
     launch_plan,
     launch_values,
     launched_nodes,
     motor_parameters,
+    normalised_namespace,
     package_installed,
     recorder_arguments,
     sim_time_parameters,
 )
+
+SOURCE = Path(__file__).resolve().parents[1]
 
 
 def _share() -> Path:
@@ -208,3 +221,123 @@ def test_ros2_control_true_refuses_to_start_without_ros2_control() -> None:
                                              'packages controller_manager'):
         launched_nodes({'ros2_control': 'true'}, _share() / 'config',
                        lambda name: name == ROBOT_STATE_PUBLISHER)
+
+
+def _plugin_topics(description: str) -> tuple[str, str]:
+    hardware = ET.fromstring(description).find('ros2_control/hardware')
+    params = {p.get('name'): p.text for p in hardware.findall('param')}
+    return params['joint_commands_topic'], params['joint_states_topic']
+
+
+@pytest.mark.parametrize('namespace', ['left', '/left', '/left/', 'left/', '/robot/left/'])
+def test_ros2_control_in_a_namespace_gives_the_plugin_the_nodes_topics(namespace: str) -> None:
+    nodes = launched_nodes({'ros2_control': 'true', 'namespace': namespace}, _share() / 'config',
+                           _everything_installed)
+    motor, controller, publisher = nodes[:3]
+    assert motor.namespace == controller.namespace == namespace.strip('/')
+    # Where rcl puts the nodes' relative joint_commands and joint_states in it.
+    assert _plugin_topics(publisher.parameters[0]['robot_description']) == (
+        fully_qualified_name(namespace, JOINT_COMMANDS),
+        fully_qualified_name(namespace, JOINT_STATES))
+
+
+@pytest.mark.parametrize('namespace', ['', '/'])
+def test_ros2_control_without_a_namespace_takes_the_hardware_namespace(namespace: str) -> None:
+    nodes = launched_nodes({'ros2_control': 'true', 'namespace': namespace}, _share() / 'config',
+                           _everything_installed)
+    assert nodes[0].namespace == HARDWARE_NAMESPACE
+    assert _plugin_topics(nodes[2].parameters[0]['robot_description']) == (
+        fully_qualified_name(HARDWARE_NAMESPACE, JOINT_COMMANDS),
+        fully_qualified_name(HARDWARE_NAMESPACE, JOINT_STATES))
+    assert launched_nodes({'namespace': namespace}, _share() / 'config')[0].namespace == ''
+
+
+@pytest.mark.parametrize('namespace', ['left right', 'left//right', '1left', 'left-1'])
+def test_an_invalid_namespace_is_refused_naming_the_argument(namespace: str) -> None:
+    with pytest.raises(ParameterError, match=f"parameter 'namespace' = '{namespace}': is not "
+                                             'a valid ROS namespace: '):
+        normalised_namespace(namespace)
+    with pytest.raises(ParameterError, match="parameter 'namespace'"):
+        launched_nodes({'namespace': namespace}, '/nonexistent')
+
+
+def test_params_file_comes_after_the_shipped_files_and_reaches_the_description(
+        tmp_path: Path) -> None:
+    config = _share() / 'config'
+    own = tmp_path / 'mine.yaml'
+    own.write_text(yaml.safe_dump({MOTOR_NODE: {'ros__parameters': {
+        'joint_name': 'left_motor', 'inertia': 0.002}}}))
+    motor = launched_nodes({'params_file': str(own)}, config)[0]
+    assert motor.parameters == [str(config / DEFAULT_MOTOR_FILE), str(own), {}]
+    motor = launched_nodes({'params_file': str(own), 'vanes': '6', 'sensors': 'realistic',
+                            'real_time_factor': '1'}, config)[0]
+    assert motor.parameters == [str(config / DEFAULT_MOTOR_FILE), {'vanes': 6},
+                                str(config / SENSOR_FILES['realistic']), str(own),
+                                {'publish_clock': True, 'real_time_factor': 1.0}]
+    # The description follows the files as the node reads them: the own file's values.
+    publisher = launched_nodes({'params_file': str(own), 'description': 'true'}, config,
+                               _everything_installed)[2]
+    robot = URDF.from_xml_string(publisher.parameters[0]['robot_description'])
+    assert robot.joints[0].name == 'left_motor'
+    assert robot.link_map['rotor_link'].inertial.inertia.izz == 0.002
+
+
+def test_a_bad_params_file_is_refused_with_the_reason(tmp_path: Path) -> None:
+    missing = tmp_path / 'missing.yaml'
+    with pytest.raises(ParameterError, match=f"parameter 'params_file' = '{missing}': cannot be "
+                                             'read: No such file or directory'):
+        launched_nodes({'params_file': str(missing)}, '/nonexistent')
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'inertai': 0.002}}}))
+    with pytest.raises(ParameterError, match="parameter 'params_file' = .*: holds parameter "
+                                             "'inertai' = 0.002: is not a known parameter "
+                                             r"\(did you mean 'inertia'\?\)"):
+        launched_nodes({'params_file': str(typo)}, '/nonexistent')
+
+
+def test_the_sensor_profile_adds_its_installed_params_file() -> None:
+    config = _share() / 'config'
+    for profile, name in SENSOR_FILES.items():
+        files = launched_nodes({'sensors': profile}, config)[0].parameters[1:-1]
+        assert files == ([] if name is None else [str(config / name)])
+        assert all(Path(f).is_file() and read_params_file(f) for f in files)
+    with pytest.raises(ParameterError, match="parameter 'sensors' = 'noisy': must be one of "
+                                             "'ideal', 'realistic'"):
+        launched_nodes({'sensors': 'noisy'}, config)
+
+
+def test_lifecycle_true_starts_the_managed_motor_node_under_the_same_name() -> None:
+    config = _share() / 'config'
+    plain, = [n for n in launched_nodes({}, config) if n.name == MOTOR_NODE]
+    managed, = [n for n in launched_nodes({'lifecycle': 'true', 'namespace': '/left'}, config)
+                if n.name == MOTOR_NODE]
+    assert (plain.executable, managed.executable) == (MOTOR_EXECUTABLES['false'],
+                                                      MOTOR_EXECUTABLES['true'])
+    assert managed.parameters == plain.parameters and managed.namespace == 'left'
+    assert all(_installed_executable_ok(e) for e in MOTOR_EXECUTABLES.values())
+
+
+def test_live_view_true_adds_live_view_in_the_namespace_on_its_port() -> None:
+    config = _share() / 'config'
+    assert all(n.name != LIVE_VIEW_NODE for n in launched_nodes({}, config))
+    view = launched_nodes({'live_view': 'true', 'namespace': 'left'}, config)[-1]
+    assert (view.executable, view.name, view.namespace) == ('live_view', LIVE_VIEW_NODE, 'left')
+    assert view.parameters == [{'port': LiveViewConfig().port}]
+    assert _installed_executable_ok(view.executable)
+    view = launched_nodes({'live_view': 'true', 'live_view_port': '0'}, config)[-1]
+    assert view.parameters == [{'port': 0}]
+    with pytest.raises(ParameterError, match="parameter 'live_view_port' = '70000': must be an "
+                                             'integer >= 0 and <= 65535'):
+        launched_nodes({'live_view': 'true', 'live_view_port': '70000'}, config)
+
+
+def test_every_argument_is_described_and_documented_with_its_default() -> None:
+    # What --show-args prints: each argument's description (and its choices).
+    for argument in LAUNCH_ARGUMENTS:
+        assert argument.description.strip(), argument.name
+        if argument.default in ('true', 'false'):
+            assert argument.choices == ('true', 'false'), argument.name
+        assert launch_values({})[argument.name] == argument.default
+    rows = re.findall(r'^\| `(\w+)` \| (?:`([^`]+)`|empty) \|',
+                      (SOURCE / 'docs' / 'launch.md').read_text(), re.MULTILINE)
+    assert rows == [(a.name, a.default) for a in LAUNCH_ARGUMENTS]

@@ -4,20 +4,23 @@
   system that drives it through joint_state_topic_hardware_interface/JointStateTopicSystem
   (README.md, "Using it with ros2_control").
 
-    xacro airmotor.urdf.xacro [mock_hardware:=false] [hardware_namespace:=airmotor]
+    xacro airmotor.urdf.xacro [mock_hardware:=false] [hardware_namespace:=NS]
         [motor_params:=FILE] [controller_params:=FILE]
 
   The joint name, the rotor's inertia and its initial angle and speed are read from the
   motor's params file, the command threshold from the speed controller's, so that the
   description cannot drift from what the nodes run with. hardware_namespace is the
-  namespace of motor_node and speed_controller (the launch file's ros2_control:=true
-  puts them there): their joint_states must not be the /joint_states that
+  namespace of motor_node and speed_controller, spelt as for the nodes (left, /left
+  and /left/ are the same); by default none, as `ros2 run` starts them (xacro takes an
+  empty `hardware_namespace:=` as not given, so the root namespace is the default).
+  The launch file's ros2_control:=true passes its namespace, airmotor unless told
+  otherwise: the nodes' joint_states must not be the /joint_states that
   joint_state_broadcaster publishes. mock_hardware:=true switches the hardware to
   mock_components/GenericSystem, the usual fake that mirrors commands, for comparison.
 -->
 <robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="airmotor">
   <xacro:arg name="mock_hardware" default="false"/>
-  <xacro:arg name="hardware_namespace" default="airmotor"/>
+  <xacro:arg name="hardware_namespace" default=""/>
   <xacro:arg name="motor_params" default="$(find airmotor_sim)/config/motor.yaml"/>
   <xacro:arg name="controller_params"
              default="$(find airmotor_sim)/config/speed_controller.yaml"/>
@@ -26,8 +29,11 @@
                   value="${xacro.load_yaml('$(arg motor_params)')['/**']['ros__parameters']}"/>
   <xacro:property name="controller"
                   value="${xacro.load_yaml('$(arg controller_params)')['/**']['ros__parameters']}"/>
+  <!-- The namespace without its leading and trailing slashes ('' for the root), as
+       airmotor_sim.ros.launch_config.normalised_namespace spells it. -->
+  <xacro:property name="hardware_namespace" value="${'$(arg hardware_namespace)'.strip('/')}"/>
   <xacro:property name="topic_prefix"
-                  value="${'/$(arg hardware_namespace)' if '$(arg hardware_namespace)' else ''}"/>
+                  value="${'/' + hardware_namespace if hardware_namespace else ''}"/>
 
   <!-- The rotor as a solid cylinder of the rotor radius r and the vane length L whose
        mass makes its inertia about the axis the model's J (which includes the load):

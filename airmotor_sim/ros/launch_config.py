@@ -5,21 +5,33 @@ The launch file declares :data:`LAUNCH_ARGUMENTS`, starts the nodes of
 (testable where ``launch`` is not installed) and the tests that run the launch file
 where it is installed read their expectations from the same place. The robot
 description is ``urdf/airmotor.urdf.xacro`` processed with the ``xacro`` module
-(:func:`robot_description`), as ``xacro`` on the command line does.
+(:func:`robot_description`), as ``xacro`` on the command line does. docs/launch.md
+describes the arguments for users.
 """
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
+import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from rclpy.exceptions import InvalidNamespaceException
+from rclpy.validate_namespace import validate_namespace
 
-from airmotor_sim.config_schema import ParameterError, parse_value, unknown_name_error
+from airmotor_sim.config_schema import (
+    ParameterError,
+    parse_value,
+    read_params_file,
+    unknown_name_error,
+)
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.interfaces import MOTOR_NODE, RECORDER_NODE
 from airmotor_sim.physics.params import PARAM_SPECS
+from airmotor_sim.recording.live import LIVE_VIEW_SPECS, LiveViewConfig
+from airmotor_sim.recording.live import NODE_NAME as LIVE_VIEW_NODE
 
 #: Parameter files of the paper's motors by number of vanes (in the package's config/).
 VANE_FILES = {4: 'motor_n4.yaml', 5: 'motor_n5.yaml', 8: 'motor.yaml', 16: 'motor_n16.yaml'}
@@ -30,6 +42,12 @@ CONTROLLER_FILE = 'speed_controller.yaml'
 ROS2_CONTROLLERS_FILE = 'ros2_controllers.yaml'
 #: The robot description, in the package's urdf/.
 DESCRIPTION_FILE = 'airmotor.urdf.xacro'
+#: Params files of the sensor profiles (in config/; None: ideal sensors, no file).
+SENSOR_FILES: dict[str, str | None] = {'ideal': None, 'realistic': 'sensors_realistic.yaml'}
+#: motor_node's executable, plain and managed (lifecycle:=false/true).
+MOTOR_EXECUTABLES = {'false': 'motor_node', 'true': 'motor_lifecycle_node'}
+#: Parameters of motor_node that ROS itself declares, beside the package's.
+ROS_PARAMETERS = ('use_sim_time',)
 #: The package whose executables the launch file starts.
 PACKAGE = 'airmotor_sim'
 #: Namespace of motor and controller under ros2_control:=true when none is given (the
@@ -75,8 +93,27 @@ LAUNCH_ARGUMENTS: tuple[LaunchArgument, ...] = (
                    'run on simulated time at this factor of the wall clock (0: as fast as '
                    'possible); empty: node clock'),
     LaunchArgument('namespace', '',
-                   f'namespace of the motor, the controller and the recorder (empty: none, '
-                   f'or {HARDWARE_NAMESPACE!r} with ros2_control:=true)'),
+                   f'namespace of the motor, the controller, the recorder and live_view '
+                   f'(left, /left and /left/ are the same; empty: none, or '
+                   f'{HARDWARE_NAMESPACE!r} with ros2_control:=true)'),
+    LaunchArgument('params_file', '',
+                   "a params file of one's own for the motor (node air_motor), read after "
+                   "the vanes' and the sensors' files: its values override theirs (the "
+                   'node checks them and ends with one error line for a bad one)'),
+    LaunchArgument('sensors', 'ideal',
+                   'sensor profile of the motor: ideal (exact measurements) or realistic '
+                   '(config/sensors_realistic.yaml: encoder, noise, sensor filters and '
+                   'delays of a test bench; docs/sensors.md)', tuple(SENSOR_FILES)),
+    LaunchArgument('lifecycle', 'false',
+                   'run the managed (lifecycle) motor_lifecycle_node instead of '
+                   'motor_node: it starts unconfigured and runs after `ros2 lifecycle set '
+                   '<namespace>/air_motor configure`, then `activate`', ('true', 'false')),
+    LaunchArgument('live_view', 'false',
+                   "also run live_view: the motor's topics in the Foxglove app on "
+                   'ws://127.0.0.1:<live_view_port> (needs the pip package foxglove-sdk)',
+                   ('true', 'false')),
+    LaunchArgument('live_view_port', str(LiveViewConfig().port),
+                   "TCP port of live_view's WebSocket server (0: any free port, logged)"),
     LaunchArgument('description', 'false',
                    'also run robot_state_publisher with urdf/airmotor.urdf.xacro, fed by the '
                    "motor's joint_states (where robot_state_publisher is installed)",
@@ -155,12 +192,14 @@ def launch_values(given: Mapping[str, str]) -> dict[str, str]:
     Returns
     -------
     dict of str to str
-        A value for each of :data:`LAUNCH_ARGUMENTS`.
+        A value for each of :data:`LAUNCH_ARGUMENTS`, ``namespace`` spelt as
+        :func:`normalised_namespace` returns it.
 
     Raises
     ------
     ParameterError
-        For a name that is not an argument or a value outside an argument's choices.
+        For a name that is not an argument, a value outside an argument's choices, or
+        an invalid namespace.
     """
     values = {argument.name: argument.default for argument in LAUNCH_ARGUMENTS}
     for name, value in given.items():
@@ -171,7 +210,41 @@ def launch_values(given: Mapping[str, str]) -> dict[str, str]:
         if argument.choices and values[argument.name] not in argument.choices:
             raise ParameterError(argument.name, values[argument.name],
                                  'must be one of ' + ', '.join(map(repr, argument.choices)))
+    values['namespace'] = normalised_namespace(values['namespace'])
     return values
+
+
+def normalised_namespace(namespace: str) -> str:
+    """Return a namespace as the launch and the xacro use it: no leading or trailing ``/``.
+
+    Parameters
+    ----------
+    namespace : str
+        A namespace as a user spells it: ``left``, ``/left``, ``/left/``, ``robot/left``;
+        '' or ``/`` for none.
+
+    Returns
+    -------
+    str
+        ``left``, ``robot/left``, or '' for the root namespace: the spelling that a
+        node's ``namespace`` and the xacro's ``hardware_namespace`` both take (the
+        xacro strips the slashes the same way).
+
+    Raises
+    ------
+    ParameterError
+        If it is not a valid ROS namespace (rclpy's rule: tokens of letters, digits
+        and underscores, none starting with a digit, single slashes between them).
+    """
+    stripped = namespace.strip('/')
+    if stripped:
+        try:
+            validate_namespace('/' + stripped)
+        except InvalidNamespaceException as exc:
+            reason = str(exc).splitlines()[0].removeprefix('Invalid namespace: ').rstrip(':')
+            raise ParameterError('namespace', namespace,
+                                 f'is not a valid ROS namespace: {reason}') from None
+    return stripped
 
 
 def launched_nodes(given: Mapping[str, str], config_dir: str | Path,
@@ -207,8 +280,9 @@ def launch_plan(given: Mapping[str, str], config_dir: str | Path,
     Returns
     -------
     LaunchPlan
-        motor_node (``air_motor``) and speed_controller in ``namespace``, then the
-        recorder with ``record:=true``; robot_state_publisher with ``description:=true``
+        motor_node (``air_motor``; motor_lifecycle_node with ``lifecycle:=true``) and
+        speed_controller in ``namespace``, then the recorder with ``record:=true`` and
+        live_view with ``live_view:=true``; robot_state_publisher with ``description:=true``
         where it is installed (a note where not); with ``ros2_control:=true``
         robot_state_publisher, ros2_control_node and the controller spawners, the motor
         and the controller in ``namespace`` or :data:`HARDWARE_NAMESPACE`.
@@ -217,24 +291,31 @@ def launch_plan(given: Mapping[str, str], config_dir: str | Path,
     ------
     ParameterError
         For a bad argument value (see :func:`launch_values`, :func:`motor_parameters`,
-        :func:`sim_time_parameters`), or ``ros2_control:=true`` where a package it
+        :func:`own_parameters`, :func:`live_view_port`, :func:`sim_time_parameters`), or ``ros2_control:=true`` where a package it
         needs is not installed.
     """
     values = launch_values(given)
     config_dir = Path(config_dir)
     factor = values['real_time_factor']
     motor_sim, controller_sim = sim_time_parameters(factor)
-    motor_files = motor_parameters(values['vanes'], config_dir)
+    motor_files = (motor_parameters(values['vanes'], config_dir)
+                   + sensor_parameters(values['sensors'], config_dir)
+                   + own_parameters(values['params_file']))
+    port = live_view_port(values['live_view_port'])
     ros2_control = values['ros2_control'] == 'true'
     namespace = values['namespace'] or (HARDWARE_NAMESPACE if ros2_control else '')
     nodes = [
-        NodeLaunch('motor_node', MOTOR_NODE, motor_files + [motor_sim], namespace=namespace),
+        NodeLaunch(MOTOR_EXECUTABLES[values['lifecycle']], MOTOR_NODE,
+                   motor_files + [motor_sim], namespace=namespace),
         NodeLaunch('speed_controller', 'speed_controller',
                    [str(config_dir / CONTROLLER_FILE), controller_sim], namespace=namespace),
     ]
     if values['record'] == 'true':
         nodes.append(NodeLaunch('record', RECORDER_NODE, namespace=namespace,
                                 arguments=recorder_arguments(values['bag'], factor)))
+    if values['live_view'] == 'true':
+        nodes.append(NodeLaunch('live_view', LIVE_VIEW_NODE, [{'port': port}],
+                                namespace=namespace))
     notes = []
     if ros2_control:
         missing = [name for name in (ROBOT_STATE_PUBLISHER, *ROS2_CONTROL_PACKAGES)
@@ -242,12 +323,14 @@ def launch_plan(given: Mapping[str, str], config_dir: str | Path,
         if missing:
             raise ParameterError('ros2_control', 'true',
                                  'needs the packages ' + ', '.join(missing) + ' (not installed)')
-        nodes += ros2_control_nodes(robot_description(config_dir, motor_files[0], namespace),
-                                    config_dir)
+        nodes += ros2_control_nodes(
+            robot_description(config_dir, description_params(motor_files), namespace),
+            config_dir)
     elif values['description'] == 'true':
         if installed(ROBOT_STATE_PUBLISHER):
             nodes.append(robot_state_publisher(
-                robot_description(config_dir, motor_files[0], namespace), namespace))
+                robot_description(config_dir, description_params(motor_files), namespace),
+                namespace))
         else:
             notes.append(f'description:=true: {ROBOT_STATE_PUBLISHER} is not installed, so '
                          'it is not started')
@@ -265,8 +348,8 @@ def robot_description(config_dir: str | Path, motor_file: str, hardware_namespac
     motor_file : str
         The motor's params file (joint name, inertia, initial state).
     hardware_namespace : str
-        Namespace of motor_node and speed_controller ('' for none): the topics of the
-        JointStateTopicSystem plugin.
+        Namespace of motor_node and speed_controller ('' for none; any spelling of
+        :func:`normalised_namespace`): the topics of the JointStateTopicSystem plugin.
     mock_hardware : bool
         mock_components/GenericSystem instead of the plugin.
 
@@ -355,6 +438,87 @@ def motor_parameters(vanes: str, config_dir: str | Path) -> list[str | dict[str,
     if count in VANE_FILES:
         return [str(config_dir / VANE_FILES[count])]
     return [str(config_dir / DEFAULT_MOTOR_FILE), {'vanes': count}]
+
+
+def sensor_parameters(profile: str, config_dir: str | Path) -> list[str]:
+    """Return the params files of the launch argument ``sensors`` (a choice of SENSOR_FILES)."""
+    name = SENSOR_FILES[profile]
+    return [] if name is None else [str(Path(config_dir) / name)]
+
+
+def own_parameters(params_file: str) -> list[str]:
+    """Return the params files of the launch argument ``params_file``, checked.
+
+    Parameters
+    ----------
+    params_file : str
+        A params file for motor_node ('' for none), in either layout of
+        :func:`~airmotor_sim.config_schema.read_params_file`.
+
+    Returns
+    -------
+    list of str
+        The file's absolute path, or nothing.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read, is not a params file, or names a parameter that
+        motor_node does not have (its values are the node's to check).
+    """
+    if not params_file:
+        return []
+    path = Path(params_file).expanduser().absolute()
+    try:
+        values = read_params_file(path, MOTOR_NODE)
+    except ParameterError as exc:
+        raise ParameterError('params_file', params_file, exc.rule) from None
+    known = {*PARAM_SPECS, *NODE_SPECS, *ROS_PARAMETERS}
+    for name, value in values.items():
+        if name not in known:
+            error = unknown_name_error(name, value, known)
+            raise ParameterError('params_file', params_file, f'holds {error}') from None
+    return [str(path)]
+
+
+def description_params(motor_parameters: list[str | dict[str, Any]]) -> str:
+    """Return a params file of the motor's parameters for the xacro's ``motor_params``.
+
+    Parameters
+    ----------
+    motor_parameters : list
+        motor_node's params files and overrides, in order (later ones win).
+
+    Returns
+    -------
+    str
+        The only file if there is one; else a file (in the temporary directory, as
+        launch_ros writes its parameter files) with the values of all of them merged.
+    """
+    files = [entry for entry in motor_parameters if isinstance(entry, str)]
+    if len(files) == 1:
+        return files[0]
+    merged: dict[str, Any] = {}
+    for entry in motor_parameters:
+        merged.update(read_params_file(entry, MOTOR_NODE) if isinstance(entry, str) else entry)
+    with tempfile.NamedTemporaryFile('w', prefix='airmotor_description_', suffix='.yaml',
+                                     delete=False) as file:
+        yaml.safe_dump({'/**': {'ros__parameters': merged}}, file)
+    return file.name
+
+
+def live_view_port(port: str) -> int:
+    """Return the launch argument ``live_view_port`` as live_view's ``port``.
+
+    Raises
+    ------
+    ParameterError
+        If it breaks the rule of live_view's ``port``.
+    """
+    try:
+        return LIVE_VIEW_SPECS['port'].check(parse_value(port))
+    except ParameterError as exc:
+        raise ParameterError('live_view_port', port, exc.rule) from None
 
 
 def recorder_arguments(bag: str, real_time_factor: str = '') -> list[str]:
