@@ -5,10 +5,13 @@
 # Each motor_node publishes one status named "<node FQN>: simulated air motor", for
 # example "/left/air_motor: simulated air motor". Written for the two motors of the
 # README's example (-r __ns:=/left and -r __ns:=/right); for other motors copy an
-# analyzer and change its prefix (the motor of a plain `ros2 run` is /air_motor).
-# find_and_remove_prefix matches the status by its start and shows it as
-# ".../Left motor/simulated air motor"; num_items: 1 turns the group to ERROR while its
-# motor is missing.
+# analyzer and change its path and prefix (the motor of a plain `ros2 run` is /air_motor).
+# find_and_remove_prefix is spelt as the status name is published, slashes included:
+# the aggregator matches it against the name as published, and before it strips it
+# turns the "/" of both into spaces (docs/launch.md, "Several motors and
+# diagnostic_aggregator"). The status is then shown as
+# "/Aggregation/Air motors/Left motor/simulated air motor"; num_items: 1 turns the
+# group to ERROR while its motor is missing.
 analyzers:
   ros__parameters:
     path: Aggregation

@@ -17,7 +17,12 @@ from rclpy.node import Node
 
 from airmotor_sim.harness.processes import NodeProcess, installed_executable, shipped_config
 from airmotor_sim.harness.scenario import spin_until
-from airmotor_sim.interfaces import MOTOR_NODE, fully_qualified_name, motor_status_name
+from airmotor_sim.interfaces import (
+    MOTOR_DIAGNOSTIC_TASK,
+    MOTOR_NODE,
+    fully_qualified_name,
+    motor_status_name,
+)
 from airmotor_sim.ros.support import logger_name, remapped_name
 
 NAMESPACES = ('/left', '/right')
@@ -91,6 +96,88 @@ def _matches(analyzer: dict, name: str) -> bool:
             or any(c in name for c in analyzer.get('contains', [])))
 
 
+# diagnostic_aggregator's naming, reimplemented from ros/diagnostics, branch ros2-jazzy
+# (diagnostic_aggregator is C++ and not installable here). Cited by file and function.
+
+
+def _output_name(name: str) -> str:
+    """include/diagnostic_aggregator/status_item.hpp, getOutputName: each '/' to ' '."""
+    return name.replace('/', ' ')
+
+
+def _remove_leading_name_chaff(name: str, chaff: str) -> str:
+    """include/diagnostic_aggregator/status_item.hpp, removeLeadingNameChaff."""
+    if not chaff:
+        return name
+    last_slash = name.rfind('/')
+    start_of_name = name[:last_slash] + '/'
+    if name.find(chaff) == last_slash + 1:
+        name = name[:last_slash + 1] + name[last_slash + 1 + len(chaff):]
+    if name.find(':', last_slash) == last_slash + 1:
+        name = start_of_name + name[last_slash + 2:]
+    while name.find(' ', last_slash) == last_slash + 1:
+        name = start_of_name + name[last_slash + 2:]
+    return name
+
+
+def _aggregated_names(status: str) -> list[str]:
+    """The names the aggregator with the shipped file gives the status ``status``.
+
+    src/aggregator.cpp, Aggregator::initAnalyzers: the base path is '/' + ``path``.
+    src/analyzer_group.cpp, AnalyzerGroup::init: a group's path is its parent's path,
+    '/', its ``path``; a GenericAnalyzer is initialised with its group's path.
+    include/diagnostic_aggregator/generic_analyzer_base.hpp, GenericAnalyzerBase::init:
+    the analyzer's path is that path, '/', its ``path``. src/generic_analyzer.cpp,
+    GenericAnalyzer::init: ``find_and_remove_prefix`` is both ``startswith`` (as given)
+    and the chaff, the chaff converted with getOutputName ("Fixes #17");
+    GenericAnalyzer::match compares the raw status name. src/status_item.cpp,
+    StatusItem::toStatusMsg: the item's name is the path, '/', getOutputName(name);
+    GenericAnalyzer::report then removes each chaff with removeLeadingNameChaff.
+    """
+    parameters = yaml.safe_load(shipped_config('diagnostic_aggregator.yaml').read_text())[
+        'analyzers']['ros__parameters']
+    base = '/' + parameters['path']
+    group = parameters['air_motors']
+    group_path = base + '/' + group['path']
+    names = []
+    for analyzer in group['analyzers'].values():
+        if not _matches(analyzer, status):
+            continue
+        name = group_path + '/' + analyzer['path'] + '/' + _output_name(status)
+        for chaff in [*analyzer.get('find_and_remove_prefix', []),
+                      *analyzer.get('remove_prefix', [])]:
+            name = _remove_leading_name_chaff(name, _output_name(chaff))
+        names.append(name)
+    return names
+
+
+def test_the_upstream_rule_strips_the_node_name_of_a_status_as_its_source_says() -> None:
+    # The example of removeLeadingNameChaff's own documentation.
+    assert _remove_leading_name_chaff('/Hokuyo/Tilt HK/tilt_node: Connection',
+                                      'tilt_node') == '/Hokuyo/Tilt HK/Connection'
+    # A prefix compared with the name before getOutputName would miss: the slashes matter.
+    name = '/A/B/' + _output_name('/left/air_motor: x')
+    assert _remove_leading_name_chaff(name, '/left/air_motor:') == '/A/B/left air_motor: x'
+    assert _remove_leading_name_chaff(name, _output_name('/left/air_motor:')) == '/A/B/x'
+
+
+@pytest.mark.parametrize('namespace, group', [('/left', 'Left motor'),
+                                              ('/right', 'Right motor')])
+def test_each_motors_status_is_aggregated_under_its_motor_as_the_docs_say(
+        namespace: str, group: str) -> None:
+    # The name motor_node publishes (its status name of its fully qualified name).
+    status = motor_status_name(fully_qualified_name(namespace, MOTOR_NODE))
+    aggregated = f'/Aggregation/Air motors/{group}/{MOTOR_DIAGNOSTIC_TASK}'
+    assert _aggregated_names(status) == [aggregated]
+
+
+def test_the_docs_and_the_file_give_the_aggregated_name_of_the_rule() -> None:
+    left, = _aggregated_names(motor_status_name(fully_qualified_name('/left', MOTOR_NODE)))
+    docs = (Path(__file__).resolve().parents[1] / 'docs' / 'launch.md').read_text()
+    assert f'\n    {left}\n' in docs
+    assert f'"{left}"' in shipped_config('diagnostic_aggregator.yaml').read_text()
+
+
 def test_two_motors_in_namespaces_publish_distinct_statuses_each_in_its_group(
         ros_context, executor) -> None:
     statuses: dict[str, str] = {}
@@ -117,5 +204,8 @@ def test_two_motors_in_namespaces_publish_distinct_statuses_each_in_its_group(
         assert statuses[name] == f'airmotor_sim{namespace}/air_motor'
         taking = [key for key, analyzer in analyzers.items() if _matches(analyzer, name)]
         assert taking == [namespace.strip('/')], (name, taking)
+        assert _aggregated_names(name) == [
+            f'/Aggregation/Air motors/{namespace[1:].capitalize()} motor/'
+            f'{MOTOR_DIAGNOSTIC_TASK}']
     # A motor without a namespace is in neither group (the file says how to add one).
     assert not any(_matches(a, motor_status_name('/air_motor')) for a in analyzers.values())
