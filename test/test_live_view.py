@@ -44,6 +44,7 @@ from airmotor_sim.interfaces import (
     motor_status_name,
 )
 from airmotor_sim.recording.live import (
+    FORMER_SUBPROTOCOL,
     FOXGLOVE_MISSING,
     FOXGLOVE_SDK,
     SUBPROTOCOL,
@@ -52,6 +53,7 @@ from airmotor_sim.recording.live import (
     log_time,
     message_to_json,
 )
+from airmotor_sim.recording.subprotocol_front import rewrite_request, rewrite_response
 from airmotor_sim.ros.live_view import LiveView
 
 SOURCE = Path(__file__).resolve().parents[1]
@@ -264,14 +266,15 @@ def test_a_port_in_use_ends_live_view_with_one_error_line(ros_domain_id) -> None
             "'127.0.0.1': Failed to bind port: Address already in use") in lines[0], output
 
 
-async def _connect(port: int, timeout: float) -> websockets.ClientConnection:
+async def _connect(port: int, timeout: float, subprotocol: str = SUBPROTOCOL
+                   ) -> websockets.ClientConnection:
     """Connect as the Foxglove app does, retrying until the server listens."""
     loop = asyncio.get_running_loop()
     deadline = loop.time() + timeout
     while True:
         try:
             return await websockets.connect(f'ws://127.0.0.1:{port}',
-                                            subprotocols=[SUBPROTOCOL], max_size=None)
+                                            subprotocols=[subprotocol], max_size=None)
         except OSError:
             if loop.time() > deadline:
                 raise TimeoutError(f'no Foxglove WebSocket server on port {port} after '
@@ -373,6 +376,67 @@ def test_live_view_serves_the_motor_topics_at_the_motor_rate(ros_domain_id) -> N
     assert (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(control_rate, rel=0.5)
     statuses = [status['name'] for _, array in frames[3] for status in array['status']]
     assert motor_status_name(f'{namespace}/air_motor') in statuses
+
+
+def _request(*protocol_lines: bytes) -> bytes:
+    return b'\r\n'.join([b'GET / HTTP/1.1', b'Host: 127.0.0.1:8765', b'Upgrade: websocket',
+                         *protocol_lines, b'Sec-WebSocket-Version: 13'])
+
+
+def test_the_front_asks_the_server_for_its_name_when_a_client_asks_for_the_former() -> None:
+    sdk, former = SUBPROTOCOL.encode(), FORMER_SUBPROTOCOL.encode()
+    head, rewritten = rewrite_request(_request(b'Sec-WebSocket-Protocol: ' + former))
+    assert rewritten and head.split(b'\r\n') == [
+        *_request().split(b'\r\n'), b'Sec-WebSocket-Protocol: ' + sdk]
+    # Offered among others, in one header or several, in any case of the header name.
+    for lines in ([b'sec-websocket-protocol: x.v2, ' + former],
+                  [b'Sec-WebSocket-Protocol: x.v2', b'SEC-WEBSOCKET-PROTOCOL:' + former]):
+        head, rewritten = rewrite_request(_request(*lines))
+        assert rewritten and head.endswith(b'\r\nSec-WebSocket-Protocol: ' + sdk)
+        assert former not in head and b'x.v2' not in head
+    # A client that asks for the current name, or for neither, is passed on unchanged.
+    for lines in ([b'Sec-WebSocket-Protocol: ' + former + b', ' + sdk],
+                  [b'Sec-WebSocket-Protocol: x.v2'], []):
+        assert rewrite_request(_request(*lines)) == (_request(*lines), False)
+    response = b'HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: ' + sdk
+    assert rewrite_response(response) == (b'HTTP/1.1 101 Switching Protocols\r\n'
+                                          b'Sec-WebSocket-Protocol: ' + former)
+
+
+async def _advertisement(port: int, subprotocol: str) -> tuple[str, dict, set[str]]:
+    """Connect asking only for ``subprotocol``; return its answer and the advertisement."""
+    connection = await _connect(port, 30.0, subprotocol)
+    async with connection:
+        info = json.loads(await asyncio.wait_for(connection.recv(), 10.0))
+        topics: set[str] = set()
+        while len(topics) < len(TOPIC_TYPES):
+            message = json.loads(await asyncio.wait_for(connection.recv(), 10.0))
+            if message['op'] == 'advertise':
+                topics.update(channel['topic'] for channel in message['channels'])
+        return connection.subprotocol, info, topics
+
+
+async def _refused_status(port: int, subprotocol: str) -> int:
+    await (await _connect(port, 30.0, SUBPROTOCOL)).close()      # it listens
+    try:
+        await websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=[subprotocol])
+    except websockets.InvalidStatus as refused:
+        return refused.response.status_code
+    raise AssertionError(f'a client asking for {subprotocol} was not refused')
+
+
+def test_live_view_takes_clients_of_either_name_of_the_protocol(ros_domain_id) -> None:
+    port = _free_port()
+    expected = set(DEFAULT_TOPICS)
+    with stopped_afterwards([NodeProcess('live_view', ['-p', f'port:={port}'])]) as outputs:
+        for subprotocol in (FORMER_SUBPROTOCOL, SUBPROTOCOL):
+            chosen, info, topics = asyncio.run(_advertisement(port, subprotocol))
+            assert chosen == subprotocol
+            assert info['op'] == 'serverInfo' and info['name'] == '/live_view'
+            assert topics == expected
+        assert asyncio.run(_refused_status(port, 'x.other.v1')) == 400
+    assert f'serving {len(TOPIC_TYPES)} topics to Foxglove on ws://127.0.0.1:{port}' in \
+        outputs['live_view']
 
 
 def test_the_layouts_are_installed_with_the_config() -> None:

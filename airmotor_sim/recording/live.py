@@ -34,9 +34,11 @@ FOXGLOVE_SDK = 'foxglove-sdk==0.30.3'
 FOXGLOVE_MISSING = ('live_view needs the Python package foxglove-sdk, which is not installed: '
                     f'pip install {FOXGLOVE_SDK}')
 #: The WebSocket subprotocol foxglove-sdk's server speaks (and a client must request):
-#: the Foxglove WebSocket protocol under its current name (``foxglove.websocket.v1``
-#: before; the same frames).
+#: the Foxglove WebSocket protocol under its current name.
 SUBPROTOCOL = 'foxglove.sdk.v1'
+#: The same protocol under its former name, the one Lichtblick and older Foxglove apps
+#: ask for; live_view takes it too (:mod:`airmotor_sim.recording.subprotocol_front`).
+FORMER_SUBPROTOCOL = 'foxglove.websocket.v1'
 
 #: Node name of live_view.
 NODE_NAME = 'live_view'

@@ -6,7 +6,11 @@ relative names resolve in the node's namespace, so ``-r __ns:=/left`` views the 
 ``/left`` and remapping works as for any node) and serves them with foxglove-sdk's
 WebSocket server on ``host``:``port`` (127.0.0.1:8765). In the Foxglove app: Open
 connection, Foxglove WebSocket, ``ws://127.0.0.1:8765``. Each topic is a channel under its
-fully qualified name, JSON-encoded (:mod:`airmotor_sim.recording.live`).
+fully qualified name, JSON-encoded (:mod:`airmotor_sim.recording.live`). The server
+itself listens on a free port of 127.0.0.1 behind a front on ``host``:``port``
+(:mod:`airmotor_sim.recording.subprotocol_front`) that takes clients asking for the
+protocol's former subprotocol name ``foxglove.websocket.v1`` (Lichtblick, older Foxglove
+apps) as well as those asking for ``foxglove.sdk.v1``, which foxglove-sdk alone takes.
 
 A topic that is not one of the package's is served once it appears in the ROS graph,
 with the type its publishers give it. Subscriptions are best effort, keep last 10: they
@@ -42,6 +46,7 @@ from airmotor_sim.recording.live import (
     log_time,
     message_to_json,
 )
+from airmotor_sim.recording.subprotocol_front import SubprotocolFront
 from airmotor_sim.ros.support import (
     declare_from_spec,
     logger_name,
@@ -58,6 +63,8 @@ except ImportError:  # pragma: no cover - exercised by a subprocess test
 
 #: Best effort matches reliable and best-effort publishers alike.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+#: Where foxglove-sdk's server listens, on a free port, behind the front.
+SERVER_HOST = '127.0.0.1'
 #: Period in s of the look for topics of unknown type in the ROS graph.
 GRAPH_POLL_PERIOD = 0.5
 
@@ -81,6 +88,7 @@ class LiveView(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._server = None
+        self._front: SubprotocolFront | None = None
         self._warned: set[str] = set()
         try:
             defaults = LiveViewConfig().as_dict()
@@ -92,7 +100,7 @@ class LiveView(Node):
                 plan = plan_topics(config.topics, partial(resolve_topic, self))
             except ValueError as exc:
                 raise ParameterError('topics', list(config.topics), str(exc)) from None
-            self._server = self._start_server(config)
+            self._server, self._front = self._start_server(config)
         except ParameterError:
             self.destroy_node()
             raise
@@ -103,17 +111,26 @@ class LiveView(Node):
         self._graph_timer = self.create_timer(
             GRAPH_POLL_PERIOD, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f'serving {len(plan)} topics to Foxglove on ws://{config.host}:{self._server.port}: '
+            f'serving {len(plan)} topics to Foxglove on ws://{config.host}:{self._front.port}: '
             + ', '.join(topic.name for topic in plan))
 
-    def _start_server(self, config: LiveViewConfig) -> Any:
+    def _start_server(self, config: LiveViewConfig) -> tuple[Any, SubprotocolFront]:
+        """Start foxglove-sdk's server on a free local port and the front on host:port."""
         try:
-            return foxglove.start_server(name=self.get_fully_qualified_name(),
-                                         host=config.host, port=config.port)
+            server = foxglove.start_server(name=self.get_fully_qualified_name(),
+                                           host=SERVER_HOST, port=0)
         except RuntimeError as exc:
             reason = str(exc).removeprefix('FoxgloveError: ')
             raise ParameterError('port', config.port,
-                                 f'cannot be served on host {config.host!r}: {reason}') from None
+                                 f'cannot be served on host {SERVER_HOST!r}: {reason}') from None
+        try:
+            return server, SubprotocolFront(config.host, config.port, server.port)
+        except OSError as exc:
+            server.stop()
+            # In the words of foxglove-sdk's own server, which listened there before.
+            raise ParameterError('port', config.port,
+                                 f'cannot be served on host {config.host!r}: Failed to bind '
+                                 f'port: {exc.strerror} (os error {exc.errno})') from None
 
     def _warn_once(self, topic: str, text: str) -> None:
         if topic not in self._warned:
@@ -153,7 +170,10 @@ class LiveView(Node):
             self._serve(topic, types[0])
 
     def destroy_node(self) -> None:
-        """Stop the WebSocket server, then destroy the node."""
+        """Stop the front and the WebSocket server, then destroy the node."""
+        if self._front is not None:
+            self._front.stop()
+            self._front = None
         if self._server is not None:
             self._server.stop()
             self._server = None
