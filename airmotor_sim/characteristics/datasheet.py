@@ -31,6 +31,7 @@ from typing import Any
 import yaml
 
 from airmotor_sim.characteristics.units import RPM_PER_RAD_S, normal_density
+from airmotor_sim.config_schema import load_yaml
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 #: Units of each kind of quantity, as factors to SI, by their spelling with spaces, dots,
@@ -190,7 +191,7 @@ def read_datasheet(path: str | Path, base: MotorParams) -> Datasheet:
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except OSError as exc:
         raise DatasheetError(f"datasheet '{path}': cannot be read: {exc.strerror}") from None
     except yaml.YAMLError as exc:
