@@ -15,6 +15,7 @@ from airmotor_sim.config_schema import (
     ParameterError,
     ParamSpec,
     load_yaml,
+    merge_params_files,
     parse_value,
     read_params_file,
     specs_table,
@@ -215,3 +216,41 @@ def test_motor_node_reports_the_values_the_loader_reads(ros_context, executor,
         if code != 2 or str(info.value) not in output:
             wrong.append(f'{text!r}: exit code {code}, said {output!r}, not {info.value}')
     assert not wrong, '\n'.join(wrong)
+
+
+#: Params files whose sections overlap: a later file overrides a section of an earlier
+#: one per parameter; sections apply in the order they first appeared (rclpy).
+MERGED_FILES = [
+    '/**:\n  ros__parameters:\n    inertia: 0.001\n    vanes: 5\n    stiction_torque: 0.4\n'
+    'air_motor:\n  ros__parameters:\n    vanes: 16\n'
+    'other_node:\n  ros__parameters:\n    vanes: 3\n',
+    '/**:\n  ros__parameters:\n    inertia: 0.002\n    vanes: 6\n'
+    '/*:\n  ros__parameters:\n    stiction_torque: 0.3\n',
+]
+
+
+def test_params_files_merge_as_ros_merges_them(ros_domain_id: int, tmp_path: Path) -> None:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    paths = []
+    for index, text in enumerate(MERGED_FILES):
+        paths.append(tmp_path / f'{index}.yaml')
+        paths[-1].write_text(text)
+    merged = merge_params_files(paths)
+    assert merged == {'inertia': 0.002, 'vanes': 16, 'stiction_torque': 0.3}
+    context = Context()
+    rclpy.init(args=['--ros-args', *(a for p in paths for a in ('--params-file', str(p)))],
+               context=context, domain_id=ros_domain_id)
+    try:
+        node = Node('air_motor', context=context,
+                    automatically_declare_parameters_from_overrides=True)
+        ros = {name: node.get_parameter(name).value for name in merged}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert ros == merged
+    flat = tmp_path / 'flat.yaml'
+    flat.write_text('vanes: 4\n')
+    assert merge_params_files([*paths, flat])['vanes'] == 4
