@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 from airmotor_sim.config_schema import (
     ParameterError,
+    merge_params_files,
     parse_value,
-    read_params_file,
     shipped_config,
 )
 from airmotor_sim.driver.node_config import NODE_SPECS
@@ -35,15 +36,20 @@ if TYPE_CHECKING:
 NODE_PARAMETER_NAMES = frozenset(NODE_SPECS) | {'use_sim_time'}
 
 
-def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParams:
-    """Build the model parameters from an optional YAML file and NAME=VALUE overrides.
+def load_params(params_files: str | Path | Sequence[str | Path] | None,
+                overrides: Sequence[str]) -> MotorParams:
+    """Build the model parameters from YAML files and NAME=VALUE overrides.
 
     Parameters
     ----------
-    params_file : str or None
-        A ROS 2 params file or flat YAML mapping; None for the defaults.
+    params_files : str, Path, sequence of them, or None
+        One params file (ROS 2 params file or flat YAML mapping) or several, merged as
+        ROS merges repeated ``--params-file`` (later files override earlier ones, per
+        parameter: :func:`~airmotor_sim.config_schema.merge_params_files`); None or
+        none for the defaults.
     overrides : sequence of str
-        ``NAME=VALUE`` items, VALUE parsed as YAML; they win over the file.
+        ``NAME=VALUE`` items, VALUE typed as ROS types ``-p NAME:=VALUE``; they win
+        over the files.
 
     Returns
     -------
@@ -55,7 +61,8 @@ def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParam
     ParameterError
         For a bad file, an unknown name, a malformed override or a bad value.
     """
-    values = read_params_file(params_file) if params_file else {}
+    files = [params_files] if isinstance(params_files, (str, Path)) else list(params_files or ())
+    values = merge_params_files(files)
     for item in overrides:
         name, sep, text = item.partition('=')
         if not sep or not name:
@@ -84,8 +91,10 @@ def _add_workers_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_params_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--params', metavar='FILE.yaml',
-                        help='parameter file (ROS 2 params file or flat mapping)')
+    parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
+                        help='parameter file (ROS 2 params file or flat mapping); '
+                             'repeatable, later files override earlier ones as with '
+                             'ROS\'s --params-file')
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='NAME=VALUE', help='override one parameter (repeatable)')
 
@@ -119,6 +128,35 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              f'{SolverConfig.sample_interval:g})')
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, an output path that cannot be written: one under a
+    file, or a directory where a file goes (or the reverse for a directory output)."""
+    directory = getattr(args, 'output_is_directory', False)
+    for option in ('--output', '--plot'):
+        path = getattr(args, option[2:], None)
+        if not path:
+            continue
+        target = Path(path)
+        if target.exists() and target.is_dir() != (directory and option == '--output'):
+            kind = 'a directory' if target.is_dir() else 'a file'
+            raise ParameterError(option, path, f'cannot be written: it is {kind}')
+        ancestor = next(parent for parent in target.parents if parent.exists())
+        if not ancestor.is_dir():
+            raise ParameterError(option, path, f"cannot be written: '{ancestor}' is a file")
+
+
+@contextmanager
+def _writing(option: str, path: str) -> Iterator[None]:
+    """Turn an OSError of the block, which writes ``path`` (given with ``option``), into
+    the ParameterError that names them: one line and exit code 2, not a traceback."""
+    try:
+        yield
+    except OSError as exc:
+        where = f" ('{exc.filename}')" if exc.filename and str(exc.filename) != path else ''
+        raise ParameterError(option, path,
+                             f'cannot be written: {exc.strerror or exc}{where}') from None
+
+
 def _solver(args: argparse.Namespace) -> SolverConfig:
     return SolverConfig(args.method, args.rtol, args.atol, args.max_step, args.sample_interval)
 
@@ -128,11 +166,13 @@ def _run_simulate(args: argparse.Namespace) -> int:
     command = ValveCommand(args.valve_a, args.valve_b, args.load_torque)
     result = simulate(params, command, args.duration, _solver(args))
     if args.output:
-        write_csv(result, args.output)
+        with _writing('--output', args.output):
+            write_csv(result, args.output)
         print(f'wrote {args.output}')
     if args.plot:
         from airmotor_sim.offline.plotting import plot_run
-        plot_run(result, args.plot)
+        with _writing('--plot', args.plot):
+            plot_run(result, args.plot)
         print(f'wrote {args.plot}')
     print(f'N = {params.vanes}, {params.vane_transition} vane transition, '
           f'{args.duration:g} s; over the second half:')
@@ -147,7 +187,9 @@ def _load_window(args: argparse.Namespace) -> Run:
 
 def _run_plot(args: argparse.Namespace) -> int:
     from airmotor_sim.recording.runs import plot_overview
-    plot_overview(_load_window(args), args.output)
+    run = _load_window(args)
+    with _writing('--output', args.output):
+        plot_overview(run, args.output)
     print(f'wrote {args.output}')
     return 0
 
@@ -186,10 +228,11 @@ def _run_sweep(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     summaries = run_batch(cases, args.duration, _solver(args), args.workers)
     wall = time.perf_counter() - start
-    path = write_table_csv(
-        args.output, [*axes, *SUMMARY_COLUMNS],
-        ([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
-         for point, summary in zip(points, summaries)))
+    with _writing('--output', args.output):
+        path = write_table_csv(
+            args.output, [*axes, *SUMMARY_COLUMNS],
+            ([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
+             for point, summary in zip(points, summaries)))
     print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
           f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
     return 0
@@ -217,11 +260,13 @@ def _run_compare(args: argparse.Namespace) -> int:
     comparison = compare_models(params, command, args.duration, args.harmonics,
                                 _solver(args))
     if args.output:
-        write_comparison_csv(comparison, args.output)
+        with _writing('--output', args.output):
+            write_comparison_csv(comparison, args.output)
         print(f'wrote {args.output}')
     if args.plot:
         from airmotor_sim.offline.plotting import plot_comparison
-        plot_comparison(comparison, args.plot)
+        with _writing('--plot', args.plot):
+            plot_comparison(comparison, args.plot)
         print(f'wrote {args.plot}')
     print(f'N = {params.vanes}, exact model with {params.vane_transition} vane transition '
           f'against the Fourier series (5.1)-(5.4), {args.duration:g} s; '
@@ -284,9 +329,10 @@ def _run_characteristics(args: argparse.Namespace) -> int:
                                      workers=args.workers,
                                      progress=_ProgressLine('characteristics'))
     wall = time.perf_counter() - start
-    written = write_tables(curves, args.output)
-    written.append(Path(args.output) / 'characteristics.png')
-    plot_characteristics(curves, written[-1])
+    with _writing('--output', args.output):
+        written = write_tables(curves, args.output)
+        written.append(Path(args.output) / 'characteristics.png')
+        plot_characteristics(curves, written[-1])
     print(f'N = {params.vanes}, valve A on supply and B on exhaust at '
           f'{curves[0].opening * 1e3:g} mm; {len(curves)} supply pressures x '
           f'{args.points} load points measured in {wall:.1f} s')
@@ -321,25 +367,26 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
     )
     from airmotor_sim.evaluation.runners import run_driver_loop
     from airmotor_sim.offline.tables import print_table, write_table_csv
-    params_file = args.params or _default_file('motor_realistic.yaml', '--params')
+    params_files = args.params or [_default_file('motor_realistic.yaml', '--params')]
     sensors_file = args.sensors or _default_file('sensors_realistic.yaml', '--sensors')
-    params = load_params(params_file, args.set)
-    sensors = NodeConfig.from_mapping(node_parameters(params_file, sensors_file))
-    controller = (ControllerConfig.from_mapping(
-        read_params_file(args.controller, node_name='speed_controller'))
-        if args.controller else ControllerConfig())
+    params = load_params(params_files, args.set)
+    sensors = NodeConfig.from_mapping(node_parameters(*params_files, sensors_file))
+    controller = ControllerConfig.from_mapping(
+        merge_params_files(args.controller, node_name='speed_controller'))
     cases = [(f'sensor models of {Path(sensors_file).name}', sensors),
              ('ideal sensors (every sensor model off)',
-              NodeConfig.from_mapping(node_parameters(params_file)))]
+              NodeConfig.from_mapping(node_parameters(*params_files)))]
     csv_rows = []
     for label, node in cases:
         rows = figure_rows(benchmark_figures(
             run_driver_loop(params, node, controller, BENCHMARK_SCENARIO)))
-        print(f'{Path(params_file).name}, {label}:')
+        print(f"{' + '.join(Path(f).name for f in params_files)}, {label}:")
         print_table(COLUMNS, rows)
         csv_rows += [(label, *row) for row in rows]
     if args.output:
-        print(f'wrote {write_table_csv(args.output, ("case", *COLUMNS), csv_rows)}')
+        with _writing('--output', args.output):
+            path = write_table_csv(args.output, ('case', *COLUMNS), csv_rows)
+        print(f'wrote {path}')
     return 0
 
 
@@ -354,14 +401,16 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         write_params_file,
     )
     from airmotor_sim.driver.node_config import node_parameters
-    base_file = args.base or _default_file('motor_realistic.yaml', '--base')
-    base = load_params(base_file, [])
+    base_files = args.base or [_default_file('motor_realistic.yaml', '--base')]
+    base_file = ' + '.join(base_files)
+    base = load_params(base_files, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()
     result = calibrate(sheet, base, workers=args.workers)
     wall = time.perf_counter() - start
-    path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
-                             node_parameters(base_file))
+    with _writing('--output', args.output):
+        path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
+                                 node_parameters(*base_files))
     print(f'calibrated {args.datasheet} from {base_file} in {wall:.1f} s '
           f'({result.evaluations} parameter sets measured); at '
           f"{sheet.given['supply_pressure']}, valves at full opening:")
@@ -439,7 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help='load points per curve, free speed to stall (default 20)')
     chars.add_argument('--output', required=True, metavar='DIR', help='directory to write')
     _add_workers_argument(chars)
-    chars.set_defaults(run=_run_characteristics)
+    chars.set_defaults(run=_run_characteristics, output_is_directory=True)
     cal = commands.add_parser(
         'calibrate', help="fit the model to a motor's datasheet",
         description='Adjust the size, ports, friction and leakage of a base params file so '
@@ -449,9 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help='figures at the rated supply pressure, each with its unit')
     cal.add_argument('--output', required=True, metavar='motor.yaml',
                      help='params file to write')
-    cal.add_argument('--base', metavar='FILE.yaml',
+    cal.add_argument('--base', action='append', default=[], metavar='FILE.yaml',
                      help='params file to start from (default: the shipped '
-                          'config/motor_realistic.yaml)')
+                          'config/motor_realistic.yaml); repeatable, merged as --params')
     _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     bench = commands.add_parser(
@@ -462,14 +511,16 @@ def build_parser() -> argparse.ArgumentParser:
                     'to 0; print rise time, settling time, overshoot, steady error, IAE, '
                     'ITAE and air used per phase, with the sensor models and with ideal '
                     'sensors (docs/sensors.md).')
-    bench.add_argument('--params', metavar='FILE.yaml',
+    bench.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
                        help='motor params file (default: the shipped '
-                            'config/motor_realistic.yaml)')
+                            'config/motor_realistic.yaml); repeatable, merged as with '
+                            "ROS's --params-file")
     bench.add_argument('--sensors', metavar='FILE.yaml',
                        help="params file of motor_node's sensor models (default: the shipped "
                             'config/sensors_realistic.yaml)')
-    bench.add_argument('--controller', metavar='FILE.yaml',
-                       help='speed_controller params file (default: its built-in defaults)')
+    bench.add_argument('--controller', action='append', default=[], metavar='FILE.yaml',
+                       help='speed_controller params file (default: its built-in defaults); '
+                            'repeatable, merged as --params')
     bench.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                        help='override a motor parameter (repeatable)')
     bench.add_argument('--output', metavar='figures.csv', help='write the figures as CSV')
@@ -478,12 +529,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit code (0 ok, 2 bad input)."""
+    """Run the command line; return the exit code (0 ok, 2 bad input).
+
+    Every refused input, unreadable file or unwritable output is one line on stderr
+    (a message that spans lines, as a YAML parser's does, is joined into one).
+    """
     args = build_parser().parse_args(argv)
     try:
+        _check_outputs(args)
         return args.run(args)
-    except (ParameterError, ValueError, NonFiniteStateError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
+    except (ParameterError, ValueError, NonFiniteStateError, OSError) as exc:
+        print('error: ' + ' '.join(str(exc).split()), file=sys.stderr)
         return 2
 
 

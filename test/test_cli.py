@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from airmotor_sim import cli
+from airmotor_sim.config_schema import read_params_file, shipped_config
 from airmotor_sim.offline.simulate import CSV_COLUMNS, SolverConfig, simulate
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -86,3 +88,108 @@ def test_characteristics_malformed_pressure_list_is_refused(capsys) -> None:
         cli.main(['characteristics', '--output', 'x', '--supply-pressure', '4e5,abc'])
     assert exit_info.value.code == 2
     assert "must be a comma-separated list of absolute pressures" in capsys.readouterr().err
+
+
+def _overlay_and_merged(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """The shipped realistic motor, an overlay of one value, and the two merged by hand."""
+    realistic = shipped_config('motor_realistic.yaml')
+    overlay = tmp_path / 'overlay.yaml'
+    overlay.write_text('/**:\n  ros__parameters:\n    inertia: 0.002\n')
+    merged = tmp_path / 'merged.yaml'
+    merged.write_text(yaml.safe_dump({**read_params_file(realistic), 'inertia': 0.002}))
+    return realistic, overlay, merged
+
+
+def test_repeated_params_merge_as_ros_params_files(tmp_path: Path) -> None:
+    realistic, overlay, merged = _overlay_and_merged(tmp_path)
+    both = cli.load_params([str(realistic), str(overlay)], [])
+    assert both == cli.load_params(str(merged), [])
+    assert both.inertia == 0.002 and both != MotorParams(inertia=0.002).validated()
+    args = ['--duration', '0.05', '--valve-a', '0.004', '--valve-b', '-0.004']
+    stacked = run_cli('simulate', '--params', str(realistic), '--params', str(overlay),
+                      *args, cwd=tmp_path)
+    alone = run_cli('simulate', '--params', str(merged), *args, cwd=tmp_path)
+    assert stacked.returncode == 0, stacked.stderr
+    assert stacked.stdout == alone.stdout
+
+
+@pytest.mark.parametrize('command, option', [
+    (['simulate', '--duration', '1'], '--params'), (['sweep', '--duration', '1'], '--params'),
+    (['compare', '--duration', '1'], '--params'), (['characteristics', '--output', 'd'],
+                                                   '--params'),
+    (['calibrate', 'sheet.yaml', '--output', 'm.yaml'], '--base'),
+    (['benchmark-controller'], '--params'), (['benchmark-controller'], '--controller'),
+])
+def test_every_params_option_is_repeatable(command: list, option: str) -> None:
+    args = cli.build_parser().parse_args([*command, option, 'a.yaml', option, 'b.yaml'])
+    assert getattr(args, option[2:]) == ['a.yaml', 'b.yaml']
+
+
+def _talker_bag(path: Path) -> Path:
+    """A real MCAP rosbag2 bag like rosbag2's own test bag ``talker``: /topic only."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types['std_msgs/msg/String']
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/topic', String.__msgtype__, typestore=store)
+        for i in range(10):
+            writer.write(connection, 10**9 + i * 10**8,
+                         store.serialize_cdr(String(data=f'Hello World: {i}'), String.__msgtype__))
+    return path
+
+
+def test_errors_of_every_command_are_one_line_and_exit_code_2(tmp_path: Path) -> None:
+    """A bad output path, a missing input and a bad bag, for every offline command."""
+    (tmp_path / 'afile').write_text('x')
+    (tmp_path / 'adir').mkdir()
+    (tmp_path / 'nobag').mkdir()
+    (tmp_path / 'run.csv').write_text('t,omega\n0,0\n1,1\n')
+    sheet = str(shipped_config('example_datasheet.yaml'))
+    talker = str(_talker_bag(tmp_path / 'talker'))
+    model = ['--duration', '0.01']
+    cases = [
+        (['simulate', *model, '--output', 'afile/r.csv'], "'afile' is a file"),
+        (['simulate', *model, '--output', 'adir'], 'it is a directory'),
+        (['simulate', *model, '--output', '/dev/full'], 'No space left on device'),
+        (['simulate', *model, '--plot', 'afile/r.png'], "'--plot' = 'afile/r.png'"),
+        (['sweep', *model, '--vary', 'vanes=4', '--output', 'afile/s.csv'], "'afile' is a"),
+        (['sweep', *model, '--vary', 'vanes=4', '--output', '/dev/full'], 'No space left'),
+        (['compare', *model, '--harmonics', '1', '--output', 'afile/c.csv'], "'afile' is a"),
+        (['compare', *model, '--harmonics', '1', '--plot', 'adir'], 'it is a directory'),
+        (['characteristics', '--output', 'afile'], "'--output' = 'afile': cannot be written"),
+        (['characteristics', '--output', 'afile/d'], "'afile' is a file"),
+        (['calibrate', sheet, '--output', 'afile/m.yaml'], "'afile' is a file"),
+        (['benchmark-controller', '--output', 'afile/f.csv'], "'afile' is a file"),
+        (['plot', 'run.csv', '--output', 'afile/p.png'], "'afile' is a file"),
+        (['simulate', *model, '--params', 'missing.yaml'], 'cannot be read'),
+        (['sweep', *model, '--params', 'missing.yaml'], 'cannot be read'),
+        (['compare', *model, '--params', 'missing.yaml'], 'cannot be read'),
+        (['characteristics', '--params', 'missing.yaml', '--output', 'd'], 'cannot be read'),
+        (['calibrate', 'missing.yaml', '--output', 'm.yaml'], 'cannot be read'),
+        (['calibrate', sheet, '--base', 'missing.yaml', '--output', 'm.yaml'], 'cannot be'),
+        (['benchmark-controller', '--sensors', 'missing.yaml'], 'cannot be read'),
+        (['benchmark-controller', '--controller', 'missing.yaml'], 'cannot be read'),
+        (['plot', 'missing', '--output', 'p.png'], 'neither a bag directory nor a .csv'),
+        (['summary', 'missing'], 'neither a bag directory nor a .csv'),
+        (['summary', 'nobag'], 'not a readable rosbag2 bag'),
+        (['plot', 'nobag', '--output', 'p.png'], 'not a readable rosbag2 bag'),
+        (['summary', talker], "none of the air motor's topics"),
+        (['plot', talker, '--output', 'p.png'], 'it holds /topic (std_msgs/msg/String)'),
+    ]
+    # All at once: each process spends its time importing.
+    processes = [subprocess.Popen([sys.executable, '-m', 'airmotor_sim', *args], cwd=tmp_path,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for args, _ in cases]
+    wrong = []
+    for process, (args, message) in zip(processes, cases):
+        _, err = process.communicate(timeout=300)
+        lines = err.strip().splitlines()
+        if not (process.returncode == 2 and len(lines) == 1 and lines[0].startswith('error: ')
+                and message in lines[0]):
+            wrong.append(f'{args}: exit code {process.returncode}, said {err!r}')
+    assert not wrong, '\n'.join(wrong)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'adir', 'afile', 'nobag', 'run.csv', 'talker']        # nothing written
+    assert not any((tmp_path / 'adir').iterdir())

@@ -14,6 +14,7 @@ import math
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -241,8 +242,12 @@ def _load_bag(path: Path) -> Run:
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
         roles = _bag_roles(topics)
+        if not roles:
+            held = ', '.join(f'{t} ({k})' for t, k in sorted(topics.items())) or 'no topic'
+            raise ValueError(f"'{path}' has none of the air motor's topics (such as "
+                             f"/{JOINT_STATES} {TOPIC_TYPES[JOINT_STATES]}): it holds {held}")
         times: dict[str, list[float]] = {topic: [] for topic in topics}
-        for connection, stamp, raw in reader.messages():
+        for connection, stamp, raw in _bag_messages(reader, path):
             t = (stamp - reader.start_time) * 1e-9
             times[connection.topic].append(t)
             role = roles.get(connection.topic)
@@ -261,12 +266,26 @@ def _load_bag(path: Path) -> Run:
                 vs.append(value)
     finally:
         reader.close()
+    if not any(times.values()):
+        listed = reader.message_count
+        raise ValueError(f"'{path}': none of the {listed} messages its metadata lists can be "
+                         'read' if listed else f"'{path}' holds no messages")
     series = {name: Series(np.asarray(ts), np.asarray(vs)) for name, (ts, vs) in samples.items()}
     end = max((t[-1] for t in times.values() if t), default=0.0)
     return Run(source=f'rosbag2 bag {path}', start=0.0, end=end, series=series,
                topic_times={topic: (topics[topic], np.asarray(t)) for topic, t in times.items()},
                air_source=(f"/diagnostics '{air_status}': air supplied [kg]"
                            if air_status else ''))
+
+
+def _bag_messages(reader, path: Path) -> Iterator[tuple[Any, int, bytes]]:
+    """Yield the messages of an open rosbags reader; a ReaderError of the storage (a
+    damaged file) becomes the ValueError that names the bag."""
+    from rosbags.rosbag2.errors import ReaderError
+    try:
+        yield from reader.messages()
+    except ReaderError as exc:
+        raise ValueError(f"'{path}': its messages cannot be read: {exc}") from None
 
 
 def _load_csv(path: Path) -> Run:
