@@ -43,6 +43,30 @@ def test_bad_value_names_parameter_value_and_rule(name: str, value, words: str) 
     assert info.value.name == name
 
 
+@pytest.mark.parametrize('changes, lead, words', [
+    # The one changed from the defaults leads; the reason names every one of the rule.
+    ({'body_radius': 0.03}, 'body_radius',
+     'rotor_radius + eccentricity must be <= body_radius (0.0325 + 0.004 > 0.03 m)'),
+    ({'rotor_radius': 0.034}, 'rotor_radius', 'rotor_radius + eccentricity must be <='),
+    ({'eccentricity': 0.005}, 'eccentricity', 'rotor_radius + eccentricity must be <='),
+    ({'body_radius': 0.003}, 'body_radius', 'must be > eccentricity (0.004 m)'),
+    ({'eccentricity': 0.04}, 'eccentricity', 'must be < body_radius (0.0365 m)'),
+    ({'exhaust_pressure': 7e5}, 'exhaust_pressure', 'must be < supply_pressure (600000 Pa)'),
+    ({'supply_pressure': 1e5}, 'supply_pressure', 'must be > exhaust_pressure (101325 Pa)'),
+    ({'valve_dead_band': 0.005}, 'valve_dead_band', 'must be < max_spool_displacement'),
+    # Both changed, each fine alone: the first of the rule leads.
+    ({'max_spool_displacement': 0.001, 'valve_dead_band': 0.002}, 'valve_dead_band',
+     'must be < max_spool_displacement (0.001 m): the valve would never open'),
+])
+def test_a_broken_relation_names_the_parameter_that_breaks_it(changes: dict, lead: str,
+                                                              words: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        MotorParams.from_mapping(changes)
+    assert info.value.name == lead
+    assert str(info.value).startswith(f"parameter '{lead}' = {changes[lead]!r}: ")
+    assert words in str(info.value)
+
+
 def test_unknown_name_suggests_the_close_one() -> None:
     with pytest.raises(ParameterError, match="did you mean 'inertia'"):
         MotorParams.from_mapping({'inertial': 1e-3})

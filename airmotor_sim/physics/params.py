@@ -16,9 +16,10 @@ Every parameter has a value, so that a client that gets all parameters in one re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Mapping
+from typing import Callable, ClassVar, Mapping
 
 from airmotor_sim.config_schema import (
     ConfigTable,
@@ -237,6 +238,30 @@ class MotorParams(ConfigTable):
             return self.exhaust_pressure
         return self.initial_pressure_b
 
+    def _refuse_unless(self, holds: Callable[[MotorParams], bool],
+                       reasons: Mapping[str, str]) -> None:
+        """Raise the error of a rule between parameters if ``holds(self)`` is false.
+
+        The error leads with the parameter whose own value breaks the rule when the
+        others of the rule are at their defaults (the one a user changed: with
+        ``body_radius 0.03`` it is body_radius, not rotor_radius); if none does alone,
+        with the first of ``reasons``.
+
+        Parameters
+        ----------
+        holds : callable
+            The rule, true for parameters that keep it.
+        reasons : Mapping[str, str]
+            The parameters of the rule, each with the reason to give when it leads.
+        """
+        if holds(self):
+            return
+        defaults = MotorParams()
+        lead = next((name for name in reasons
+                     if not holds(dataclasses.replace(defaults, **{name: getattr(self, name)}))),
+                    next(iter(reasons)))
+        raise ParameterError(lead, getattr(self, lead), reasons[lead])
+
     def check_relations(self) -> None:
         """Check the rules between values: the rotor fits the bore, supply above exhaust,
         chamber volumes stay positive.
@@ -246,22 +271,21 @@ class MotorParams(ConfigTable):
         ParameterError
             Naming the parameter, its value and the rule.
         """
-        if self.eccentricity >= self.body_radius:
-            raise ParameterError('eccentricity', self.eccentricity,
-                                 f'must be < body_radius ({self.body_radius:g} m)')
-        if self.rotor_radius + self.eccentricity > self.body_radius * (1 + 1e-12):
-            raise ParameterError(
-                'rotor_radius', self.rotor_radius,
-                f'rotor_radius + eccentricity must be <= body_radius '
-                f'({self.rotor_radius:g} + {self.eccentricity:g} > {self.body_radius:g} m)')
-        if self.supply_pressure <= self.exhaust_pressure:
-            raise ParameterError('supply_pressure', self.supply_pressure,
-                                 f'must be > exhaust_pressure ({self.exhaust_pressure:g} Pa)')
-        if self.valve_dead_band >= self.max_spool_displacement:
-            raise ParameterError(
-                'valve_dead_band', self.valve_dead_band,
-                f'must be < max_spool_displacement ({self.max_spool_displacement:g} m): '
-                'the valve would never open')
+        self._refuse_unless(lambda p: p.eccentricity < p.body_radius, {
+            'eccentricity': f'must be < body_radius ({self.body_radius:g} m)',
+            'body_radius': f'must be > eccentricity ({self.eccentricity:g} m)'})
+        fit = (f'rotor_radius + eccentricity must be <= body_radius ({self.rotor_radius:g} '
+               f'+ {self.eccentricity:g} > {self.body_radius:g} m)')
+        self._refuse_unless(
+            lambda p: p.rotor_radius + p.eccentricity <= p.body_radius * (1 + 1e-12),
+            dict.fromkeys(('rotor_radius', 'eccentricity', 'body_radius'), fit))
+        self._refuse_unless(lambda p: p.supply_pressure > p.exhaust_pressure, {
+            'supply_pressure': f'must be > exhaust_pressure ({self.exhaust_pressure:g} Pa)',
+            'exhaust_pressure': f'must be < supply_pressure ({self.supply_pressure:g} Pa)'})
+        # Named for the dead band: no valid stroke breaks this rule with no dead band.
+        self._refuse_unless(lambda p: p.valve_dead_band < p.max_spool_displacement, {
+            'valve_dead_band': f'must be < max_spool_displacement ('
+                               f'{self.max_spool_displacement:g} m): the valve would never open'})
         v_min = ChamberGeometry(self).minimum_volume()
         if v_min <= 0.0:
             raise ParameterError(
