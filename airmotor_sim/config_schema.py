@@ -412,7 +412,7 @@ def merge_params_files(paths: Sequence[str | Path], node_name: str = 'air_motor'
 
 
 def _matches_node(key: str, node_name: str) -> bool:
-    """Whether a params-file section ``key`` applies to the node ``/node_name`` (rclpy's
+    r"""Whether a params-file section ``key`` applies to the node ``/node_name`` (rclpy's
     rule: a leading ``/`` added, ``/*`` read as the regular expression ``(/\w+)``)."""
     pattern = ('' if key.startswith('/') else '/') + key.replace('/*', r'(/\w+)')
     try:

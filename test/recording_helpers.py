@@ -88,3 +88,25 @@ def read_metadata(path: Path) -> dict:
         meta = topic['topic_metadata']
         meta['offered_qos_profiles'] = yaml.safe_load(meta['offered_qos_profiles']) or []
     return info
+
+
+def write_bag(path: Path, topic: str, msgtype: str, messages: list) -> Path:
+    """Write a real MCAP rosbag2 bag (rosbags' writer) with ``messages`` on one topic,
+    0.1 s apart; for example rosbag2's own test bag ``talker``: std_msgs/String on /topic."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection(topic, msgtype, typestore=store)
+        for index, message in enumerate(messages):
+            writer.write(connection, 10**9 + index * 10**8, store.serialize_cdr(message, msgtype))
+    return path
+
+
+def talker_messages(count: int = 10) -> list:
+    """The messages of rosbag2's talker demo (std_msgs/msg/String)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    string = get_typestore(Stores.ROS2_JAZZY).types['std_msgs/msg/String']
+    return [string(data=f'Hello World: {i}') for i in range(count)]

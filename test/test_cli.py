@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from recording_helpers import talker_messages, write_bag
 
 from airmotor_sim import cli
 from airmotor_sim.config_schema import read_params_file, shipped_config
@@ -125,21 +126,6 @@ def test_every_params_option_is_repeatable(command: list, option: str) -> None:
     assert getattr(args, option[2:]) == ['a.yaml', 'b.yaml']
 
 
-def _talker_bag(path: Path) -> Path:
-    """A real MCAP rosbag2 bag like rosbag2's own test bag ``talker``: /topic only."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    String = store.types['std_msgs/msg/String']
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        connection = writer.add_connection('/topic', String.__msgtype__, typestore=store)
-        for i in range(10):
-            writer.write(connection, 10**9 + i * 10**8,
-                         store.serialize_cdr(String(data=f'Hello World: {i}'), String.__msgtype__))
-    return path
-
-
 def test_errors_of_every_command_are_one_line_and_exit_code_2(tmp_path: Path) -> None:
     """A bad output path, a missing input and a bad bag, for every offline command."""
     (tmp_path / 'afile').write_text('x')
@@ -147,7 +133,8 @@ def test_errors_of_every_command_are_one_line_and_exit_code_2(tmp_path: Path) ->
     (tmp_path / 'nobag').mkdir()
     (tmp_path / 'run.csv').write_text('t,omega\n0,0\n1,1\n')
     sheet = str(shipped_config('example_datasheet.yaml'))
-    talker = str(_talker_bag(tmp_path / 'talker'))
+    talker = str(write_bag(tmp_path / 'talker', '/topic', 'std_msgs/msg/String',
+                           talker_messages()))
     model = ['--duration', '0.01']
     cases = [
         (['simulate', *model, '--output', 'afile/r.csv'], "'afile' is a file"),

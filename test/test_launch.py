@@ -341,3 +341,8 @@ def test_every_argument_is_described_and_documented_with_its_default() -> None:
     rows = re.findall(r'^\| `(\w+)` \| (?:`([^`]+)`|empty) \|',
                       (SOURCE / 'docs' / 'launch.md').read_text(), re.MULTILINE)
     assert rows == [(a.name, a.default) for a in LAUNCH_ARGUMENTS]
+
+
+def test_launch_arguments_are_numbers_as_ros_reads_them() -> None:
+    # PyYAML read 1e1 as a string, refused as a factor; ROS reads a double.
+    assert sim_time_parameters('1e1')[0]['real_time_factor'] == 10.0

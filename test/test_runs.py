@@ -11,6 +11,7 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
+from recording_helpers import talker_messages, write_bag
 from rosbags.typesys import Stores, get_typestore
 
 from airmotor_sim.cli import main
@@ -245,3 +246,17 @@ def test_bad_runs_give_one_error_line(tmp_path: Path, capsys) -> None:
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith('error: ') and message in err[0], err
     assert not (tmp_path / 'x.png').exists()
+
+
+def test_a_bag_without_the_motors_topics_or_messages_is_refused_saying_so(
+        tmp_path: Path) -> None:
+    # rosbag2's own test bag talker holds /topic only; once rosbags read none of its
+    # messages, the window of 0 s .. 0 s was refused for --start and --end.
+    talker = write_bag(tmp_path / 'talker', '/topic', 'std_msgs/msg/String', talker_messages())
+    with pytest.raises(ValueError, match=r"'.*talker' has none of the air motor's topics "
+                                         r'\(such as /joint_states .*\): it holds /topic '
+                                         r'\(std_msgs/msg/String\)$'):
+        load_run(talker)
+    empty = write_bag(tmp_path / 'empty', '/joint_states', 'sensor_msgs/msg/JointState', [])
+    with pytest.raises(ValueError, match=r"'.*empty' holds no messages$"):
+        load_run(empty)

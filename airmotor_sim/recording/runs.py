@@ -247,6 +247,7 @@ def _load_bag(path: Path) -> Run:
             raise ValueError(f"'{path}' has none of the air motor's topics (such as "
                              f"/{JOINT_STATES} {TOPIC_TYPES[JOINT_STATES]}): it holds {held}")
         times: dict[str, list[float]] = {topic: [] for topic in topics}
+        listed = reader.message_count
         for connection, stamp, raw in _bag_messages(reader, path):
             t = (stamp - reader.start_time) * 1e-9
             times[connection.topic].append(t)
@@ -267,7 +268,6 @@ def _load_bag(path: Path) -> Run:
     finally:
         reader.close()
     if not any(times.values()):
-        listed = reader.message_count
         raise ValueError(f"'{path}': none of the {listed} messages its metadata lists can be "
                          'read' if listed else f"'{path}' holds no messages")
     series = {name: Series(np.asarray(ts), np.asarray(vs)) for name, (ts, vs) in samples.items()}
