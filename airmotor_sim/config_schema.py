@@ -360,13 +360,12 @@ def read_params_file(path: str | Path, node_name: str = 'air_motor') -> dict[str
     Returns
     -------
     dict[str, Any]
-        Parameter names and values.
+        The node's parameters by name.
 
     Raises
     ------
     ParameterError
-        If the file is missing, is not valid YAML or has neither layout; the message
-        names the file and what is wrong.
+        As :func:`merge_params_files`, for this file.
     """
     return merge_params_files([path], node_name)
 
@@ -378,10 +377,11 @@ def merge_params_files(paths: Sequence[str | Path], node_name: str = 'air_motor'
     As ``--ros-args --params-file A --params-file B``: rcl gathers the files into one
     table of sections, a section of B overriding the same section of A parameter by
     parameter, and rclpy applies the sections that match the node in the order they
-    first appeared, each overriding the ones before (``_populate_node_parameters_from_rcl_params``
-    in ros2/rclpy, Jazzy, ``rclpy/src/rclpy/node.cpp``: ``/*`` matches one namespace
-    level, ``/**`` any). So a later file overrides an earlier one for every parameter
-    both give in the same section. A flat mapping counts as a section of its own file.
+    first appeared, each overriding the ones before
+    (``_populate_node_parameters_from_rcl_params`` in ros2/rclpy, Jazzy,
+    ``rclpy/src/rclpy/node.cpp``: ``/*`` matches one namespace level, ``/**`` any). So
+    a later file overrides an earlier one for every parameter both give in the same
+    section. A flat mapping counts as a section of its own file.
 
     Parameters
     ----------

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import pytest
 import yaml
@@ -131,27 +131,36 @@ def test_yaml_sequences_keys_and_empty_values() -> None:
     assert load_yaml('') is None
 
 
-def test_rcl_reads_every_spelling_as_the_loader(ros_domain_id: int, tmp_path: Path) -> None:
-    """rcl itself parses a params file with every spelling (rclpy's parameter overrides
-    come from rcl_yaml_param_parser, in C) and gives the values the loader gives."""
+def _rcl_values(paths: list[Path], node_name: str, names: Iterable[str],
+                domain_id: int) -> dict[str, Any]:
+    """The parameters ``names`` that rcl gives the node ``node_name`` from
+    ``--params-file`` of each of ``paths`` (rclpy's overrides come from
+    rcl_yaml_param_parser, in C)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
 
+    context = Context()
+    rclpy.init(args=['--ros-args', *(a for p in paths for a in ('--params-file', str(p)))],
+               context=context, domain_id=domain_id)
+    try:
+        node = Node(node_name, context=context,
+                    automatically_declare_parameters_from_overrides=True)
+        values = {name: node.get_parameter(name).value for name in names}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    return values
+
+
+def test_rcl_reads_every_spelling_as_the_loader(ros_domain_id: int, tmp_path: Path) -> None:
+    """rcl itself parses a params file with every spelling and gives the values the
+    loader gives."""
     names = {f'p{i}': text for i, (text, _) in enumerate(ROS_SPELLINGS)}
     path = tmp_path / 'spellings.yaml'
     path.write_text('/**:\n  ros__parameters:\n'
                     + ''.join(f'    {name}: {text}\n' for name, text in names.items()))
-    context = Context()
-    rclpy.init(args=['--ros-args', '--params-file', str(path)], context=context,
-               domain_id=ros_domain_id)
-    try:
-        node = Node('spellings', context=context,
-                    automatically_declare_parameters_from_overrides=True)
-        ros = {name: node.get_parameter(name).value for name in names}
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
+    ros = _rcl_values([path], 'spellings', names, ros_domain_id)
     ours = read_params_file(path, 'spellings')
     wrong = [(names[n], ros[n], ours[n]) for n in names if not _same(ros[n], ours[n])]
     assert not wrong, wrong
@@ -230,27 +239,13 @@ MERGED_FILES = [
 
 
 def test_params_files_merge_as_ros_merges_them(ros_domain_id: int, tmp_path: Path) -> None:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-
     paths = []
     for index, text in enumerate(MERGED_FILES):
         paths.append(tmp_path / f'{index}.yaml')
         paths[-1].write_text(text)
     merged = merge_params_files(paths)
     assert merged == {'inertia': 0.002, 'vanes': 16, 'stiction_torque': 0.3}
-    context = Context()
-    rclpy.init(args=['--ros-args', *(a for p in paths for a in ('--params-file', str(p)))],
-               context=context, domain_id=ros_domain_id)
-    try:
-        node = Node('air_motor', context=context,
-                    automatically_declare_parameters_from_overrides=True)
-        ros = {name: node.get_parameter(name).value for name in merged}
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
-    assert ros == merged
+    assert _rcl_values(paths, 'air_motor', merged, ros_domain_id) == merged
     flat = tmp_path / 'flat.yaml'
     flat.write_text('vanes: 4\n')
     assert merge_params_files([*paths, flat])['vanes'] == 4
