@@ -10,7 +10,7 @@ tick integrates the physics periods since the last in one call; an input, a rese
 fault or a parameter change first has the periods due by its arrival integrated
 (:meth:`~airmotor_sim.driver.runtime.MotorRuntime.catch_up`), so it acts from the period
 it arrived in, as with a tick per period. Where every period's state is needed (see
-"Batched ticks" in :mod:`airmotor_sim.driver.runtime`), the loop ticks every physics
+"Batched ticks" in :mod:`airmotor_sim.driver.loop_clock`), the loop ticks every physics
 period on the monotonic clock (:class:`airmotor_sim.driver.pacing.Pacer`).
 
 On the node clock the thread takes the input messages itself at each tick, each with the

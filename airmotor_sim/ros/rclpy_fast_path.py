@@ -108,7 +108,7 @@ def arrival_ns(received_ns: int, now_ns: int) -> int:
     """Return the node-clock time an input taken at ``now_ns`` acts from.
 
     The time DDS received it if that is known and recent (within
-    :data:`~airmotor_sim.driver.runtime.MAX_CATCH_UP` before ``now_ns``); else
+    :data:`~airmotor_sim.driver.loop_clock.MAX_CATCH_UP` before ``now_ns``); else
     ``now_ns``: an RMW that does not fill the receive time gives 0, and a time outside
     that window cannot be a reception since the last tick.
     """
