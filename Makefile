@@ -52,6 +52,13 @@ build: $(STAMP)
 	  env -u PYTHONDONTWRITEBYTECODE $(VENV)/bin/colcon --log-base log build \
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
+	@# colcon copies the sources but never deletes: a module removed or moved in the
+	@# sources would stay importable from install/. Remove those copies.
+	@for site in $(INSTALL)/airmotor_sim/lib/python3*/site-packages/airmotor_sim; do \
+	  (cd "$$site" && find . -name '*.py' | while read -r module; do \
+	    [ -e "$(CURDIR)/airmotor_sim/$$module" ] || { rm -f "$$module"; echo "removed stale $$module"; }; \
+	  done); \
+	done
 	@# numba's cache checks only the source file of each cached function, not the files
 	@# of the kernels it calls: after an edit, compiled code of an unchanged file would
 	@# keep the old kernels of a changed one. So when a physics source changed, the cache
