@@ -64,7 +64,7 @@ def run_over_dds(vanes: int) -> ClosedLoopResult:
     import rclpy
     from rclpy.context import Context
 
-    from airmotor_sim.harness.scenario import run_scenario
+    from airmotor_sim.harness.dds_loop import run_scenario
 
     context = Context()
     rclpy.init(context=context)

@@ -41,7 +41,7 @@ from airmotor_sim.evaluation.controller_benchmark import (
 )
 from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
 from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
-from airmotor_sim.harness.scenario import DRIVER_QOS, ScenarioDriver
+from airmotor_sim.harness.dds_loop import DRIVER_QOS, ScenarioDriver
 from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, MOTOR_NODE
 from airmotor_sim.offline.tables import print_table, write_table_csv
 

@@ -34,7 +34,7 @@ from airmotor_sim.evaluation.scenario import TARGETS, Event, Scenario
 from airmotor_sim.harness.flooding import Flooder, wait_for_report
 from airmotor_sim.harness.host import machine, process_cpu_seconds
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import run_lockstep, run_scenario
+from airmotor_sim.harness.dds_loop import run_lockstep, run_scenario
 from airmotor_sim.offline.tables import print_table, write_table_csv
 
 SETPOINT = 40.0

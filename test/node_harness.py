@@ -1,6 +1,6 @@
 """Test-side ROS helpers: a probe node that talks to motor_node, and condition waits.
 
-:func:`spin_until` is the package's (:mod:`airmotor_sim.harness.scenario`), re-exported.
+:func:`spin_until` is the package's (:mod:`airmotor_sim.harness.dds_loop`), re-exported.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
 from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
-from airmotor_sim.harness.scenario import motor_status_beside, spin_until
+from airmotor_sim.harness.dds_loop import motor_status_beside, spin_until
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Deep queues on the probe's side, so a slow test loop does not drop 1 kHz samples.

@@ -190,7 +190,7 @@ def test_motor_node_reports_the_values_the_loader_reads(ros_context, executor,
     from rclpy.parameter_client import AsyncParameterClient
 
     from airmotor_sim.harness.processes import NodeProcess
-    from airmotor_sim.harness.scenario import spin_until
+    from airmotor_sim.harness.dds_loop import spin_until
     from airmotor_sim.ros.motor_node import ALL_SPECS
 
     path = tmp_path / 'motor.yaml'

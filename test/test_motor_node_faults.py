@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.harness.processes import NodeProcess
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.interfaces import (
     FAULT_SERVICE_PREFIX,
     FAULTS,

@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from airmotor_sim.evaluation.metrics import step_figures
 from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import run_lockstep
+from airmotor_sim.harness.dds_loop import run_lockstep
 
 NS = 1_000_000_000
 SETPOINT = 40.0

@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from airmotor_sim.harness.processes import NodeProcess, installed_executable, shipped_config
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.interfaces import (
     MOTOR_DIAGNOSTIC_TASK,
     MOTOR_NODE,

@@ -22,7 +22,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import CONTROLLER_SPECS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.ros.motor_node import ALL_SPECS
 
 #: The parameters every rclpy node of Jazzy declares itself.

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from airmotor_sim.harness.processes import start_loop
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.recording.runs import (
     air_consumption,
     load_run,

@@ -20,7 +20,7 @@ from recording_helpers import read_bag, start_recorder, stop_process
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.processes import NodeProcess, shipped_config, start_loop
-from airmotor_sim.harness.scenario import ScenarioDriver
+from airmotor_sim.harness.dds_loop import ScenarioDriver
 from airmotor_sim.recording.bag import recover
 from airmotor_sim.ros.recorder_node import FLUSH_PERIOD
 

@@ -28,7 +28,7 @@ from airmotor_sim.evaluation.metrics import step_figures
 from airmotor_sim.evaluation.runners import ClosedLoopResult
 from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import shipped_config, start_loop, stop_process_group
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.ros.launch_config import robot_description
 
 STANDIN = Path(__file__).resolve().parent / 'ros2_control_standin.py'

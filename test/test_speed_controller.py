@@ -31,7 +31,7 @@ from std_srvs.srv import Trigger
 
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.harness.processes import installed_executable, shipped_config
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 from airmotor_sim.ros.speed_controller import SpeedController
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

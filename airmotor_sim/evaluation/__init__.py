@@ -4,7 +4,7 @@ controller against the motor, the figures of a run, the controller benchmark.
 Apart from :mod:`airmotor_sim.offline` (which runs the model with given inputs) because
 an evaluation closes the loop: a controller reads the motor and commands it, and a run
 is judged by its figures against targets. The same scenarios and figures judge a run
-over DDS (:mod:`airmotor_sim.harness.scenario` returns its recording as a
+over DDS (:mod:`airmotor_sim.harness.dds_loop` returns its recording as a
 :class:`~airmotor_sim.evaluation.runners.ClosedLoopResult`).
 
 May import: :mod:`airmotor_sim.physics`, :mod:`airmotor_sim.control`,

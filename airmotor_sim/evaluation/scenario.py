@@ -3,7 +3,7 @@ controller meets on the standard scenario.
 
 A scenario is data (events in time order), so that the offline loops
 (:mod:`airmotor_sim.evaluation.runners`) and the loop over DDS
-(:mod:`airmotor_sim.harness.scenario`) play the same one.
+(:mod:`airmotor_sim.harness.dds_loop`) play the same one.
 """
 
 from __future__ import annotations

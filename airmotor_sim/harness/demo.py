@@ -24,18 +24,18 @@ from airmotor_sim.evaluation.metrics import mean_speed, rest_figures, step_figur
 from airmotor_sim.evaluation.runners import ClosedLoopResult
 from airmotor_sim.evaluation.scenario import Event, Scenario
 from airmotor_sim.harness.processes import NodeProcess
-from airmotor_sim.harness.scenario import run_scenario
+from airmotor_sim.harness.dds_loop import run_scenario
 from airmotor_sim.recording.bag import BagExistsError, prepare_output
 from airmotor_sim.recording.runs import format_run_summary, load_run, plot_overview
 
 #: (start time in s, setpoint in rad/s) of each phase; the last lasts until DURATION.
-PHASES = ((0.0, 0.0), (1.0, 40.0), (3.5, -20.0), (6.0, 0.0))
+SETPOINT_STEPS = ((0.0, 0.0), (1.0, 40.0), (3.5, -20.0), (6.0, 0.0))
 DURATION = 8.0
 
 
 def demo_scenario() -> Scenario:
     """Return the setpoint sequence of the demo as a scenario."""
-    return Scenario(DURATION, tuple(Event(start, setpoint=target) for start, target in PHASES))
+    return Scenario(DURATION, tuple(Event(start, setpoint=target) for start, target in SETPOINT_STEPS))
 
 
 def phase_table(run: ClosedLoopResult, phases: Sequence[tuple[float, float]],
@@ -98,7 +98,7 @@ def main(args: Sequence[str] | None = None) -> int:
         parser.error('--plot needs --record')
     scenario = demo_scenario()
     print(f'starting motor_node (N = {options.vanes}) and speed_controller; setpoints '
-          + ' -> '.join(f'{target:g}' for _, target in PHASES) + ' rad/s '
+          + ' -> '.join(f'{target:g}' for _, target in SETPOINT_STEPS) + ' rad/s '
           f'over {DURATION:g} s' + (f'; recording into {options.record}'
                                     if options.record else ''))
     recorder = None
@@ -123,7 +123,7 @@ def main(args: Sequence[str] | None = None) -> int:
     finally:
         rclpy.shutdown(context=context)
         recorded = recorder.stop() if recorder is not None else None
-    print('\n'.join(phase_table(run, PHASES, DURATION)))
+    print('\n'.join(phase_table(run, SETPOINT_STEPS, DURATION)))
     print('speeds in rad/s; reached = mean over the last 0.5 s of the phase; settled = time '
           'to stay within 2 % (speed averaged over one vane pitch); ripple = peak-to-peak '
           'over the last 0.5 s; u = mean valve opening')

@@ -16,7 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from airmotor_sim.harness.scenario import motor_status_beside
+from airmotor_sim.harness.dds_loop import motor_status_beside
 from airmotor_sim.interfaces import DIAGNOSTICS, VALVE_A_COMMAND, VALVE_B_COMMAND
 
 #: Valve openings held during the quiet window and the flood, m.

@@ -21,7 +21,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import DRIVER_QOS, spin_until
+from airmotor_sim.harness.dds_loop import DRIVER_QOS, spin_until
 from airmotor_sim.interfaces import JOINT_STATES
 
 

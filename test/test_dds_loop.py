@@ -12,9 +12,9 @@ import pytest
 
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.evaluation.runners import run_closed_loop
-from airmotor_sim.harness.demo import DURATION, PHASES, demo_scenario, phase_table
+from airmotor_sim.harness.demo import DURATION, SETPOINT_STEPS, demo_scenario, phase_table
 from airmotor_sim.harness.processes import start_loop
-from airmotor_sim.harness.scenario import ScenarioDriver
+from airmotor_sim.harness.dds_loop import ScenarioDriver
 from airmotor_sim.physics.params import MotorParams
 
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -53,9 +53,9 @@ def test_setpoints_published_by_the_test_are_reached_and_held(ros_context) -> No
 def test_demo_table_reports_each_phase() -> None:
     # The table of `make demo`, on the offline loop (the DDS run is the next test).
     run = run_closed_loop(MotorParams().validated(), ControllerConfig(), demo_scenario())
-    lines = phase_table(run, PHASES, DURATION)
-    assert len(lines) == 2 + len(PHASES)
-    for line, (_, target) in zip(lines[2:], PHASES):
+    lines = phase_table(run, SETPOINT_STEPS, DURATION)
+    assert len(lines) == 2 + len(SETPOINT_STEPS)
+    for line, (_, target) in zip(lines[2:], SETPOINT_STEPS):
         reached = float(line.split()[3])
         assert reached == pytest.approx(target, abs=0.01 * abs(target) + 0.05)
 
@@ -67,7 +67,7 @@ def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id, tmp_pat
     assert result.returncode == 0, result.stdout + result.stderr
     rows = [line.split() for line in result.stdout.splitlines()
             if re.match(r'\s+\d+\s+\d', line)]
-    assert [float(row[2]) for row in rows] == [target for _, target in PHASES]
+    assert [float(row[2]) for row in rows] == [target for _, target in SETPOINT_STEPS]
     for row in rows:
         target, reached = float(row[2]), float(row[3])
         assert reached == pytest.approx(target, abs=0.05 * abs(target) + 0.5)
