@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.cli import load_params
+from airmotor_sim.config_schema import ParameterError, shipped_config
 from airmotor_sim.physics import friction
 from airmotor_sim.physics.flow import (
     ISO_REFERENCE_DENSITY,
@@ -18,7 +19,11 @@ from airmotor_sim.physics.flow import (
     Valve,
     flow_slope,
 )
-from airmotor_sim.physics.integrators import FixedStepIntegrator
+from airmotor_sim.physics.integrators import (
+    AdaptiveIntegrator,
+    ErrorControlledIntegrator,
+    FixedStepIntegrator,
+)
 from airmotor_sim.physics.model import (
     M_A,
     M_B,
@@ -26,6 +31,7 @@ from airmotor_sim.physics.model import (
     M_SUPPLIED,
     P_A,
     P_B,
+    SPOOL_A,
     AirMotorModel,
     MotorState,
     ValveCommand,
@@ -318,3 +324,76 @@ def test_a_fast_spool_is_integrated_stably_at_the_nodes_step(bandwidth: float,
     rows = _spool_response(bandwidth, damping, 0.003, 1e-3, 20, max_step=1e-4)
     assert np.all(np.isfinite(rows))
     assert rows[-1, 14] == pytest.approx(0.003, rel=1e-6)
+
+
+def _realistic() -> MotorParams:
+    """config/motor_realistic.yaml: a second-order spool (80 Hz, damping 0.7), 5 mm stroke."""
+    return load_params(str(shipped_config('motor_realistic.yaml')), [])
+
+
+def _full_command_spools(params: MotorParams, integrator: str, command: float,
+                         interval: float = 1e-4,
+                         count: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """Spool states (rows x_a, v_a, x_b, v_b) and times over ``count`` intervals of a
+    constant command (command, -command) from rest, integrated as ``integrator`` does."""
+    model = AirMotorModel(params)
+    stepper = {'node': FixedStepIntegrator, 'offline': ErrorControlledIntegrator,
+               'reference': AdaptiveIntegrator}[integrator](model)
+    state, valves = model.initial_state(), ValveCommand(command, -command)
+    spools = [state.x[SPOOL_A:]]
+    for _ in range(count):
+        state = stepper.advance(state, valves, interval)
+        spools.append(state.x[SPOOL_A:])
+    return interval * np.arange(count + 1), np.array(spools)
+
+
+@pytest.mark.parametrize('integrator', ['node', 'offline', 'reference'])
+@pytest.mark.parametrize('command', [0.005, 0.02])            # the stroke, and beyond it
+def test_a_second_order_spool_stops_at_its_stroke_and_stays_there(integrator: str,
+                                                                  command: float) -> None:
+    # Without end stops the realistic spool swung to 5.23 mm on its 5 mm stroke.
+    params = _realistic()
+    stroke = params.max_spool_displacement
+    assert params.valve_bandwidth > 0.0 and params.valve_damping > 0.0
+    _, spools = _full_command_spools(params, integrator, command)
+    x_a, v_a, x_b, v_b = spools.T
+    assert np.abs(spools[:, [0, 2]]).max() == stroke           # reached, never passed
+    at_stop = np.flatnonzero(x_a == stroke)
+    assert at_stop.size > 0 and np.all(np.diff(at_stop) == 1)  # no bounce off the stop
+    assert at_stop[-1] == len(x_a) - 1                         # held while commanded there
+    assert np.all(v_a[at_stop] == 0.0) and np.all(v_b[at_stop] == 0.0)
+    np.testing.assert_array_equal(x_b, -x_a)                   # the two valves mirrored
+    np.testing.assert_array_equal(v_b, -v_a)
+
+
+def test_the_end_stop_gains_no_energy() -> None:
+    # E = v^2 / 2 + omega^2 (x - X)^2 / 2 of the spool towards its command X: the
+    # damping only loses it, and so does the inelastic stop (it takes the kinetic part).
+    params = _realistic()
+    stroke, omega = params.max_spool_displacement, 2.0 * math.pi * params.valve_bandwidth
+    _, spools = _full_command_spools(params, 'node', stroke, interval=2e-5, count=2000)
+    energy = 0.5 * spools[:, 1] ** 2 + 0.5 * omega ** 2 * (spools[:, 0] - stroke) ** 2
+    assert np.all(np.diff(energy) <= 1e-12 * energy[0])
+    assert energy[-1] == 0.0                                   # at rest on the stop
+
+
+def test_the_end_stop_is_mirror_symmetric_and_the_spool_leaves_it_with_the_command() -> None:
+    params = _realistic()
+    stroke = params.max_spool_displacement
+    _, forward = _full_command_spools(params, 'node', stroke)
+    _, backward = _full_command_spools(params, 'node', -stroke)
+    np.testing.assert_array_equal(backward, -forward)
+    # From the stop, a command back inside the stroke pulls the spool off it at once.
+    model = AirMotorModel(params)
+    state = model.initial_state()
+    state = MotorState(state.t, state.x[:SPOOL_A] + (stroke, 0.0, -stroke, 0.0), state.mode)
+    after = FixedStepIntegrator(model).advance(state, ValveCommand(0.002, -0.002), 1e-4)
+    assert 0.002 < model.spool_position(after, 'a') < stroke
+    assert model.spool_position(after, 'b') == -model.spool_position(after, 'a')
+
+
+def test_a_first_order_spool_never_overshoots_its_stroke() -> None:
+    params = _realistic().replace(valve_damping=0.0)
+    _, spools = _full_command_spools(params, 'node', 0.02)
+    x_a = spools[:, 0]
+    assert np.all(np.diff(x_a) >= 0.0) and x_a.max() <= params.max_spool_displacement

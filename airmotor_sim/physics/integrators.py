@@ -7,7 +7,9 @@ the same transitions at them:
   :meth:`AirMotorModel.volume_jump` is applied at the crossing;
 - the rotor speed reaching zero while sliding: omega is set to 0 and stiction decides
   whether the rotor sticks;
-- breakaway of a stuck rotor: |drive + load torque| exceeds M_c.
+- breakaway of a stuck rotor: |drive + load torque| exceeds M_c;
+- a second-order spool reaching its stroke moving outward: it is held at the end stop
+  with its velocity zeroed (an inelastic stop).
 
 The two compiled ones share one kernel, :func:`integrate_k`. It splits a step at the
 first event inside it (located by regula falsi on sub-steps of the same method) and
@@ -40,6 +42,8 @@ from airmotor_sim.physics import jit
 from airmotor_sim.physics.jit import kernel
 from airmotor_sim.physics.model import (
     BREAKAWAY,
+    SPOOL_A_STOP,
+    SPOOL_B_STOP,
     M_A,
     M_B,
     M_EXHAUSTED,
@@ -288,9 +292,9 @@ def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, h
                  tolerance: float) -> tuple[int, float, Vector]:
     """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1."""
     first_kind, first_tau, first_x = -1, h, x1
-    for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY):
-        if (kind == BREAKAWAY) != stuck:
-            continue
+    for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP, SPOOL_B_STOP):
+        if kind <= BREAKAWAY and (kind == BREAKAWAY) != stuck:
+            continue                         # the spools' stops are armed in every mode
         if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
             tau, x_tau = _root(c, kind, method, x, k1, x1, h, sector, a_drives, stuck,
                                valve_a, valve_b, load, direction, tolerance)

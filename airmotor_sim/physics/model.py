@@ -88,11 +88,13 @@ CH_INTERNAL_LEAKAGE, CH_EXTERNAL_LEAKAGE, CH_DEAD_A, CH_DEAD_B, CH_EXHAUST, CH_L
 #: and the Fourier coefficient array of :class:`~airmotor_sim.physics.fourier.FourierChambers`.
 Constants = tuple
 
-#: Event kinds.
-PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY = range(4)
-#: The kinds armed while the rotor slides, and while it is stuck.
+#: Event kinds: of the rotor, and a spool reaching its end stop (second-order spools).
+PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP, SPOOL_B_STOP = range(6)
+#: The rotor's kinds armed while it slides, and while it is stuck.
 SLIDING_EVENTS = (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED)
 STUCK_EVENTS = (BREAKAWAY,)
+#: The spools' end stops, armed in every mode.
+SPOOL_EVENTS = (SPOOL_A_STOP, SPOOL_B_STOP)
 
 
 @dataclass(frozen=True)
@@ -349,7 +351,8 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     if spools[SP_OMEGA] > 0.0:
         # Spool dynamics (not in the paper): the spool follows the command, clamped to
         # its stroke, through a first-order lag of bandwidth omega or, with a damping
-        # ratio zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x'.
+        # ratio zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x',
+        # which would overshoot the stroke but for the end stops (SPOOL_A_STOP, B).
         omega_n, limit = spools[SP_OMEGA], spools[SP_LIMIT]
         error_a = min(max(valve_a, -limit), limit) - x[SPOOL_A]
         error_b = min(max(valve_b, -limit), limit) - x[SPOOL_B]
@@ -507,7 +510,9 @@ def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direc
     kind : int
         PASSAGE_UP or PASSAGE_DOWN (phi leaves the sector), ZERO_SPEED (a sliding rotor
         reaches omega = 0 moving in ``direction``), BREAKAWAY (a stuck rotor's applied
-        torque exceeds M_c).
+        torque exceeds M_c), SPOOL_A_STOP or SPOOL_B_STOP (a second-order spool reaches
+        its stroke moving outward; never for ideal or first-order spools, which stay
+        within the clamped command).
     x : tuple of float
         Continuous state.
     sector, a_drives : int, bool
@@ -529,8 +534,17 @@ def guard(c: Constants, kind: int, x: Vector, sector: int, a_drives: bool, direc
         return x[PHI] - high if kind == PASSAGE_UP else low - x[PHI]
     if kind == ZERO_SPEED:
         return -direction * x[OMEGA]
-    return (abs(applied_torque_k(c, x, sector, a_drives, load))
-            - c[C_FRICTION][friction.FR_STICTION])
+    if kind == BREAKAWAY:
+        return (abs(applied_torque_k(c, x, sector, a_drives, load))
+                - c[C_FRICTION][friction.FR_STICTION])
+    spools = c[C_SPOOLS]
+    rate = x[SPOOL_A_RATE if kind == SPOOL_A_STOP else SPOOL_B_RATE]
+    if spools[SP_OMEGA] == 0.0 or spools[SP_DAMPING] == 0.0 or rate == 0.0:
+        return -1.0
+    # The stop the spool moves towards: x - stroke moving up, -x - stroke moving down
+    # (never 0 where the direction turns, inside the stroke).
+    position = x[SPOOL_A if kind == SPOOL_A_STOP else SPOOL_B]
+    return (position if rate > 0.0 else -position) - spools[SP_LIMIT]
 
 
 @kernel
@@ -544,7 +558,18 @@ def apply_event_k(c: Constants, kind: int, x: Vector, sector: int, a_drives: boo
         x = (x[PHI], 0.0, x[P_A], x[P_B], x[M_A], x[M_B], x[M_SUPPLIED], x[M_EXHAUSTED],
              x[SPOOL_A], x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE])
         return x, sector, stuck_k(c, x, sector, a_drives, load)
-    return x, sector, False
+    if kind == BREAKAWAY:
+        return x, sector, False
+    # An inelastic end stop: the spool is held at the stroke, its velocity zeroed (its
+    # kinetic energy is lost, none gained). There the spring force omega^2 (X - x), with
+    # the command |X| <= stroke, never pushes outward: it stays until the command moves
+    # back; at rest its guard is negative, so that the stop fires once.
+    limit = c[C_SPOOLS][SP_LIMIT]
+    if kind == SPOOL_A_STOP:
+        x = x[:SPOOL_A] + (math.copysign(limit, x[SPOOL_A]), 0.0) + x[SPOOL_B:]
+    else:
+        x = x[:SPOOL_B] + (math.copysign(limit, x[SPOOL_B]), 0.0)
+    return x, sector, stuck_k(c, x, sector, a_drives, load)
 
 
 @kernel
@@ -913,6 +938,8 @@ def event_functions(model: AirMotorModel, x0: Vector, mode: Mode,
         kinds = SLIDING_EVENTS
     else:
         kinds = (ZERO_SPEED,)                # the Fourier model has no vane passages
+    if model.params.valve_bandwidth > 0.0 and model.params.valve_damping > 0.0:
+        kinds += SPOOL_EVENTS
     return {kind: (lambda x, kind=kind: guard(c, kind, x, mode.sector, mode.a_drives,
                                               direction, load))
             for kind in kinds}
@@ -927,7 +954,7 @@ def apply_event(model: AirMotorModel, kind: int, x: Vector, mode: Mode,
     model : AirMotorModel
         The model.
     kind : int
-        PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED or BREAKAWAY.
+        PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP or SPOOL_B_STOP.
     x : tuple of float
         Continuous state at the event.
     mode : Mode
