@@ -19,6 +19,9 @@ CHAMBER_B_TEMPERATURE = 'chamber_b/temperature'
 VALVE_A_COMMAND = 'valve_a/command'
 VALVE_B_COMMAND = 'valve_b/command'
 SPEED_SETPOINT = 'speed_setpoint'
+#: speed_controller's speed setpoint in force (std_msgs/Float64, rad/s, transient local),
+#: whichever source set it: its ``initial_setpoint`` parameter is configuration only.
+SETPOINT_IN_FORCE = '~/setpoint_in_force'
 #: speed_controller's input from ros2_control (JointStateTopicSystem's joint_commands_topic).
 JOINT_COMMANDS = 'joint_commands'
 LOAD_TORQUE = 'load_torque'

@@ -23,7 +23,7 @@
     setpoint_rate_limit: 300.0  # the reference follows a setpoint change at most this fast; 0 = at once [rad/s^2]
     stop_rest_speed: 0.5  # after a stop (setpoint 0) the integral may not drive against the motion until the measured speed falls to this (then it is cleared); at reference 0 it is held while |speed| <= this [rad/s]
     control_rate: 200.0  # control loop and valve command rate [Hz]
-    setpoint: 0.0  # initial speed setpoint [rad/s]
+    initial_setpoint: 0.0  # speed setpoint at start-up, until speed_setpoint or joint_commands sends one; read-only (the setpoint in force: topic ~/setpoint_in_force) [rad/s]
     feedback_timeout: 0.2  # no joint_states for this long: valves closed, integral held [s]
     joint_name: "rotor_joint"  # joint whose velocity is controlled
     lockstep: false  # one command per new joint_states stamp instead of the timer, for motor_node's lockstep (read-only; docs/sim_time.md)

@@ -110,7 +110,7 @@ def test_the_command_line_prints_and_writes_the_figures(tmp_path: Path, capsys) 
 
 def test_without_feedforward_rate_limit_and_a_stop_the_loop_is_the_plain_pid() -> None:
     config = ControllerConfig(feedforward_gain=0.0, dead_band_compensation=0.0,
-                              setpoint_rate_limit=0.0, setpoint=30.0)
+                              setpoint_rate_limit=0.0, initial_setpoint=30.0)
     loop, pid = SpeedLoop(config), PID(config.gains())
     for k in range(20):                                   # the plain PID, bit for bit
         loop.measure(0.5 * k, k * 0.005)

@@ -35,7 +35,7 @@ def test_params_file_holds_exactly_the_defaults() -> None:
     ('control_rate', 0.0, '>= 1'),
     ('output_limit', 0.0, '> 0'),
     ('feedback_timeout', 0.0, '> 0'),
-    ('setpoint', math.nan, 'finite number'),
+    ('initial_setpoint', math.nan, 'finite number'),
     ('joint_name', '', 'non-empty string'),
     ('joint_name', 3, 'non-empty string'),
 ])
@@ -57,7 +57,7 @@ def test_output_drives_the_valves_in_opposition() -> None:
 
 
 def test_valves_stay_closed_until_the_first_measurement() -> None:
-    loop = SpeedLoop(ControllerConfig(setpoint=10.0))
+    loop = SpeedLoop(ControllerConfig(initial_setpoint=10.0))
     out = loop.step(0.0)
     assert (out.valve_a, out.valve_b, out.status) == (0.0, 0.0, NO_FEEDBACK)
     loop.measure(0.0, 0.0)
@@ -67,7 +67,7 @@ def test_valves_stay_closed_until_the_first_measurement() -> None:
 
 
 def test_stale_feedback_closes_the_valves_and_holds_the_integral() -> None:
-    config = PLAIN.replace(setpoint=20.0, feedback_timeout=0.1)
+    config = PLAIN.replace(initial_setpoint=20.0, feedback_timeout=0.1)
     loop = SpeedLoop(config)
     h = 1.0 / config.control_rate
     loop.measure(5.0, 0.0)
@@ -88,7 +88,7 @@ def test_stale_feedback_closes_the_valves_and_holds_the_integral() -> None:
 
 
 def test_non_finite_setpoint_and_measurement_are_rejected_and_ignored() -> None:
-    loop = SpeedLoop(PLAIN.replace(setpoint=12.0))
+    loop = SpeedLoop(PLAIN.replace(initial_setpoint=12.0))
     with pytest.raises(ValueError, match='setpoint = nan'):
         loop.set_setpoint(math.nan)
     assert loop.setpoint == 12.0
@@ -102,12 +102,12 @@ def test_non_finite_setpoint_and_measurement_are_rejected_and_ignored() -> None:
 
 
 def test_configure_changes_gains_bumplessly_and_keeps_the_setpoint() -> None:
-    loop = SpeedLoop(PLAIN.replace(setpoint=30.0))
+    loop = SpeedLoop(PLAIN.replace(initial_setpoint=30.0))
     for k in range(20):
         loop.measure(10.0, k * 0.005)
         loop.step(k * 0.005)
     before = loop.pid.output
-    loop.configure(loop.config.replace(kp=4e-5, setpoint=-5.0))
+    loop.configure(loop.config.replace(kp=4e-5, initial_setpoint=-5.0))
     assert loop.setpoint == 30.0
     assert loop.config.kp == 4e-5
     loop.measure(10.0, 0.1)
@@ -130,7 +130,7 @@ def _run(loop: SpeedLoop, speeds: list[float], t0: float) -> list:
 @pytest.mark.parametrize('direction', [1.0, -1.0])
 def test_a_stop_brakes_without_the_integral_driving_against_the_motion(
         direction: float) -> None:
-    loop = SpeedLoop(PLAIN.replace(setpoint=40.0 * direction))
+    loop = SpeedLoop(PLAIN.replace(initial_setpoint=40.0 * direction))
     free = PID(PLAIN.gains())                            # the plain PID beside it
     speeds = [30.0 * direction] * 40                     # below the setpoint: drive
     _run(loop, speeds, 0.0)
@@ -154,7 +154,7 @@ def test_a_stop_brakes_without_the_integral_driving_against_the_motion(
 
 
 def test_the_integral_is_cleared_when_the_stopping_rotor_is_at_rest_then_held_there() -> None:
-    config = PLAIN.replace(setpoint=20.0)
+    config = PLAIN.replace(initial_setpoint=20.0)
     loop = SpeedLoop(config)
     _run(loop, [15.0] * 40, 0.0)
     loop.set_setpoint(0.0)
@@ -177,7 +177,7 @@ def test_the_integral_is_cleared_when_the_stopping_rotor_is_at_rest_then_held_th
 
 
 def test_a_stop_at_rest_clears_the_integral_at_once_and_a_new_setpoint_ends_a_stop() -> None:
-    loop = SpeedLoop(PLAIN.replace(setpoint=20.0))
+    loop = SpeedLoop(PLAIN.replace(initial_setpoint=20.0))
     _run(loop, [0.2] * 4, 0.0)                            # setpoint 20, the rotor still stuck
     assert loop.pid.integral > 0.0
     loop.set_setpoint(0.0)
@@ -192,7 +192,7 @@ def test_a_stop_at_rest_clears_the_integral_at_once_and_a_new_setpoint_ends_a_st
 
 
 def test_a_position_loop_stop_gets_the_stop_rules_but_no_compensation() -> None:
-    loop = SpeedLoop(PLAIN.replace(setpoint=5.0, dead_band_compensation=1e-4))
+    loop = SpeedLoop(PLAIN.replace(initial_setpoint=5.0, dead_band_compensation=1e-4))
     _run(loop, [3.0] * 40, 0.0)
     assert loop.feedforward(5.0) == pytest.approx(1e-4)
     loop.set_setpoint(5.0, position_loop=True)
@@ -206,12 +206,12 @@ def test_a_position_loop_stop_gets_the_stop_rules_but_no_compensation() -> None:
 
 
 def test_the_rate_limited_reference_starts_at_the_first_measured_speed() -> None:
-    config = ControllerConfig(setpoint=40.0)             # started with a setpoint
+    config = ControllerConfig(initial_setpoint=40.0)     # started with a setpoint
     loop = SpeedLoop(config)
     assert loop.reference == 40.0
     step = config.setpoint_rate_limit / config.control_rate
     _run(loop, [0.0], 0.0)                               # the rotor at rest: ramp from 0
     assert loop.reference == pytest.approx(step)
-    beside = SpeedLoop(config.replace(setpoint=-10.0))   # restarted beside a running motor
+    beside = SpeedLoop(config.replace(initial_setpoint=-10.0))  # restarted beside a running motor
     _run(beside, [25.0, 25.0], 0.0)
     assert beside.reference == pytest.approx(25.0 - 2 * step)

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import pytest
-from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -32,6 +31,7 @@ from std_srvs.srv import Trigger
 from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.harness.processes import installed_executable, shipped_config
 from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.ros.qos import LATCHED_QOS
 from airmotor_sim.ros.speed_controller import SpeedController
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -70,7 +70,7 @@ def rig(ros_context):
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(
         context=ros_context,
-        parameter_overrides=[Parameter('setpoint', value=30.0),
+        parameter_overrides=[Parameter('initial_setpoint', value=30.0),
                              Parameter('feedback_timeout', value=0.2)])
     executor.add_node(controller)
     motor = FakeMotor(ros_context, executor)
@@ -91,12 +91,9 @@ def test_valves_open_in_opposition_with_feedback_and_close_when_it_stops(rig, ca
     spin_until(executor, lambda: len(motor.valve_a) > mark + 20, 10.0, '20 commands')
     controlling = motor.commands_after(mark + 5)
     assert all(a > 0.0 and b == -a for a, b in controlling[-10:])
-    # The controller publishes at its rate, not at the 100 Hz of the feedback.
-    start = len(motor.valve_a)
-    t0 = time.monotonic()
-    spin_until(executor, lambda: time.monotonic() - t0 > 1.0, 5.0, '1 s')
-    rate = (len(motor.valve_a) - start) / (time.monotonic() - t0)
-    assert 100.0 < rate < 260.0
+    # The controller publishes on its own timer at control_rate, not per joint_states
+    # (the commands go on without feedback below). The rate on the wall clock: bench/.
+    assert controller._timer.timer_period_ns == round(1e9 / ControllerConfig().control_rate)
     # Feedback stops: within the timeout (plus scheduling slack) both valves close.
     motor.speed = None
     stopped = len(motor.valve_a)
@@ -122,7 +119,7 @@ def test_valves_open_in_opposition_with_feedback_and_close_when_it_stops(rig, ca
 def test_joint_states_without_the_joint_are_ignored(ros_context) -> None:
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context,
-                                 parameter_overrides=[Parameter('setpoint', value=30.0)])
+                                 parameter_overrides=[Parameter('initial_setpoint', value=30.0)])
     executor.add_node(controller)
     motor = FakeMotor(ros_context, executor, joint='wheel_joint')
     motor.speed = 0.0
@@ -170,20 +167,19 @@ def test_parameters_are_validated_and_gains_change_at_run_time(rig) -> None:
                                ('output_limit', 0.0, "'output_limit' = 0.0: must be"),
                                ('control_rate', 0.5, 'control_rate out of range'),
                                ('feedback_timeout', math.nan, 'feedback_timeout out of range'),
-                               ('setpoint', math.inf, 'setpoint out of range'),
+                               ('initial_setpoint', -7.5, 'read-only'),
                                ('joint_name', '', "'joint_name' = '': must be")]:
         result, = _set(executor, node, **{name: value})
         assert not result.successful
         assert words in result.reason
     assert controller.loop.config == ControllerConfig(
-        kp=4e-5, setpoint=30.0, feedback_timeout=0.2)
-    results = _set(executor, node, setpoint=-7.5, control_rate=100.0)
-    assert [r.successful for r in results] == [True, True]
-    assert controller.loop.setpoint == -7.5
+        kp=4e-5, initial_setpoint=30.0, feedback_timeout=0.2)
+    (result,) = _set(executor, node, control_rate=100.0)
+    assert result.successful and controller.loop.config.control_rate == 100.0
+    # The timer is made anew at the new rate, and it runs: commands keep coming.
+    assert controller._timer.timer_period_ns == 10_000_000
     mark = len(motor.valve_a)
-    t0 = time.monotonic()
-    spin_until(executor, lambda: time.monotonic() - t0 > 1.0, 5.0, '1 s')
-    assert 50.0 < (len(motor.valve_a) - mark) / (time.monotonic() - t0) < 130.0
+    spin_until(executor, lambda: len(motor.valve_a) > mark + 5, 10.0, 'commands at 100 Hz')
 
 
 def test_a_double_in_exponent_notation_sent_as_a_string_is_taken_as_that_double(rig) -> None:
@@ -197,36 +193,65 @@ def test_a_double_in_exponent_notation_sent_as_a_string_is_taken_as_that_double(
     assert controller.loop.config.ki == ControllerConfig().ki
 
 
-def test_the_setpoint_parameter_follows_the_setpoint_topic(rig, capfd) -> None:
-    # What `ros2 param get /speed_controller setpoint` and parameter events show.
-    executor, controller, motor = rig
-    client = AsyncParameterClient(motor.node, 'speed_controller')
+class InForce:
+    """A late joiner of ``/speed_controller/setpoint_in_force`` with the node's QoS."""
+
+    def __init__(self, node: Node) -> None:
+        self.values: list[float] = []
+        node.create_subscription(Float64, '/speed_controller/setpoint_in_force',
+                                 lambda m: self.values.append(m.data), LATCHED_QOS)
+
+
+def _remote_parameter(executor, node: Node, name: str) -> float:
+    """The parameter as ``ros2 param get /speed_controller NAME`` reads it."""
+    client = AsyncParameterClient(node, 'speed_controller')
     assert client.wait_for_services(timeout_sec=10.0)
-    events = []
-    motor.node.create_subscription(ParameterEvent, '/parameter_events', events.append, QOS)
+    future = client.get_parameters([name])
+    spin_until(executor, future.done, 10.0, 'get_parameters')
+    return future.result().values[0].double_value
 
-    def remote_setpoint() -> float:
-        future = client.get_parameters(['setpoint'])
-        spin_until(executor, future.done, 10.0, 'get_parameters')
-        return future.result().values[0].double_value
 
-    assert remote_setpoint() == 30.0
+def test_the_setpoint_in_force_is_published_and_the_parameter_is_the_initial_one(
+        rig, capfd) -> None:
+    executor, controller, motor = rig
+    in_force = InForce(motor.node)               # joins after the start: transient local
+    spin_until(executor, lambda: in_force.values == [30.0], 10.0, 'the initial setpoint')
     motor.setpoint.publish(Float64(data=-12.5))
-    spin_until(executor, lambda: controller.loop.setpoint == -12.5, 10.0, 'setpoint -12.5')
-    assert remote_setpoint() == -12.5
-    spin_until(executor, lambda: any(p.name == 'setpoint' and p.value.double_value == -12.5
-                                     for e in events for p in e.changed_parameters),
-               10.0, 'the parameter event of the new setpoint')
-    for bad in (math.nan, 1e6):                 # refused by the parameter: ignored
+    spin_until(executor, lambda: in_force.values[-1:] == [-12.5], 10.0, 'setpoint -12.5')
+    for bad in (math.nan, 1e6):                  # against initial_setpoint's rule: ignored
         motor.setpoint.publish(Float64(data=bad))
+    motor.setpoint.publish(Float64(data=-12.5))  # repeated: in force already, not again
     motor.setpoint.publish(Float64(data=7.0))
-    spin_until(executor, lambda: controller.loop.setpoint == 7.0, 10.0, 'setpoint 7')
-    assert remote_setpoint() == 7.0
+    spin_until(executor, lambda: in_force.values[-1:] == [7.0], 10.0, 'setpoint 7')
+    assert in_force.values == [30.0, -12.5, 7.0] and controller.loop.setpoint == 7.0
     err = capfd.readouterr().err
-    assert 'speed_setpoint ignored' in err and 'setpoint out of range' in err
-    # And the other way round, as before: setting the parameter sets the setpoint.
-    (result,) = _set(executor, motor.node, setpoint=3.0)
-    assert result.successful and controller.loop.setpoint == 3.0
+    assert ('speed_setpoint nan rad/s ignored: must be a finite number >= -10000 and '
+            '<= 10000') in err                  # once: the warning is throttled
+    # The parameter is configuration: it keeps its value, and a running node refuses it.
+    assert _remote_parameter(executor, motor.node, 'initial_setpoint') == 30.0
+    assert not controller.has_parameter('setpoint')
+    (result,) = _set(executor, motor.node, initial_setpoint=3.0)
+    assert not result.successful and controller.loop.setpoint == 7.0
+
+
+def test_the_setpoint_in_force_follows_joint_commands_and_their_timeout(rig, capfd) -> None:
+    # `ros2 param get` read 15 while the motor followed 25 rad/s from joint_commands.
+    executor, controller, motor = rig
+    in_force = InForce(motor.node)
+    commands = motor.node.create_publisher(
+        JointState, 'joint_commands',
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    spin_until(executor, lambda: commands.get_subscription_count() > 0
+               and in_force.values == [30.0], 10.0, 'discovery')
+    motor.speed = 25.0                           # on the command: the plugin falls silent
+    commands.publish(_joint_command('rotor_joint', velocity=25.0))
+    spin_until(executor, lambda: in_force.values[-1:] == [25.0], 10.0, 'in force: 25')
+    motor.speed = 5.0                            # off the command, and no command comes
+    spin_until(executor, lambda: in_force.values[-1:] == [0.0], 10.0,
+               'the joint-command timeout to stop the motor')
+    assert in_force.values == [30.0, 25.0, 0.0]
+    assert "joint_commands for 'rotor_joint' lost" in capfd.readouterr().err
+    assert _remote_parameter(executor, motor.node, 'initial_setpoint') == 30.0
 
 
 def test_reset_service_clears_the_integral(rig) -> None:
@@ -332,7 +357,7 @@ def test_lockstep_answers_each_new_stamp_once_and_an_answered_one_never_again(
         ros_context, capfd) -> None:
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context, parameter_overrides=[
-        Parameter('setpoint', value=30.0), Parameter('lockstep', value=True)])
+        Parameter('initial_setpoint', value=30.0), Parameter('lockstep', value=True)])
     executor.add_node(controller)
     motor = FakeMotor(ros_context, executor)          # publishes only what the test sends
     try:
@@ -377,7 +402,7 @@ def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         ros_context) -> None:
     executor = SingleThreadedExecutor(context=ros_context)
     controller = SpeedController(context=ros_context, parameter_overrides=[
-        Parameter('setpoint', value=30.0), Parameter('use_sim_time', value=True),
+        Parameter('initial_setpoint', value=30.0), Parameter('use_sim_time', value=True),
         Parameter('setpoint_rate_limit', value=0.0)])       # a constant error per sample
     executor.add_node(controller)
     motor = FakeMotor(ros_context, executor)

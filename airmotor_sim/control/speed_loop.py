@@ -66,6 +66,9 @@ from airmotor_sim.control.pid import PID, PID_SPECS, PIDGains
 #: the tuned values (kp 3e-6, ki 6e-4, kd 5e-8, T_f 0.001 s).
 _GAIN_LIMITS = {'kp': 1e-3, 'ki': 0.1, 'kd': 1e-4, 'derivative_filter_time': 1.0}
 
+#: Largest |speed setpoint| in rad/s, of the initial one and of one on speed_setpoint.
+SETPOINT_LIMIT = 1e4
+
 #: Specification of every speed-controller parameter, by name (the ROS parameters).
 CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
     *(replace(PID_SPECS[name], high=high) for name, high in _GAIN_LIMITS.items()),
@@ -91,9 +94,10 @@ CONTROLLER_SPECS: dict[str, ParamSpec] = specs_table(
               low=0.0, high=1e4, low_open=True),
     ParamSpec('control_rate', float, 'Hz', 'rate of the control loop and of the valve commands',
               low=1.0, high=2000.0),
-    ParamSpec('setpoint', float, 'rad/s',
-              'speed setpoint in force: set it here, or publish it on speed_setpoint (the '
-              'parameter follows)', low=-1e4, high=1e4),
+    ParamSpec('initial_setpoint', float, 'rad/s',
+              'read-only: the speed setpoint at start-up, in force until a speed_setpoint or '
+              'joint_commands arrives (the setpoint in force is published on '
+              '~/setpoint_in_force)', low=-SETPOINT_LIMIT, high=SETPOINT_LIMIT, read_only=True),
     ParamSpec('feedback_timeout', float, 's',
               'with no joint_states for this long the valves close and the integral is held',
               low=0.0, high=60.0, low_open=True),
@@ -147,7 +151,7 @@ class ControllerConfig(ConfigTable):
     setpoint_rate_limit: float = 300.0
     stop_rest_speed: float = 0.5
     control_rate: float = 1.0 / _TUNED.sample_time
-    setpoint: float = 0.0
+    initial_setpoint: float = 0.0
     feedback_timeout: float = 0.2
     joint_name: str = 'rotor_joint'
     lockstep: bool = False
@@ -211,13 +215,13 @@ class SpeedLoop:
     Parameters
     ----------
     config : ControllerConfig
-        Settings; validated here. ``config.setpoint`` is the initial setpoint.
+        Settings; validated here. ``config.initial_setpoint`` is the initial setpoint.
     """
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
         self._config = config.validated()
         self._pid = PID(self._config.gains())
-        self._setpoint = self._config.setpoint
+        self._setpoint = self._config.initial_setpoint
         self._position_loop = False
         self._reference: float | None = None    # set at the first controlled sample
         self._stopping = 0.0        # +-1: direction of the motion a stop is braking; 0: none
@@ -243,8 +247,8 @@ class SpeedLoop:
     def configure(self, config: ControllerConfig) -> None:
         """Apply new settings at run time; gains change bumplessly.
 
-        ``config.setpoint`` is the initial setpoint only and does not change the current
-        one.
+        ``config.initial_setpoint`` is the initial setpoint only and does not change the
+        current one.
 
         Parameters
         ----------

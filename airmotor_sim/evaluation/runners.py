@@ -148,7 +148,7 @@ def run_closed_loop(params: MotorParams, config: ControllerConfig, scenario: Sce
     params : MotorParams
         Validated motor parameters.
     config : ControllerConfig
-        Controller settings (its ``setpoint`` is replaced by 0; the scenario sets it).
+        Controller settings (its ``initial_setpoint`` is replaced by 0; the scenario sets it).
     scenario : Scenario
         Setpoint and load changes.
     **options
@@ -159,7 +159,7 @@ def run_closed_loop(params: MotorParams, config: ControllerConfig, scenario: Sce
     ClosedLoopResult
         The samples of the run.
     """
-    loop = SpeedLoop(config.replace(setpoint=0.0))
+    loop = SpeedLoop(config.replace(initial_setpoint=0.0))
     return run_loop(params, loop, 1.0 / loop.config.control_rate, scenario, **options)
 
 
@@ -181,7 +181,7 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
     node : NodeConfig
         motor_node's settings (its sensor models); it runs with ``publish_clock``.
     config : ControllerConfig
-        Controller settings (its ``setpoint`` is replaced by 0; the scenario sets it).
+        Controller settings (its ``initial_setpoint`` is replaced by 0; the scenario sets it).
     scenario : Scenario
         Setpoint, load, supply pressure and fault changes.
 
@@ -193,7 +193,7 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
     """
     runtime = MotorRuntime(params, node.replace(publish_clock=True, lockstep=False,
                                                 real_time_factor=0.0))
-    loop = SpeedLoop(config.replace(setpoint=0.0))
+    loop = SpeedLoop(config.replace(initial_setpoint=0.0))
     tick_ns = round(1e9 / runtime.config.physics_rate)
     control_ns = round(1e9 / loop.config.control_rate)
     pending = list(scenario.events)

@@ -364,7 +364,7 @@ def run_lockstep(context: Context, duration: float, setpoint: float,
                        'motor_node')
             processes.append(NodeProcess('speed_controller', [
                 '--params-file', str(shipped_config('speed_controller.yaml')),
-                '-p', 'lockstep:=true', '-p', f'setpoint:={setpoint!r}',
+                '-p', 'lockstep:=true', '-p', f'initial_setpoint:={setpoint!r}',
                 '-p', f'control_rate:={rate!r}']))
             spin_until(executor, lambda: bool(states) and states[-1][0] >= end,
                        deadline - time.monotonic(), f'{duration:g} s of lockstep joint_states')

@@ -10,7 +10,9 @@ names, so namespaces and remapping work):
   ``joint_name``, :mod:`airmotor_sim.control.joint_command`); the last of the two
   setpoint sources to send wins;
 - publishes ``valve_a/command`` and ``valve_b/command`` (std_msgs/Float64, m) at
-  ``control_rate``: valve_a = u, valve_b = -u;
+  ``control_rate``: valve_a = u, valve_b = -u; and ``~/setpoint_in_force``
+  (std_msgs/Float64, rad/s; reliable, transient local, depth 1), the speed setpoint the
+  loop follows, whichever source set it, published at start-up and on every change;
 - serves ``~/reset`` (std_srvs/Trigger): clears the integral.
 
 The timer runs on the node clock, so with ``use_sim_time: true`` it follows ``/clock``
@@ -22,10 +24,11 @@ never takes a second answer for the next state; see ``docs/sim_time.md``.
 
 Parameters (:data:`airmotor_sim.control.speed_loop.CONTROLLER_SPECS`) are declared with
 descriptors and validated before they are set; gains change at run time without a bump
-of the output. The ``setpoint`` parameter is the setpoint in force: setting it sets the
-setpoint, and a setpoint that arrives on ``speed_setpoint`` is set as the parameter (so
-``ros2 param get`` and parameter events show it); one the parameter refuses (NaN, out of
-range) is ignored with a warning.
+of the output. A parameter is configuration, not state: ``initial_setpoint`` is the
+read-only setpoint at start-up, and keeps that value whatever the sources set later (a
+joint command, a speed_setpoint, the command watchdog's 0); what is in force is state,
+on ``~/setpoint_in_force``. A speed_setpoint that ``initial_setpoint``'s rule refuses
+(NaN, out of range) is ignored with a warning.
 
 Run it with ``ros2 run airmotor_sim speed_controller --ros-args --params-file
 speed_controller.yaml``.
@@ -63,11 +66,12 @@ from airmotor_sim.interfaces import (
     JOINT_COMMANDS,
     JOINT_STATES,
     RESET_SERVICE,
+    SETPOINT_IN_FORCE,
     SPEED_SETPOINT,
     VALVE_A_COMMAND,
     VALVE_B_COMMAND,
 )
-from airmotor_sim.ros.qos import TOPIC_QOS
+from airmotor_sim.ros.qos import LATCHED_QOS, TOPIC_QOS
 from airmotor_sim.ros.support import accept_exponent_doubles, declare_from_spec, run_node
 
 NODE_NAME = 'speed_controller'
@@ -118,6 +122,9 @@ class SpeedController(Node):
 
         self._valve_a = self.create_publisher(Float64, VALVE_A_COMMAND, TOPIC_QOS)
         self._valve_b = self.create_publisher(Float64, VALVE_B_COMMAND, TOPIC_QOS)
+        self._in_force = self.create_publisher(Float64, SETPOINT_IN_FORCE, LATCHED_QOS)
+        self._published_setpoint: float | None = None
+        self._publish_setpoint_in_force()
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, TOPIC_QOS)
         self.create_subscription(Float64, SPEED_SETPOINT, self._on_setpoint, TOPIC_QOS)
         self.create_subscription(JointState, JOINT_COMMANDS, self._on_joint_commands,
@@ -134,7 +141,7 @@ class SpeedController(Node):
             f'speed controller ready: kp = {config.kp:g} m/(rad/s), ki = {config.ki:g} m/rad, '
             f'kd = {config.kd:g} m s^2/rad, T_f = {config.derivative_filter_time:g} s, '
             f'|u| <= {config.output_limit:g} m at {config.control_rate:g} Hz, setpoint '
-            f'{config.setpoint:g} rad/s' + ('; lockstep: one command per joint_states'
+            f'{config.initial_setpoint:g} rad/s' + ('; lockstep: one command per joint_states'
                                             if config.lockstep else '')
             + f'; waiting for joint_states of {config.joint_name!r}')
 
@@ -162,9 +169,6 @@ class SpeedController(Node):
         config = self._candidate(parameters)
         self._loop.configure(config)
         self._joint.configure(config)
-        if any(p.name == 'setpoint' for p in parameters):
-            self._joint.release()
-            self._loop.set_setpoint(config.setpoint)
         if not config.lockstep and config.control_rate != old.control_rate:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / config.control_rate, self._on_tick)
@@ -217,21 +221,24 @@ class SpeedController(Node):
         self._answered_stamp = stamp
         return stamp
 
+    def _publish_setpoint_in_force(self) -> None:
+        setpoint = self._loop.setpoint
+        if setpoint != self._published_setpoint:
+            self._published_setpoint = setpoint
+            self._in_force.publish(Float64(data=setpoint))
+
     def _on_setpoint(self, message: Float64) -> None:
-        if message.data == self._loop.config.setpoint:
-            # A script repeating it: no parameter event, but it is the newest setpoint
-            # source again (a joint command may have taken over in between).
-            self._joint.release()
-            self._loop.set_setpoint(message.data)
+        spec = CONTROLLER_SPECS['initial_setpoint']
+        try:
+            speed = spec.check(message.data)
+        except ParameterError:
+            self.get_logger().warning(
+                f'speed_setpoint {message.data!r} rad/s ignored: {spec.rule()}',
+                throttle_duration_sec=WARNING_THROTTLE)
             return
-        # Through the parameter, whose callbacks validate it and set the loop's setpoint.
-        (result,) = self.set_parameters([Parameter('setpoint', Parameter.Type.DOUBLE,
-                                                   message.data)])
-        if not result.successful:
-            self.get_logger().warning(f'speed_setpoint ignored: {result.reason}',
-                                      throttle_duration_sec=WARNING_THROTTLE)
-        else:
-            self._joint.release()
+        self._joint.release()         # the newest setpoint source wins
+        self._loop.set_setpoint(speed)
+        self._publish_setpoint_in_force()
 
     def _on_joint_commands(self, message: JointState) -> None:
         command = joint_entry(message, self._loop.config.joint_name)
@@ -271,6 +278,7 @@ class SpeedController(Node):
         setpoint = self._joint.speed_setpoint(t, punctual=periods == 1)
         if setpoint is not None:
             self._loop.set_setpoint(setpoint, position_loop=self._joint.mode == POSITION)
+            self._publish_setpoint_in_force()
             self._log_joint_events()
         for _ in range(periods):
             out = self._loop.step(t)
