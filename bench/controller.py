@@ -11,6 +11,9 @@ taken on ``ground_truth/joint_states`` (the true state the sensor models measure
 they are the offline ones' (``python -m airmotor_sim benchmark-controller``), printed
 first as the baseline of the same run; over DDS they include the latency of the
 setpoint messages and of the nodes' executors. The air used is not recorded over DDS.
+Beside them, the rate at which this process received the controller's valve commands
+over the run, against its ``control_rate`` (the tests check the timer's period, not a
+rate on the wall clock, which a loaded machine lowers).
 
 Usage (after ``make build``, in the environment of ``make env``; ROS_DOMAIN_ID from the
 environment):
@@ -57,8 +60,9 @@ def offline_rows(controller: Path) -> list[tuple[str, ...]]:
     return figure_rows(benchmark_figures(run))
 
 
-def dds_rows(context: Context, controller: Path) -> list[tuple[str, ...]]:
-    """The benchmark on the installed nodes over DDS, in real time."""
+def dds_rows(context: Context, controller: Path) -> tuple[list[tuple[str, ...]], float]:
+    """The benchmark on the installed nodes over DDS, in real time, and the rate of the
+    valve commands received over it in Hz."""
     processes = [NodeProcess('motor_node', ['--params-file', str(MOTOR),
                                             '--params-file', str(SENSORS)]),
                  NodeProcess('speed_controller', ['--params-file', str(controller)])]
@@ -89,12 +93,14 @@ def dds_rows(context: Context, controller: Path) -> list[tuple[str, ...]]:
                               end + 10.0, 'the end of the scenario')
         finally:
             driver.destroy()
+    received = [t for t, _ in driver.commands if t >= start]
+    command_rate = (len(received) - 1) / (received[-1] - received[0])
     data = np.array([row for row in truth if row[0] >= start])
     t = data[:, 0] - start
     zeros = np.zeros_like(t)
     run = ClosedLoopResult(t, zeros, zeros, data[:, 1], data[:, 2], zeros,
                            load_params(str(MOTOR), []).vanes)
-    return figure_rows(benchmark_figures(run))
+    return figure_rows(benchmark_figures(run)), command_rate
 
 
 def main() -> None:
@@ -111,11 +117,15 @@ def main() -> None:
     context = Context()
     rclpy.init(context=context)
     try:
-        over_dds = dds_rows(context, args.controller)
+        over_dds, command_rate = dds_rows(context, args.controller)
     finally:
         rclpy.shutdown(context=context)
     print('over DDS, the installed motor_node and speed_controller in real time:')
     print_table(COLUMNS, over_dds)
+    control_rate = read_params_file(args.controller, 'speed_controller').get(
+        'control_rate', ControllerConfig().control_rate)
+    print(f'valve commands received at {command_rate:.1f} Hz (control_rate '
+          f'{control_rate:g} Hz)')
     written = write_table_csv(args.output, ('case', *COLUMNS),
                               [('offline', *row) for row in offline]
                               + [('dds', *row) for row in over_dds])

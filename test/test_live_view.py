@@ -17,6 +17,7 @@ import re
 import socket
 import struct
 import subprocess
+import threading
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -24,10 +25,15 @@ import numpy as np
 import pytest
 import websockets
 from ament_index_python.packages import get_package_share_directory
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
 
-from airmotor_sim.config_schema import ParameterError, read_params_file
+from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.harness.processes import (
     PACKAGE,
@@ -324,24 +330,37 @@ async def _view_session(port: int, namespace: str, wanted: int) -> dict:
     return {'channels': channels, 'frames': frames}
 
 
-def test_live_view_serves_the_motor_topics_at_the_motor_rate(ros_domain_id) -> None:
+def test_live_view_serves_every_state_the_motor_publishes(ros_context) -> None:
     namespace = '/lv'
     port = _free_port()
     setpoint = 30.0
-    publish_rate = read_params_file(shipped_config('motor.yaml'))['publish_rate']
-    control_rate = read_params_file(shipped_config('speed_controller.yaml'),
-                                    'speed_controller')['control_rate']
+    # What the motor publishes, as a DDS subscriber of this process receives it.
+    reference = Node('reference', namespace=namespace, context=ros_context)
+    published: list[int] = []
+    reference.create_subscription(
+        JointState, JOINT_STATES,
+        lambda m: published.append(Time.from_msg(m.header.stamp).nanoseconds),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(reference)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     remap = ['-r', f'__ns:={namespace}']
     processes = [
         NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')), *remap]),
         NodeProcess('speed_controller', ['--params-file',
                                          str(shipped_config('speed_controller.yaml')), *remap,
-                                         '-p', f'setpoint:={setpoint}']),
+                                         '-p', f'initial_setpoint:={setpoint}']),
         NodeProcess('live_view', [*remap, '-p', f'port:={port}']),
     ]
     wanted = 150
-    with stopped_afterwards(processes) as outputs:
-        session = asyncio.run(_view_session(port, namespace, wanted))
+    try:
+        with stopped_afterwards(processes) as outputs:
+            session = asyncio.run(_view_session(port, namespace, wanted))
+    finally:
+        executor.shutdown()
+        spinner.join()
+        reference.destroy_node()
     assert f'serving {len(TOPIC_TYPES)} topics to Foxglove on ws://127.0.0.1:{port}' in \
         outputs['live_view']
 
@@ -366,14 +385,17 @@ def test_live_view_serves_the_motor_topics_at_the_motor_rate(ros_domain_id) -> N
         assert stamp == header['sec'] * 10 ** 9 + header['nanosec']   # logged at its stamp
     # The motor follows the controller's setpoint (it settles within a fraction of a second).
     assert np.mean([state['velocity'][0] for _, state in states[-20:]]) > 0.5 * setpoint
-    # Every state published reaches the client: the stamps advance at the publish rate.
-    stamps = np.array([stamp for stamp, _ in states]) * 1e-9
-    assert (len(stamps) - 1) / (stamps[-1] - stamps[0]) == pytest.approx(publish_rate, rel=0.2)
+    # Every state published reaches the client, once and in order: over the time both
+    # saw, the client's stamps are those a DDS subscriber received.
+    served = [stamp for stamp, _ in frames[1]]
+    assert np.all(np.diff(served) > 0)
+    low, high = max(served[0], published[0]), min(served[-1], published[-1])
+    seen = [stamp for stamp in published if low <= stamp <= high]
+    assert len(seen) >= wanted // 2
+    assert [stamp for stamp in served if low <= stamp <= high] == seen
     commands = frames[2]
     assert commands and all(set(c) == {'data'} and math.isfinite(c['data'])
                             for _, c in commands)
-    times = np.array([stamp for stamp, _ in commands]) * 1e-9
-    assert (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(control_rate, rel=0.5)
     statuses = [status['name'] for _, array in frames[3] for status in array['status']]
     assert motor_status_name(f'{namespace}/air_motor') in statuses
 

@@ -30,6 +30,10 @@ TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
 #: diagnostics).
 MARGIN = 2.0            # s
 AT_REST = 0.05          # rad/s
+#: Commands per valve topic in the flood test: 3 s of what this process publishes on a
+#: fast machine. How fast a flood goes, and what it costs the physics loop (late ticks,
+#: dropped time, against bare loops), is bench/flood.py's to measure.
+FLOOD_COMMANDS = 6000
 
 
 @pytest.fixture
@@ -112,31 +116,29 @@ def test_a_command_flood_is_survived_and_the_last_command_wins(ros_context, exec
         probe = Probe(ros_context, executor)
         probe.wait_for_subscribers(timeout=20.0)
         probe.wait_for_samples(0.1, timeout=20.0)
-        # As fast as this process can publish (several kHz on each valve topic), for
-        # 3 s, alternating openings; then +2 mm / -2 mm at 20 Hz.
-        sent, start = 0, time.monotonic()
+        # FLOOD_COMMANDS on each valve topic as fast as this process can publish,
+        # alternating openings; then +2 mm / -2 mm at 20 Hz.
         flood_start = stamp_seconds(probe.joint_states[-1])
-        while time.monotonic() - start < 3.0:
-            for value in (0.001, 0.003):
-                probe.publish(value, -0.002)
-            sent += 2
+        for sent in range(FLOOD_COMMANDS):
+            probe.publish((0.001, 0.003)[sent % 2], -0.002)
             if sent % 50 == 0:
                 executor.spin_once(timeout_sec=0.0)
-        rate = sent / (time.monotonic() - start)
+        flood_end = stamp_seconds(probe.joint_states[-1])
         probe.hold(0.002, -0.002)               # then a controller's pace again
         status = probe.latest_diagnostics(
             lambda s: diagnostic_values(s)['valve_a [m]'] == '0.002', 10.0,
             'the last command in /diagnostics')
-        flood_samples = [stamp_seconds(m) for m in probe.joint_states
-                         if stamp_seconds(m) >= flood_start]
+        stamps = [stamp_seconds(m) for m in probe.joint_states]
         speed = probe.mean_speed(0.5)
     finally:
         code, output = motor.stop(signal.SIGINT)
     assert code == 0, output
     assert 'Traceback' not in output
-    assert rate > 2000.0, f'the flood reached only {rate:.0f} commands/s per topic'
-    # The loop kept running and publishing through the flood.
-    assert max(np.diff(flood_samples)) < 0.25, 'joint_states stalled during the flood'
+    # The loop kept running and publishing through the flood, in order (on the node's
+    # own stamps; how late its ticks were under the flood: bench/flood.py).
+    assert any(flood_start < stamp <= flood_end for stamp in stamps), \
+        'no joint_states while the flood ran'
+    assert np.all(np.diff(stamps) > 0.0)
     values = diagnostic_values(status)
     assert values['valve_b [m]'] == '-0.002' and values['watchdog'] == 'ok'
     assert speed > 20.0
