@@ -20,6 +20,7 @@ from airmotor_sim.physics.flow import (
     flow_slope,
 )
 from airmotor_sim.physics.integrators import (
+    SAMPLE_COLUMNS,
     AdaptiveIntegrator,
     ErrorControlledIntegrator,
     FixedStepIntegrator,
@@ -397,3 +398,14 @@ def test_a_first_order_spool_never_overshoots_its_stroke() -> None:
     _, spools = _full_command_spools(params, 'node', 0.02)
     x_a = spools[:, 0]
     assert np.all(np.diff(x_a) >= 0.0) and x_a.max() <= params.max_spool_displacement
+
+
+@pytest.mark.parametrize('integrator', [FixedStepIntegrator, ErrorControlledIntegrator])
+def test_the_sampled_spools_never_pass_the_stroke(integrator) -> None:
+    # The rows `simulate` writes: inside error-controlled steps they are interpolated.
+    params = _realistic()
+    model = AirMotorModel(params)
+    rows, _ = integrator(model).sample(model.initial_state(), ValveCommand(0.02, -0.02),
+                                       1e-5, 5000)
+    spools = rows[:, [SAMPLE_COLUMNS.index('x_a'), SAMPLE_COLUMNS.index('x_b')]]
+    assert np.abs(spools).max() == params.max_spool_displacement
