@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 from typing import Iterator
 
+import numpy as np
 import pytest
 from builtin_interfaces.msg import Time as TimeMsg
 from node_harness import (
@@ -74,8 +75,10 @@ def offline_speed(command: tuple[float, float], **changes: object) -> float:
 def test_joint_states_and_pressures_arrive_at_the_publish_rate(rig: Rig) -> None:
     probe = rig.probe
     samples = probe.wait_for_samples(1.0)
-    rate = (len(samples) - 1) / (stamp_seconds(samples[-1]) - stamp_seconds(samples[0]))
-    assert 70.0 < rate < 130.0                          # publish_rate 100 Hz
+    # Publications on the 10 ms grid of publish_rate 100 Hz, judged on the node's own
+    # stamps (a loaded machine delays some ticks, never the grid).
+    intervals = np.diff([stamp_seconds(m) for m in samples])
+    assert np.median(intervals) == pytest.approx(0.01, abs=1e-4)
     # Each topic is matched by discovery on its own, so the first messages of one may
     # precede the others'; from the first stamp all three have, they must agree one to
     # one. New messages keep arriving: compare the joint_states received so far.
@@ -114,9 +117,12 @@ def test_the_loop_ticks_per_publication_and_takes_the_inputs_it_subscribes(rig: 
         'the rotor to turn')
     values = diagnostic_values(status)
     assert values['loop'] == LOOP_BATCHED
-    # About one tick per publication (100 Hz; fewer when ticks are late on a loaded
-    # machine, the node sharing the GIL with the probe here), not one per period.
-    assert 20.0 < float(values['loop rate [Hz]']) < 200.0
+    # About one tick per publication in the same window (a window's edges may split a
+    # tick from its publication), not one per period: both rates fall alike when ticks
+    # are late on a loaded machine.
+    publish_rate = float(values['publish rate [Hz]'])
+    assert 0.9 * publish_rate <= float(values['loop rate [Hz]']) <= 1.5 * publish_rate
+    assert float(values['loop rate setting [Hz]']) == 100.0
     assert float(values['physics rate [Hz]']) == pytest.approx(1000.0, rel=0.02)
     # On normal scheduling, with the short time slices it asked the kernel for.
     assert time_slice(rig.motor._physics.native_id) == PHYSICS_TIME_SLICE_NS
