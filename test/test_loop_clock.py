@@ -118,3 +118,18 @@ def test_too_many_late_batched_ticks_move_the_publish_grid_once_per_window() -> 
     texts = [e.text for e in log.drain()]
     assert len(texts) == 2 and texts[0].startswith(f'100 of the last {ESCAPE_WINDOW} ticks '
                                                    'were late: publication times moved')
+
+
+def test_on_an_external_clock_a_tick_is_judged_from_the_update_that_made_it_due() -> None:
+    loop, stats, _ = clock()
+    assert loop.due_ns == 1 * MS
+    # A 100 Hz /clock: 10 ms per update. The tick 0.2 ms after the update is on time,
+    # one 0.7 ms after it late by 0.7 ms, whatever the interval on the clock.
+    assert loop.account(10 * MS, 5 * MS + 200_000, due_wall_ns=5 * MS) == pytest.approx(0.01)
+    assert not loop.late
+    loop.last_tick_ns = 10 * MS
+    loop.account(20 * MS, 15 * MS + 700_000, due_wall_ns=15 * MS)
+    assert loop.late and stats.late_ticks == 1
+    assert stats.lateness == pytest.approx(0.0007)
+    loop.forget()
+    assert loop.due_ns is None

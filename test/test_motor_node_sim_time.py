@@ -9,6 +9,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from node_harness import Probe, diagnostic_values, spin_until
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -298,3 +299,45 @@ def test_an_external_clock_from_5000_s_and_a_use_sim_time_switch_are_jumps_not_l
     # Published on throughout: the states stamped on the external clock come every 10 ms.
     sim = [_stamp_ns(m) for m in probe.joint_states if 5000 * NS <= _stamp_ns(m) < 1e9 * NS]
     assert len(sim) > 50 and max(np.diff(sim)) < 0.25 * NS
+
+
+WARN = b'\x01'
+
+
+@pytest.mark.parametrize('clock_rate', [100.0, 1000.0])
+def test_ticks_on_an_external_clock_are_judged_from_the_update_that_made_them_due(
+        ros_context, executor, clock_rate: float) -> None:
+    # A simulator's /clock at 100 Hz moves the node clock 10 ms at a time: no tick can
+    # come before it moves, so a tick is late only when it comes well after the update.
+    motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
+                                       '-p', 'use_sim_time:=true'])
+    try:
+        probe = Probe(ros_context, executor)
+        waiting = probe.latest_diagnostics(lambda s: s.level == WARN, 30.0,
+                                           'a warning before the first /clock')
+        with ExternalClock(ros_context, start=100.0, period=1.0 / clock_rate):
+            spin_until(executor, lambda: probe.joint_states
+                       and _stamp_ns(probe.joint_states[-1]) > 104 * NS,
+                       30.0, '4 s of joint_states on the external clock')
+            running = probe.latest_diagnostics(
+                lambda s: float(diagnostic_values(s)['clock time of the state [s]']) > 104.0,
+                10.0, 'a report after 4 s on the external clock')
+        frozen = probe.latest_diagnostics(lambda s: s.level == WARN, 10.0,
+                                          'a warning after /clock stopped')
+    finally:
+        _stop_cleanly(motor)
+    assert waiting.message == 'use_sim_time: no /clock received yet, the node clock stands at 0'
+    values = diagnostic_values(running)
+    assert running.level == b'\x00', running.message
+    assert values['clock'] == 'external /clock (use_sim_time)'
+    ticks, late = int(values['ticks']), int(values['late ticks'])
+    # A tick per update (per physics period at 1 kHz). Judged by their intervals, every
+    # tick on the 100 Hz clock was late, by 9 ms; judged from the update that made
+    # them due, few are: on an idle machine none, on a loaded one those the scheduler
+    # really held back (a few per cent here, with four test runs on two cores).
+    assert ticks >= 3 * clock_rate
+    assert late < 0.25 * ticks, values
+    assert float(values['lateness [s]']) < 0.25 * float(values['simulated time [s]']), values
+    assert re.fullmatch(r'use_sim_time: no /clock for \d+\.\d s, the node clock stands still',
+                        frozen.message), frozen.message
+    assert diagnostic_values(frozen)['clock'] == 'external /clock (use_sim_time)'

@@ -489,3 +489,19 @@ def test_a_watchdog_turned_off_is_warned_about_at_start_and_when_set() -> None:
     applied, warning = on.drain_events()
     assert applied.text == 'parameters applied: command_timeout = 0.0 s'
     assert warning == event
+
+
+def test_diagnostics_name_the_clock_and_warn_when_an_external_clock_stands_still() -> None:
+    runtime = make_runtime()
+    run(runtime, 0, 10 * MS)
+    report = runtime.diagnostics(10 * MS)
+    assert dict(report.values)['clock'] == 'node clock (system)' and report.level == Level.OK
+    runtime.external_clock = True
+    report = runtime.diagnostics(10 * MS, clock_silence=0.5)
+    assert dict(report.values)['clock'] == 'external /clock (use_sim_time)'
+    assert report.level == Level.OK
+    report = runtime.diagnostics(10 * MS, clock_silence=2.5)
+    assert (report.level, report.message) == (
+        Level.WARN, 'use_sim_time: no /clock for 2.5 s, the node clock stands still')
+    report = runtime.diagnostics(10 * MS, clock_silence=math.inf)
+    assert report.message == 'use_sim_time: no /clock received yet, the node clock stands at 0'

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 
 import pytest
 
-from airmotor_sim.driver.pacing import Pacer, request_time_slice, time_slice
+from airmotor_sim.driver.pacing import ClockFollower, Pacer, request_time_slice, time_slice
 
 
 class FakeClock:
@@ -81,3 +82,33 @@ def test_a_thread_gets_the_time_slice_it_asks_for_and_stays_on_normal_scheduling
         done.set()
         thread.join()
     assert asked['clamped'] == 100_000
+
+
+def test_a_clock_follower_gives_the_wall_time_of_the_update_that_reached_the_due_time(
+        ) -> None:
+    wall = [1_000]
+    follower = ClockFollower(lambda: wall[0])
+    assert follower.silence() == math.inf                 # never moved
+    for clock_ns in (10, 20, 30):
+        follower.moved(clock_ns)
+        wall[0] += 100
+    # Came before the call: the first update at or past the due time.
+    assert follower.wait_until(15, timeout=0.0) == 1_100
+    assert follower.wait_until(30, timeout=0.0) == 1_200
+    assert follower.wait_until(31, timeout=0.0) is None  # not yet
+    assert follower.silence() == pytest.approx(100e-9)
+    follower.moved(5)                                     # back: a new timeline
+    assert follower.wait_until(5, timeout=0.0) == 1_300
+
+
+def test_a_clock_follower_wakes_its_waiter_on_an_update_or_a_wake() -> None:
+    follower = ClockFollower()
+    results: list = []
+    waiter = threading.Thread(target=lambda: results.append(follower.wait_until(100, 30.0)))
+    waiter.start()
+    follower.moved(50)                                    # not yet due: it waits on
+    follower.moved(100)
+    waiter.join(30.0)
+    assert len(results) == 1 and results[0] is not None
+    follower.wake()                                       # before the call: taken by it
+    assert follower.wait_until(1_000, 30.0) is None

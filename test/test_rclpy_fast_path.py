@@ -1,4 +1,6 @@
-"""The rclpy internals motor_node's input fast path relies on (airmotor_sim.ros.rclpy_fast_path).
+"""The rclpy internals motor_node's input fast path relies on (airmotor_sim.ros.rclpy_fast_path),
+and the jump callbacks by which its physics thread follows an external /clock
+(airmotor_sim.ros.physics_thread.CLOCK_MOVED).
 
 Real rclpy and DDS: each test fails when the internal it names changes (checked against
 rclpy 7.1.6, Jazzy).
@@ -16,7 +18,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from rclpy.subscription import Subscription
 from std_msgs.msg import Float64
 
@@ -29,6 +34,7 @@ from airmotor_sim.ros.rclpy_fast_path import (
     take_float64,
     take_waiting,
 )
+from airmotor_sim.ros.physics_thread import CLOCK_MOVED
 
 TOPIC = 'fast_path/value'
 MARKER_TOPIC = 'fast_path/marker'
@@ -133,4 +139,31 @@ def test_take_float64_gives_receive_time_key_and_value_oldest_first(ros_context)
         assert stamps == sorted(stamps) and stamps[0] > 0
     finally:
         executor.shutdown()
+        node.destroy_node()
+
+
+def test_every_clock_message_that_moves_the_clock_calls_the_jump_callback_after_setting_it(
+        ros_context) -> None:
+    node = Node('follower', context=ros_context,
+                parameter_overrides=[Parameter('use_sim_time', value=True)])
+    simulator = Node('simulator', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        clock = node.get_clock()
+        seen: list[int] = []
+        handle = clock.create_jump_callback(
+            CLOCK_MOVED, post_callback=lambda _jump: seen.append(clock.now().nanoseconds))
+        publisher = simulator.create_publisher(Clock, '/clock', 10)
+        executor.add_node(node)
+        spin_until(executor, lambda: publisher.get_subscription_count() > 0, 10.0,
+                   "the time source's subscription")
+        # Moves (the first from 0), a repeat that does not move it, and a move on.
+        for stamp in (5_000_000_000, 5_001_000_000, 5_001_000_000, 5_002_000_000):
+            publisher.publish(Clock(clock=Time(nanoseconds=stamp).to_msg()))
+            spin_until(executor, lambda: clock.now().nanoseconds == stamp, 10.0, 'the clock')
+        assert seen == [5_000_000_000, 5_001_000_000, 5_002_000_000]
+        handle.unregister()
+    finally:
+        executor.shutdown()
+        simulator.destroy_node()
         node.destroy_node()

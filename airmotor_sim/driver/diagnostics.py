@@ -24,6 +24,14 @@ SLOW_FACTOR = 0.9
 #: The report's 'loop' value: how the physics loop ticks (driver.loop_clock, "Batched ticks").
 LOOP_BATCHED = 'a tick per publication (batched)'
 LOOP_PER_PERIOD = 'a tick per physics period'
+#: The report's 'clock' value: which clock drives the node (its own simulated clock,
+#: which it publishes; an external /clock it follows with use_sim_time; the system clock).
+CLOCK_SIMULATED = 'simulated, on /clock'
+CLOCK_EXTERNAL = 'external /clock (use_sim_time)'
+CLOCK_SYSTEM = 'node clock (system)'
+#: On an external clock, diagnostics warn when /clock has not moved for longer than
+#: this, s of wall time (or never has).
+CLOCK_SILENCE = 1.0
 #: Tick intervals kept for the 99th percentile of a diagnostics report.
 INTERVAL_WINDOW = 10_000
 
@@ -139,6 +147,10 @@ class ReportInputs:
         The injected faults (:mod:`airmotor_sim.driver.faults`).
     supply_pressure : float
         The supply pressure in force, Pa (below the parameter during a supply loss).
+    external_clock : bool
+        True while the node clock follows an external ``/clock``.
+    clock_silence : float
+        On an external clock: wall time in s since ``/clock`` last moved (inf: never).
     """
 
     params: MotorParams
@@ -162,6 +174,15 @@ class ReportInputs:
     watchdog_tripped: bool
     faults: tuple[str, ...]
     supply_pressure: float
+    external_clock: bool
+    clock_silence: float
+
+
+def clock_text(inputs: ReportInputs) -> str:
+    """Return which clock drives the node, as the report's 'clock' value shows it."""
+    if inputs.config.publish_clock:
+        return CLOCK_SIMULATED
+    return CLOCK_EXTERNAL if inputs.external_clock else CLOCK_SYSTEM
 
 
 def percentile_text(values: deque, fraction: float) -> str:
@@ -197,7 +218,9 @@ def report(inputs: ReportInputs) -> Diagnostics:
     Returns
     -------
     Diagnostics
-        ERROR while a non-finite recovery is latched, WARN while faults are injected
+        ERROR while a non-finite recovery is latched, WARN while an external ``/clock``
+        has not moved for more than :data:`CLOCK_SILENCE` (or never has), while faults
+        are injected
         (naming them), while the watchdog holds the valves closed, when time was dropped
         in the window, or when the simulated clock ran at less than :data:`SLOW_FACTOR`
         of ``real_time_factor``; OK otherwise.
@@ -205,6 +228,7 @@ def report(inputs: ReportInputs) -> Diagnostics:
     stats, mark, now, config = inputs.stats, inputs.previous, inputs.now, inputs.config
     state, command, out = inputs.state, inputs.command, inputs.outputs
     window = (now.clock_ns - mark.clock_ns) / _NS
+    clock = clock_text(inputs)
     wall_window = (now.wall_ns - mark.wall_ns) / _NS
     achieved = (state.t - mark.simulated) / wall_window if wall_window > 0 else math.nan
 
@@ -212,7 +236,7 @@ def report(inputs: ReportInputs) -> Diagnostics:
         return f'{count / window:.1f}' if window > 0 else 'n/a'
 
     values = [
-        ('clock', 'simulated, on /clock' if config.publish_clock else 'node clock'),
+        ('clock', clock),
         ('real time factor', 'n/a' if math.isnan(achieved) else f'{achieved:.3f}'),
         ('real time factor setting', config.real_time_factor_text),
         ('lockstep', inputs.lockstep),
@@ -266,6 +290,12 @@ def report(inputs: ReportInputs) -> Diagnostics:
     if inputs.latched_error is not None:
         level, message = (Level.ERROR,
                           f'recovered from a non-finite state: {inputs.latched_error}')
+    elif clock == CLOCK_EXTERNAL and inputs.clock_silence > CLOCK_SILENCE:
+        level, message = Level.WARN, (
+            'use_sim_time: no /clock received yet, the node clock stands at 0'
+            if math.isinf(inputs.clock_silence) else
+            f'use_sim_time: no /clock for {inputs.clock_silence:.1f} s, the node clock '
+            'stands still')
     elif inputs.faults:
         level, message = Level.WARN, 'faults injected: ' + ', '.join(inputs.faults)
     elif inputs.watchdog_tripped:

@@ -45,6 +45,13 @@ tick) and a node clock that follows an external ``/clock``
 counted against each tick's own nominal interval: a tick is late when it comes more than
 ``LATE_FACTOR - 1`` physics periods after it was due.
 
+On an external ``/clock`` a tick cannot come before the clock moves: the clock moves in
+steps of its own (10 ms at 100 Hz), so the interval a tick sees says nothing about the
+loop. The loop ticks when an update of the clock makes a tick due
+(:class:`~airmotor_sim.driver.pacing.ClockFollower`), and the tick is judged by the wall
+time from that update to the tick (``due_wall_ns`` of :meth:`LoopClock.account`): late
+beyond ``LATE_FACTOR - 1`` physics periods, and that wall time is its lateness.
+
 Escaping a busy moment (batched ticks only): where several nodes, or a node and the
 subscribers it wakes, share few cores, whether a tick comes on time depends on its
 phase: a node whose ticks fall where another process is busy (another node's tick, a
@@ -209,11 +216,26 @@ class LoopClock:
         integrated)."""
         self.last_tick_ns = None
 
-    def account(self, now_ns: int, wall_ns: int) -> float | None:
+    @property
+    def due_ns(self) -> int | None:
+        """The clock time at which the next tick is due (None before the first tick)."""
+        return None if self.last_tick_ns is None else self._last_wake_ns + self._nominal_ns
+
+    def account(self, now_ns: int, wall_ns: int, due_wall_ns: int | None = None
+                ) -> float | None:
         """Count a tick at ``now_ns`` and return the time it integrates, s.
 
         Updates the loop statistics and :attr:`late`; the interval since the state's
         time is cut to :data:`MAX_CATCH_UP` and the rest counted as dropped.
+
+        Parameters
+        ----------
+        now_ns, wall_ns : int
+            The clock and the wall time of the tick.
+        due_wall_ns : int, optional
+            On an external clock: the wall time of the clock update that made the tick
+            due; the tick is judged by the wall time since (module docstring). None: by
+            its interval on the clock.
 
         Returns
         -------
@@ -230,11 +252,17 @@ class LoopClock:
         stats.ticks += 1
         stats.longest_interval = max(stats.longest_interval, interval)
         stats.recent_intervals.append(interval)
-        nominal = self._nominal_ns / _NS
-        late = self.late = interval > nominal + (LATE_FACTOR - 1.0) * self.settings.physics_period
+        allowed = (LATE_FACTOR - 1.0) * self.settings.physics_period
+        if due_wall_ns is None:
+            nominal = self._nominal_ns / _NS
+            late = self.late = interval > nominal + allowed
+            lateness = interval - nominal
+        else:
+            lateness = (wall_ns - due_wall_ns) / _NS
+            late = self.late = lateness > allowed
         if late:
             stats.late_ticks += 1
-            stats.lateness += interval - nominal
+            stats.lateness += lateness
         duration = min(elapsed, MAX_CATCH_UP)
         stats.dropped += elapsed - duration
         return duration

@@ -8,7 +8,10 @@ up and the mean rate is exact; a tick later than one wall period or ``catch_up``
 whichever is longer, restarts the grid from now instead of running a burst of ticks.
 
 On the node clock a late tick integrates the time it was late, so nothing is made up
-(``catch_up`` 0). On the simulated clock each tick is one period whenever it runs, so
+(``catch_up`` 0). A node clock that follows an external ``/clock`` (``use_sim_time``)
+is not paced by the wall clock at all: a tick is due when the clock reaches its time,
+so the loop waits for the ``/clock`` update that gets it there (:class:`ClockFollower`)
+and ticks at once; what counts as late is the wall time from that update to the tick. On the simulated clock each tick is one period whenever it runs, so
 lost wall time can only be made up by running ticks back to back: the node allows
 :data:`SIMULATED_CATCH_UP`, which absorbs the wake-up jitter of sub-millisecond sleeps
 at high real-time factors.
@@ -26,13 +29,18 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import os
 import platform
+import threading
 import time
+from collections import deque
 from typing import Callable
 
 #: Wall time in s that the simulated clock makes up by running ticks back to back.
 SIMULATED_CATCH_UP = 0.05
+#: Clock updates a :class:`ClockFollower` keeps for a loop that has fallen behind.
+CLOCK_UPDATES_KEPT = 1000
 #: The time slice in ns the physics thread asks for (EEVDF's shortest is 0.1 ms).
 PHYSICS_TIME_SLICE_NS = 100_000
 #: Linux's sched_setattr and sched_getattr system call numbers, by machine.
@@ -149,3 +157,70 @@ class Pacer:
             due = now
         self._due = due
         return max(0.0, due - now)
+
+
+class ClockFollower:
+    """The updates of an external clock, for a loop that ticks when the clock reaches
+    its time (module docstring).
+
+    Whoever sees the clock move (rclpy's jump callbacks, in the executor's thread) calls
+    :meth:`moved`; the loop calls :meth:`wait_until` for the time its next tick is due
+    and learns the wall time of the update that made it due. Thread-safe.
+
+    Parameters
+    ----------
+    wall_clock : callable, optional
+        Monotonic wall clock in integer ns (default :func:`time.monotonic_ns`).
+    """
+
+    def __init__(self, wall_clock: Callable[[], int] = time.monotonic_ns) -> None:
+        self._wall_clock = wall_clock
+        self._moved = threading.Condition()
+        # (clock ns, wall ns) of the updates not yet passed by a tick, clock times rising.
+        self._updates: deque[tuple[int, int]] = deque(maxlen=CLOCK_UPDATES_KEPT)
+        self._last_wall_ns: int | None = None
+        self._woken = False
+
+    def moved(self, clock_ns: int) -> None:
+        """Record that the clock moved to ``clock_ns`` now; wake a waiting loop."""
+        wall_ns = self._wall_clock()
+        with self._moved:
+            if self._updates and clock_ns < self._updates[-1][0]:
+                self._updates.clear()                # it went back: a new timeline
+            self._updates.append((clock_ns, wall_ns))
+            self._last_wall_ns = wall_ns
+            self._moved.notify_all()
+
+    def wake(self) -> None:
+        """Wake a waiting loop without an update (it is stopping, or the clock changed)."""
+        with self._moved:
+            self._woken = True
+            self._moved.notify_all()
+
+    def wait_until(self, due_ns: int, timeout: float) -> int | None:
+        """Wait until the clock has reached ``due_ns``, at most ``timeout`` s.
+
+        Returns
+        -------
+        int or None
+            The wall time in ns of the first update that reached ``due_ns`` (it may have
+            come before the call); None after ``timeout``, or when woken by :meth:`wake`
+            (also by one that came before the call, which this wait takes).
+        """
+        with self._moved:
+            updates = self._updates
+            while not self._woken:
+                while updates and updates[0][0] < due_ns:
+                    updates.popleft()                # not yet due then: of no tick now
+                if updates:
+                    return updates[0][1]
+                if not self._moved.wait(timeout):
+                    return None
+            self._woken = False
+            return None
+
+    def silence(self) -> float:
+        """Return the wall time in s since the clock last moved (inf if it never did)."""
+        with self._moved:
+            last = self._last_wall_ns
+        return math.inf if last is None else (self._wall_clock() - last) / 1e9

@@ -240,11 +240,14 @@ class MotorRuntime:
 
     # The loop ------------------------------------------------------------------------
 
-    def tick(self, now_ns: int) -> Sample | None:
+    def tick(self, now_ns: int, due_wall_ns: int | None = None) -> Sample | None:
         """Run one tick of the physics loop at node-clock time ``now_ns``: apply pending
         parameters, advance the state by the time elapsed since the previous tick
         (:mod:`airmotor_sim.driver.loop_clock` for late and dropped time) and return the
-        measurement to publish, stamped ``now_ns``, if a publication is due (else None)."""
+        measurement to publish, stamped ``now_ns``, if a publication is due (else None).
+        On an external clock ``due_wall_ns`` is the wall time of the clock update that
+        made the tick due, by which the tick is judged late or not
+        (:meth:`LoopClock.account <airmotor_sim.driver.loop_clock.LoopClock.account>`)."""
         if self._pending is not None:
             self._apply_pending()
         loop_clock = self.loop_clock
@@ -258,7 +261,7 @@ class MotorRuntime:
             self.restart_timing(now_ns)
             return self._end_tick(now_ns, self.batches_ticks, advanced=False)
         start_ns = loop_clock.last_tick_ns
-        duration = loop_clock.account(now_ns, wall_ns)
+        duration = loop_clock.account(now_ns, wall_ns, due_wall_ns)
         if duration is None:
             return None
         self.inputs.release_due(start_ns)
@@ -312,6 +315,11 @@ class MotorRuntime:
         :data:`~airmotor_sim.driver.loop_clock.MAX_BATCH` after the last tick; else until
         one physics period after the last tick."""
         return self.loop_clock.next_tick_delay(now_ns)
+
+    @property
+    def next_tick_due_ns(self) -> int | None:
+        """The clock time at which the next tick is due (None: at once, the first tick)."""
+        return self.loop_clock.due_ns
 
     def catch_up(self, now_ns: int) -> None:
         """With batched ticks, run the physics periods due by ``now_ns`` now.
@@ -438,10 +446,12 @@ class MotorRuntime:
                           self.air_consumed()[0], stats.dropped, self.state.t,
                           self.loop_clock.wall_clock())
 
-    def diagnostics(self, now_ns: int) -> Diagnostics:
+    def diagnostics(self, now_ns: int, clock_silence: float = 0.0) -> Diagnostics:
         """Summarise the loop and the motor since the previous call, at node-clock time
         ``now_ns``: the status of :func:`~airmotor_sim.driver.diagnostics.report`; the
-        window's longest interval and percentile restart afterwards."""
+        window's longest interval and percentile restart afterwards. On an external
+        clock ``clock_silence`` is the wall time in s since ``/clock`` last moved
+        (inf: never)."""
         supplied, exhausted = self.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
@@ -456,7 +466,8 @@ class MotorRuntime:
             last_tick_ns=self.loop_clock.last_tick_ns, batched=self.batches_ticks,
             loop_rate_setting=self.loop_rate_setting, recoveries=self.recoveries,
             latched_error=self.latched_error, watchdog_tripped=stage.watchdog_tripped,
-            faults=self.faults.active, supply_pressure=self.supply_pressure))
+            faults=self.faults.active, supply_pressure=self.supply_pressure,
+            external_clock=self.external_clock, clock_silence=clock_silence))
         self.stats.longest_interval = 0.0
         self.stats.recent_intervals.clear()
         return status

@@ -291,7 +291,7 @@ class MotorNode(HiddenSubscriptions):
             if self._runtime is None:            # a call queued before cleanup, as above
                 return
             now = self._physics.now_ns()
-            report = self._runtime.diagnostics(now)
+            report = self._runtime.diagnostics(now, self._physics.clock_silence())
         status = DiagnosticStatus(
             level=bytes([int(report.level)]),
             name=motor_status_name(self.get_fully_qualified_name()),

@@ -20,6 +20,14 @@ the executor runs those subscriptions (lockstep waits for their answer). One loc
 callbacks' too. rclpy's jump callbacks report jumps of the node clock and changes of its
 time source; the runtime restarts its timing at each
 (:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`).
+
+When the node clock follows an external ``/clock`` (``use_sim_time``), the loop is not
+paced by the wall clock: a second jump callback, for every forward move of the clock
+(the threshold of 1 ns that rclpy's own ``Clock.sleep_until`` uses), tells a
+:class:`~airmotor_sim.driver.pacing.ClockFollower` of each ``/clock`` update, after the
+time source has set the clock; the loop waits for the update that makes its next tick due
+and ticks at once, judged late by the wall time since that update. The same record gives
+the diagnostics the time since ``/clock`` last moved.
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
 from airmotor_sim.driver.pacing import (
     PHYSICS_TIME_SLICE_NS,
     SIMULATED_CATCH_UP,
+    ClockFollower,
     Pacer,
     request_time_slice,
 )
@@ -59,6 +68,13 @@ LOCKSTEP_DISCOVERY_TIMEOUT = 10.0
 LOCKSTEP_POLL_PERIOD = 0.01
 #: Longest wait in s of the physics loop that is a plain sleep (see PhysicsThread._sleep).
 PLAIN_SLEEP = 0.01
+#: On an external clock: longest wait in s of wall time for a /clock update before the loop
+#: looks again (stopping and a change of time source wake it at once).
+CLOCK_WAIT = 1.0
+#: Every forward move of the node clock (an external /clock's updates), as rclpy's
+#: Clock.sleep_until watches for them.
+CLOCK_MOVED = JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                            on_clock_change=False)
 #: Jumps of the node clock rclpy reports: forward by more than the catch-up bound, back by
 #: any amount, and every change of time source (use_sim_time switched at run time).
 CLOCK_JUMP = JumpThreshold(min_forward=Duration(nanoseconds=round(MAX_CATCH_UP * 1e9)),
@@ -110,6 +126,8 @@ class PhysicsThread:
         self._joint_states: Publisher | None = None
         self._clock_publisher: Publisher | None = None
         self._clock_jumps: JumpHandle | None = None
+        self._clock_moves: JumpHandle | None = None
+        self._follower = ClockFollower()
         self._ros_time_active = False
 
     # Set-up and start ----------------------------------------------------------------
@@ -140,16 +158,20 @@ class PhysicsThread:
         runtime.external_clock = self._ros_time_active
         # The lock is held from just before a jump of the node clock until the runtime
         # has restarted its timing after it, so that no tick integrates across the jump.
-        self._clock_jumps = (None if clock_publisher is not None else
-                             clock.create_jump_callback(
-                                 CLOCK_JUMP, pre_callback=self._before_clock_jump,
-                                 post_callback=self._after_clock_jump))
+        if clock_publisher is None:
+            self._clock_jumps = clock.create_jump_callback(
+                CLOCK_JUMP, pre_callback=self._before_clock_jump,
+                post_callback=self._after_clock_jump)
+            self._follower = ClockFollower()
+            self._clock_moves = clock.create_jump_callback(
+                CLOCK_MOVED, post_callback=self._on_clock_moved)
 
     def detach(self) -> None:
         """Forget the runtime and the inputs (after :meth:`stop`)."""
-        if self._clock_jumps is not None:
-            self._clock_jumps.unregister()
-            self._clock_jumps = None
+        for handle in (self._clock_jumps, self._clock_moves):
+            if handle is not None:
+                handle.unregister()
+        self._clock_jumps = self._clock_moves = None
         self._runtime = None
         self._inputs, self._taken = {}, ()
         self._joint_states = self._clock_publisher = None
@@ -180,6 +202,7 @@ class PhysicsThread:
         self._stop.set()
         with self._answered:
             self._answered.notify_all()
+        self._follower.wake()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5.0)
 
@@ -204,6 +227,18 @@ class PhysicsThread:
             return self._node.get_clock().now().nanoseconds
         return time.time_ns()
 
+    def follows_external_clock(self) -> bool:
+        """Return True while the loop follows an external ``/clock`` (``use_sim_time``)."""
+        return self._clock_publisher is None and self._ros_time_active
+
+    def clock_silence(self) -> float:
+        """Return the wall time in s since an external ``/clock`` last moved the node
+        clock (inf: never since :meth:`attach`; 0 when the node does not follow one)."""
+        return self._follower.silence() if self.follows_external_clock() else 0.0
+
+    def _on_clock_moved(self, _jump: TimeJump) -> None:
+        self._follower.moved(self._node.get_clock().now().nanoseconds)
+
     def _before_clock_jump(self) -> None:
         self.lock.acquire()
 
@@ -214,6 +249,7 @@ class PhysicsThread:
             if jump.clock_change in _ROS_TIME_AFTER:
                 self._ros_time_active = _ROS_TIME_AFTER[jump.clock_change]
                 self._runtime.external_clock = self._ros_time_active
+                self._follower.wake()            # a loop waiting for /clock looks again
             self._runtime.restart_timing(self._node.get_clock().now().nanoseconds,
                                          _CLOCK_JUMP_CAUSES.get(jump.clock_change, ''))
             self._log_events()
@@ -281,14 +317,20 @@ class PhysicsThread:
                 self._wait_for_controller()
             while not self._stop.is_set():
                 config = runtime.config
-                if runtime.batches_ticks:
-                    delay = runtime.next_tick_delay(self.node_clock_ns())
+                due_wall_ns = None
+                if self.follows_external_clock():
+                    due_wall_ns = self._wait_for_clock(runtime)
+                    if due_wall_ns is None:
+                        continue                 # stopping, or the clock changed
                 else:
-                    delay = pacer.delay(config.physics_period, config.real_time_factor,
-                                        catch_up)
-                if delay > 0.0 and self._sleep(delay):
-                    return
-                self._tick(runtime)
+                    if runtime.batches_ticks:
+                        delay = runtime.next_tick_delay(self.node_clock_ns())
+                    else:
+                        delay = pacer.delay(config.physics_period, config.real_time_factor,
+                                            catch_up)
+                    if delay > 0.0 and self._sleep(delay):
+                        return
+                self._tick(runtime, due_wall_ns)
                 if config.lockstep:
                     self._await_answer(runtime)
         except Exception as exc:
@@ -308,12 +350,25 @@ class PhysicsThread:
             return self._stop.is_set()
         return self._stop.wait(delay)
 
-    def _tick(self, runtime: MotorRuntime) -> None:
+    def _wait_for_clock(self, runtime: MotorRuntime) -> int | None:
+        """On an external clock: wait for the ``/clock`` update that makes the next tick
+        due; return its wall time in ns (now for the first tick, due at once), or None
+        if the wait ended without one (stopping, a change of time source,
+        :data:`CLOCK_WAIT`)."""
+        with self.lock:
+            due_ns = runtime.next_tick_due_ns
+        if due_ns is None:
+            return time.monotonic_ns()
+        return self._follower.wait_until(due_ns, CLOCK_WAIT)
+
+    def _tick(self, runtime: MotorRuntime, due_wall_ns: int | None = None) -> None:
+        """Run a tick and publish what it returns (``due_wall_ns``: see
+        :meth:`MotorRuntime.tick <airmotor_sim.driver.runtime.MotorRuntime.tick>`)."""
         with self.lock:
             if self._clock_publisher is None:
                 now = self.node_clock_ns()
                 self._take_inputs(runtime, now)
-                sample = runtime.tick(now)
+                sample = runtime.tick(now, due_wall_ns)
             else:
                 sample = runtime.tick_simulated()
             self._log_events()
