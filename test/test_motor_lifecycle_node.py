@@ -3,7 +3,11 @@ the real process (what ``ros2 lifecycle set /air_motor ...`` calls)."""
 
 from __future__ import annotations
 
+import os
+import textwrap
+from pathlib import Path
 
+import pytest
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.srv import SetParameters
@@ -45,15 +49,60 @@ class Lifecycle:
             for name, value in values.items()])).results
 
 
-def _start(*ros_args: str) -> NodeProcess:
+def _start(*ros_args: str, env: dict[str, str] | None = None) -> NodeProcess:
     return NodeProcess('motor_lifecycle_node',
-                       ['--params-file', str(shipped_config('motor.yaml')), *ros_args])
+                       ['--params-file', str(shipped_config('motor.yaml')), *ros_args],
+                       env=env)
 
 
 def _no_state_for(probe: Probe, seconds: float) -> bool:
+    """Return True if no joint_states came for ``seconds``, counted from when the probe's
+    subscription is matched with the motor's publisher (before that, none could come)."""
+    subscription, = (s for s in probe.node.subscriptions if s.topic_name == '/joint_states')
+    spin_until(probe.executor, lambda: subscription.get_publisher_count() > 0, 30.0,
+               "the probe matched with the motor's joint_states")
     probe.joint_states.clear()
     probe.spin_for(seconds)
     return not probe.joint_states
+
+
+#: Injected into the node's process (Python runs a sitecustomize module on its path at
+#: start): no parameter or input the node accepts makes its physics loop or a transition
+#: raise (every failure of the model is a non-finite state, which the node recovers
+#: from), so the tests make one of their own.
+_FAILURES = textwrap.dedent('''
+    import os
+    from airmotor_sim.driver.runtime import MotorRuntime
+    from airmotor_sim.ros import motor_lifecycle_node
+
+    FAIL = os.environ['AIRMOTOR_TEST_FAIL']
+    MARKER = 12345.0
+
+    if FAIL == 'tick':                  # the loop raises once the load is MARKER
+        tick = MotorRuntime.tick
+
+        def failing_tick(self, *args, **kwargs):
+            if self.command.load_torque == MARKER:
+                raise RuntimeError('injected failure of a tick')
+            return tick(self, *args, **kwargs)
+        MotorRuntime.tick = failing_tick
+    elif FAIL == 'configure':           # the first configure raises
+        warm_up, calls = motor_lifecycle_node.warm_up, []
+
+        def failing_warm_up(*args):
+            calls.append(args)
+            if len(calls) == 1:
+                raise RuntimeError('injected failure of configure')
+            return warm_up(*args)
+        motor_lifecycle_node.warm_up = failing_warm_up
+''')
+
+
+def _failing(tmp_path: Path, where: str) -> dict[str, str]:
+    """The environment of a node process whose ``where`` ('tick', 'configure') raises."""
+    (tmp_path / 'sitecustomize.py').write_text(_FAILURES)
+    return {'PYTHONPATH': os.pathsep.join([str(tmp_path), os.environ.get('PYTHONPATH', '')]),
+            'AIRMOTOR_TEST_FAIL': where}
 
 
 def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
@@ -165,3 +214,84 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
     assert code == 0, output
     assert 'Traceback' not in output
     assert 'non-finite' in output and 'error processing' in output
+
+
+@pytest.mark.parametrize('active', [True, False], ids=['from active', 'from inactive'])
+def test_shutdown_stops_and_destroys_everything_and_the_process_ends_cleanly(
+        ros_context, executor, active: bool) -> None:
+    process = _start()
+    try:
+        probe = Probe(ros_context, executor)
+        lifecycle = Lifecycle(probe)
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        if active:
+            assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+            spin_until(executor, lambda: bool(probe.joint_states), 20.0, 'joint_states')
+        shutdown = (Transition.TRANSITION_ACTIVE_SHUTDOWN if active
+                    else Transition.TRANSITION_INACTIVE_SHUTDOWN)
+        assert lifecycle.change(shutdown)
+        assert lifecycle.state() == 'finalized'
+        # The topics are gone from the graph, and nothing more is published.
+        spin_until(executor, lambda: probe.node.count_publishers('/joint_states') == 0, 20.0,
+                   'joint_states to leave the graph')
+        probe.wait_for_silence(probe.joint_states, 0.5, 20.0, 'joint_states to stop')
+    finally:
+        code, output = process.stop()
+    assert code == 0, output
+    assert 'Traceback' not in output
+    assert 'finalized: physics stopped, topics destroyed' in output
+
+
+def test_an_exception_in_the_physics_loop_goes_through_error_processing(
+        ros_context, executor, tmp_path: Path) -> None:
+    process = _start(env=_failing(tmp_path, 'tick'))
+    waited_in_vain = None
+    try:
+        probe = Probe(ros_context, executor)
+        lifecycle = Lifecycle(probe)
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        probe.load_torque(12345.0)
+        spin_until(executor, lambda: lifecycle.state() == 'unconfigured', 20.0,
+                   'error processing to end in unconfigured')
+        # The process is alive and runs again.
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        assert lifecycle.state() == 'active'
+    except TimeoutError as exc:         # with what the node said
+        waited_in_vain = exc
+    finally:
+        code, output = process.stop()
+    assert waited_in_vain is None, f'{waited_in_vain}:\n{output}'
+    assert code == 0, output
+    assert ("physics loop failed: RuntimeError('injected failure of a tick'): leaving the "
+            'active state') in output
+    assert 'error processing (physics loop failed' in output
+
+
+def test_a_transition_that_raises_is_named_and_ends_in_unconfigured(
+        ros_context, executor, tmp_path: Path) -> None:
+    process = _start(env=_failing(tmp_path, 'configure'))
+    try:
+        probe = Probe(ros_context, executor)
+        lifecycle = Lifecycle(probe)
+        assert not lifecycle.change(Transition.TRANSITION_CONFIGURE)
+        assert lifecycle.state() == 'unconfigured'
+        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)      # the second works
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        assert lifecycle.state() == 'active'
+    finally:
+        code, output = process.stop()
+    assert code == 0, output
+    assert ("error processing (configure raised RuntimeError('injected failure of "
+            "configure')): physics stopped") in output
+
+
+def test_a_value_that_breaks_its_own_rule_ends_the_start_with_exit_code_2() -> None:
+    process = _start('-p', 'physics_rate:=-5.0')
+    process.process.wait(timeout=60.0)           # it ends by itself
+    code, output = process.stop()
+    assert code == 2, output
+    assert 'Traceback' not in output
+    errors = [line for line in output.splitlines() if 'physics_rate' in line]
+    assert len(errors) == 1 and "parameter 'physics_rate' = -5.0" in errors[0], output

@@ -18,7 +18,8 @@ set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle se
   does not run (on the node clock the next activation starts a fresh interval; on the
   simulated clock it simply did not advance); publishing stops.
 - cleanup: everything configure created is destroyed; shutdown, from any state, too.
-- errors: an exception in a transition (rclpy turns it into ERROR), a non-finite state
+- errors: an exception in a transition (rclpy turns it into ERROR without a word; the
+  node names it in the ErrorProcessing log line), a non-finite state
   of the model (motor_node's recovery: valves closed, state reset) or a failure of the
   physics loop while active take the node through ErrorProcessing, which stops and
   destroys what configure created, to unconfigured; the process goes on.
@@ -30,8 +31,9 @@ running at start, as ``ros2 run`` gives it.
 
 from __future__ import annotations
 
+import functools
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
@@ -53,6 +55,24 @@ from airmotor_sim.ros.support import run_node
 #: Period in s of the check that turns a fault of the active physics loop into
 #: ErrorProcessing (on the steady clock, in the executor's thread).
 SUPERVISION_PERIOD = 0.1
+
+_Transition = Callable[['MotorLifecycleNode', LifecycleState], TransitionCallbackReturn]
+
+
+def _reported(transition: _Transition) -> _Transition:
+    """Have an exception in ``transition`` end it with ERROR and be named by ErrorProcessing.
+
+    rclpy turns an exception in a transition callback into ERROR and drops it; then the
+    log would only say that a transition failed, not why.
+    """
+    @functools.wraps(transition)
+    def run(node: MotorLifecycleNode, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            return transition(node, state)
+        except Exception as exc:
+            node._error = f'{transition.__name__.removeprefix("on_")} raised {exc!r}'
+            return TransitionCallbackReturn.ERROR
+    return run
 
 
 class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
@@ -108,6 +128,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     # Transitions -----------------------------------------------------------------------
 
+    @_reported
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Validate the parameters, build the runtime, compile its kernels, create topics."""
         try:
@@ -124,6 +145,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         self.get_logger().info(self._startup_summary() + '; configured (inactive)')
         return super().on_configure(state)
 
+    @_reported
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Drop what came while inactive (valves closed), enable publishing, start the loop."""
         with self._physics.lock:
@@ -136,6 +158,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         self.get_logger().info('active: physics loop running')
         return result
 
+    @_reported
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop the loop, close the valves, hold the state; ERROR after a fault."""
         self._halt()
@@ -145,12 +168,14 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         self.get_logger().info('inactive: valves closed, state held')
         return result
 
+    @_reported
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Destroy what configure created."""
         self._tear_down()
         self.get_logger().info('unconfigured: topics destroyed; configure to run again')
         return super().on_cleanup(state)
 
+    @_reported
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop and destroy everything, from whichever state."""
         self._halt()
