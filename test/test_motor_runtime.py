@@ -276,12 +276,12 @@ def test_a_motor_whose_valves_or_wall_heat_are_too_fast_for_real_time_is_refused
 
 
 def test_a_motor_whose_valve_flow_is_stiff_is_integrated_with_a_warning() -> None:
-    """A port ten times as wide: near the port pressure RK4 needs ~3 us steps, 343 per
+    """A port 17 times as wide: near the port pressure RK4 needs ~1.7 us steps, 572 per
     tick; the node warns at start and at a parameter change that brings it."""
-    wide = {'port_width_a': 0.03, 'max_spool_displacement': 0.01}
+    wide = {'port_width_a': 0.05, 'max_spool_displacement': 0.01}
     runtime = make_runtime(**wide)
     (event,) = runtime.drain_events()
-    assert event.level == 'warn' and '343 per tick at physics_rate 1000 Hz' in event.text
+    assert event.level == 'warn' and '572 per tick at physics_rate 1000 Hz' in event.text
     command(runtime, {Input.VALVE_A: 0.01, Input.VALVE_B: -0.002}, 0)
     run(runtime, 0, 100 * MS)
     reference = AdaptiveIntegrator(runtime.model, rtol=1e-10).advance(

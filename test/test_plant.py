@@ -122,5 +122,11 @@ def test_new_parameters_carry_the_state_over_and_the_same_ones_keep_the_model() 
 
 def test_check_integrable_passes_the_default_motor_and_warns_of_a_stiff_valve_flow() -> None:
     assert check_integrable(MotorParams().validated(), NodeConfig()) is None
-    wide = MotorParams(port_width_a=0.03, max_spool_displacement=0.01).validated()
-    assert '343 per tick at physics_rate 1000 Hz' in check_integrable(wide, NodeConfig())
+    # Six vanes (docs/recording.md's example): the smallest chamber is a thirteenth of
+    # eight vanes', so its valve flow needs 223 steps of a tick there; they take about
+    # 0.6 ms of the 1 ms tick (as many as eight vanes take on average): not late.
+    assert check_integrable(MotorParams(vanes=6).validated(), NodeConfig()) is None
+    # A port 17 times the default's: 572 steps, 1.5 ms of a 1 ms tick (343, 0.9 ms, fit).
+    wide = MotorParams(port_width_a=0.05, max_spool_displacement=0.01).validated()
+    assert ('572 per tick at physics_rate 1000 Hz, about 1.5 ms of wall time for a 1 ms '
+            'tick: ticks are late then') in check_integrable(wide, NodeConfig())

@@ -46,6 +46,9 @@ from airmotor_sim.physics.params import MotorParams
 #: step (docs/performance.md) the physics then costs a fifth of a core. A motor whose
 #: fastest rate needs more cannot keep real time.
 MAX_STEPS_PER_SECOND = 2e5
+#: Wall time of one RK4 step of a tick in s, at its peak: a tick of 343 steps took up to
+#: 0.93 ms here (2 cores, loaded). Ticks whose steps take longer than the tick are late.
+RK4_STEP_TIME = 2.7e-6
 
 #: The throttle key of the non-finite state error.
 _STATE_NON_FINITE = ('state', 'non-finite')
@@ -61,7 +64,9 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     leakage's and the wall heat exchange's rates last as long as the motor runs: if one
     needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
     clock. The valve-flow rate peaks only while a chamber settles at its port pressure
-    with the valve wide open: beyond the bound there, ticks may be late for that while.
+    with the valve wide open, at its smallest volume (with 6 vanes that volume is a
+    thirteenth of 8 vanes' in config/motor.yaml): ticks are late then only where a tick's steps take longer
+    than the tick (:data:`RK4_STEP_TIME` a step), which is what is warned of.
 
     Parameters
     ----------
@@ -105,11 +110,13 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
             f'physics_rate {config.physics_rate:g} Hz (more than {MAX_STEPS_PER_SECOND:g} '
             f'per second cannot keep real time)')
     flow = rates['valve_flow']
-    if flow / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
+    steps = flow / RK4_STABLE_STEP * config.physics_period
+    if steps * RK4_STEP_TIME > config.physics_period:
         return (f'while a chamber of this motor settles at its port pressure with the valve '
                 f'wide open, RK4 needs steps of {RK4_STABLE_STEP / flow:.2g} s (valve flow '
-                f'rate {flow:.3g} 1/s), {flow / RK4_STABLE_STEP * config.physics_period:.0f} '
-                f'per tick at physics_rate {config.physics_rate:g} Hz: ticks may be late then')
+                f'rate {flow:.3g} 1/s), {steps:.0f} per tick at physics_rate '
+                f'{config.physics_rate:g} Hz, about {steps * RK4_STEP_TIME * 1e3:.1f} ms of '
+                f'wall time for a {config.physics_period * 1e3:g} ms tick: ticks are late then')
     return None
 
 
