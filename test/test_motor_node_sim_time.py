@@ -282,9 +282,8 @@ def test_an_external_clock_from_5000_s_and_a_use_sim_time_switch_are_jumps_not_l
             10.0, 'a report on the system clock'))
     finally:
         output = _stop_cleanly(motor)
-    # Counters as on any clock, not 5000 s or 1.8e9 s: the lateness of the integrated
-    # intervals is less than the time integrated (a 2 ms /clock makes every other tick
-    # late, by design), and nothing was dropped.
+    # Counters as on any clock, not 5000 s or 1.8e9 s: the lateness is less than the time
+    # integrated, and nothing was dropped.
     for values in (on_sim, on_system):
         assert float(values['lateness [s]']) < float(values['simulated time [s]']), values
         assert float(values['dropped time [s]']) < 0.25, values
