@@ -66,6 +66,8 @@ def _no_state_for(probe: Probe, seconds: float) -> bool:
     return not probe.joint_states
 
 
+#: The load torque at which the injected tick raises, N m.
+MARKER = 12345.0
 #: Injected into the node's process (Python runs a sitecustomize module on its path at
 #: start): no parameter or input the node accepts makes its physics loop or a transition
 #: raise (every failure of the model is a non-finite state, which the node recovers
@@ -76,7 +78,7 @@ _FAILURES = textwrap.dedent('''
     from airmotor_sim.ros import motor_lifecycle_node
 
     FAIL = os.environ['AIRMOTOR_TEST_FAIL']
-    MARKER = 12345.0
+    MARKER = float(os.environ['AIRMOTOR_TEST_MARKER'])
 
     if FAIL == 'tick':                  # the loop raises once the load is MARKER
         tick = MotorRuntime.tick
@@ -102,7 +104,7 @@ def _failing(tmp_path: Path, where: str) -> dict[str, str]:
     """The environment of a node process whose ``where`` ('tick', 'configure') raises."""
     (tmp_path / 'sitecustomize.py').write_text(_FAILURES)
     return {'PYTHONPATH': os.pathsep.join([str(tmp_path), os.environ.get('PYTHONPATH', '')]),
-            'AIRMOTOR_TEST_FAIL': where}
+            'AIRMOTOR_TEST_FAIL': where, 'AIRMOTOR_TEST_MARKER': repr(MARKER)}
 
 
 def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
@@ -184,12 +186,24 @@ def test_transitions_configure_activate_deactivate_cleanup_shutdown(ros_context,
     assert 'finalized: physics stopped, topics destroyed' in output
 
 
-def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
-        ros_context, executor) -> None:
+#: What the node logs after each failure of the active physics loop.
+_FAILURE_LOGS = {
+    'non-finite state': ('non-finite', 'error processing'),
+    'exception': ("physics loop failed: RuntimeError('injected failure of a tick'): leaving "
+                  'the active state', 'error processing (physics loop failed'),
+}
+
+
+@pytest.mark.parametrize('failure', list(_FAILURE_LOGS))
+def test_a_failure_while_active_goes_through_error_processing_to_unconfigured(
+        ros_context, executor, tmp_path: Path, failure: str) -> None:
     # A load torque of 1e300 N m (finite, so it is taken) makes the state non-finite at
     # once. No motor the node accepts blows up by itself: one too stiff to integrate in
-    # real time (inertia 1e-12 kg m^2) is refused at configure (issue 15).
-    process = _start()
+    # real time (inertia 1e-12 kg m^2) is refused at configure (issue 15). Nor does
+    # anything make the loop raise: the exception is injected (_FAILURES), on a load
+    # torque of MARKER.
+    exception = failure == 'exception'
+    process = _start(env=_failing(tmp_path, 'tick') if exception else None)
     waited_in_vain = None
     try:
         probe = Probe(ros_context, executor)
@@ -198,7 +212,7 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
         probe.wait_for_subscribers()
         probe.hold(OPEN, -OPEN)
-        probe.load_torque(1e300)
+        probe.load_torque(MARKER if exception else 1e300)
         spin_until(executor, lambda: lifecycle.state() == 'unconfigured', 20.0,
                    'error processing to end in unconfigured')
         probe.hold(None)
@@ -206,6 +220,8 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
         assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
         assert lifecycle.state() == 'inactive'
         assert State.PRIMARY_STATE_INACTIVE == 2
+        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        assert lifecycle.state() == 'active'
     except TimeoutError as exc:         # with what the node said
         waited_in_vain = exc
     finally:
@@ -213,7 +229,7 @@ def test_a_fault_while_active_goes_through_error_processing_to_unconfigured(
     assert waited_in_vain is None, f'{waited_in_vain}:\n{output}'
     assert code == 0, output
     assert 'Traceback' not in output
-    assert 'non-finite' in output and 'error processing' in output
+    assert all(text in output for text in _FAILURE_LOGS[failure]), output
 
 
 @pytest.mark.parametrize('active', [True, False], ids=['from active', 'from inactive'])
@@ -240,33 +256,6 @@ def test_shutdown_stops_and_destroys_everything_and_the_process_ends_cleanly(
     assert code == 0, output
     assert 'Traceback' not in output
     assert 'finalized: physics stopped, topics destroyed' in output
-
-
-def test_an_exception_in_the_physics_loop_goes_through_error_processing(
-        ros_context, executor, tmp_path: Path) -> None:
-    process = _start(env=_failing(tmp_path, 'tick'))
-    waited_in_vain = None
-    try:
-        probe = Probe(ros_context, executor)
-        lifecycle = Lifecycle(probe)
-        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
-        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
-        probe.load_torque(12345.0)
-        spin_until(executor, lambda: lifecycle.state() == 'unconfigured', 20.0,
-                   'error processing to end in unconfigured')
-        # The process is alive and runs again.
-        assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
-        assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
-        assert lifecycle.state() == 'active'
-    except TimeoutError as exc:         # with what the node said
-        waited_in_vain = exc
-    finally:
-        code, output = process.stop()
-    assert waited_in_vain is None, f'{waited_in_vain}:\n{output}'
-    assert code == 0, output
-    assert ("physics loop failed: RuntimeError('injected failure of a tick'): leaving the "
-            'active state') in output
-    assert 'error processing (physics loop failed' in output
 
 
 def test_a_transition_that_raises_is_named_and_ends_in_unconfigured(
