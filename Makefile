@@ -64,7 +64,7 @@ build: $(STAMP)
 	  $(RUN_ENV) && python -P -c 'from airmotor_sim.driver.warmup import warm_up; \
 	    from airmotor_sim.driver.node_config import NodeConfig; \
 	    from airmotor_sim.physics.params import MotorParams; \
-	    warm_up(MotorParams().validated(), NodeConfig().validated())'; \
+	    warm_up(MotorParams(), NodeConfig())'; \
 	  echo "$$sources" > $(KERNEL_STAMP); \
 	fi
 

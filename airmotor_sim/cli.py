@@ -14,7 +14,7 @@ from airmotor_sim.config_schema import (
     read_params_file,
     shipped_config,
 )
-from airmotor_sim.driver.node_config import NODE_SPECS
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.offline.simulate import (
     METHODS,
     SolverConfig,
@@ -30,10 +30,6 @@ from airmotor_sim.physics.params import MotorParams
 if TYPE_CHECKING:
     from airmotor_sim.recording.runs import Run
 
-#: Parameters of motor_node that may share a params file with the model parameters:
-#: the node's own (:data:`~airmotor_sim.driver.node_config.NODE_SPECS`) and ROS's use_sim_time.
-NODE_PARAMETER_NAMES = frozenset(NODE_SPECS) | {'use_sim_time'}
-
 
 def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParams:
     """Build the model parameters from an optional YAML file and NAME=VALUE overrides.
@@ -41,14 +37,15 @@ def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParam
     Parameters
     ----------
     params_file : str or None
-        A ROS 2 params file or flat YAML mapping; None for the defaults.
+        A params file of motor_node (ROS 2 layout or a flat YAML mapping), of which the
+        model's parameters are read; None for the defaults.
     overrides : sequence of str
         ``NAME=VALUE`` items, VALUE parsed as YAML; they win over the file.
 
     Returns
     -------
     MotorParams
-        Validated parameters.
+        The model parameters.
 
     Raises
     ------
@@ -61,7 +58,7 @@ def load_params(params_file: str | None, overrides: Sequence[str]) -> MotorParam
         if not sep or not name:
             raise ParameterError('--set', item, 'must have the form NAME=VALUE')
         values[name.strip()] = parse_value(text)
-    return MotorParams.from_mapping(values, allowed_extra=NODE_PARAMETER_NAMES)
+    return MotorNodeParameters.model_from_mapping(values)
 
 
 def _finite(text: str) -> float:

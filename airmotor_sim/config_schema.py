@@ -265,35 +265,32 @@ class ConfigTable:
     A subclass is a frozen dataclass whose fields are exactly the names of its class
     attribute ``SPECS`` (a :func:`specs_table`), each field's default the default of
     that parameter. It may override :meth:`check_relations` for rules between values.
-    Construct with keywords, then call :meth:`validated`; :meth:`from_mapping` does
-    both and refuses names that are not in ``SPECS`` with a "did you mean" hint.
+    A table is valid by construction: building one checks every value against its spec
+    and then the rules between values, so an invalid table never exists.
+    :meth:`from_mapping` also refuses names that are not in ``SPECS``, with a "did you
+    mean" hint.
+
+    Raises
+    ------
+    ParameterError
+        On construction, naming the first parameter that breaks a rule, its value and
+        the rule.
     """
 
     SPECS: ClassVar[Mapping[str, ParamSpec]] = {}
 
+    def __post_init__(self) -> None:
+        # Values normalised to their types (ints to floats where needed); the dataclass
+        # is frozen, so through object.__setattr__, as dataclasses itself does.
+        for name, spec in self.SPECS.items():
+            object.__setattr__(self, name, spec.check(getattr(self, name)))
+        self.check_relations()
+
     def check_relations(self) -> None:
         """Raise :class:`ParameterError` if values break a rule between them (none here)."""
 
-    def validated(self: C) -> C:
-        """Check every value against its spec, then the rules between values.
-
-        Returns
-        -------
-        ConfigTable
-            A copy with values normalised to their types (ints to floats where needed).
-
-        Raises
-        ------
-        ParameterError
-            Naming the first parameter that breaks a rule, its value and the rule.
-        """
-        checked = dataclasses.replace(
-            self, **{name: spec.check(getattr(self, name)) for name, spec in self.SPECS.items()})
-        checked.check_relations()
-        return checked
-
     def replace(self: C, **changes: Any) -> C:
-        """Return a validated copy with some values changed (unknown names refused)."""
+        """Return a copy with some values changed (checked; unknown names refused)."""
         return type(self).from_mapping({**self.as_dict(), **changes})
 
     def as_dict(self) -> dict[str, Any]:
@@ -301,22 +298,18 @@ class ConfigTable:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_mapping(cls: type[C], mapping: Mapping[str, Any],
-                     allowed_extra: Iterable[str] = ()) -> C:
-        """Build a validated configuration from a mapping, defaults for missing names.
+    def from_mapping(cls: type[C], mapping: Mapping[str, Any]) -> C:
+        """Build a configuration from a mapping, defaults for missing names.
 
         Parameters
         ----------
         mapping : Mapping[str, Any]
             Names and values (for example a params file's section).
-        allowed_extra : Iterable[str]
-            Names that may appear in ``mapping`` but belong to another table (for
-            example a node's own parameters next to the model's); they are ignored.
 
         Returns
         -------
         ConfigTable
-            The validated configuration.
+            The configuration.
 
         Raises
         ------
@@ -324,11 +317,7 @@ class ConfigTable:
             For an unknown name (with the closest known one) or a value that breaks
             a rule.
         """
-        extra = set(allowed_extra)
-        known = {}
         for name, value in mapping.items():
-            if name in cls.SPECS:
-                known[name] = value
-            elif name not in extra:
-                raise unknown_name_error(name, value, [*cls.SPECS, *sorted(extra)])
-        return cls(**known).validated()
+            if name not in cls.SPECS:
+                raise unknown_name_error(name, value, cls.SPECS)
+        return cls(**mapping)

@@ -143,7 +143,7 @@ def main() -> int:
           'times in s, speeds in rad/s')
     rows = []
     for vanes in VANES:
-        params = MotorParams(vanes=vanes).validated()
+        params = MotorParams(vanes=vanes)
         run, cpu = timed(run_closed_loop, params, config, STANDARD_SCENARIO)
         rows.append(row(vanes, 'PID', measure_standard(run), cpu))
         for lag in (1, 3):

@@ -52,10 +52,10 @@ def main() -> None:
     header = ('vanes', 'transition', 'solver', 'wall_ms_per_sim_s', 'speedup_vs_baseline',
               'mean_speed_rel_error', 'max_p_a_error_Pa')
     rows = []
-    package_run(MotorParams().validated(), SolverConfig())     # load the compiled kernels
+    package_run(MotorParams(), SolverConfig())     # load the compiled kernels
     for vanes in (4, 8, 16):
         for transition in ('paper', 'conservative'):
-            params = MotorParams(vanes=vanes, vane_transition=transition).validated()
+            params = MotorParams(vanes=vanes, vane_transition=transition)
             reference = adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, REFERENCE_RTOL)
             t_base, baseline = best_time(
                 lambda: adaptive_run(params, BENCH_COMMAND, BENCH_TIMES, BASELINE_RTOL),

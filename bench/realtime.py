@@ -113,7 +113,7 @@ def peak_rss_mib(pid: int) -> float:
 def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> float:
     """CPU s per simulated s the physics alone costs advanced as the node's batched ticks
     advance it at the defaults, one publish period per call, back to back (a baseline)."""
-    model = AirMotorModel(MotorParams(vanes=vanes).validated())
+    model = AirMotorModel(MotorParams(vanes=vanes))
     integrator = FixedStepIntegrator(model, NodeConfig().max_step)
     state = integrator.advance(model.initial_state(), FORWARD, 0.2)
     start = time.process_time()

@@ -45,15 +45,15 @@ def main() -> None:
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
     print(f'{machine()}; best of {args.repeat}; {load_average()}')
-    simulate(MotorParams().validated(), COMMAND, 0.01)          # load the compiled kernel
+    simulate(MotorParams(), COMMAND, 0.01)          # load the compiled kernel
     rows = []
     for label, solver in SOLVERS.items():
-        baseline, _ = cost(MotorParams().validated(), args.repeat, solver)
+        baseline, _ = cost(MotorParams(), args.repeat, solver)
         for vanes in (3, 4, 5, 6, 8, 12, 16, 24, 32, 48, 64):
-            wall, speed = cost(MotorParams(vanes=vanes).validated(), args.repeat, solver)
+            wall, speed = cost(MotorParams(vanes=vanes), args.repeat, solver)
             rows.append((label, 'exact', vanes, 0, wall, wall / baseline, speed))
         for harmonics in (1, 3, 10, 30, 100):
-            params = MotorParams(volume_model='fourier', fourier_harmonics=harmonics).validated()
+            params = MotorParams(volume_model='fourier', fourier_harmonics=harmonics)
             wall, speed = cost(params, args.repeat, solver)
             rows.append((label, 'fourier', 8, harmonics, wall, wall / baseline, speed))
     header = ('solver', 'volume_model', 'vanes', 'harmonics', 'wall_ms_per_sim_s',

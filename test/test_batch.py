@@ -47,7 +47,7 @@ def test_batch_gives_the_same_summaries_as_single_runs() -> None:
 @pytest.mark.parametrize('command', [ValveCommand(0.002, -0.002), ValveCommand(0.005, -0.005)])
 def test_sweep_default_solver_meets_the_accuracy_bound(command: ValveCommand) -> None:
     """The sweep's default solver (BS3, 1e-6): mean speed to 1e-3, pressures to 1 kPa."""
-    params = MotorParams(vanes=4).validated()
+    params = MotorParams(vanes=4)
     model = AirMotorModel(params)
     result = simulate(params, command, 0.5, SolverConfig())
     times = result['t'][1:]

@@ -57,7 +57,7 @@ STOP = 150 * MS
 
 def per_period(events: list[Event], config: NodeConfig = CONFIG) -> tuple[MotorRuntime, list]:
     """A tick every period; what arrives before a tick is taken before it."""
-    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    runtime = MotorRuntime(MotorParams(), config)
     runtime.external_clock = True            # a tick per period whatever else is set
     assert not runtime.batches_ticks
     pending, samples = list(events), []
@@ -72,7 +72,7 @@ def per_period(events: list[Event], config: NodeConfig = CONFIG) -> tuple[MotorR
 def batched(events: list[Event], config: NodeConfig = CONFIG) -> tuple[MotorRuntime, list]:
     """As motor_node drives it: a tick when next_tick_delay says, the periods due run
     before each change (catch_up)."""
-    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    runtime = MotorRuntime(MotorParams(), config)
     assert runtime.batches_ticks
     pending, samples, now = list(events), [], 0
     while now <= STOP:
@@ -125,7 +125,7 @@ def test_changes_between_ticks_act_from_their_period_not_from_the_next_tick() ->
 
 
 def test_catch_up_runs_only_whole_periods_before_the_arrival_and_only_when_batching() -> None:
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime = MotorRuntime(MotorParams(), CONFIG)
     runtime.catch_up(5 * MS)                       # before the first tick: nothing
     assert runtime.clock_ns == 0 and runtime.state.t == 0.0
     runtime.receive(Input.VALVE_A, 0.002, 0)
@@ -145,7 +145,7 @@ def test_catch_up_runs_only_whole_periods_before_the_arrival_and_only_when_batch
 
 
 def test_catch_up_applies_parameters_requested_before_it() -> None:
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime = MotorRuntime(MotorParams(), CONFIG)
     runtime.tick(0)
     runtime.request(runtime.params.replace(supply_pressure=400_000.0),
                     runtime.config.replace(publish_rate=50.0))
@@ -156,7 +156,7 @@ def test_catch_up_applies_parameters_requested_before_it() -> None:
 
 
 def test_a_batched_tick_is_late_when_it_comes_half_a_period_after_its_publication() -> None:
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime = MotorRuntime(MotorParams(), CONFIG)
     runtime.tick(0)
     assert runtime.next_tick_delay(0) == pytest.approx(0.010)
     assert runtime.next_tick_delay(4 * MS) == pytest.approx(0.006)
@@ -177,8 +177,8 @@ def test_batched_ticks_keep_the_publish_rate_at_a_publication_per_physics_period
     # Every wake-up comes wake_up_us after it was due (a sleep overshoots): the next tick
     # is still due on the publish grid, less than a period later, not a period after
     # the wake-up (which published at 1 / (1 ms + wake-up)).
-    runtime = MotorRuntime(MotorParams().validated(),
-                           NodeConfig(publish_rate=1000.0, max_step=1e-3).validated())
+    runtime = MotorRuntime(MotorParams(),
+                           NodeConfig(publish_rate=1000.0, max_step=1e-3))
     assert runtime.batches_ticks
     runtime.tick(0)
     now, stamps = 0, []
@@ -218,7 +218,7 @@ def test_after_too_many_late_ticks_the_publication_times_move(late_every: int,
                                                               moves: int) -> None:
     # A quarter late (beyond ESCAPE_LATE_FRACTION) moves them; a fifth (at it) does not.
     assert 1 / 4 > ESCAPE_LATE_FRACTION >= 1 / 5
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated(),
+    runtime = MotorRuntime(MotorParams(), CONFIG,
                            rng=random.Random(7))
     runtime.tick(0)
     now = run_late(runtime, ESCAPE_WINDOW, late_every)
@@ -242,16 +242,16 @@ def test_after_too_many_late_ticks_the_publication_times_move(late_every: int,
 
 
 def test_the_publication_times_move_at_most_once_per_window_and_not_per_period() -> None:
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime = MotorRuntime(MotorParams(), CONFIG)
     runtime.tick(0)
     now = run_late(runtime, ESCAPE_WINDOW - 1, 1)
     assert runtime.stats.grid_moves == 0                 # not before the window is full
     run_late(runtime, ESCAPE_WINDOW + 1, 1, now)
     assert runtime.stats.grid_moves == 2
     # A tick per period (and a publish period of one physics period) keeps them.
-    for runtime in (MotorRuntime(MotorParams().validated(), CONFIG.validated()),
-                    MotorRuntime(MotorParams().validated(),
-                                 NodeConfig(publish_rate=1000.0).validated())):
+    for runtime in (MotorRuntime(MotorParams(), CONFIG),
+                    MotorRuntime(MotorParams(),
+                                 NodeConfig(publish_rate=1000.0))):
         runtime.external_clock = runtime.config.publish_rate == 100.0
         runtime.tick(0)
         run_late(runtime, 2 * ESCAPE_WINDOW, 1)
@@ -260,7 +260,7 @@ def test_the_publication_times_move_at_most_once_per_window_and_not_per_period()
 
 
 def test_a_low_publish_rate_still_ticks_every_max_batch() -> None:
-    runtime = MotorRuntime(MotorParams().validated(), NodeConfig(publish_rate=2.0).validated())
+    runtime = MotorRuntime(MotorParams(), NodeConfig(publish_rate=2.0))
     runtime.tick(0)
     assert runtime.next_tick_delay(0) == pytest.approx(0.1)
     assert dict(runtime.diagnostics(0).values)['loop rate setting [Hz]'] == '10'
@@ -269,7 +269,7 @@ def test_a_low_publish_rate_still_ticks_every_max_batch() -> None:
 @pytest.mark.parametrize('batched_ticks', [True, False])
 def test_diagnostics_say_how_the_loop_ticks_and_count_physics_periods(
         batched_ticks: bool) -> None:
-    runtime = MotorRuntime(MotorParams().validated(), CONFIG.validated())
+    runtime = MotorRuntime(MotorParams(), CONFIG)
     runtime.external_clock = not batched_ticks
     runtime.receive(Input.VALVE_A, 0.002, 0)
     now = 0
@@ -304,7 +304,7 @@ def test_diagnostics_say_how_the_loop_ticks_and_count_physics_periods(
 ])
 def test_every_period_is_ticked_where_the_state_of_every_period_is_used(
         config: NodeConfig, fault: str | None, expected: bool) -> None:
-    runtime = MotorRuntime(MotorParams().validated(), config.validated())
+    runtime = MotorRuntime(MotorParams(), config)
     if fault:
         runtime.set_fault(fault, True)
     assert runtime.batches_ticks is expected

@@ -53,12 +53,12 @@ def test_method_and_tolerances_select_the_solver_of_the_api(tmp_path: Path) -> N
                      '-0.005', '--method', 'rk4', '--max-step', '2e-4', '--rtol', '1e-5',
                      '--atol', '1e-5', '--output', str(tmp_path / 'r.csv')]) == 0
     written = np.loadtxt(tmp_path / 'r.csv', delimiter=',', skiprows=1)
-    expected = simulate(MotorParams().validated(), ValveCommand(0.005, -0.005), 0.05,
+    expected = simulate(MotorParams(), ValveCommand(0.005, -0.005), 0.05,
                         SolverConfig(method='rk4', rtol=1e-5, atol=1e-5, max_step=2e-4))
     for i, name in enumerate(CSV_COLUMNS):
         np.testing.assert_allclose(written[:, i], expected[name], rtol=1e-12, atol=1e-12,
                                    err_msg=name)
-    default = simulate(MotorParams().validated(), ValveCommand(0.005, -0.005), 0.05)
+    default = simulate(MotorParams(), ValveCommand(0.005, -0.005), 0.05)
     assert np.max(np.abs(default['p_a'] - written[:, 3])) > 1e-6     # not the default solver
 
 

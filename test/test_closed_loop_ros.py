@@ -52,7 +52,7 @@ def test_setpoints_published_by_the_test_are_reached_and_held(ros_context) -> No
 
 def test_demo_table_reports_each_phase() -> None:
     # The table of `make demo`, on the offline loop (the DDS run is the next test).
-    run = run_closed_loop(MotorParams().validated(), ControllerConfig(), demo_scenario())
+    run = run_closed_loop(MotorParams(), ControllerConfig(), demo_scenario())
     lines = phase_table(run, PHASES, DURATION)
     assert len(lines) == 2 + len(PHASES)
     for line, (_, target) in zip(lines[2:], PHASES):

@@ -24,7 +24,7 @@ TOPICS = {i: i.value for i in Input}
 
 
 def stage(**settings: object) -> tuple[CommandStage, EventLog]:
-    config = NodeConfig(**settings).validated()
+    config = NodeConfig(**settings)
     log = EventLog()
     return CommandStage(CommandSettings.of(config, MotorParams()), TOPICS, log), log
 
@@ -152,7 +152,7 @@ def test_closing_forgets_the_command_and_holding_forgets_the_lockstep_answer(hol
 
 
 def test_command_delay_is_cleared_when_the_watchdog_closes_the_valves() -> None:
-    runtime = MotorRuntime(MotorParams().validated(),
+    runtime = MotorRuntime(MotorParams(),
                            NodeConfig(publish_clock=True, command_delay=0.4,
                                       command_timeout=0.2))
     runtime.tick_simulated()

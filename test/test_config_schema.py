@@ -31,25 +31,23 @@ def test_every_table_refuses_a_misspelt_name_with_the_close_one(
 def test_every_table_checks_values_with_its_specs(table: type[ConfigTable], name: str) -> None:
     with pytest.raises(ParameterError, match=f"parameter '{name}' = -1.0: must be"):
         table.from_mapping({name: -1.0})
-    assert table.from_mapping({}) == table().validated()
+    assert table.from_mapping({}) == table()
     assert set(table().as_dict()) == set(table.SPECS)
 
 
 @pytest.mark.parametrize('table, name', TABLES)
 def test_replace_validates_and_refuses_unknown_names(table: type[ConfigTable], name: str) -> None:
-    base = table().validated()
+    base = table()
     with pytest.raises(ParameterError, match='is not a known parameter'):
         base.replace(no_such_name=1)
     with pytest.raises(ParameterError, match=f"'{name}'"):
         base.replace(**{name: float('nan')})
 
 
-def test_names_of_another_table_pass_only_when_allowed() -> None:
-    values = {'vanes': 4, 'physics_rate': 500.0}
-    assert MotorParams.from_mapping(values, allowed_extra=NodeConfig.SPECS).vanes == 4
-    assert NodeConfig.from_mapping(values, allowed_extra=MotorParams.SPECS).physics_rate == 500
+def test_a_table_refuses_the_names_of_another() -> None:
+    # motor_node's two tables together: test_motor_parameters.py.
     with pytest.raises(ParameterError, match="'physics_rate'"):
-        MotorParams.from_mapping(values)
+        MotorParams.from_mapping({'vanes': 4, 'physics_rate': 500.0})
 
 
 def test_a_table_cannot_specify_a_name_twice() -> None:
@@ -59,12 +57,12 @@ def test_a_table_cannot_specify_a_name_twice() -> None:
 
 
 def test_the_controller_gains_are_the_pid_defaults_and_validated_once() -> None:
-    config = ControllerConfig().validated()
+    config = ControllerConfig()
     gains = config.gains()
     assert (gains.kp, gains.ki, gains.kd, gains.output_limit) == (
         config.kp, config.ki, config.kd, config.output_limit)
     assert gains.sample_time == pytest.approx(1.0 / config.control_rate)
-    assert gains == PIDGains().validated()
+    assert gains == PIDGains()
 
 
 @pytest.mark.parametrize('table', [MotorParams, NodeConfig, ControllerConfig])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.ros.motor_node import ALL_SPECS
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / 'README.md'
@@ -25,7 +25,7 @@ def test_the_readme_lists_exactly_the_read_only_parameters_of_motor_node() -> No
     section = text[text.index('## motor_node'):text.index('## speed_controller')]
     paragraph = section[section.index('Read-only'):section.index('Everything else')]
     listed = set(re.findall(r'`(\w+)`', paragraph))
-    assert listed == {name for name, spec in ALL_SPECS.items() if spec.read_only}
+    assert listed == {name for name, spec in MotorNodeParameters.SPECS.items() if spec.read_only}
 
 
 def anchors(path: Path) -> set[str]:

@@ -13,7 +13,7 @@ from airmotor_sim.physics.params import MotorParams
 
 @pytest.mark.parametrize('vanes', [4, 8, 16])
 def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
-    run = run_closed_loop(MotorParams(vanes=vanes).validated(), ControllerConfig(),
+    run = run_closed_loop(MotorParams(vanes=vanes), ControllerConfig(),
                           STANDARD_SCENARIO)
     figures = measure_standard(run)
     for step in (figures.forward, figures.backward):
@@ -33,7 +33,7 @@ def test_tuned_defaults_meet_every_target_without_retuning(vanes: int) -> None:
 
 def test_load_step_is_rejected_by_the_integral_and_load_is_applied() -> None:
     scenario = Scenario(1.2, (Event(0.0, setpoint=40.0), Event(0.6, load_torque=-1.0)))
-    run = run_closed_loop(MotorParams().validated(), ControllerConfig(), scenario)
+    run = run_closed_loop(MotorParams(), ControllerConfig(), scenario)
     before = np.mean(run.u[(run.t > 0.4) & (run.t < 0.6)])
     after = np.mean(run.u[run.t > 1.0])
     # More opening is needed against the load; the speed comes back to the setpoint.

@@ -19,7 +19,7 @@ from airmotor_sim.offline.simulate import simulate
 rows = []
 for params in (MotorParams(vanes=5, vane_transition='conservative'),
                MotorParams(vanes=8, volume_model='fourier', fourier_harmonics=6)):
-    result = simulate(params.validated(), ValveCommand(0.003, -0.002, 0.2), 0.08)
+    result = simulate(params, ValveCommand(0.003, -0.002, 0.2), 0.08)
     rows += [list(map(float, result[c])) for c in ('omega', 'p_a', 'p_b')]
 print(json.dumps({'compiled': jit.COMPILED, 'rows': rows}))
 '''

@@ -28,7 +28,7 @@ SIM = NodeConfig(publish_clock=True, real_time_factor=0.0, command_timeout=0.0)
 
 
 def runtime_for(config: NodeConfig = SIM, **params: object) -> MotorRuntime:
-    runtime = MotorRuntime(MotorParams(**params).validated(), config)
+    runtime = MotorRuntime(MotorParams(**params), config)
     runtime.tick_simulated()
     return runtime
 
@@ -184,7 +184,7 @@ def test_an_unknown_fault_is_refused_in_one_line() -> None:
 
 def test_the_controller_closes_the_valves_on_feedback_loss_and_resumes() -> None:
     config = ControllerConfig()
-    run = run_driver_loop(MotorParams().validated(), NodeConfig(), config, Scenario(2.5, (
+    run = run_driver_loop(MotorParams(), NodeConfig(), config, Scenario(2.5, (
         Event(0.0, setpoint=40.0), Event(1.0, fault=('feedback_loss', True)),
         Event(1.6, fault=('feedback_loss', False)))))
     timeout = config.feedback_timeout
@@ -198,7 +198,7 @@ def test_the_controller_closes_the_valves_on_feedback_loss_and_resumes() -> None
 
 def test_the_controller_saturates_without_windup_through_a_supply_loss() -> None:
     config = ControllerConfig()
-    params = MotorParams().validated()
+    params = MotorParams()
     run = run_driver_loop(params, NodeConfig(fault_time_constant=0.05), config, Scenario(3.0, (
         Event(0.0, setpoint=40.0), Event(1.0, fault=('supply_loss', True)),
         Event(1.8, fault=('supply_loss', False)))))

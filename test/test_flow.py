@@ -7,7 +7,7 @@ import pytest
 from airmotor_sim.physics.flow import FlowFunction, Valve, flow_slope
 from airmotor_sim.physics.params import MotorParams
 
-PARAMS = MotorParams().validated()
+PARAMS = MotorParams()
 
 
 @pytest.fixture

@@ -28,7 +28,7 @@ CONFIG = Path(__file__).resolve().parent.parent / 'config'
 
 
 def params(**changes) -> MotorParams:
-    return MotorParams(**changes).validated()
+    return MotorParams(**changes)
 
 
 def fourier(harmonics: int = 10, **changes) -> MotorParams:

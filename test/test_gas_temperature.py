@@ -38,7 +38,7 @@ def test_closed_adiabatic_motor_conserves_mass_and_energy(vanes: int) -> None:
     params = MotorParams(vanes=vanes, thermal_model='energy',
                          vane_transition='conservative', stiction_torque=0.0,
                          viscous_friction=0.0, internal_leakage=1e-9,
-                         initial_pressure_a=5e5, initial_pressure_b=1.2e5).validated()
+                         initial_pressure_a=5e5, initial_pressure_b=1.2e5)
     model = AirMotorModel(params)
     start = model.initial_state()
     end = FixedStepIntegrator(model).advance(start, ValveCommand(), 0.2)
@@ -55,7 +55,7 @@ def test_large_wall_heat_transfer_tends_to_the_isothermal_motor() -> None:
 
     def run(**changes) -> tuple[MotorState, AirMotorModel]:
         model = AirMotorModel(MotorParams(flow_model='iso6358', vane_transition='conservative',
-                                          **changes).validated())
+                                          **changes))
         return FixedStepIntegrator(model).advance(model.initial_state(), command, 0.5), model
 
     isothermal, _ = run(heat_capacity_ratio=1.0001)
@@ -79,7 +79,7 @@ def test_running_chamber_temperatures_stay_physical() -> None:
     # kelvin. The energy model keeps both chambers at a physical temperature.
     def temperatures(thermal_model: str) -> tuple[float, float, float]:
         model = AirMotorModel(MotorParams(thermal_model=thermal_model,
-                                          vane_transition='conservative').validated())
+                                          vane_transition='conservative'))
         state = FixedStepIntegrator(model).advance(model.initial_state(), RUNNING, 2.0)
         out = model.outputs(state, RUNNING)
         return state.omega, out.temperature_a, out.temperature_b
@@ -93,7 +93,7 @@ def test_running_chamber_temperatures_stay_physical() -> None:
 def test_gas_that_expands_cools_and_wall_heat_warms_it_back() -> None:
     def exhaust_temperature(heat: float) -> float:
         model = AirMotorModel(MotorParams(thermal_model='energy', vane_transition='conservative',
-                                          heat_transfer=heat).validated())
+                                          heat_transfer=heat))
         state = FixedStepIntegrator(model).advance(model.initial_state(), RUNNING, 1.0)
         return model.outputs(state, RUNNING).temperature_b
 
@@ -104,10 +104,10 @@ def test_gas_that_expands_cools_and_wall_heat_warms_it_back() -> None:
 
 def test_wall_temperature_zero_means_the_supply_temperature() -> None:
     hot = AirMotorModel(MotorParams(thermal_model='energy', heat_transfer=1.0,
-                                    wall_temperature=350.0).validated())
+                                    wall_temperature=350.0))
     same = AirMotorModel(MotorParams(thermal_model='energy', heat_transfer=1.0,
-                                     wall_temperature=293.0).validated())
-    default = AirMotorModel(MotorParams(thermal_model='energy', heat_transfer=1.0).validated())
+                                     wall_temperature=293.0))
+    default = AirMotorModel(MotorParams(thermal_model='energy', heat_transfer=1.0))
     assert default.constants == same.constants
     state = FixedStepIntegrator(hot).advance(hot.initial_state(), ValveCommand(), 0.5)
     assert hot.outputs(state, ValveCommand()).temperature_a > 300.0
@@ -116,4 +116,4 @@ def test_wall_temperature_zero_means_the_supply_temperature() -> None:
 def test_thermal_model_is_a_choice_and_read_only() -> None:
     assert PARAM_SPECS['thermal_model'].read_only
     with pytest.raises(ParameterError, match="'thermal_model' = 'isothermal': must be one of"):
-        MotorParams(thermal_model='isothermal').validated()
+        MotorParams(thermal_model='isothermal')

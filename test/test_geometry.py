@@ -10,7 +10,7 @@ from airmotor_sim.physics.params import MotorParams
 
 
 def geometry(**changes) -> ChamberGeometry:
-    return ChamberGeometry(MotorParams(**changes).validated())
+    return ChamberGeometry(MotorParams(**changes))
 
 
 def sector_angles(geo: ChamberGeometry, a_drives: bool, count: int = 200) -> list[float]:
@@ -122,7 +122,7 @@ def test_isolated_volume_3_3_and_its_clause() -> None:
 ])
 def test_invalid_geometry_is_rejected_naming_the_parameter(changes: dict, name: str) -> None:
     with pytest.raises(ParameterError) as info:
-        MotorParams(**changes).validated()
+        MotorParams(**changes)
     assert info.value.name == name
     assert repr(changes[name]) in str(info.value)
 

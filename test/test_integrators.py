@@ -32,7 +32,7 @@ def run_fixed(model: AirMotorModel, command: ValveCommand, duration: float,
 def test_fixed_step_matches_tight_adaptive_reference(transition: str,
                                                      command: ValveCommand) -> None:
     """Documented accuracy at max_step = 1e-4 s: speed to 1e-5, pressures to 5 Pa."""
-    model = AirMotorModel(MotorParams(vane_transition=transition).validated())
+    model = AirMotorModel(MotorParams(vane_transition=transition))
     duration = 0.3
     fixed = run_fixed(model, command, duration)
     reference = AdaptiveIntegrator(model, method='LSODA', rtol=1e-10).advance(
@@ -46,7 +46,7 @@ def test_fixed_step_matches_tight_adaptive_reference(transition: str,
 
 
 def test_advance_is_split_exactly_at_tick_boundaries() -> None:
-    model = AirMotorModel(MotorParams().validated())
+    model = AirMotorModel(MotorParams())
     integrator = FixedStepIntegrator(model)
     one = integrator.advance(model.initial_state(), COMMANDS[0], 0.01)
     state = model.initial_state()
@@ -59,7 +59,7 @@ def test_advance_is_split_exactly_at_tick_boundaries() -> None:
 def test_error_control_keeps_wide_open_valves_stable() -> None:
     """At 5 mm openings the laminar band would make plain RK4 at 1e-4 s unstable: the
     error estimate cuts the step there."""
-    model = AirMotorModel(MotorParams(vanes=8).validated())
+    model = AirMotorModel(MotorParams(vanes=8))
     command = ValveCommand(0.005, -0.005)
     fixed = run_fixed(model, command, 0.2, max_step=1e-4)
     reference = AdaptiveIntegrator(model, rtol=1e-10).advance(model.initial_state(),
@@ -72,7 +72,7 @@ def test_error_control_keeps_wide_open_valves_stable() -> None:
 def test_a_state_no_step_can_continue_raises_and_leaves_the_input_state_unchanged(
         integrator) -> None:
     """A corrupted state (a NaN pressure): every step, down to MIN_STEP, is non-finite."""
-    model = AirMotorModel(MotorParams().validated())
+    model = AirMotorModel(MotorParams())
     good = model.initial_state()
     start = MotorState(0.0, (*good.x[:2], math.nan, *good.x[3:]), good.mode)
     with pytest.raises(NonFiniteStateError, match='non-finite or non-positive'):
@@ -85,7 +85,7 @@ def test_breakaway_whose_torque_reverses_inside_a_step_does_not_hang() -> None:
     """A state the 10-minute soak reached: omega = 0 at breakaway, and the drive torque
     reverses within the next step. The zero-speed event used to be found at tau = 0 over
     and over, and advance() never returned."""
-    model = AirMotorModel(MotorParams().validated())
+    model = AirMotorModel(MotorParams())
     state = MotorState(558.1766734708152, (
         202.87346399175516, 0.008442925790414522, 119255.75731071379, 600065.7499472863,
         0.29611411827190903, 0.22618276485733185, 1.0583471434079887, 0.5360967531170268,
@@ -112,7 +112,7 @@ ISSUE_15_COMMAND = ValveCommand(0.003696, -0.004414)
 
 @pytest.fixture(scope='module')
 def issue_15_reference() -> MotorState:
-    model = AirMotorModel(MotorParams(**ISSUE_15_MOTOR).validated())
+    model = AirMotorModel(MotorParams(**ISSUE_15_MOTOR))
     return AdaptiveIntegrator(model, rtol=1e-10).advance(model.initial_state(),
                                                          ISSUE_15_COMMAND, 0.3)
 
@@ -129,7 +129,7 @@ def test_issue_15_motor_reference_is_the_one_the_issue_reports(issue_15_referenc
 ])
 def test_issue_15_motor_is_right_at_the_defaults_and_at_any_rk4_step(
         issue_15_reference, solver: SolverConfig) -> None:
-    params = MotorParams(**ISSUE_15_MOTOR).validated()
+    params = MotorParams(**ISSUE_15_MOTOR)
     result = simulate(params, ISSUE_15_COMMAND, 0.3, solver)
     assert result['omega'][-1] == pytest.approx(issue_15_reference.omega, rel=1e-3)
     assert result['p_b'][-1] == pytest.approx(issue_15_reference.p_b, abs=1000.0)
@@ -140,7 +140,7 @@ def test_issue_15_motor_is_right_at_the_defaults_and_at_any_rk4_step(
 @pytest.mark.parametrize('command', COMMANDS)
 def test_error_controlled_pair_converges_to_the_reference_as_the_tolerance_tightens(
         transition: str, command: ValveCommand) -> None:
-    model = AirMotorModel(MotorParams(vane_transition=transition).validated())
+    model = AirMotorModel(MotorParams(vane_transition=transition))
     reference = AdaptiveIntegrator(model, rtol=1e-10).advance(model.initial_state(), command,
                                                              0.3)
     errors = []
@@ -155,7 +155,7 @@ def test_error_controlled_pair_converges_to_the_reference_as_the_tolerance_tight
 
 def test_samples_interpolated_inside_steps_agree_with_the_states_stepped_to() -> None:
     """BS3 samples by cubic Hermite interpolation; RK4 steps end on the sample times."""
-    model = AirMotorModel(MotorParams(vanes=5, vane_transition='conservative').validated())
+    model = AirMotorModel(MotorParams(vanes=5, vane_transition='conservative'))
     command = ValveCommand(0.003, -0.002, -0.2)
     times = np.arange(1, 201) * 1e-3
     reference = AdaptiveIntegrator(model, rtol=1e-10).trajectory(model.initial_state(),
@@ -171,7 +171,7 @@ def test_samples_interpolated_inside_steps_agree_with_the_states_stepped_to() ->
 def test_a_light_motor_is_integrated_stably_by_the_nodes_rk4_at_its_largest_step() -> None:
     """J = 2e-6 kg m^2: viscous_friction / inertia = 4.5e4 1/s, h * rate = 45 at 1 ms.
     The error estimate cuts RK4's step to its stability limit, and it stays accurate."""
-    model = AirMotorModel(MotorParams(inertia=2e-6).validated())
+    model = AirMotorModel(MotorParams(inertia=2e-6))
     command = ValveCommand(0.002, -0.002)
     fixed = run_fixed(model, command, 0.1, max_step=1e-3)
     reference = AdaptiveIntegrator(model, rtol=1e-10).advance(model.initial_state(), command,

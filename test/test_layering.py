@@ -220,7 +220,7 @@ def test_physics_imports_without_rclpy_rosbags_and_matplotlib() -> None:
 
 def test_summarising_a_csv_run_needs_no_rosbags(tmp_path: Path) -> None:
     csv = tmp_path / 'run.csv'
-    write_csv(simulate(MotorParams().validated(), ValveCommand(0.003, -0.003), 0.05), csv)
+    write_csv(simulate(MotorParams(), ValveCommand(0.003, -0.003), 0.05), csv)
     result = _import_without({'rosbags', 'rclpy'}, [], (
         'from airmotor_sim.recording.runs import format_run_summary, load_run\n'
         f'print(format_run_summary(load_run({str(csv)!r})))'))

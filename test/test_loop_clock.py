@@ -25,7 +25,7 @@ def clock(config: NodeConfig = NodeConfig(), start_ns: int = 0,
           wall: list[int] | None = None) -> tuple[LoopClock, LoopStats, EventLog]:
     stats, log = LoopStats(), EventLog()
     wall = wall if wall is not None else [0]
-    loop = LoopClock(ClockSettings.of(config.validated()), stats, log, lambda: wall[0],
+    loop = LoopClock(ClockSettings.of(config), stats, log, lambda: wall[0],
                      random.Random(1))
     loop.start(start_ns, 0)
     return loop, stats, log

@@ -18,7 +18,7 @@ def truth(k: int) -> Sample:
 
 
 def measurement(**config: object) -> Measurement:
-    return Measurement(SensorSettings.of(NodeConfig(**config).validated()))
+    return Measurement(SensorSettings.of(NodeConfig(**config)))
 
 
 def test_the_settings_are_the_stages_sub_table_of_the_node_config() -> None:

@@ -33,7 +33,7 @@ FORWARD = ValveCommand(0.002, -0.002)
 
 
 def model_with(**changes) -> AirMotorModel:
-    return AirMotorModel(MotorParams(**changes).validated())
+    return AirMotorModel(MotorParams(**changes))
 
 
 def run(model: AirMotorModel, command: ValveCommand, duration: float,
@@ -147,14 +147,14 @@ def test_vane_passage_moves_the_cell_gas(transition: str) -> None:
 def test_conservative_transition_runs_slower_than_paper() -> None:
     speeds = {}
     for transition in ('paper', 'conservative'):
-        result = simulate(MotorParams(vane_transition=transition).validated(), FORWARD, 0.4)
+        result = simulate(MotorParams(vane_transition=transition), FORWARD, 0.4)
         speeds[transition] = summarize(result)['mean_speed']
     assert speeds['conservative'] < 0.98 * speeds['paper']
 
 
 @pytest.mark.parametrize('vanes', [5, 8, 16])
 def test_pressure_ripple_at_n_times_rotation_frequency(vanes: int) -> None:
-    result = simulate(MotorParams(vanes=vanes).validated(), FORWARD, 1.0,
+    result = simulate(MotorParams(vanes=vanes), FORWARD, 1.0,
                       SolverConfig(sample_interval=5e-4))
     t, p_a, omega = result['t'], result['p_a'], result['omega']
     steady = t >= 0.3

@@ -34,7 +34,7 @@ from airmotor_sim.physics.model import (
 from airmotor_sim.physics.params import MotorParams
 
 ISO = MotorParams(flow_model='iso6358', critical_pressure_ratio=0.3,
-                  sonic_conductance_a=1.5e-8, sonic_conductance_b=1.0e-8).validated()
+                  sonic_conductance_a=1.5e-8, sonic_conductance_b=1.0e-8)
 
 
 def _iso_formula(conductance: float, upstream: float, ratio: float, b: float,
@@ -87,8 +87,8 @@ def test_iso6358_flow_slope_is_the_derivative_of_the_mass_flow(spool: float) -> 
 
 
 def test_default_sonic_conductance_is_the_paper_valves_choked_flow() -> None:
-    paper = Valve(MotorParams().validated(), 'a')
-    iso = Valve(MotorParams(flow_model='iso6358').validated(), 'a')
+    paper = Valve(MotorParams(), 'a')
+    iso = Valve(MotorParams(flow_model='iso6358'), 'a')
     # Choked (the subsonic laws differ by design): from the supply, and to the exhaust.
     for spool, chamber in ((0.005, 1.2e5), (0.002, 1.2e5), (-0.003, 5e5)):
         assert iso.mass_flow(spool, chamber) == pytest.approx(
@@ -98,18 +98,18 @@ def test_default_sonic_conductance_is_the_paper_valves_choked_flow() -> None:
 @pytest.mark.parametrize('flow_model', ['paper', 'iso6358'])
 def test_no_flow_inside_the_dead_band_and_the_opening_beyond_it(flow_model: str) -> None:
     dead = 0.001
-    with_band = Valve(MotorParams(flow_model=flow_model, valve_dead_band=dead).validated(),
+    with_band = Valve(MotorParams(flow_model=flow_model, valve_dead_band=dead),
                       'a')
     for spool in (0.0, 0.5 * dead, dead, -dead, -0.999 * dead):
         assert with_band.mass_flow(spool, 2e5) == 0.0
-    paper = Valve(MotorParams().validated(), 'a')
+    paper = Valve(MotorParams(), 'a')
     beyond = 0.0025
     if flow_model == 'paper':
         # The paper's area A (|X| - d): the flow of an ideal valve opened |X| - d.
         assert with_band.mass_flow(beyond, 2e5) == pytest.approx(
             paper.mass_flow(beyond - dead, 2e5), rel=1e-12)
     # Full opening is the same valve with or without the band.
-    without = Valve(MotorParams(flow_model=flow_model).validated(), 'a')
+    without = Valve(MotorParams(flow_model=flow_model), 'a')
     limit = with_band.max_spool
     if flow_model == 'iso6358':
         assert with_band.mass_flow(limit, 2e5) == pytest.approx(
@@ -120,13 +120,13 @@ def test_no_flow_inside_the_dead_band_and_the_opening_beyond_it(flow_model: str)
 def test_dead_band_must_leave_the_valve_an_opening() -> None:
     with pytest.raises(ParameterError, match="'valve_dead_band' = 0.005: must be < "
                                              'max_spool_displacement'):
-        MotorParams(valve_dead_band=0.005).validated()
+        MotorParams(valve_dead_band=0.005)
 
 
 def _held_rotor(**changes) -> tuple[AirMotorModel, MotorState]:
     """A motor held still by a large stiction torque, with chosen start pressures."""
     params = MotorParams(stiction_torque=100.0, initial_pressure_a=5e5,
-                         initial_pressure_b=1.5e5, **changes).validated()
+                         initial_pressure_b=1.5e5, **changes)
     model = AirMotorModel(params)
     return model, model.initial_state()
 
@@ -167,7 +167,7 @@ def test_air_consumption_at_stall_is_the_leakage_at_the_stall_pressures() -> Non
     # Stall: the rotor held still (here by a stiction torque no drive torque reaches,
     # as a brake holds it on a test bench), valve A on supply and B on exhaust.
     params = MotorParams(internal_leakage=inner, external_leakage=outer,
-                         stiction_torque=100.0).validated()
+                         stiction_torque=100.0)
     model = AirMotorModel(params)
     state = model.initial_state()
     command = ValveCommand(0.005, -0.005)
@@ -181,7 +181,7 @@ def test_air_consumption_at_stall_is_the_leakage_at_the_stall_pressures() -> Non
     assert consumption > 0.0
     assert consumption == pytest.approx(leakage, rel=1e-6)
     # and the paper's motor at stall consumes nothing once the chambers are full
-    ideal = AirMotorModel(MotorParams(stiction_torque=100.0).validated())
+    ideal = AirMotorModel(MotorParams(stiction_torque=100.0))
     start = FixedStepIntegrator(ideal).advance(ideal.initial_state(), command, 0.5)
     rows, _ = FixedStepIntegrator(ideal).sample(start, command, 0.01, 10)
     assert rows[-1, 12] - rows[0, 12] == pytest.approx(0.0, abs=1e-12)
@@ -191,7 +191,7 @@ def test_air_consumption_at_stall_is_the_leakage_at_the_stall_pressures() -> Non
 def test_mass_balance_holds_with_leakage_and_dead_volumes(transition: str) -> None:
     params = MotorParams(vanes=5, vane_transition=transition, internal_leakage=1e-9,
                          external_leakage=5e-10, dead_volume_a=8e-6,
-                         dead_volume_b=4e-6).validated()
+                         dead_volume_b=4e-6)
     model = AirMotorModel(params)
     start = model.initial_state()
     final = FixedStepIntegrator(model).advance(start, ValveCommand(0.003, -0.003), 0.3)
@@ -203,9 +203,9 @@ def test_mass_balance_holds_with_leakage_and_dead_volumes(transition: str) -> No
 
 def test_dead_volumes_add_to_the_chambers_and_slow_the_pressure_rise() -> None:
     dead = 1e-5
-    ideal = AirMotorModel(MotorParams(stiction_torque=100.0).validated())
+    ideal = AirMotorModel(MotorParams(stiction_torque=100.0))
     hosed = AirMotorModel(MotorParams(stiction_torque=100.0, dead_volume_a=dead,
-                                      dead_volume_b=2 * dead).validated())
+                                      dead_volume_b=2 * dead))
     v0 = chamber_volumes_k(ideal.constants, 0.3, 0, True)
     v1 = chamber_volumes_k(hosed.constants, 0.3, 0, True)
     assert v1[0] == pytest.approx(v0[0] + dead, rel=1e-12)
@@ -225,7 +225,7 @@ def test_stribeck_and_vane_friction_against_speed(omega: float) -> None:
     stiction, ratio, viscous, stribeck, vane = 0.5, 0.6, 0.02, 1.5, 2e-5
     params = MotorParams(stiction_torque=stiction, coulomb_ratio=ratio,
                          viscous_friction=viscous, stribeck_velocity=stribeck,
-                         vane_friction=vane).validated()
+                         vane_friction=vane)
     c = friction.friction_constants(params)
     coulomb = ratio * stiction
     expected = (coulomb + (stiction - coulomb) * math.exp(-(omega / stribeck) ** 2)
@@ -235,7 +235,7 @@ def test_stribeck_and_vane_friction_against_speed(omega: float) -> None:
 
 
 def test_stribeck_friction_starts_at_the_stiction_level_and_falls_to_coulomb() -> None:
-    params = MotorParams(stribeck_velocity=2.0).validated()
+    params = MotorParams(stribeck_velocity=2.0)
     c = friction.friction_constants(params)
     assert friction.sliding_torque(c, 0.0, 1.0) == pytest.approx(params.stiction_torque)
     far = friction.sliding_torque(c, 50.0, 1.0) - params.viscous_friction * 50.0
@@ -244,7 +244,7 @@ def test_stribeck_friction_starts_at_the_stiction_level_and_falls_to_coulomb() -
 
 def test_vane_friction_lowers_the_free_speed_and_the_motor_still_starts() -> None:
     def free_speed(**changes) -> float:
-        model = AirMotorModel(MotorParams(**changes).validated())
+        model = AirMotorModel(MotorParams(**changes))
         state = FixedStepIntegrator(model).advance(model.initial_state(),
                                                    ValveCommand(0.005, -0.005), 1.0)
         return state.omega
@@ -256,7 +256,7 @@ def test_vane_friction_lowers_the_free_speed_and_the_motor_still_starts() -> Non
 def _spool_response(bandwidth: float, damping: float, step: float, interval: float,
                     count: int, max_step: float = 1e-5) -> np.ndarray:
     params = MotorParams(valve_bandwidth=bandwidth, valve_damping=damping,
-                         stiction_torque=100.0).validated()
+                         stiction_torque=100.0)
     model = AirMotorModel(params)
     rows, _ = FixedStepIntegrator(model, max_step=max_step).sample(
         model.initial_state(), ValveCommand(step, -step), interval, count)
@@ -295,7 +295,7 @@ def test_slow_spool_delays_the_flow_and_the_dead_band_holds_it_back() -> None:
     command = ValveCommand(0.004, -0.004)
 
     def supplied_after(seconds: float, **changes) -> float:
-        model = AirMotorModel(MotorParams(stiction_torque=100.0, **changes).validated())
+        model = AirMotorModel(MotorParams(stiction_torque=100.0, **changes))
         state = FixedStepIntegrator(model).advance(model.initial_state(), command, seconds)
         return state.x[M_SUPPLIED]
 
@@ -308,7 +308,7 @@ def test_slow_spool_delays_the_flow_and_the_dead_band_holds_it_back() -> None:
 
 def test_a_state_of_the_wrong_length_is_refused() -> None:
     with pytest.raises(ValueError, match='12 continuous values'):
-        MotorState(0.0, (0.0,) * 8, AirMotorModel(MotorParams().validated()).initial_state().mode)
+        MotorState(0.0, (0.0,) * 8, AirMotorModel(MotorParams()).initial_state().mode)
 
 
 @pytest.mark.parametrize('bandwidth, damping', [(5000.0, 0.0), (10000.0, 0.7), (2000.0, 5.0)])

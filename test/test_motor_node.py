@@ -23,15 +23,14 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from airmotor_sim.cli import NODE_PARAMETER_NAMES
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.diagnostics import LOOP_BATCHED
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.pacing import PHYSICS_TIME_SLICE_NS, time_slice
 from airmotor_sim.harness.processes import installed_executable, shipped_config
 from airmotor_sim.interfaces import MOTOR_NODE
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
-from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.ros.motor_node import MotorNode
 
 FORWARD = (0.002, -0.002)
@@ -67,7 +66,7 @@ def rig(ros_context, request) -> Iterator[Rig]:
 
 def offline_speed(command: tuple[float, float], **changes: object) -> float:
     values = read_params_file(shipped_config('motor.yaml'))
-    params = MotorParams.from_mapping({**values, **changes}, allowed_extra=NODE_PARAMETER_NAMES)
+    params = MotorNodeParameters.model_from_mapping({**values, **changes})
     return summarize(simulate(params, ValveCommand(*command), 1.0))['mean_speed']
 
 
@@ -257,8 +256,8 @@ def test_parameter_changes_at_run_time_are_applied_or_rejected(rig: Rig) -> None
         result = set_parameter(rig, name, value)
         assert not result.successful and reason in result.reason, (name, result.reason)
     assert rig.motor.get_parameter('eccentricity').value == 0.004
-    assert rig.motor.runtime.params == MotorParams.from_mapping(
-        read_params_file(shipped_config('motor.yaml')), allowed_extra=NODE_PARAMETER_NAMES)
+    assert rig.motor.runtime.params == MotorNodeParameters.model_from_mapping(
+        read_params_file(shipped_config('motor.yaml')))
     assert probe.mean_speed(0.2) == pytest.approx(before, rel=0.02)   # still running
     assert set_parameter(rig, 'supply_pressure', 350000.0).successful
     probe.wait_for_samples(0.4)

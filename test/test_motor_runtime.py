@@ -21,7 +21,7 @@ FORWARD = {Input.VALVE_A: 0.002, Input.VALVE_B: -0.002}
 
 
 def make_runtime(config: NodeConfig = NodeConfig(), **params: object) -> MotorRuntime:
-    return MotorRuntime(MotorParams(**params).validated(), config.validated())
+    return MotorRuntime(MotorParams(**params), config)
 
 
 def command(runtime: MotorRuntime, inputs: dict, now_ns: int) -> None:
@@ -89,7 +89,7 @@ def test_diagnostics_report_the_99th_percentile_tick_interval_of_the_window() ->
 def stalled_runtime(config: NodeConfig = NodeConfig()) -> tuple[MotorRuntime, list[int]]:
     """A runtime whose wall clock the test moves (a stall moves it with the node clock)."""
     wall = [0]
-    return MotorRuntime(MotorParams().validated(), config.validated(),
+    return MotorRuntime(MotorParams(), config,
                         wall_clock=lambda: wall[0]), wall
 
 
@@ -289,7 +289,7 @@ def test_a_motor_whose_valve_flow_is_stiff_is_integrated_with_a_warning() -> Non
     assert runtime.state.p_a == pytest.approx(reference.p_a, abs=100.0)
     assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-4)
     plain = make_runtime()
-    plain.request(MotorParams(**wide).validated(), plain.config)
+    plain.request(MotorParams(**wide), plain.config)
     run(plain, 0, 1 * MS)
     assert [e.level for e in plain.drain_events()] == ['warn', 'info']
 
@@ -314,7 +314,7 @@ def test_diagnostics_report_rates_flows_and_model_options() -> None:
 def test_publish_rate_change_applies_on_the_next_tick() -> None:
     runtime = make_runtime()
     run(runtime, 0, 100 * MS)
-    runtime.request(runtime.params, NodeConfig(publish_rate=500.0).validated())
+    runtime.request(runtime.params, NodeConfig(publish_rate=500.0))
     samples = run(runtime, 101 * MS, 200 * MS)
     assert 45 <= len(samples) <= 51                     # every 2 ms instead of every 10 ms
     assert runtime.drain_events()[-1].text == 'parameters applied: publish_rate = 500.0 Hz'
@@ -380,10 +380,10 @@ def test_a_jump_the_node_is_told_of_restarts_the_timing_with_its_cause() -> None
 
 def sim_runtime(wall_ns: list[int] | None = None, **config: object) -> MotorRuntime:
     clock = (lambda: wall_ns[0]) if wall_ns is not None else None
-    node_config = NodeConfig(publish_clock=True, **config).validated()
+    node_config = NodeConfig(publish_clock=True, **config)
     if clock is None:
-        return MotorRuntime(MotorParams().validated(), node_config)
-    return MotorRuntime(MotorParams().validated(), node_config, wall_clock=clock)
+        return MotorRuntime(MotorParams(), node_config)
+    return MotorRuntime(MotorParams(), node_config, wall_clock=clock)
 
 
 def test_simulated_ticks_advance_exactly_one_period_from_zero() -> None:

@@ -6,16 +6,16 @@ from pathlib import Path
 
 import pytest
 
-from airmotor_sim.cli import NODE_PARAMETER_NAMES, load_params
+from airmotor_sim.cli import load_params
 from airmotor_sim.config_schema import ParameterError, read_params_file
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+from airmotor_sim.physics.params import MotorParams
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
 def test_defaults_are_valid_and_as_documented() -> None:
-    config = NodeConfig().validated()
+    config = NodeConfig()
     assert (config.physics_rate, config.publish_rate, config.max_step, config.command_timeout,
             config.joint_name) == (1000.0, 100.0, 1e-3, 0.5, 'rotor_joint')
     assert config.physics_period == pytest.approx(1e-3)
@@ -47,19 +47,15 @@ def test_integer_rates_are_accepted_as_floats() -> None:
     assert config.physics_rate == 2000.0 and isinstance(config.publish_rate, float)
 
 
-def test_node_parameter_names_derive_from_the_specs() -> None:
-    assert NODE_PARAMETER_NAMES == set(NODE_SPECS) | {'use_sim_time'}
-    assert not NODE_PARAMETER_NAMES & set(PARAM_SPECS)
-
-
 @pytest.mark.parametrize('name, vanes', [('motor.yaml', 8), ('motor_n4.yaml', 4),
                                          ('motor_n5.yaml', 5), ('motor_n16.yaml', 16)])
 def test_shipped_files_hold_both_parameter_sets(name: str, vanes: int) -> None:
     values = read_params_file(CONFIG / name)
     assert set(NODE_SPECS) <= set(values)
-    assert NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS) == NodeConfig()
+    assert NodeConfig.from_mapping({k: v for k, v in values.items() if k in NODE_SPECS}
+                                   ) == NodeConfig()
     # The offline command line reads the same file and skips the node's parameters.
-    assert load_params(str(CONFIG / name), []) == MotorParams(vanes=vanes).validated()
+    assert load_params(str(CONFIG / name), []) == MotorParams(vanes=vanes)
 
 
 @pytest.mark.parametrize('changes, message', [

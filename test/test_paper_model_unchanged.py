@@ -56,7 +56,7 @@ def reference_runs() -> dict[str, np.ndarray]:
     rng = np.random.default_rng(16)
     for vanes, transition, volumes in CASES:
         params = MotorParams(vanes=vanes, vane_transition=transition,
-                             volume_model=volumes).validated()
+                             volume_model=volumes)
         model = AirMotorModel(params)
         integrator = FixedStepIntegrator(model, max_step=1e-4)
         for name, (first, second) in SEGMENTS.items():

@@ -21,14 +21,14 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import CONTROLLER_SPECS
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import spin_until
-from airmotor_sim.ros.motor_node import ALL_SPECS
 
 #: The parameters every rclpy node of Jazzy declares itself.
 ROS_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
-CASES = [('motor_node', 'motor.yaml', '/air_motor', ALL_SPECS),
-         ('motor_node', 'motor_n16.yaml', '/air_motor', ALL_SPECS),
+CASES = [('motor_node', 'motor.yaml', '/air_motor', MotorNodeParameters.SPECS),
+         ('motor_node', 'motor_n16.yaml', '/air_motor', MotorNodeParameters.SPECS),
          ('speed_controller', 'speed_controller.yaml', '/speed_controller', CONTROLLER_SPECS)]
 
 

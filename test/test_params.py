@@ -12,7 +12,7 @@ CONFIG = Path(__file__).resolve().parent.parent / 'config'
 
 
 def test_defaults_are_the_papers_section_iv_values() -> None:
-    p = MotorParams().validated()
+    p = MotorParams()
     assert (p.vanes, p.body_radius, p.eccentricity, p.rotor_radius, p.vane_length) == \
         (8, 0.0365, 0.004, 0.0325, 0.0445)
     assert p.sealing_angle == pytest.approx(math.pi / 6)
@@ -48,18 +48,13 @@ def test_unknown_name_suggests_the_close_one() -> None:
         MotorParams.from_mapping({'inertial': 1e-3})
 
 
-def test_extra_names_are_allowed_when_declared() -> None:
-    p = MotorParams.from_mapping({'physics_rate': 500.0, 'vanes': 4}, allowed_extra={'physics_rate'})
-    assert p.vanes == 4
-
-
 def test_integers_are_accepted_for_float_parameters() -> None:
     p = MotorParams.from_mapping({'supply_pressure': 500000})
     assert isinstance(p.supply_pressure, float)
 
 
 def test_replace_validates() -> None:
-    p = MotorParams().validated()
+    p = MotorParams()
     assert p.replace(vanes=16).vanes == 16
     with pytest.raises(ParameterError):
         p.replace(eccentricity=0.0)
@@ -69,9 +64,9 @@ def test_replace_validates() -> None:
                                          ('motor_n5.yaml', 5), ('motor_n16.yaml', 16)])
 def test_shipped_config_files_load(name: str, vanes: int) -> None:
     values = read_params_file(CONFIG / name)
-    p = MotorParams.from_mapping(values, allowed_extra=values.keys() - PARAM_SPECS.keys())
+    p = MotorParams.from_mapping({k: v for k, v in values.items() if k in PARAM_SPECS})
     assert p.vanes == vanes
-    assert p == MotorParams(vanes=vanes).validated()
+    assert p == MotorParams(vanes=vanes)
 
 
 def test_ros_params_file_sections_merge(tmp_path: Path) -> None:
@@ -124,7 +119,7 @@ def test_a_bool_spec_takes_true_or_false_only() -> None:
 
 def test_zero_initial_pressure_is_the_exhaust_pressure_bit_for_bit() -> None:
     from airmotor_sim.physics.model import AirMotorModel
-    default = MotorParams().validated()
+    default = MotorParams()
     assert (default.initial_pressure_a, default.initial_pressure_b) == (0.0, 0.0)
     explicit = default.replace(initial_pressure_a=default.exhaust_pressure,
                                initial_pressure_b=default.exhaust_pressure)

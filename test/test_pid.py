@@ -183,7 +183,7 @@ def test_non_finite_inputs_are_rejected_and_leave_the_state(setpoint, measuremen
 ])
 def test_bad_gains_name_the_setting(name: str, value, words: str) -> None:
     with pytest.raises(ParameterError) as info:
-        PIDGains(**{name: value}).validated()
+        PIDGains(**{name: value})
     assert str(info.value).startswith(f"parameter '{name}' = {value!r}: ")
     assert words in str(info.value)
     with pytest.raises(ParameterError, match=f"'{name}'"):
@@ -193,7 +193,7 @@ def test_bad_gains_name_the_setting(name: str, value, words: str) -> None:
 
 def test_anti_windup_flag_must_be_boolean() -> None:
     with pytest.raises(ParameterError, match="'anti_windup' = 'yes'"):
-        PIDGains(anti_windup='yes').validated()
+        PIDGains(anti_windup='yes')
 
 
 def test_rejected_gain_change_keeps_the_old_gains() -> None:

@@ -10,7 +10,7 @@ import pytest
 from airmotor_sim.driver.events import EventLog
 from airmotor_sim.driver.faults import LEAK, SENSOR_FREEZE, SUPPLY_LOSS
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.driver.plant import Plant, PlantSettings, check_integrable
+from airmotor_sim.driver.plant import Plant, PlantSettings
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import SPOOL_A, SPOOL_A_RATE, MotorState, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -20,7 +20,7 @@ FORWARD = ValveCommand(0.002, -0.002)
 
 def plant(config: NodeConfig = NodeConfig(), **params: object) -> tuple[Plant, EventLog]:
     log = EventLog()
-    return Plant(MotorParams(**params).validated(), PlantSettings.of(config.validated()),
+    return Plant(MotorParams(**params), PlantSettings.of(config),
                  log), log
 
 
@@ -118,9 +118,3 @@ def test_new_parameters_carry_the_state_over_and_the_same_ones_keep_the_model() 
     params = motor.params.replace(supply_pressure=400_000.0)
     motor.configure(params, settings, FORWARD)
     assert motor.model.params is params and motor.state.x == state.x
-
-
-def test_check_integrable_passes_the_default_motor_and_warns_of_a_stiff_valve_flow() -> None:
-    assert check_integrable(MotorParams().validated(), NodeConfig()) is None
-    wide = MotorParams(port_width_a=0.03, max_spool_displacement=0.01).validated()
-    assert '343 per tick at physics_rate 1000 Hz' in check_integrable(wide, NodeConfig())

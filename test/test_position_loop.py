@@ -40,7 +40,7 @@ def _run(vanes: int, steps: list[tuple[float, float]], duration: float,
 
     ``feedback_lag`` is the age of each joint state, in 5 ms control samples.
     """
-    model = AirMotorModel(MotorParams(vanes=vanes).validated())
+    model = AirMotorModel(MotorParams(vanes=vanes))
     integrator = FixedStepIntegrator(model, 1e-4)
     loop, follower = SpeedLoop(CONFIG), JointCommandFollower(CONFIG)
     h = 1.0 / CONFIG.control_rate

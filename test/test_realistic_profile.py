@@ -35,7 +35,7 @@ def _realistic() -> MotorParams:
 
 
 def test_the_profile_turns_every_option_on() -> None:
-    params, paper = _realistic(), MotorParams().validated()
+    params, paper = _realistic(), MotorParams()
     assert (params.flow_model, params.thermal_model, params.vane_transition) == (
         'iso6358', 'energy', 'conservative')
     for name in ('valve_bandwidth', 'valve_damping', 'valve_dead_band', 'internal_leakage',

@@ -31,7 +31,7 @@ def run(config: NodeConfig, seconds: float, commands=FORWARD, at: float = 0.0,
 
     Returns (published sample or None, ground truth or None) of every publication due.
     """
-    runtime = MotorRuntime(params or MotorParams().validated(),
+    runtime = MotorRuntime(params or MotorParams(),
                            config.replace(publish_clock=True))
     due = []
     for k in range(round(seconds * config.physics_rate)):
@@ -59,7 +59,7 @@ def test_every_option_at_its_default_publishes_the_true_state_as_without_the_opt
     a, b = run(with_options, 0.3), run(without, 0.3)
     assert [s for s, _ in a] == [s for s, _ in b]
     assert all(truth is None for _, truth in a)          # no ground truth: nothing to compare
-    runtime = MotorRuntime(MotorParams().validated(), with_options.replace(publish_clock=True))
+    runtime = MotorRuntime(MotorParams(), with_options.replace(publish_clock=True))
     for _ in range(50):
         sample = runtime.tick_simulated()
         if sample is not None:
@@ -87,7 +87,7 @@ def test_noise_has_zero_mean_and_the_set_standard_deviation() -> None:
     # The two chambers' noise is independent, and the position and effort carry none.
     assert abs(np.corrcoef(pressure.T)[0, 1]) < 0.1
     assert all(s.position == t.position and s.effort == t.effort for s, t in pairs)
-    runtime = MotorRuntime(MotorParams().validated(), config)
+    runtime = MotorRuntime(MotorParams(), config)
     assert runtime.sensors.pressure_variance == 2000.0 ** 2
 
 

@@ -39,9 +39,9 @@ from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.params import MotorParams
 
-config = NodeConfig().validated()
+config = NodeConfig()
 for values in eval(sys.argv[1]):
-    params = MotorParams(**values).validated()
+    params = MotorParams(**values)
     compiled = []
     with on_first_compile(compiled.append):
         warm_up(params, config)
@@ -128,7 +128,7 @@ from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.physics.model import AirMotorModel
 from airmotor_sim.physics.params import MotorParams
 
-valve = AirMotorModel(MotorParams().validated()).valve_a.constants
+valve = AirMotorModel(MotorParams()).valve_a.constants
 compiled = []
 with on_first_compile(compiled.append):
     mass_flow(valve, 0.002, 3e5)

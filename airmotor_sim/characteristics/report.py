@@ -29,7 +29,8 @@ from airmotor_sim.characteristics.units import (
     gauge_bar,
     normal_litres_per_minute,
 )
-from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
+from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.tables import write_table_csv
 from airmotor_sim.physics.params import PARAM_SPECS
 
@@ -272,19 +273,15 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
              '# Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE',
              '#      python -m airmotor_sim characteristics --params THIS_FILE --output DIR',
              '/**:', '  ros__parameters:']
-    for name, value in result.params.as_dict().items():
-        if value is None:
-            continue
-        spec = PARAM_SPECS[name]
+    values = {**MotorNodeParameters.DEFAULTS, **result.params.as_dict(),
+              **{k: v for k, v in node_values.items() if k in NODE_SPECS}}
+    for name, value in values.items():
+        spec = MotorNodeParameters.SPECS[name]
         unit = f' [{spec.unit}]' if spec.unit and spec.unit != '1' else ''
         lines.append(f'    {name}: {_yaml_value(value)}  # {spec.description}{unit}')
-    lines.append("    # motor_node's own parameters (the offline simulator ignores them):")
-    node = {**NodeConfig().as_dict(), **{k: v for k, v in node_values.items()
-                                         if k in NODE_SPECS}}
-    for name, value in node.items():
-        spec = NODE_SPECS[name]
-        unit = f' [{spec.unit}]' if spec.unit and spec.unit != '1' else ''
-        lines.append(f'    {name}: {_yaml_value(value)}  # {spec.description}{unit}')
+    # The model's parameters come first in the table, then the node's own.
+    lines.insert(len(lines) - len(NODE_SPECS),
+                 "    # motor_node's own parameters (the offline simulator ignores them):")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text('\n'.join(lines) + '\n')

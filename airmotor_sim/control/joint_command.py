@@ -174,11 +174,11 @@ class JointCommandFollower:
     ----------
     config : ControllerConfig
         ``joint_name``, the position loop's settings, ``joint_command_timeout`` and
-        ``trigger_joint_command_threshold``; validated here.
+        ``trigger_joint_command_threshold``.
     """
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
-        self._config = config.validated()
+        self._config = config
         self._mode: str | None = None
         self._target = 0.0              # the followed command: rad/s or rad
         self._command: JointValues | None = None
@@ -200,8 +200,8 @@ class JointCommandFollower:
         return self._lost
 
     def configure(self, config: ControllerConfig) -> None:
-        """Apply new settings (validated here); the held command stays."""
-        self._config = config.validated()
+        """Apply new settings; the held command stays."""
+        self._config = config
 
     def release(self) -> None:
         """Drop the joint command: another setpoint source (``speed_setpoint``) took over."""

@@ -95,11 +95,11 @@ class PID:
     Parameters
     ----------
     gains : PIDGains
-        Gains, limits and sample time; validated here.
+        Gains, limits and sample time.
     """
 
     def __init__(self, gains: PIDGains = PIDGains()) -> None:
-        self._gains = gains.validated()
+        self._gains = gains
         self._integral = 0.0
         self._derivative = 0.0      # filtered dy/dt, d_k
         self._last_measurement: float | None = None
@@ -131,20 +131,14 @@ class PID:
         Parameters
         ----------
         gains : PIDGains
-            The new settings; validated here.
-
-        Raises
-        ------
-        ParameterError
-            If a value breaks its rule (the controller keeps its old gains).
+            The new settings.
         """
-        new = gains.validated()
         old = self._gains
         if self._last_measurement is not None:
             old_pd = old.kp * self._last_error - old.kd * self._derivative
-            new_pd = new.kp * self._last_error - new.kd * self._derivative
+            new_pd = gains.kp * self._last_error - gains.kd * self._derivative
             self._integral += old_pd - new_pd
-        self._gains = new
+        self._gains = gains
 
     def reset(self, integral: float = 0.0) -> None:
         """Clear the controller: integral set, derivative restarted, output 0.

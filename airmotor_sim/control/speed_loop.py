@@ -211,11 +211,11 @@ class SpeedLoop:
     Parameters
     ----------
     config : ControllerConfig
-        Settings; validated here. ``config.setpoint`` is the initial setpoint.
+        Settings. ``config.setpoint`` is the initial setpoint.
     """
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
-        self._config = config.validated()
+        self._config = config
         self._pid = PID(self._config.gains())
         self._setpoint = self._config.setpoint
         self._position_loop = False
@@ -249,14 +249,8 @@ class SpeedLoop:
         Parameters
         ----------
         config : ControllerConfig
-            New settings; validated here.
-
-        Raises
-        ------
-        ParameterError
-            If a value breaks its rule (nothing changes).
+            New settings.
         """
-        config = config.validated()
         self._pid.set_gains(config.gains())
         self._config = config
 

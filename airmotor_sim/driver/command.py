@@ -77,7 +77,7 @@ class CommandSettings:
 
     @classmethod
     def of(cls, config: NodeConfig, params: MotorParams) -> CommandSettings:
-        """Return the command settings of validated node settings and parameters."""
+        """Return the command settings of the node settings and the parameters."""
         return cls(config.command_timeout, config.command_delay, config.lockstep,
                    params.max_spool_displacement)
 

@@ -124,7 +124,7 @@ class ClockSettings:
 
     @classmethod
     def of(cls, config: NodeConfig) -> ClockSettings:
-        """Return the clock settings of validated node settings."""
+        """Return the clock settings of the node settings."""
         return cls(config.physics_rate, config.physics_period, config.physics_period_ns,
                    config.publish_rate, config.publish_period_ns, config.publish_clock,
                    config.batch_ticks)

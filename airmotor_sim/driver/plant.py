@@ -14,9 +14,6 @@ error is latched (:attr:`Plant.latched_error`, the diagnostics level stays ERROR
 a reset) and reported, while the cause recurs at most once per
 :data:`~airmotor_sim.driver.events.LOG_THROTTLE_INTERVAL`; the runtime closes the
 valves.
-
-:func:`check_integrable` is the rule between the motor's parameters and the loop's
-settings: whether RK4 at the node's rate can integrate this motor in real time.
 """
 
 from __future__ import annotations
@@ -24,16 +21,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.events import EventLog
 from airmotor_sim.driver.faults import LEAK, SUPPLY_LOSS
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.physics.integrators import (
-    RK4_STABLE_STEP,
-    FixedStepIntegrator,
-    NonFiniteStateError,
-)
+from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
 from airmotor_sim.physics.model import (
     M_EXHAUSTED,
     M_SUPPLIED,
@@ -42,75 +34,8 @@ from airmotor_sim.physics.model import (
 )
 from airmotor_sim.physics.params import MotorParams
 
-#: The most RK4 steps per simulated second the node takes on: at about a microsecond a
-#: step (docs/performance.md) the physics then costs a fifth of a core. A motor whose
-#: fastest rate needs more cannot keep real time.
-MAX_STEPS_PER_SECOND = 2e5
-
 #: The throttle key of the non-finite state error.
 _STATE_NON_FINITE = ('state', 'non-finite')
-
-
-def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
-    """Refuse a motor the node cannot integrate stably in real time; warn of one it only
-    can most of the time.
-
-    RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
-    (:meth:`AirMotorModel.fast_rates`, the worst case of the estimate the node's RK4
-    limits its step with). The viscous rate, the gas spring, the valve spools', the
-    leakage's and the wall heat exchange's rates last as long as the motor runs: if one
-    needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
-    clock. The valve-flow rate peaks only while a chamber settles at its port pressure
-    with the valve wide open: beyond the bound there, ticks may be late for that while.
-
-    Parameters
-    ----------
-    params : MotorParams
-        The motor (validated).
-    config : NodeConfig
-        The loop settings (``physics_rate``, for the steps per tick; validated).
-
-    Returns
-    -------
-    str or None
-        A warning for the valve-flow case, else None.
-
-    Raises
-    ------
-    ParameterError
-        Naming the parameter that sets the fastest lasting rate (``inertia``,
-        ``valve_bandwidth``, ``internal_leakage``, ``external_leakage`` or
-        ``heat_transfer``), with the rate, the step it needs and
-        the steps per tick at ``physics_rate``.
-    """
-    rates = AirMotorModel(params).fast_rates()
-    # The lasting rates, with the parameter that sets each.
-    lasting = {'viscous': ('viscous_friction / inertia', 'inertia'),
-               'gas_spring': ('the gas-spring frequency', 'inertia'),
-               'valve_spools': ('the valve spools\' rate', 'valve_bandwidth'),
-               'leakage': ('the leakage\'s rate', 'internal_leakage'
-                           if 2.0 * params.internal_leakage >= params.external_leakage
-                           else 'external_leakage'),
-               'wall_heat': ('the wall heat exchange\'s rate', 'heat_transfer')}
-    fastest = max(lasting, key=rates.__getitem__)
-    rate = rates[fastest]
-    if rate / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
-        what, name = lasting[fastest]
-        verdict = 'too small' if name == 'inertia' else 'too large'
-        raise ParameterError(
-            name, getattr(params, name),
-            f'{verdict} for the node: {what} is {rate:.3g} 1/s, which needs RK4 steps of '
-            f'{RK4_STABLE_STEP / rate:.2g} s or shorter, '
-            f'{rate / RK4_STABLE_STEP * config.physics_period:.0f} per tick at '
-            f'physics_rate {config.physics_rate:g} Hz (more than {MAX_STEPS_PER_SECOND:g} '
-            f'per second cannot keep real time)')
-    flow = rates['valve_flow']
-    if flow / RK4_STABLE_STEP > MAX_STEPS_PER_SECOND:
-        return (f'while a chamber of this motor settles at its port pressure with the valve '
-                f'wide open, RK4 needs steps of {RK4_STABLE_STEP / flow:.2g} s (valve flow '
-                f'rate {flow:.3g} 1/s), {flow / RK4_STABLE_STEP * config.physics_period:.0f} '
-                f'per tick at physics_rate {config.physics_rate:g} Hz: ticks may be late then')
-    return None
 
 
 @dataclass(frozen=True)
@@ -133,7 +58,7 @@ class PlantSettings:
 
     @classmethod
     def of(cls, config: NodeConfig) -> PlantSettings:
-        """Return the plant settings of validated node settings."""
+        """Return the plant settings of the node settings."""
         return cls(config.max_step, config.fault_time_constant, config.fault_leak_conductance)
 
 

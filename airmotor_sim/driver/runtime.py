@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import random
 import time
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Callable, Mapping
 
 from airmotor_sim.driver.command import CommandSettings, CommandStage, Input
@@ -49,20 +49,16 @@ from airmotor_sim.driver.faults import (
 )
 from airmotor_sim.driver.loop_clock import ClockSettings, LoopClock
 from airmotor_sim.driver.measurement import Measurement
-from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.driver.plant import Plant, PlantSettings, check_integrable
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.plant import Plant, PlantSettings
 from airmotor_sim.driver.sensors import Sample, SensorChain, SensorSettings
 from airmotor_sim.physics.model import AirMotorModel, MotorState, ValveCommand
-from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+from airmotor_sim.physics.params import MotorParams
 
 _NS = 1_000_000_000
 #: The input and the valve ('a', 'b' of the model) of each stuck-valve fault.
 _STUCK = {VALVE_A_STUCK: (Input.VALVE_A, 'a'), VALVE_B_STUCK: (Input.VALVE_B, 'b')}
-
-
-def _spec_text(name: str, value: object) -> str:
-    unit = {**PARAM_SPECS, **NODE_SPECS}[name].unit
-    return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
 
 
 class MotorRuntime:
@@ -71,9 +67,9 @@ class MotorRuntime:
     Parameters
     ----------
     params : MotorParams
-        Validated model parameters.
+        Model parameters.
     config : NodeConfig
-        Validated loop settings.
+        Loop settings.
     topics : Mapping[Input, str], optional
         Names of the inputs to use in messages (the node passes its resolved topic
         names); default: the relative topic names.
@@ -89,12 +85,12 @@ class MotorRuntime:
                  topics: Mapping[Input, str] | None = None,
                  wall_clock: Callable[[], int] = time.monotonic_ns,
                  rng: random.Random | None = None) -> None:
-        self.config = config
-        warning = check_integrable(params, config)
+        #: The parameters in force (ParameterError for a motor the node cannot integrate).
+        self.parameters = MotorNodeParameters(params, config)
         self.stats = LoopStats()
         self._log = EventLog()
-        if warning:
-            self._log.add('warn', warning)
+        if self.parameters.warning:
+            self._log.add('warn', self.parameters.warning)
         self.plant = Plant(params, PlantSettings.of(config), self._log)
         self.inputs = CommandStage(CommandSettings.of(config, params),
                                    {i: (topics or {}).get(i, i.value) for i in Input},
@@ -108,14 +104,15 @@ class MotorRuntime:
         self.external_clock = False
         #: The last sample handed out for publishing (None before the first).
         self.last_publication: Sample | None = None
-        self._pending: tuple[MotorParams, NodeConfig] | None = None
+        self._pending: MotorNodeParameters | None = None
         self._report_mark: ReportMark | None = None
-        self._may_batch = self._batching_allowed(config)
+        self._may_batch = self._batching_allowed()
 
-    def _batching_allowed(self, config: NodeConfig) -> bool:
-        """Whether the settings let the loop batch ticks (faults and the clock aside)."""
-        return config.batch_ticks and not (config.publish_clock or self.inputs.needs_every_period
-                                           or self.measurement.observes_ticks)
+    def _batching_allowed(self) -> bool:
+        """Whether the stages' settings let the loop batch ticks (faults and the clock aside)."""
+        clock = self.loop_clock.settings
+        return clock.batch_ticks and not (clock.publish_clock or self.inputs.needs_every_period
+                                          or self.measurement.observes_ticks)
 
     # The stages' state, as the node and the tools read it ------------------------------
 
@@ -123,6 +120,11 @@ class MotorRuntime:
     def params(self) -> MotorParams:
         """The model parameters in force (the plant's)."""
         return self.plant.params
+
+    @property
+    def config(self) -> NodeConfig:
+        """The loop settings in force."""
+        return self.parameters.config
 
     @property
     def model(self) -> AirMotorModel:
@@ -210,33 +212,32 @@ class MotorRuntime:
         (on the simulated clock time did not advance). State and load torque stay.
         """
         self.inputs.hold()
-        if not self.config.publish_clock:
+        if not self.loop_clock.settings.publish_clock:
             self.loop_clock.forget()
 
     # Parameters ----------------------------------------------------------------------
 
     def request(self, params: MotorParams, config: NodeConfig) -> None:
-        """Schedule complete, validated new parameters and loop settings to take effect
-        at the start of the next tick (or of a :meth:`catch_up`)."""
-        self._pending = (params, config)
+        """Schedule complete new parameters and loop settings to take effect at the start
+        of the next tick (or of a :meth:`catch_up`); ParameterError now for a motor the
+        node cannot integrate (:class:`MotorNodeParameters`)."""
+        self._pending = MotorNodeParameters(params, config)
 
     def _apply_pending(self) -> None:
-        params, config = self._pending
+        new, old = self._pending, self.parameters
         self._pending = None
-        changes = [_spec_text(f.name, getattr(new, f.name))
-                   for old, new in ((self.params, params), (self.config, config))
-                   for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)]
-        if (params, config.physics_rate) != (self.params, self.config.physics_rate):
-            warning = check_integrable(params, config)
-            if warning:
-                self._log.add('warn', warning)
+        changes = new.changes_from(old)
+        params, config = new.params, new.config
+        if new.warning and (params, config.physics_rate) != (old.params,
+                                                              old.config.physics_rate):
+            self._log.add('warn', new.warning)
         self.plant.configure(params, PlantSettings.of(config), self.command)
-        self.config = config
+        self.parameters = new
         self.loop_clock.configure(ClockSettings.of(config))
         if changes:
             self._log.add('info', 'parameters applied: ' + ', '.join(changes))
         self.inputs.configure(CommandSettings.of(config, params))
-        self._may_batch = self._batching_allowed(config)
+        self._may_batch = self._batching_allowed()
 
     # The loop ------------------------------------------------------------------------
 

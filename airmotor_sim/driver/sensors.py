@@ -99,7 +99,7 @@ class SensorSettings:
 
     @classmethod
     def of(cls, config: NodeConfig) -> SensorSettings:
-        """Return the sensor settings of validated node settings."""
+        """Return the sensor settings of the node settings."""
         return cls(config.encoder_counts_per_rev, config.velocity_noise_std,
                    config.pressure_noise_std, config.pressure_sensor_bandwidth,
                    config.sensor_delay, config.noise_seed, config.sensors_on)

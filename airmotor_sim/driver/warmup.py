@@ -31,7 +31,7 @@ DRIVE_TIME = 0.3
 def _structure_of(params: MotorParams) -> MotorParams:
     try:
         return MotorParams(vanes=params.vanes, volume_model=params.volume_model,
-                           fourier_harmonics=params.fourier_harmonics).validated()
+                           fourier_harmonics=params.fourier_harmonics)
     except ParameterError:
         return params
 

@@ -77,7 +77,7 @@ from airmotor_sim.physics.model import (
 
 #: RK4's stability limit on the negative real axis is 2.785 (2.83 on the imaginary axis):
 #: h * rate <= RK4_STABLE_STEP, with a margin. The node's check of a motor's fast rates
-#: (airmotor_sim.driver.plant.check_integrable) counts the steps with it.
+#: (airmotor_sim.driver.motor_parameters.check_integrable) counts the steps with it.
 RK4_STABLE_STEP = 2.0
 
 #: Halvings of a step searched for the negative side of a guard that starts at zero.

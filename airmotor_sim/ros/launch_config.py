@@ -27,9 +27,8 @@ from airmotor_sim.config_schema import (
     read_params_file,
     unknown_name_error,
 )
-from airmotor_sim.driver.node_config import NODE_SPECS
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.interfaces import MOTOR_NODE, RECORDER_NODE
-from airmotor_sim.physics.params import PARAM_SPECS
 from airmotor_sim.recording.live import LIVE_VIEW_SPECS, LiveViewConfig
 from airmotor_sim.recording.live import NODE_NAME as LIVE_VIEW_NODE
 
@@ -46,8 +45,6 @@ DESCRIPTION_FILE = 'airmotor.urdf.xacro'
 SENSOR_FILES: dict[str, str | None] = {'ideal': None, 'realistic': 'sensors_realistic.yaml'}
 #: motor_node's executable, plain and managed (lifecycle:=false/true).
 MOTOR_EXECUTABLES = {'false': 'motor_node', 'true': 'motor_lifecycle_node'}
-#: Parameters of motor_node that ROS itself declares, beside the package's.
-ROS_PARAMETERS = ('use_sim_time',)
 #: The package whose executables the launch file starts.
 PACKAGE = 'airmotor_sim'
 #: Namespace of motor and controller under ros2_control:=true when none is given (the
@@ -433,7 +430,7 @@ def motor_parameters(vanes: str, config_dir: str | Path) -> list[str | dict[str,
     ParameterError
         If ``vanes`` is not an integer in the range of the ``vanes`` parameter.
     """
-    count = PARAM_SPECS['vanes'].check(parse_value(vanes))
+    count = MotorNodeParameters.SPECS['vanes'].check(parse_value(vanes))
     config_dir = Path(config_dir)
     if count in VANE_FILES:
         return [str(config_dir / VANE_FILES[count])]
@@ -473,11 +470,10 @@ def own_parameters(params_file: str) -> list[str]:
         values = read_params_file(path, MOTOR_NODE)
     except ParameterError as exc:
         raise ParameterError('params_file', params_file, exc.rule) from None
-    known = {*PARAM_SPECS, *NODE_SPECS, *ROS_PARAMETERS}
-    for name, value in values.items():
-        if name not in known:
-            error = unknown_name_error(name, value, known)
-            raise ParameterError('params_file', params_file, f'holds {error}') from None
+    try:
+        MotorNodeParameters.check_names(values)
+    except ParameterError as error:
+        raise ParameterError('params_file', params_file, f'holds {error}') from None
     return [str(path)]
 
 
@@ -561,5 +557,6 @@ def sim_time_parameters(real_time_factor: str) -> tuple[dict, dict]:
     """
     if not real_time_factor:
         return {}, {}
-    factor = NODE_SPECS['real_time_factor'].check(parse_value(real_time_factor))
+    factor = MotorNodeParameters.SPECS['real_time_factor'].check(
+        parse_value(real_time_factor))
     return {'publish_clock': True, 'real_time_factor': factor}, {'use_sim_time': True}

@@ -44,10 +44,11 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.runtime import Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.physics.jit import on_first_compile
-from airmotor_sim.ros.motor_node import ALL_SPECS, NODE_NAME, MotorNode
+from airmotor_sim.ros.motor_node import NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
 
 #: Period in s of the check that turns a fault of the active physics loop into
@@ -92,9 +93,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         if self._configured:
             return super()._validate_parameters(parameters)
         for parameter in parameters:
-            if parameter.name in ALL_SPECS:
+            if parameter.name in MotorNodeParameters.SPECS:
                 try:
-                    ALL_SPECS[parameter.name].check(parameter.value)
+                    MotorNodeParameters.SPECS[parameter.name].check(parameter.value)
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
@@ -113,15 +114,15 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         try:
             # get_parameter_or: an optional parameter declared unset reads as None.
             self._read_parameters({name: self.get_parameter_or(name, Parameter(name)).value
-                                   for name in ALL_SPECS})
+                                   for name in MotorNodeParameters.SPECS})
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
         with on_first_compile(self._log_compiling):
-            warm_up(self._params, self._config)
+            warm_up(self._parameters.params, self._parameters.config)
         self._set_up()
         self._configured = True
-        self.get_logger().info(self._startup_summary() + '; configured (inactive)')
+        self.get_logger().info(self._parameters.summary() + '; configured (inactive)')
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -215,7 +216,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the managed node until SIGINT or SIGTERM: as :func:`motor_node.main
     <airmotor_sim.ros.motor_node.main>` (the same arguments and exit codes; 2 only for a
     value that breaks its own rule or a bad params file)."""
-    return run_node(MotorLifecycleNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+    return run_node(MotorLifecycleNode, NODE_NAME, MotorNodeParameters.SPECS, args,
+                    EventsExecutor)
 
 
 if __name__ == '__main__':

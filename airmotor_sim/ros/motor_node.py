@@ -1,9 +1,9 @@
 """``motor_node``: the simulated air motor as a ROS 2 node (node name ``air_motor``).
 
 A thin shell around :class:`airmotor_sim.driver.runtime.MotorRuntime`: it declares the
-parameters of :data:`airmotor_sim.physics.params.PARAM_SPECS` and
-:data:`airmotor_sim.driver.node_config.NODE_SPECS`, feeds messages and node-clock readings to
-the runtime and publishes what it returns. Interface (relative names):
+parameters of :class:`airmotor_sim.driver.motor_parameters.MotorNodeParameters` (the
+model's and its own), feeds messages and node-clock readings to the runtime and
+publishes what it returns. Interface (relative names):
 
 - subscribes ``valve_a/command``, ``valve_b/command`` (std_msgs/Float64, signed spool
   displacement in m) and ``load_torque`` (std_msgs/Float64, N m);
@@ -48,11 +48,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
 
-from airmotor_sim.config_schema import ParameterError, ParamSpec
+from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.faults import FAULT_NAMES
-from airmotor_sim.driver.loop_clock import MAX_CATCH_UP
-from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, NodeConfig
-from airmotor_sim.driver.plant import check_integrable
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
+from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
 from airmotor_sim.driver.warmup import warm_up
@@ -74,7 +73,6 @@ from airmotor_sim.interfaces import (
     motor_status_name,
 )
 from airmotor_sim.physics.jit import on_first_compile
-from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.physics_thread import PhysicsThread
 from airmotor_sim.ros.qos import CLOCK_QOS, LATCHED_QOS, TOPIC_QOS
 from airmotor_sim.ros.rclpy_fast_path import HiddenSubscriptions, float64_data
@@ -87,11 +85,6 @@ from airmotor_sim.ros.support import (
 )
 
 NODE_NAME = MOTOR_NODE
-
-#: Every parameter the node declares: the model's, then its own.
-ALL_SPECS: dict[str, ParamSpec] = {**PARAM_SPECS, **NODE_SPECS}
-#: Default value of every declared parameter (every parameter has one).
-ALL_SPECS_DEFAULTS: dict[str, Any] = {**MotorParams().as_dict(), **NodeConfig().as_dict()}
 
 
 class MotorNode(HiddenSubscriptions):
@@ -120,12 +113,12 @@ class MotorNode(HiddenSubscriptions):
                 self.destroy_node()
                 raise
             # Before anything goes live: the loop must never stop to compile a kernel.
-            warm_up(self._params, self._config)
-        accept_exponent_doubles(self, ALL_SPECS)
+            warm_up(self._parameters.params, self._parameters.config)
+        accept_exponent_doubles(self, MotorNodeParameters.SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
         self._set_up()
-        self.get_logger().info(self._startup_summary())
+        self.get_logger().info(self._parameters.summary())
         self._log_events()                   # what the runtime says at start (watchdog off)
         self._start_physics()
 
@@ -139,14 +132,12 @@ class MotorNode(HiddenSubscriptions):
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
-        return {spec.name: declare_from_spec(self, spec, ALL_SPECS_DEFAULTS[spec.name])
-                for spec in ALL_SPECS.values()}
+        return {name: declare_from_spec(self, spec, MotorNodeParameters.DEFAULTS[name])
+                for name, spec in MotorNodeParameters.SPECS.items()}
 
     def _read_parameters(self, values: dict[str, Any]) -> None:
-        """Validate all values, rules between them too (ParameterError), and keep them."""
-        self._params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
-        self._config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
-        check_integrable(self._params, self._config)
+        """Check all values, rules between them too (ParameterError), and keep them."""
+        self._parameters = MotorNodeParameters.from_mapping(values)
 
     def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
         """Create a publisher of the node's outputs (the managed node's are lifecycle ones)."""
@@ -154,30 +145,31 @@ class MotorNode(HiddenSubscriptions):
 
     def _set_up(self) -> None:
         """Create the runtime (model, integrator, state), the topics, services and timer."""
+        params, config = self._parameters.params, self._parameters.config
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), TOPIC_QOS, raw=True)
             for which in Input}
         self._runtime = MotorRuntime(
-            self._params, self._config,
+            params, config,
             {which: sub.topic_name for which, sub in self._subscriptions_by_input.items()})
         self._measured = SampleTopics(
-            self._create_output, TOPIC_QOS, self._config.joint_name, JOINT_STATES,
+            self._create_output, TOPIC_QOS, config.joint_name, JOINT_STATES,
             CHAMBER_A_PRESSURE, CHAMBER_B_PRESSURE,
             # thermal_model is read-only: the temperature topics exist for the node's life.
             (CHAMBER_A_TEMPERATURE, CHAMBER_B_TEMPERATURE)
-            if self._params.thermal_model == 'energy' else None)
+            if params.thermal_model == 'energy' else None)
         # The sensor models are read-only: the ground-truth topics exist for the node's life.
         self._ground_truth = (
-            SampleTopics(self._create_output, TOPIC_QOS, self._config.joint_name,
+            SampleTopics(self._create_output, TOPIC_QOS, config.joint_name,
                          GROUND_TRUTH_JOINT_STATES, GROUND_TRUTH_PRESSURE_A,
                          GROUND_TRUTH_PRESSURE_B)
-            if self._config.sensors_on else None)
+            if config.sensors_on else None)
         self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
         self._faults_published: tuple[str, ...] = ()
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, TOPIC_QOS)
         self._clock_publisher = (self._create_output(Clock, CLOCK, CLOCK_QOS)
-                                 if self._config.publish_clock else None)
+                                 if config.publish_clock else None)
         self._reset_service = self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         self._fault_services = [
             self.create_service(SetBool, FAULT_SERVICE_PREFIX + name,
@@ -209,13 +201,9 @@ class MotorNode(HiddenSubscriptions):
 
     # Parameters ----------------------------------------------------------------------
 
-    def _candidate(self, parameters: Sequence[Parameter]) -> tuple[MotorParams, NodeConfig]:
-        values = {**self._params.as_dict(), **self._config.as_dict()}
-        values.update({p.name: p.value for p in parameters if p.name in ALL_SPECS})
-        params = MotorParams.from_mapping(values, allowed_extra=NODE_SPECS)
-        config = NodeConfig.from_mapping(values, allowed_extra=PARAM_SPECS)
-        check_integrable(params, config)
-        return params, config
+    def _candidate(self, parameters: Sequence[Parameter]) -> MotorNodeParameters:
+        return self._parameters.replace(**{p.name: p.value for p in parameters
+                                           if p.name in MotorNodeParameters.SPECS})
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         try:
@@ -225,24 +213,10 @@ class MotorNode(HiddenSubscriptions):
         return SetParametersResult(successful=True)
 
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
-        self._params, self._config = self._candidate(parameters)
+        self._parameters = self._candidate(parameters)
         with self._physics.lock:
             self._runtime.catch_up(self._physics.now_ns())
-            self._runtime.request(self._params, self._config)
-
-    def _startup_summary(self) -> str:
-        p, c = self._params, self._config
-        options = ', '.join(f'{name} = {getattr(p, name)!r}' for name, spec in PARAM_SPECS.items()
-                            if spec.kind is not float)
-        if not c.publish_clock:
-            clock = 'node clock'
-        else:
-            clock = (f'simulated clock on /clock, real_time_factor {c.real_time_factor_text}'
-                     + (f', lockstep (timeout {c.lockstep_timeout:g} s)' if c.lockstep else ''))
-        return (f'air motor ready: {options}, supply {p.supply_pressure:g} Pa, exhaust '
-                f'{p.exhaust_pressure:g} Pa; physics {c.physics_rate:g} Hz, publish '
-                f'{c.publish_rate:g} Hz, max_step {c.max_step:g} s, command_timeout '
-                f'{c.command_timeout:g} s, joint {c.joint_name!r}; {clock}')
+            self._runtime.request(self._parameters.params, self._parameters.config)
 
     # Callbacks -----------------------------------------------------------------------
 
@@ -276,7 +250,7 @@ class MotorNode(HiddenSubscriptions):
                 return
             self._runtime.receive(which, float64_data(message), self._physics.now_ns())
             self._log_events()
-            if self._config.lockstep:
+            if self._parameters.config.lockstep:
                 self._physics.notify_answer()
 
     def _publish_tick(self, sample: Sample | None, truth: Sample | None) -> None:
@@ -362,7 +336,7 @@ def main(args: Sequence[str] | None = None) -> int:
     follow ``/clock`` (ros2/rclcpp#2457), which is why the node's only timer is on the
     steady clock.
     """
-    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+    return run_node(MotorNode, NODE_NAME, MotorNodeParameters.SPECS, args, EventsExecutor)
 
 
 if __name__ == '__main__':
