@@ -85,17 +85,17 @@ def test_supply_loss_lets_the_supply_fall_to_the_exhaust_and_clearing_restores_i
     runtime.set_fault('supply_loss', True)
     t0 = runtime.state.t
     drive(runtime, 0.1)
-    assert runtime.supply_pressure == pytest.approx(
+    assert runtime.plant.supply_pressure == pytest.approx(
         p.exhaust_pressure + (p.supply_pressure - p.exhaust_pressure) * math.exp(-1.0),
         rel=1e-9)
     assert runtime.state.t - t0 == pytest.approx(0.1)
     drive(runtime, 0.7)
-    assert runtime.supply_pressure < p.exhaust_pressure + 1e3        # 8 time constants
+    assert runtime.plant.supply_pressure < p.exhaust_pressure + 1e3        # 8 time constants
     assert runtime.state.omega < 0.1 * running                       # no more drive
     values = dict(runtime.diagnostics(runtime.clock_ns).values)
     assert float(values['supply pressure in force [Pa]']) < p.exhaust_pressure + 1e3
     runtime.set_fault('supply_loss', False)
-    assert runtime.supply_pressure == p.supply_pressure
+    assert runtime.plant.supply_pressure == p.supply_pressure
     drive(runtime, 0.5)
     assert runtime.state.omega == pytest.approx(running, rel=0.05)
 
@@ -114,15 +114,15 @@ def test_leak_vents_chamber_a_through_the_set_conductance_and_stops_when_cleared
     assert _pressure_rate(runtime) == 0.0                      # no leak: the pressure holds
     runtime.set_fault('leak', True)
     p = runtime.params
-    v_a = runtime.model.outputs(runtime.state, runtime.command).v_a
+    v_a = runtime.plant.model.outputs(runtime.state, runtime.command).v_a
     # (3.16) with w = -c (P_a - P_e) at a fixed volume: P_a - P_e decays at this rate.
     rate = p.heat_capacity_ratio * p.gas_constant * p.supply_temperature * conductance / v_a
     tick = 1e-3
     expected = -(runtime.state.p_a - p.exhaust_pressure) * -math.expm1(-rate * tick) / tick
     assert _pressure_rate(runtime) == pytest.approx(expected, rel=1e-6)
-    exhausted = runtime.air_consumed()[1]
+    exhausted = runtime.plant.air_consumed()[1]
     drive(runtime, 0.2, valve_a=0.0, valve_b=0.0)
-    assert runtime.air_consumed()[1] > exhausted               # the leak goes to exhaust
+    assert runtime.plant.air_consumed()[1] > exhausted               # the leak goes to exhaust
     runtime.set_fault('leak', False)
     assert _pressure_rate(runtime) == 0.0
 
@@ -132,7 +132,7 @@ def test_feedback_loss_stops_the_publications_not_the_ground_truth() -> None:
     assert len(drive(runtime, 0.1)) == 10
     runtime.set_fault('feedback_loss', True)
     assert drive(runtime, 0.1) == []
-    assert runtime.take_ground_truth() is not None
+    assert runtime.measurement.take_ground_truth() is not None
     runtime.set_fault('feedback_loss', False)
     assert len(drive(runtime, 0.1)) == 10
 

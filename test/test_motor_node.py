@@ -306,7 +306,7 @@ def test_initial_pressures_default_to_zero_for_exhaust_and_take_integers(ros_con
         assert node.describe_parameter('initial_pressure_a').type == Parameter.Type.DOUBLE.value
         assert node.get_parameter('initial_pressure_b').value == 250000.0   # int accepted
         # The state it starts from (the physics loop is already running: the state moves).
-        initial = node.runtime.model.initial_state()
+        initial = node.runtime.plant.model.initial_state()
         assert initial.p_a == 101325.0 and initial.p_b == 250000.0
         descriptor = node.describe_parameter('vanes')
         assert descriptor.read_only and descriptor.integer_range[0].from_value == 3

@@ -63,8 +63,8 @@ def test_irregular_ticks_integrate_exactly_the_elapsed_clock_time() -> None:
     assert float(values['clock time of the state [s]']) == pytest.approx(total, abs=1e-6)
     assert float(values['simulated time [s]']) == pytest.approx(total, abs=1e-6)
     # The same trajectory as one offline integration over the same time.
-    reference = FixedStepIntegrator(runtime.model, 1e-4).advance(
-        runtime.model.initial_state(), ValveCommand(0.002, -0.002), total)
+    reference = FixedStepIntegrator(runtime.plant.model, 1e-4).advance(
+        runtime.plant.model.initial_state(), ValveCommand(0.002, -0.002), total)
     assert runtime.state.phi == pytest.approx(reference.phi, rel=1e-6)
     assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-6)
     assert runtime.state.p_a == pytest.approx(reference.p_a, rel=1e-6)
@@ -187,12 +187,12 @@ def test_parameter_change_applies_on_the_next_tick_and_keeps_the_state() -> None
 def test_reset_returns_to_the_initial_state_and_keeps_counting_air() -> None:
     runtime = make_runtime(initial_pressure_a=200000.0)
     run(runtime, 0, 100 * MS, inputs={**FORWARD, Input.LOAD_TORQUE: -0.05})
-    supplied = runtime.air_consumed()[0]
+    supplied = runtime.plant.air_consumed()[0]
     assert supplied > 0.0 and runtime.state.omega > 10.0
     state = runtime.reset()
     assert state.x[:4] == (0.0, 0.0, 200000.0, 101325.0)
     assert runtime.command == ValveCommand(0.0, 0.0, -0.05)    # load is kept
-    assert runtime.air_consumed()[0] == supplied
+    assert runtime.plant.air_consumed()[0] == supplied
     assert dict(runtime.diagnostics(100 * MS).values)['last valve command age [s]'] == 'never'
 
 
@@ -207,7 +207,7 @@ def test_non_finite_state_closes_valves_resets_and_latches_error_until_reset() -
     events = runtime.drain_events()
     assert events[0].level == 'error' and 'non-finite' in events[0].text
     assert 'valves closed and state reset' in events[0].text
-    assert runtime.recoveries >= 1
+    assert runtime.plant.recoveries >= 1
     assert runtime.state.is_finite() and runtime.state.omega == 0.0
     assert runtime.command == ValveCommand(0.0, 0.0, 0.0)
     report = runtime.diagnostics(5 * MS)
@@ -227,7 +227,7 @@ def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> Non
     events = runtime.drain_events()
     assert events and events[0].level == 'error', events
     assert 'no step down to the shortest allowed' in events[0].text
-    assert runtime.state.is_finite() and runtime.latched_error is not None
+    assert runtime.state.is_finite() and runtime.plant.latched_error is not None
     # The load stays, so every tick ends so: one error a second, not one a tick.
     run(runtime, 4 * MS, 1500 * MS)
     events = [e for e in runtime.drain_events() if e.level == 'error']
@@ -240,7 +240,7 @@ def test_a_load_no_real_time_step_can_follow_ends_the_tick_with_a_fault() -> Non
     runtime = make_runtime()
     command(runtime, {Input.LOAD_TORQUE: 1.0, Input.VALVE_A: 0.003}, 0)
     run(runtime, 0, 20 * MS)
-    assert runtime.latched_error is None and runtime.state.is_finite()
+    assert runtime.plant.latched_error is None and runtime.state.is_finite()
 
 
 def test_a_motor_too_stiff_to_integrate_in_real_time_is_refused() -> None:
@@ -284,8 +284,8 @@ def test_a_motor_whose_valve_flow_is_stiff_is_integrated_with_a_warning() -> Non
     assert event.level == 'warn' and '343 per tick at physics_rate 1000 Hz' in event.text
     command(runtime, {Input.VALVE_A: 0.01, Input.VALVE_B: -0.002}, 0)
     run(runtime, 0, 100 * MS)
-    reference = AdaptiveIntegrator(runtime.model, rtol=1e-10).advance(
-        runtime.model.initial_state(), runtime.command, 0.1)
+    reference = AdaptiveIntegrator(runtime.plant.model, rtol=1e-10).advance(
+        runtime.plant.model.initial_state(), runtime.command, 0.1)
     assert runtime.state.p_a == pytest.approx(reference.p_a, abs=100.0)
     assert runtime.state.omega == pytest.approx(reference.omega, rel=1e-4)
     plain = make_runtime()
@@ -308,7 +308,7 @@ def test_diagnostics_report_rates_flows_and_model_options() -> None:
     assert float(values['air consumption [kg/s]']) > 1e-3
     assert float(values['mass flow A [kg/s]']) > 0.0 > float(values['mass flow B [kg/s]'])
     v_total = float(values['volume A [m^3]']) + float(values['volume B [m^3]'])
-    assert v_total == pytest.approx(runtime.model.geometry.total_volume, rel=1e-6)
+    assert v_total == pytest.approx(runtime.plant.model.geometry.total_volume, rel=1e-6)
 
 
 def test_publish_rate_change_applies_on_the_next_tick() -> None:

@@ -40,7 +40,7 @@ def run(config: NodeConfig, seconds: float, commands=FORWARD, at: float = 0.0,
             for which, value in commands:
                 runtime.receive(which, value, now)
         published = runtime.tick_simulated()
-        truth = runtime.take_ground_truth()
+        truth = runtime.measurement.take_ground_truth()
         if published is not None or truth is not None:
             due.append((published, truth))
     return due
@@ -64,7 +64,7 @@ def test_every_option_at_its_default_publishes_the_true_state_as_without_the_opt
         sample = runtime.tick_simulated()
         if sample is not None:
             assert sample == runtime.sample(sample.stamp_ns)
-    assert runtime.sensors.pressure_variance == 0.0
+    assert runtime.measurement.sensors.pressure_variance == 0.0
 
 
 def _at_rest(config: NodeConfig, seconds: float) -> list[tuple[Sample, Sample]]:
@@ -88,7 +88,7 @@ def test_noise_has_zero_mean_and_the_set_standard_deviation() -> None:
     assert abs(np.corrcoef(pressure.T)[0, 1]) < 0.1
     assert all(s.position == t.position and s.effort == t.effort for s, t in pairs)
     runtime = MotorRuntime(MotorParams(), config)
-    assert runtime.sensors.pressure_variance == 2000.0 ** 2
+    assert runtime.measurement.sensors.pressure_variance == 2000.0 ** 2
 
 
 def test_the_same_seed_gives_the_same_measurements_another_seed_others() -> None:

@@ -128,7 +128,7 @@ class ReportInputs:
         True while the loop ticks once per publication (batched ticks).
     loop_rate_setting : float
         Ticks per second the loop is due to run, Hz
-        (:attr:`~airmotor_sim.driver.runtime.MotorRuntime.loop_rate_setting`).
+        (:meth:`~airmotor_sim.driver.loop_clock.LoopClock.loop_rate`).
     recoveries : int
         Non-finite states recovered from.
     latched_error : str or None

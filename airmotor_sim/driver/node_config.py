@@ -157,7 +157,7 @@ DIAGNOSTICS_PERIOD = 1.0
 class NodeConfig(ConfigTable):
     """Settings of the real-time loop and the clock of ``motor_node``.
 
-    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    Valid by construction (:class:`~airmotor_sim.config_schema.ConfigTable`).
     See :data:`NODE_SPECS` for units and rules.
     """
 

@@ -52,8 +52,8 @@ from airmotor_sim.driver.measurement import Measurement
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.plant import Plant, PlantSettings
-from airmotor_sim.driver.sensors import Sample, SensorChain, SensorSettings
-from airmotor_sim.physics.model import AirMotorModel, MotorState, ValveCommand
+from airmotor_sim.driver.sensors import Sample, SensorSettings
+from airmotor_sim.physics.model import MotorState, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
 _NS = 1_000_000_000
@@ -127,11 +127,6 @@ class MotorRuntime:
         return self.parameters.config
 
     @property
-    def model(self) -> AirMotorModel:
-        """The model in force (the plant's)."""
-        return self.plant.model
-
-    @property
     def state(self) -> MotorState:
         """The motor's state now."""
         return self.plant.state
@@ -139,26 +134,6 @@ class MotorRuntime:
     @state.setter
     def state(self, state: MotorState) -> None:
         self.plant.state = state
-
-    @property
-    def recoveries(self) -> int:
-        """How many non-finite states were replaced by the initial state since start."""
-        return self.plant.recoveries
-
-    @property
-    def latched_error(self) -> str | None:
-        """The latched error of a non-finite state, None until one and after :meth:`reset`."""
-        return self.plant.latched_error
-
-    @property
-    def supply_pressure(self) -> float:
-        """The supply pressure in force now in Pa (falling while ``supply_loss`` is injected)."""
-        return self.plant.supply_pressure
-
-    @property
-    def sensors(self) -> SensorChain:
-        """The sensor models of the measurement."""
-        return self.measurement.sensors
 
     @property
     def command(self) -> ValveCommand:
@@ -184,11 +159,6 @@ class MotorRuntime:
         """True when the loop may tick once per publication
         (:mod:`airmotor_sim.driver.loop_clock`)."""
         return self._may_batch and not (self.plant.needs_every_period or self.external_clock)
-
-    @property
-    def loop_rate_setting(self) -> float:
-        """Ticks per second the loop is due to run, Hz (:meth:`LoopClock.loop_rate`)."""
-        return self.loop_clock.loop_rate(self.batches_ticks)
 
     # Inputs --------------------------------------------------------------------------
 
@@ -372,12 +342,6 @@ class MotorRuntime:
         self.last_publication = sample
         return sample
 
-    def take_ground_truth(self) -> Sample | None:
-        """Return, once, the true state of the last publication due (with sensor models
-        on; :meth:`Measurement.take_ground_truth
-        <airmotor_sim.driver.measurement.Measurement.take_ground_truth>`)."""
-        return self.measurement.take_ground_truth()
-
     # Resets and faults ---------------------------------------------------------------
 
     def reset(self) -> MotorState:
@@ -407,16 +371,12 @@ class MotorRuntime:
         if fault.stage is Stage.COMMAND:            # a stuck valve: its spool stops
             which, valve = _STUCK[name]
             self.inputs.stick(which, self.plant.hold_spool(valve) if injected else None)
-        elif fault.stage is Stage.PLANT:
-            self.plant.set_fault(name, injected)
         else:
-            self.measurement.set_fault(name, injected)
-        if injected:
-            text = f'fault injected: {name} ({fault.description})'
-            self._log.add('warn', text)
-        else:
-            text = f'fault cleared: {name}'
-            self._log.add('info', text)
+            stage = self.plant if fault.stage is Stage.PLANT else self.measurement
+            stage.set_fault(name, injected)
+        text = (f'fault injected: {name} ({fault.description})' if injected
+                else f'fault cleared: {name}')
+        self._log.add('warn' if injected else 'info', text)
         return text
 
     # Outputs -------------------------------------------------------------------------
@@ -425,10 +385,6 @@ class MotorRuntime:
         """Return the current state's outputs stamped ``stamp_ns``."""
         return self.plant.sample(stamp_ns, self.inputs.command)
 
-    def air_consumed(self) -> tuple[float, float]:
-        """Return the air drawn from supply and given to exhaust since start, in kg."""
-        return self.plant.air_consumed()
-
     def drain_events(self) -> list[LogEvent]:
         """Return and forget the events since the last call."""
         return self._log.drain()
@@ -436,28 +392,29 @@ class MotorRuntime:
     def _mark(self, now_ns: int) -> ReportMark:
         stats = self.stats
         return ReportMark(now_ns, stats.ticks, stats.periods, stats.publications,
-                          self.air_consumed()[0], stats.dropped, self.state.t,
+                          self.plant.air_consumed()[0], stats.dropped, self.state.t,
                           self.loop_clock.wall_clock())
 
     def diagnostics(self, now_ns: int) -> Diagnostics:
         """Summarise the loop and the motor since the previous call, at node-clock time
         ``now_ns``: the status of :func:`~airmotor_sim.driver.diagnostics.report`; the
         window's longest interval and percentile restart afterwards."""
-        supplied, exhausted = self.air_consumed()
+        supplied, exhausted = self.plant.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
-        stage = self.inputs
+        stage, plant = self.inputs, self.plant
         command = stage.command
         status = report(ReportInputs(
             params=self.params, config=self.config, stats=self.stats, previous=mark,
             now=now_mark, state=self.state, command=command,
-            outputs=self.model.outputs(self.state, command), supplied=supplied,
+            outputs=plant.model.outputs(self.state, command), supplied=supplied,
             exhausted=exhausted, watchdog=stage.watchdog_status(),
             command_age=stage.command_age(now_ns), lockstep=stage.lockstep_status(),
             last_tick_ns=self.loop_clock.last_tick_ns, batched=self.batches_ticks,
-            loop_rate_setting=self.loop_rate_setting, recoveries=self.recoveries,
-            latched_error=self.latched_error, watchdog_tripped=stage.watchdog_tripped,
-            faults=self.faults.active, supply_pressure=self.supply_pressure))
+            loop_rate_setting=self.loop_clock.loop_rate(self.batches_ticks),
+            recoveries=plant.recoveries, latched_error=plant.latched_error,
+            watchdog_tripped=stage.watchdog_tripped, faults=self.faults.active,
+            supply_pressure=plant.supply_pressure))
         self.stats.longest_interval = 0.0
         self.stats.recent_intervals.clear()
         return status

@@ -44,9 +44,9 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
     Parameters
     ----------
     params : MotorParams
-        The node's validated model parameters.
+        The node's model parameters.
     config : NodeConfig
-        The node's validated loop settings.
+        The node's loop settings.
     """
     if not COMPILED:
         return

@@ -227,7 +227,7 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
             runtime.receive(Input.VALVE_B, out.valve_b, now_ns)
             state = runtime.state
             rows.append((t, setpoint, load, state.phi, state.omega, out.u, measured,
-                         runtime.air_consumed()[0]))
+                         runtime.plant.air_consumed()[0]))
         runtime.drain_events()
     t, setpoints, loads, phi, omega, u, speeds, air = np.array(rows).T
     return ClosedLoopResult(t, setpoints, loads, phi, omega, u, params.vanes, measured=speeds,

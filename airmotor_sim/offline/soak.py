@@ -83,7 +83,7 @@ def soak(params: MotorParams, duration: float, seed: int = 0,
     Parameters
     ----------
     params : MotorParams
-        The motor (validated).
+        The motor.
     duration : float
         Simulated time in s.
     seed : int

@@ -170,7 +170,7 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
 class MotorParams(ConfigTable):
     """Physical parameters of the air motor, valves and load (paper Section IV values).
 
-    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    Valid by construction (:class:`~airmotor_sim.config_schema.ConfigTable`).
     See :data:`PARAM_SPECS` for units and rules.
     """
 

@@ -119,10 +119,10 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
         with on_first_compile(self._log_compiling):
-            warm_up(self._parameters.params, self._parameters.config)
+            warm_up(self._motor_parameters.params, self._motor_parameters.config)
         self._set_up()
         self._configured = True
-        self.get_logger().info(self._parameters.summary() + '; configured (inactive)')
+        self.get_logger().info(self._motor_parameters.summary() + '; configured (inactive)')
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -201,7 +201,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def _publish_tick(self, sample: Sample | None, truth: Sample | None) -> None:
         super()._publish_tick(sample, truth)
-        latched_error = self._runtime.latched_error
+        latched_error = self._runtime.plant.latched_error
         if latched_error is not None and self._error is None:
             self._error = latched_error
             self._physics.request_stop()

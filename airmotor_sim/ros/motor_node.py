@@ -113,12 +113,12 @@ class MotorNode(HiddenSubscriptions):
                 self.destroy_node()
                 raise
             # Before anything goes live: the loop must never stop to compile a kernel.
-            warm_up(self._parameters.params, self._parameters.config)
+            warm_up(self._motor_parameters.params, self._motor_parameters.config)
         accept_exponent_doubles(self, MotorNodeParameters.SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
         self._set_up()
-        self.get_logger().info(self._parameters.summary())
+        self.get_logger().info(self._motor_parameters.summary())
         self._log_events()                   # what the runtime says at start (watchdog off)
         self._start_physics()
 
@@ -137,7 +137,7 @@ class MotorNode(HiddenSubscriptions):
 
     def _read_parameters(self, values: dict[str, Any]) -> None:
         """Check all values, rules between them too (ParameterError), and keep them."""
-        self._parameters = MotorNodeParameters.from_mapping(values)
+        self._motor_parameters = MotorNodeParameters.from_mapping(values)
 
     def _create_output(self, message_type: type, topic: str, qos: QoSProfile) -> Publisher:
         """Create a publisher of the node's outputs (the managed node's are lifecycle ones)."""
@@ -145,7 +145,7 @@ class MotorNode(HiddenSubscriptions):
 
     def _set_up(self) -> None:
         """Create the runtime (model, integrator, state), the topics, services and timer."""
-        params, config = self._parameters.params, self._parameters.config
+        params, config = self._motor_parameters.params, self._motor_parameters.config
         self._subscriptions_by_input = {
             which: self.create_subscription(Float64, which.value,
                                             partial(self._on_input, which), TOPIC_QOS, raw=True)
@@ -202,7 +202,7 @@ class MotorNode(HiddenSubscriptions):
     # Parameters ----------------------------------------------------------------------
 
     def _candidate(self, parameters: Sequence[Parameter]) -> MotorNodeParameters:
-        return self._parameters.replace(**{p.name: p.value for p in parameters
+        return self._motor_parameters.replace(**{p.name: p.value for p in parameters
                                            if p.name in MotorNodeParameters.SPECS})
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -213,10 +213,10 @@ class MotorNode(HiddenSubscriptions):
         return SetParametersResult(successful=True)
 
     def _accept_parameters(self, parameters: list[Parameter]) -> None:
-        self._parameters = self._candidate(parameters)
+        self._motor_parameters = self._candidate(parameters)
         with self._physics.lock:
             self._runtime.catch_up(self._physics.now_ns())
-            self._runtime.request(self._parameters.params, self._parameters.config)
+            self._runtime.request(self._motor_parameters.params, self._motor_parameters.config)
 
     # Callbacks -----------------------------------------------------------------------
 
@@ -250,13 +250,13 @@ class MotorNode(HiddenSubscriptions):
                 return
             self._runtime.receive(which, float64_data(message), self._physics.now_ns())
             self._log_events()
-            if self._parameters.config.lockstep:
+            if self._motor_parameters.config.lockstep:
                 self._physics.notify_answer()
 
     def _publish_tick(self, sample: Sample | None, truth: Sample | None) -> None:
         """Publish what a tick returned: the measured sample and the ground truth."""
         if sample is not None:
-            self._measured.publish(sample, self._runtime.sensors.pressure_variance)
+            self._measured.publish(sample, self._runtime.measurement.sensors.pressure_variance)
         if truth is not None and self._ground_truth is not None:
             self._ground_truth.publish(truth, 0.0)
 

@@ -317,7 +317,7 @@ class PhysicsThread:
             else:
                 sample = runtime.tick_simulated()
             self._log_events()
-            truth = runtime.take_ground_truth()
+            truth = runtime.measurement.take_ground_truth()
         self._publish(sample, truth)
         if self._clock_publisher is not None:
             self._clock_publisher.publish(Clock(clock=time_message(runtime.clock_ns)))
