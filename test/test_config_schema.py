@@ -36,6 +36,25 @@ def test_every_table_checks_values_with_its_specs(table: type[ConfigTable], name
 
 
 @pytest.mark.parametrize('table, name', TABLES)
+def test_every_table_is_checked_and_normalised_on_construction(
+        table: type[ConfigTable], name: str) -> None:
+    with pytest.raises(ParameterError, match=f"parameter '{name}' = -1.0: must be"):
+        table(**{name: -1.0})
+
+
+def test_construction_normalises_integers_for_floats() -> None:
+    assert isinstance(MotorParams(supply_pressure=500000).supply_pressure, float)
+    assert isinstance(NodeConfig(physics_rate=2000).physics_rate, float)
+
+
+def test_a_table_breaking_a_rule_between_values_cannot_be_built() -> None:
+    with pytest.raises(ParameterError, match="parameter 'vanes' = 2: must be an integer >= 3"):
+        MotorParams(vanes=2)
+    with pytest.raises(ParameterError, match="parameter 'publish_rate' = 2000.0: must be <= "):
+        NodeConfig(publish_rate=2000.0)
+
+
+@pytest.mark.parametrize('table, name', TABLES)
 def test_replace_validates_and_refuses_unknown_names(table: type[ConfigTable], name: str) -> None:
     base = table()
     with pytest.raises(ParameterError, match='is not a known parameter'):

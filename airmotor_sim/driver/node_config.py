@@ -2,7 +2,8 @@
 
 They live next to the model parameters (:mod:`airmotor_sim.physics.params`) in the same params
 file and follow the same rules (:class:`~airmotor_sim.physics.params.ParamSpec`), but they
-describe the real-time loop, not the motor, so the offline simulator ignores them.
+describe the real-time loop, not the motor, so the offline simulator ignores them. The
+two tables together are :class:`~airmotor_sim.driver.motor_parameters.MotorNodeParameters`.
 No rclpy here: the node declares ROS parameters from these specs.
 
 Rules:
