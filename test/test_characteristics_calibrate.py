@@ -18,9 +18,9 @@ from airmotor_sim.characteristics.measure import measure_characteristics, rated_
 from airmotor_sim.characteristics.units import RPM_PER_RAD_S, normal_density
 from airmotor_sim.cli import load_params, main
 from airmotor_sim.config_schema import read_params_file
-from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
+from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.physics.params import MotorParams
 
 REALISTIC = str(shipped_config('motor_realistic.yaml'))
 EXAMPLE = str(shipped_config('example_datasheet.yaml'))
@@ -70,9 +70,8 @@ def test_round_trip_reproduces_every_figure(known, tmp_path: Path, capsys) -> No
     text = (tmp_path / 'motor.yaml').read_text()
     assert '/**:\n  ros__parameters:\n' in text
     values = read_params_file(tmp_path / 'motor.yaml')
-    calibrated = MotorParams.from_mapping(
-        {k: v for k, v in values.items() if k not in NODE_SPECS})
-    NodeConfig.from_mapping({k: v for k, v in values.items() if k in NODE_SPECS})
+    calibrated = MotorNodeParameters.from_mapping(values).params
+    assert MotorNodeParameters.model_from_mapping(values) == calibrated
     assert set(values) >= {n for n, v in calibrated.as_dict().items() if v is not None}
     assert set(NODE_SPECS) <= set(values)
     assert calibrated.supply_pressure == RATED
