@@ -23,7 +23,7 @@ from airmotor_sim.config_schema import read_params_file
 from airmotor_sim.control.speed_loop import CONTROLLER_SPECS
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import spin_until
+from airmotor_sim.harness.dds_loop import spin_until
 
 #: The parameters every rclpy node of Jazzy declares itself.
 ROS_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
