@@ -52,9 +52,11 @@ build: $(STAMP)
 	  env -u PYTHONDONTWRITEBYTECODE $(VENV)/bin/colcon --log-base log build \
 	    --paths . --build-base build --install-base install \
 	    --event-handlers desktop_notification- status-
-	@# colcon copies the sources but never deletes: a module removed or moved in the
-	@# sources would stay importable from install/. Remove those copies.
-	@for site in $(INSTALL)/airmotor_sim/lib/python3*/site-packages/airmotor_sim; do \
+	@# colcon copies the sources (through build/) but never deletes: a module removed or
+	@# moved in the sources would stay importable from install/. Remove those copies.
+	@for site in $(INSTALL)/airmotor_sim/lib/python3*/site-packages/airmotor_sim \
+	    $(CURDIR)/build/airmotor_sim/build/lib/airmotor_sim; do \
+	  [ -d "$$site" ] || continue; \
 	  (cd "$$site" && find . -name '*.py' | while read -r module; do \
 	    [ -e "$(CURDIR)/airmotor_sim/$$module" ] || { rm -f "$$module"; echo "removed stale $$module"; }; \
 	  done); \
@@ -71,7 +73,7 @@ build: $(STAMP)
 	  $(RUN_ENV) && python -P -c 'from airmotor_sim.driver.warmup import warm_up; \
 	    from airmotor_sim.driver.node_config import NodeConfig; \
 	    from airmotor_sim.physics.params import MotorParams; \
-	    warm_up(MotorParams().validated(), NodeConfig().validated())'; \
+	    warm_up(MotorParams(), NodeConfig())'; \
 	  echo "$$sources" > $(KERNEL_STAMP); \
 	fi
 

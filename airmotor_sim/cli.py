@@ -15,7 +15,7 @@ from airmotor_sim.config_schema import (
     parse_value,
     shipped_config,
 )
-from airmotor_sim.driver.node_config import NODE_SPECS
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.offline.simulate import (
     METHODS,
     SolverConfig,
@@ -31,10 +31,6 @@ from airmotor_sim.physics.params import MotorParams
 if TYPE_CHECKING:
     from airmotor_sim.recording.runs import Run
 
-#: Parameters of motor_node that may share a params file with the model parameters:
-#: the node's own (:data:`~airmotor_sim.driver.node_config.NODE_SPECS`) and ROS's use_sim_time.
-NODE_PARAMETER_NAMES = frozenset(NODE_SPECS) | {'use_sim_time'}
-
 
 def load_params(params_files: str | Path | Sequence[str | Path] | None,
                 overrides: Sequence[str]) -> MotorParams:
@@ -43,10 +39,10 @@ def load_params(params_files: str | Path | Sequence[str | Path] | None,
     Parameters
     ----------
     params_files : str, Path, sequence of them, or None
-        One params file (ROS 2 params file or flat YAML mapping) or several, merged as
-        ROS merges repeated ``--params-file`` (later files override earlier ones, per
-        parameter: :func:`~airmotor_sim.config_schema.merge_params_files`); None or
-        none for the defaults.
+        One params file of motor_node (ROS 2 params file or flat YAML mapping) or
+        several, merged as ROS merges repeated ``--params-file`` (later files override
+        earlier ones, per parameter: :func:`~airmotor_sim.config_schema.merge_params_files`),
+        of which the model's parameters are read; None or none for the defaults.
     overrides : sequence of str
         ``NAME=VALUE`` items, VALUE typed as ROS types ``-p NAME:=VALUE``; they win
         over the files.
@@ -54,7 +50,7 @@ def load_params(params_files: str | Path | Sequence[str | Path] | None,
     Returns
     -------
     MotorParams
-        Validated parameters.
+        The model parameters.
 
     Raises
     ------
@@ -68,7 +64,7 @@ def load_params(params_files: str | Path | Sequence[str | Path] | None,
         if not sep or not name:
             raise ParameterError('--set', item, 'must have the form NAME=VALUE')
         values[name.strip()] = parse_value(text)
-    return MotorParams.from_mapping(values, allowed_extra=NODE_PARAMETER_NAMES)
+    return MotorNodeParameters.model_from_mapping(values)
 
 
 def _finite(text: str) -> float:

@@ -43,25 +43,42 @@ def test_every_table_refuses_a_misspelt_name_with_the_close_one(
 def test_every_table_checks_values_with_its_specs(table: type[ConfigTable], name: str) -> None:
     with pytest.raises(ParameterError, match=f"parameter '{name}' = -1.0: must be"):
         table.from_mapping({name: -1.0})
-    assert table.from_mapping({}) == table().validated()
+    assert table.from_mapping({}) == table()
     assert set(table().as_dict()) == set(table.SPECS)
 
 
 @pytest.mark.parametrize('table, name', TABLES)
+def test_every_table_is_checked_and_normalised_on_construction(
+        table: type[ConfigTable], name: str) -> None:
+    with pytest.raises(ParameterError, match=f"parameter '{name}' = -1.0: must be"):
+        table(**{name: -1.0})
+
+
+def test_construction_normalises_integers_for_floats() -> None:
+    assert isinstance(MotorParams(supply_pressure=500000).supply_pressure, float)
+    assert isinstance(NodeConfig(physics_rate=2000).physics_rate, float)
+
+
+def test_a_table_breaking_a_rule_between_values_cannot_be_built() -> None:
+    with pytest.raises(ParameterError, match="parameter 'vanes' = 2: must be an integer >= 3"):
+        MotorParams(vanes=2)
+    with pytest.raises(ParameterError, match="parameter 'publish_rate' = 2000.0: must be <= "):
+        NodeConfig(publish_rate=2000.0)
+
+
+@pytest.mark.parametrize('table, name', TABLES)
 def test_replace_validates_and_refuses_unknown_names(table: type[ConfigTable], name: str) -> None:
-    base = table().validated()
+    base = table()
     with pytest.raises(ParameterError, match='is not a known parameter'):
         base.replace(no_such_name=1)
     with pytest.raises(ParameterError, match=f"'{name}'"):
         base.replace(**{name: float('nan')})
 
 
-def test_names_of_another_table_pass_only_when_allowed() -> None:
-    values = {'vanes': 4, 'physics_rate': 500.0}
-    assert MotorParams.from_mapping(values, allowed_extra=NodeConfig.SPECS).vanes == 4
-    assert NodeConfig.from_mapping(values, allowed_extra=MotorParams.SPECS).physics_rate == 500
+def test_a_table_refuses_the_names_of_another() -> None:
+    # motor_node's two tables together: test_motor_parameters.py.
     with pytest.raises(ParameterError, match="'physics_rate'"):
-        MotorParams.from_mapping(values)
+        MotorParams.from_mapping({'vanes': 4, 'physics_rate': 500.0})
 
 
 def test_a_table_cannot_specify_a_name_twice() -> None:
@@ -71,12 +88,12 @@ def test_a_table_cannot_specify_a_name_twice() -> None:
 
 
 def test_the_controller_gains_are_the_pid_defaults_and_validated_once() -> None:
-    config = ControllerConfig().validated()
+    config = ControllerConfig()
     gains = config.gains()
     assert (gains.kp, gains.ki, gains.kd, gains.output_limit) == (
         config.kp, config.ki, config.kd, config.output_limit)
     assert gains.sample_time == pytest.approx(1.0 / config.control_rate)
-    assert gains == PIDGains().validated()
+    assert gains == PIDGains()
 
 
 @pytest.mark.parametrize('table', [MotorParams, NodeConfig, ControllerConfig])
@@ -189,9 +206,9 @@ def test_motor_node_reports_the_values_the_loader_reads(ros_context, executor,
     from rclpy.parameter import parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
 
-    from airmotor_sim.harness.processes import NodeProcess
+    from airmotor_sim.driver.motor_parameters import MotorNodeParameters
     from airmotor_sim.harness.dds_loop import spin_until
-    from airmotor_sim.ros.motor_node import ALL_SPECS
+    from airmotor_sim.harness.processes import NodeProcess
 
     path = tmp_path / 'motor.yaml'
     path.write_text('/**:\n  ros__parameters:\n'
@@ -214,14 +231,14 @@ def test_motor_node_reports_the_values_the_loader_reads(ros_context, executor,
         code, output = process.stop()
     assert code == 0, output
     read = read_params_file(path)
-    expected = [ALL_SPECS[name].check(read[name]) for name in NODE_SPELLINGS]
+    expected = [MotorNodeParameters.SPECS[name].check(read[name]) for name in NODE_SPELLINGS]
     assert [(v, type(v)) for v in reported] == [(v, type(v)) for v in expected]
     wrong = []
     for refused, (name, text) in zip(refusals, NODE_REFUSALS):
         refused.process.wait(timeout=60.0)
         code, output = refused.stop()
         with pytest.raises(ParameterError) as info:
-            ALL_SPECS[name].check(parse_value(text))
+            MotorNodeParameters.SPECS[name].check(parse_value(text))
         if code != 2 or str(info.value) not in output:
             wrong.append(f'{text!r}: exit code {code}, said {output!r}, not {info.value}')
     assert not wrong, '\n'.join(wrong)

@@ -10,7 +10,7 @@ import pytest
 from airmotor_sim.driver.events import EventLog
 from airmotor_sim.driver.faults import LEAK, SENSOR_FREEZE, SUPPLY_LOSS
 from airmotor_sim.driver.node_config import NodeConfig
-from airmotor_sim.driver.plant import Plant, PlantSettings, check_integrable
+from airmotor_sim.driver.plant import Plant, PlantSettings
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import SPOOL_A, SPOOL_A_RATE, MotorState, ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -20,7 +20,7 @@ FORWARD = ValveCommand(0.002, -0.002)
 
 def plant(config: NodeConfig = NodeConfig(), **params: object) -> tuple[Plant, EventLog]:
     log = EventLog()
-    return Plant(MotorParams(**params).validated(), PlantSettings.of(config.validated()),
+    return Plant(MotorParams(**params), PlantSettings.of(config),
                  log), log
 
 
@@ -118,15 +118,3 @@ def test_new_parameters_carry_the_state_over_and_the_same_ones_keep_the_model() 
     params = motor.params.replace(supply_pressure=400_000.0)
     motor.configure(params, settings, FORWARD)
     assert motor.model.params is params and motor.state.x == state.x
-
-
-def test_check_integrable_passes_the_default_motor_and_warns_of_a_stiff_valve_flow() -> None:
-    assert check_integrable(MotorParams().validated(), NodeConfig()) is None
-    # Six vanes (docs/recording.md's example): the smallest chamber is a thirteenth of
-    # eight vanes', so its valve flow needs 223 steps of a tick there; they take about
-    # 0.6 ms of the 1 ms tick (as many as eight vanes take on average): not late.
-    assert check_integrable(MotorParams(vanes=6).validated(), NodeConfig()) is None
-    # A port 17 times the default's: 572 steps, 1.5 ms of a 1 ms tick (343, 0.9 ms, fit).
-    wide = MotorParams(port_width_a=0.05, max_spool_displacement=0.01).validated()
-    assert ('572 per tick at physics_rate 1000 Hz, about 1.5 ms of wall time for a 1 ms '
-            'tick: ticks are late then') in check_integrable(wide, NodeConfig())

@@ -215,11 +215,11 @@ class SpeedLoop:
     Parameters
     ----------
     config : ControllerConfig
-        Settings; validated here. ``config.initial_setpoint`` is the initial setpoint.
+        Settings. ``config.initial_setpoint`` is the initial setpoint.
     """
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
-        self._config = config.validated()
+        self._config = config
         self._pid = PID(self._config.gains())
         self._setpoint = self._config.initial_setpoint
         self._position_loop = False
@@ -253,14 +253,8 @@ class SpeedLoop:
         Parameters
         ----------
         config : ControllerConfig
-            New settings; validated here.
-
-        Raises
-        ------
-        ParameterError
-            If a value breaks its rule (nothing changes).
+            New settings.
         """
-        config = config.validated()
         self._pid.set_gains(config.gains())
         self._config = config
 

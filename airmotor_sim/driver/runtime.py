@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import random
 import time
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Callable, Mapping
 
 from airmotor_sim.driver.command import CommandSettings, CommandStage, Input
@@ -49,20 +49,16 @@ from airmotor_sim.driver.faults import (
 )
 from airmotor_sim.driver.loop_clock import ClockSettings, LoopClock
 from airmotor_sim.driver.measurement import Measurement
-from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
-from airmotor_sim.driver.plant import Plant, PlantSettings, check_integrable
-from airmotor_sim.driver.sensors import Sample, SensorChain, SensorSettings
-from airmotor_sim.physics.model import AirMotorModel, MotorState, ValveCommand
-from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
+from airmotor_sim.driver.motor_parameters import MotorNodeParameters
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.plant import Plant, PlantSettings
+from airmotor_sim.driver.sensors import Sample, SensorSettings
+from airmotor_sim.physics.model import MotorState, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 _NS = 1_000_000_000
 #: The input and the valve ('a', 'b' of the model) of each stuck-valve fault.
 _STUCK = {VALVE_A_STUCK: (Input.VALVE_A, 'a'), VALVE_B_STUCK: (Input.VALVE_B, 'b')}
-
-
-def _spec_text(name: str, value: object) -> str:
-    unit = {**PARAM_SPECS, **NODE_SPECS}[name].unit
-    return f'{name} = {value!r}' + (f' {unit}' if unit and unit != '1' else '')
 
 
 class MotorRuntime:
@@ -71,9 +67,9 @@ class MotorRuntime:
     Parameters
     ----------
     params : MotorParams
-        Validated model parameters.
+        Model parameters.
     config : NodeConfig
-        Validated loop settings.
+        Loop settings.
     topics : Mapping[Input, str], optional
         Names of the inputs to use in messages (the node passes its resolved topic
         names); default: the relative topic names.
@@ -89,12 +85,12 @@ class MotorRuntime:
                  topics: Mapping[Input, str] | None = None,
                  wall_clock: Callable[[], int] = time.monotonic_ns,
                  rng: random.Random | None = None) -> None:
-        self.config = config
-        warning = check_integrable(params, config)
+        #: The parameters in force (ParameterError for a motor the node cannot integrate).
+        self.parameters = MotorNodeParameters(params, config)
         self.stats = LoopStats()
         self._log = EventLog()
-        if warning:
-            self._log.add('warn', warning)
+        if self.parameters.warning:
+            self._log.add('warn', self.parameters.warning)
         self.plant = Plant(params, PlantSettings.of(config), self._log)
         self.inputs = CommandStage(CommandSettings.of(config, params),
                                    {i: (topics or {}).get(i, i.value) for i in Input},
@@ -108,14 +104,15 @@ class MotorRuntime:
         self.external_clock = False
         #: The last sample handed out for publishing (None before the first).
         self.last_publication: Sample | None = None
-        self._pending: tuple[MotorParams, NodeConfig] | None = None
+        self._pending: MotorNodeParameters | None = None
         self._report_mark: ReportMark | None = None
-        self._may_batch = self._batching_allowed(config)
+        self._may_batch = self._batching_allowed()
 
-    def _batching_allowed(self, config: NodeConfig) -> bool:
-        """Whether the settings let the loop batch ticks (faults and the clock aside)."""
-        return config.batch_ticks and not (config.publish_clock or self.inputs.needs_every_period
-                                           or self.measurement.observes_ticks)
+    def _batching_allowed(self) -> bool:
+        """Whether the stages' settings let the loop batch ticks (faults and the clock aside)."""
+        clock = self.loop_clock.settings
+        return clock.batch_ticks and not (clock.publish_clock or self.inputs.needs_every_period
+                                          or self.measurement.observes_ticks)
 
     # The stages' state, as the node and the tools read it ------------------------------
 
@@ -125,9 +122,9 @@ class MotorRuntime:
         return self.plant.params
 
     @property
-    def model(self) -> AirMotorModel:
-        """The model in force (the plant's)."""
-        return self.plant.model
+    def config(self) -> NodeConfig:
+        """The loop settings in force."""
+        return self.parameters.config
 
     @property
     def state(self) -> MotorState:
@@ -137,26 +134,6 @@ class MotorRuntime:
     @state.setter
     def state(self, state: MotorState) -> None:
         self.plant.state = state
-
-    @property
-    def recoveries(self) -> int:
-        """How many non-finite states were replaced by the initial state since start."""
-        return self.plant.recoveries
-
-    @property
-    def latched_error(self) -> str | None:
-        """The latched error of a non-finite state, None until one and after :meth:`reset`."""
-        return self.plant.latched_error
-
-    @property
-    def supply_pressure(self) -> float:
-        """The supply pressure in force now in Pa (falling while ``supply_loss`` is injected)."""
-        return self.plant.supply_pressure
-
-    @property
-    def sensors(self) -> SensorChain:
-        """The sensor models of the measurement."""
-        return self.measurement.sensors
 
     @property
     def command(self) -> ValveCommand:
@@ -183,11 +160,6 @@ class MotorRuntime:
         (:mod:`airmotor_sim.driver.loop_clock`)."""
         return self._may_batch and not (self.plant.needs_every_period or self.external_clock)
 
-    @property
-    def loop_rate_setting(self) -> float:
-        """Ticks per second the loop is due to run, Hz (:meth:`LoopClock.loop_rate`)."""
-        return self.loop_clock.loop_rate(self.batches_ticks)
-
     # Inputs --------------------------------------------------------------------------
 
     def receive(self, which: Input, value: float, now_ns: int) -> None:
@@ -210,33 +182,32 @@ class MotorRuntime:
         (on the simulated clock time did not advance). State and load torque stay.
         """
         self.inputs.hold()
-        if not self.config.publish_clock:
+        if not self.loop_clock.settings.publish_clock:
             self.loop_clock.forget()
 
     # Parameters ----------------------------------------------------------------------
 
     def request(self, params: MotorParams, config: NodeConfig) -> None:
-        """Schedule complete, validated new parameters and loop settings to take effect
-        at the start of the next tick (or of a :meth:`catch_up`)."""
-        self._pending = (params, config)
+        """Schedule complete new parameters and loop settings to take effect at the start
+        of the next tick (or of a :meth:`catch_up`); ParameterError now for a motor the
+        node cannot integrate (:class:`MotorNodeParameters`)."""
+        self._pending = MotorNodeParameters(params, config)
 
     def _apply_pending(self) -> None:
-        params, config = self._pending
+        new, old = self._pending, self.parameters
         self._pending = None
-        changes = [_spec_text(f.name, getattr(new, f.name))
-                   for old, new in ((self.params, params), (self.config, config))
-                   for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)]
-        if (params, config.physics_rate) != (self.params, self.config.physics_rate):
-            warning = check_integrable(params, config)
-            if warning:
-                self._log.add('warn', warning)
+        changes = new.changes_from(old)
+        params, config = new.params, new.config
+        if new.warning and (params, config.physics_rate) != (old.params,
+                                                              old.config.physics_rate):
+            self._log.add('warn', new.warning)
         self.plant.configure(params, PlantSettings.of(config), self.command)
-        self.config = config
+        self.parameters = new
         self.loop_clock.configure(ClockSettings.of(config))
         if changes:
             self._log.add('info', 'parameters applied: ' + ', '.join(changes))
         self.inputs.configure(CommandSettings.of(config, params))
-        self._may_batch = self._batching_allowed(config)
+        self._may_batch = self._batching_allowed()
 
     # The loop ------------------------------------------------------------------------
 
@@ -379,12 +350,6 @@ class MotorRuntime:
         self.last_publication = sample
         return sample
 
-    def take_ground_truth(self) -> Sample | None:
-        """Return, once, the true state of the last publication due (with sensor models
-        on; :meth:`Measurement.take_ground_truth
-        <airmotor_sim.driver.measurement.Measurement.take_ground_truth>`)."""
-        return self.measurement.take_ground_truth()
-
     # Resets and faults ---------------------------------------------------------------
 
     def reset(self) -> MotorState:
@@ -414,16 +379,12 @@ class MotorRuntime:
         if fault.stage is Stage.COMMAND:            # a stuck valve: its spool stops
             which, valve = _STUCK[name]
             self.inputs.stick(which, self.plant.hold_spool(valve) if injected else None)
-        elif fault.stage is Stage.PLANT:
-            self.plant.set_fault(name, injected)
         else:
-            self.measurement.set_fault(name, injected)
-        if injected:
-            text = f'fault injected: {name} ({fault.description})'
-            self._log.add('warn', text)
-        else:
-            text = f'fault cleared: {name}'
-            self._log.add('info', text)
+            stage = self.plant if fault.stage is Stage.PLANT else self.measurement
+            stage.set_fault(name, injected)
+        text = (f'fault injected: {name} ({fault.description})' if injected
+                else f'fault cleared: {name}')
+        self._log.add('warn' if injected else 'info', text)
         return text
 
     # Outputs -------------------------------------------------------------------------
@@ -432,10 +393,6 @@ class MotorRuntime:
         """Return the current state's outputs stamped ``stamp_ns``."""
         return self.plant.sample(stamp_ns, self.inputs.command)
 
-    def air_consumed(self) -> tuple[float, float]:
-        """Return the air drawn from supply and given to exhaust since start, in kg."""
-        return self.plant.air_consumed()
-
     def drain_events(self) -> list[LogEvent]:
         """Return and forget the events since the last call."""
         return self._log.drain()
@@ -443,7 +400,7 @@ class MotorRuntime:
     def _mark(self, now_ns: int) -> ReportMark:
         stats = self.stats
         return ReportMark(now_ns, stats.ticks, stats.periods, stats.publications,
-                          self.air_consumed()[0], stats.dropped, self.state.t,
+                          self.plant.air_consumed()[0], stats.dropped, self.state.t,
                           self.loop_clock.wall_clock())
 
     def diagnostics(self, now_ns: int, clock_silence: float = 0.0) -> Diagnostics:
@@ -452,22 +409,23 @@ class MotorRuntime:
         window's longest interval and percentile restart afterwards. On an external
         clock ``clock_silence`` is the wall time in s since ``/clock`` last moved
         (inf: never)."""
-        supplied, exhausted = self.air_consumed()
+        supplied, exhausted = self.plant.air_consumed()
         now_mark = self._mark(now_ns)
         mark, self._report_mark = self._report_mark or now_mark, now_mark
-        stage = self.inputs
+        stage, plant = self.inputs, self.plant
         command = stage.command
         status = report(ReportInputs(
             params=self.params, config=self.config, stats=self.stats, previous=mark,
             now=now_mark, state=self.state, command=command,
-            outputs=self.model.outputs(self.state, command), supplied=supplied,
+            outputs=plant.model.outputs(self.state, command), supplied=supplied,
             exhausted=exhausted, watchdog=stage.watchdog_status(),
             command_age=stage.command_age(now_ns), lockstep=stage.lockstep_status(),
             last_tick_ns=self.loop_clock.last_tick_ns, batched=self.batches_ticks,
-            loop_rate_setting=self.loop_rate_setting, recoveries=self.recoveries,
-            latched_error=self.latched_error, watchdog_tripped=stage.watchdog_tripped,
-            faults=self.faults.active, supply_pressure=self.supply_pressure,
-            external_clock=self.external_clock, clock_silence=clock_silence))
+            loop_rate_setting=self.loop_clock.loop_rate(self.batches_ticks),
+            recoveries=plant.recoveries, latched_error=plant.latched_error,
+            watchdog_tripped=stage.watchdog_tripped, faults=self.faults.active,
+            supply_pressure=plant.supply_pressure, external_clock=self.external_clock,
+            clock_silence=clock_silence))
         self.stats.longest_interval = 0.0
         self.stats.recent_intervals.clear()
         return status

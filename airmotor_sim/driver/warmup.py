@@ -31,7 +31,7 @@ DRIVE_TIME = 0.3
 def _structure_of(params: MotorParams) -> MotorParams:
     try:
         return MotorParams(vanes=params.vanes, volume_model=params.volume_model,
-                           fourier_harmonics=params.fourier_harmonics).validated()
+                           fourier_harmonics=params.fourier_harmonics)
     except ParameterError:
         return params
 
@@ -44,9 +44,9 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
     Parameters
     ----------
     params : MotorParams
-        The node's validated model parameters.
+        The node's model parameters.
     config : NodeConfig
-        The node's validated loop settings.
+        The node's loop settings.
     """
     if not COMPILED:
         return

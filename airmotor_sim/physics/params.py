@@ -19,7 +19,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Callable, ClassVar, Mapping
+from types import SimpleNamespace
+from typing import Any, Callable, ClassVar, Mapping
 
 from airmotor_sim.config_schema import (
     ConfigTable,
@@ -171,7 +172,7 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
 class MotorParams(ConfigTable):
     """Physical parameters of the air motor, valves and load (paper Section IV values).
 
-    Construct with keywords, then call :meth:`validated` (``from_mapping`` does both).
+    Valid by construction (:class:`~airmotor_sim.config_schema.ConfigTable`).
     See :data:`PARAM_SPECS` for units and rules.
     """
 
@@ -238,7 +239,7 @@ class MotorParams(ConfigTable):
             return self.exhaust_pressure
         return self.initial_pressure_b
 
-    def _refuse_unless(self, holds: Callable[[MotorParams], bool],
+    def _refuse_unless(self, holds: Callable[[Any], bool],
                        reasons: Mapping[str, str]) -> None:
         """Raise the error of a rule between parameters if ``holds(self)`` is false.
 
@@ -250,15 +251,17 @@ class MotorParams(ConfigTable):
         Parameters
         ----------
         holds : callable
-            The rule, true for parameters that keep it.
+            The rule, true for parameters that keep it (it reads attributes only: it is
+            also asked of the defaults with one value changed, which may break other
+            rules, so they are a plain namespace, not a table checked on construction).
         reasons : Mapping[str, str]
             The parameters of the rule, each with the reason to give when it leads.
         """
         if holds(self):
             return
-        defaults = MotorParams()
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
         lead = next((name for name in reasons
-                     if not holds(dataclasses.replace(defaults, **{name: getattr(self, name)}))),
+                     if not holds(SimpleNamespace(**{**defaults, name: getattr(self, name)}))),
                     next(iter(reasons)))
         raise ParameterError(lead, getattr(self, lead), reasons[lead])
 
