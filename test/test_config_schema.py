@@ -217,7 +217,10 @@ def test_motor_node_reports_the_values_the_loader_reads(ros_context, executor,
     for index, (name, text) in enumerate(NODE_REFUSALS):
         refused = tmp_path / f'refused_{index}.yaml'
         refused.write_text(f'/**:\n  ros__parameters:\n    {name}: {text}\n')
-        refusals.append(NodeProcess('motor_node', ['--params-file', str(refused)]))
+        # In namespaces of their own: a parameter client of /air_motor must not reach
+        # a node that is refusing its parameters and about to exit.
+        refusals.append(NodeProcess('motor_node', ['--params-file', str(refused),
+                                                   '-r', f'__ns:=/refused_{index}']))
     process = NodeProcess('motor_node', ['--params-file', str(path)])
     try:
         node = Node('client', context=ros_context)
