@@ -89,14 +89,15 @@ _FAILURES = textwrap.dedent('''
             return tick(self, *args, **kwargs)
         MotorRuntime.tick = failing_tick
     elif FAIL == 'configure':           # the first configure raises
-        warm_up, calls = motor_lifecycle_node.warm_up, []
+        node_class = motor_lifecycle_node.MotorLifecycleNode
+        set_up, calls = node_class._set_up, []
 
-        def failing_warm_up(*args):
+        def failing_set_up(self, *args):
             calls.append(args)
             if len(calls) == 1:
                 raise RuntimeError('injected failure of configure')
-            return warm_up(*args)
-        motor_lifecycle_node.warm_up = failing_warm_up
+            return set_up(self, *args)
+        node_class._set_up = failing_set_up
 ''')
 
 
