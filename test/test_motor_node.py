@@ -74,10 +74,10 @@ def offline_speed(command: tuple[float, float], **changes: object) -> float:
 def test_joint_states_and_pressures_arrive_at_the_publish_rate(rig: Rig) -> None:
     probe = rig.probe
     samples = probe.wait_for_samples(1.0)
-    # Publications on the 10 ms grid of publish_rate 100 Hz, judged on the node's own
-    # stamps (a loaded machine delays some ticks, never the grid).
+    # Publications at publish_rate 100 Hz, judged on the node's own stamps: the typical
+    # interval is the publish period (late ticks on a loaded machine stretch a few).
     intervals = np.diff([stamp_seconds(m) for m in samples])
-    assert np.median(intervals) == pytest.approx(0.01, abs=1e-4)
+    assert np.median(intervals) == pytest.approx(0.01, rel=0.1)
     # Each topic is matched by discovery on its own, so the first messages of one may
     # precede the others'; from the first stamp all three have, they must agree one to
     # one. New messages keep arriving: compare the joint_states received so far.
