@@ -10,8 +10,9 @@ set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle se
   configure.
 - configure: all parameters validated together (a broken rule is logged and the
   transition fails: the node stays unconfigured), the runtime built (model, integrator,
-  initial state) and its compiled kernels run once; topics, ``~/reset`` and the
-  diagnostics timer created, publishers disabled.
+  initial state) and its kernels compiled beside it as motor_node's (the plain-Python
+  ones until then; a process that has them already runs them once); topics, ``~/reset``
+  and the diagnostics timer created, publishers disabled.
 - activate: commands received while inactive are dropped (valves closed), publishing
   and the physics loop start.
 - deactivate: the physics loop stops, the valves close and the state is held: time
@@ -45,7 +46,7 @@ from rclpy.qos import QoSProfile
 
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.runtime import Sample
-from airmotor_sim.driver.warmup import warm_up
+from airmotor_sim.driver.warmup import start_plain, warm_up
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.ros.motor_node import ALL_SPECS, NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
@@ -109,7 +110,8 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
     # Transitions -----------------------------------------------------------------------
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Validate the parameters, build the runtime, compile its kernels, create topics."""
+        """Validate the parameters, build the runtime, create topics; compile its kernels."""
+        plain = start_plain()
         try:
             # get_parameter_or: an optional parameter declared unset reads as None.
             self._read_parameters({name: self.get_parameter_or(name, Parameter(name)).value
@@ -117,11 +119,14 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
-        with on_first_compile(self._log_compiling):
-            warm_up(self._params, self._config)
+        if not plain:
+            with on_first_compile(self._log_compiling):
+                warm_up(self._params, self._config)
         self._set_up()
         self._configured = True
         self.get_logger().info(self._startup_summary() + '; configured (inactive)')
+        if plain:
+            self._compile_beside()
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -22,9 +22,11 @@ the runtime and publishes what it returns. Interface (relative names):
 The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`),
 which on the node clock takes the inputs itself (:mod:`airmotor_sim.ros.rclpy_fast_path`).
 The inputs on the simulated clock, the services, parameter changes and diagnostics stay
-on the executor. Before anything goes live, the node runs its loop once on a throwaway
-runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads every kernel
-then. See ``docs/sim_time.md`` for the simulated clock.
+on the executor. The node goes live at once on the plain-Python variants of the physics
+kernels while a child process compiles them (or loads them from numba's cache), then
+loads them and switches between two ticks (:mod:`airmotor_sim.driver.warmup`; the
+diagnostics' ``kernels`` says which run). See ``docs/sim_time.md`` for the simulated
+clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
 ``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
@@ -55,7 +57,13 @@ from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD, NODE_SPECS, Node
 from airmotor_sim.driver.plant import check_integrable
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.driver.warmup import warm_up
+from airmotor_sim.driver.warmup import (
+    KERNELS_COMPILED,
+    KERNELS_PLAIN,
+    BackgroundCompile,
+    start_plain,
+    warm_up,
+)
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
@@ -73,7 +81,7 @@ from airmotor_sim.interfaces import (
     RESET_SERVICE,
     motor_status_name,
 )
-from airmotor_sim.physics.jit import on_first_compile
+from airmotor_sim.physics.jit import compiled_in_force, on_first_compile
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 from airmotor_sim.ros.physics_thread import PhysicsThread
 from airmotor_sim.ros.qos import CLOCK_QOS, LATCHED_QOS, TOPIC_QOS
@@ -112,15 +120,18 @@ class MotorNode(HiddenSubscriptions):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
-        # Validating the parameters calls the first kernels: watch for compilations from here.
+        # Validating the parameters calls the first kernels: on the plain ones in a fresh
+        # process (compiled beside the running loop), else watch for compilations.
+        plain = start_plain()
         with on_first_compile(self._log_compiling):
             try:
                 self._read_parameters(self._declare_parameters())
             except ParameterError:
                 self.destroy_node()
                 raise
-            # Before anything goes live: the loop must never stop to compile a kernel.
-            warm_up(self._params, self._config)
+            if not plain:
+                # Before anything goes live: the loop must never stop to compile a kernel.
+                warm_up(self._params, self._config)
         accept_exponent_doubles(self, ALL_SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
@@ -128,6 +139,8 @@ class MotorNode(HiddenSubscriptions):
         self.get_logger().info(self._startup_summary())
         self._log_events()                   # what the runtime says at start (watchdog off)
         self._start_physics()
+        if plain:
+            self._compile_beside()
 
     # Set-up, start and stop: called once here, and by the transitions of the managed
     # node (:mod:`airmotor_sim.ros.motor_lifecycle_node`). -----------------------------
@@ -136,6 +149,32 @@ class MotorNode(HiddenSubscriptions):
         self._runtime: MotorRuntime | None = None       # made by _set_up
         self._physics = PhysicsThread(self, self._publish_tick, self._log_events,
                                       self._on_physics_failure)
+        self._compile: BackgroundCompile | None = None  # made by _compile_beside
+
+    def _compile_beside(self) -> None:
+        """Compile the kernels in a child process while the loop runs the plain ones."""
+        self._compile = BackgroundCompile(self._params, self._config,
+                                          partial(self._log_compiling, beside=True),
+                                          self._switch_kernels, self._log_compile_failure)
+        self._compile.start()
+        self.get_logger().info('kernels: python until the compiled ones are loaded '
+                               '(a background process compiles or loads them)')
+
+    def _switch_kernels(self) -> None:
+        model_time = self._physics.switch_to_compiled()
+        self.get_logger().info('kernels: compiled from now on (switched between two ticks'
+                               + (f' at model time {model_time:.3f} s)'
+                                  if model_time is not None else ')'))
+
+    def _log_compile_failure(self, reason: str) -> None:
+        self.get_logger().warning(f'kernels: compiling them failed ({reason}); the plain-'
+                                  'Python ones stay in force')
+
+    def _kernels(self) -> str:
+        """Which kernels run, for the diagnostics."""
+        if self._compile is not None:
+            return self._compile.status
+        return KERNELS_COMPILED if compiled_in_force() else KERNELS_PLAIN
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
@@ -197,7 +236,9 @@ class MotorNode(HiddenSubscriptions):
         self._physics.start()
 
     def destroy_node(self) -> None:
-        """Stop the physics thread, then destroy the node."""
+        """Stop the physics thread (and a compilation of its kernels), then destroy the node."""
+        if self._compile is not None:
+            self._compile.stop()
         self._physics.stop()
         self._physics.detach()
         super().destroy_node()
@@ -246,11 +287,12 @@ class MotorNode(HiddenSubscriptions):
 
     # Callbacks -----------------------------------------------------------------------
 
-    def _log_compiling(self, cache_directory: str | None) -> None:
+    def _log_compiling(self, cache_directory: str | None, beside: bool = False) -> None:
         when = (f'first start only (cached in {cache_directory})' if cache_directory else
                 'at every start (no writable cache directory: set NUMBA_CACHE_DIR)')
+        meanwhile = '; the plain-Python ones run meanwhile' if beside else ''
         self.get_logger().info(f'compiling the physics kernels, {when}; this takes several '
-                               'seconds')
+                               f'seconds{meanwhile}')
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
@@ -297,7 +339,8 @@ class MotorNode(HiddenSubscriptions):
             name=motor_status_name(self.get_fully_qualified_name()),
             message=report.message,
             hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
-            values=[KeyValue(key=key, value=value) for key, value in report.values])
+            values=[KeyValue(key=key, value=value) for key, value in report.values]
+            + [KeyValue(key='kernels', value=self._kernels())])
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=time_message(now)),
                                                   status=[status]))
 

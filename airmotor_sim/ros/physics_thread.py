@@ -19,7 +19,9 @@ the executor runs those subscriptions (lockstep waits for their answer). One loc
 (:attr:`PhysicsThread.lock`) serialises every access to the runtime, the executor's
 callbacks' too. rclpy's jump callbacks report jumps of the node clock and changes of its
 time source; the runtime restarts its timing at each
-(:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`).
+(:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`). The kernels change
+from their plain to their compiled variants under the same lock, between two ticks
+(:meth:`PhysicsThread.switch_to_compiled`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from airmotor_sim.driver.pacing import (
     request_time_slice,
 )
 from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.physics import jit
 from airmotor_sim.ros.rclpy_fast_path import arrival_ns, take_float64
 from airmotor_sim.ros.support import time_message
 
@@ -219,6 +222,27 @@ class PhysicsThread:
             self._log_events()
         finally:
             self.lock.release()
+
+    # Kernels ---------------------------------------------------------------------------
+
+    def switch_to_compiled(self) -> float | None:
+        """Put the process on the compiled kernels between two ticks (they are loaded).
+
+        The state carries over as it is; the integrator is made again, to call the
+        compiled kernel's entry point (:func:`airmotor_sim.physics.jit.specialised`).
+
+        Returns
+        -------
+        float or None
+            The model time of the switch in s (None without a runtime).
+        """
+        with self.lock:
+            jit.use_compiled()
+            runtime = self._runtime
+            if runtime is None:
+                return None
+            runtime.plant.configure(runtime.params, runtime.plant.settings, runtime.command)
+            return runtime.state.t
 
     # Inputs ----------------------------------------------------------------------------
 
