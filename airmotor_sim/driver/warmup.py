@@ -62,6 +62,7 @@ KERNELS_LOADING = 'python (loading compiled)'
 KERNELS_COMPILING = 'python (compiling)'
 KERNELS_COMPILED = 'compiled'
 KERNELS_FAILED = 'python (compile failed)'
+KERNELS_UNCACHED = 'python (no kernel cache)'
 KERNELS_PLAIN = 'python'
 
 
@@ -127,17 +128,18 @@ class BackgroundCompile:
     config : NodeConfig
         The node's validated loop settings.
     on_compiling : callable
-        Called (in the thread) when the child starts compiling, with the cache directory
-        (None: no writable one, then this process compiles again as it loads).
+        Called (in the thread) when the child starts compiling, with the cache directory.
     on_ready : callable
         Called (in the thread) once the compiled variants are loaded here.
     on_failure : callable
-        Called (in the thread) with a one-line reason if the child fails; the plain
-        variants stay in force.
+        Called (in the thread) with a one-line reason if the plain variants stay in
+        force: the child failed, or it had no cache to leave its kernels in (compiling
+        them in this process instead would stall its loop for up to a second at a time,
+        docs/performance.md).
     """
 
     def __init__(self, params: MotorParams, config: NodeConfig,
-                 on_compiling: Callable[[str | None], None], on_ready: Callable[[], None],
+                 on_compiling: Callable[[str], None], on_ready: Callable[[], None],
                  on_failure: Callable[[str], None]) -> None:
         self._request = json.dumps({'params': params.as_dict(), 'config': config.as_dict()})
         self._on_compiling = on_compiling
@@ -193,9 +195,16 @@ class BackgroundCompile:
             output = []
             for line in child.stdout:
                 if line.startswith(COMPILING + ' '):
-                    self.status = KERNELS_COMPILING
                     where = line[len(COMPILING) + 1:].strip()
-                    self._on_compiling(None if where == 'None' else where)
+                    if where == 'None':      # nowhere to leave them for this process
+                        child.kill()
+                        child.wait()
+                        self.status = KERNELS_UNCACHED
+                        self._on_failure('no writable directory for numba\'s kernel cache: '
+                                         'set NUMBA_CACHE_DIR to one')
+                        return None
+                    self.status = KERNELS_COMPILING
+                    self._on_compiling(where)
                 else:
                     output.append(line.rstrip())
             if child.wait() != 0:
@@ -206,6 +215,24 @@ class BackgroundCompile:
                                      f'{child.returncode}: {last}')
                 return None
             return pickle.loads(report.read_bytes())
+
+
+def switch_to_compiled(runtime: MotorRuntime | None) -> None:
+    """Put the process on the compiled kernels (loaded) between two ticks of ``runtime``.
+
+    The state carries over as it is; the plant's integrator is made again, to call the
+    compiled kernel's entry point (:func:`airmotor_sim.physics.jit.specialised`). Call
+    it where no tick runs (the node holds its physics lock).
+
+    Parameters
+    ----------
+    runtime : MotorRuntime or None
+        The node's runtime (None: a managed node not configured, nothing to remake).
+    """
+    jit.use_compiled()
+    if runtime is not None:
+        plant = runtime.plant
+        plant.configure(plant.params, plant.settings, runtime.command)
 
 
 def start_plain() -> bool:

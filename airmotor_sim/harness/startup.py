@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from airmotor_sim.driver.warmup import KERNELS_COMPILED
+from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING, KERNELS_LOADING
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import DRIVER_QOS, spin_until
 from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
@@ -54,6 +54,8 @@ class StartTimes:
     switch_gap : float or None
         The interval in s between the joint_states stamps before and after the switch to
         the compiled kernels (None: no switch logged in the window).
+    kernels : tuple of str
+        The diagnostics' ``kernels`` in the order they came, each once.
     output : str
         What the node printed.
     """
@@ -63,6 +65,7 @@ class StartTimes:
     states: int
     compiled: float | None
     switch_gap: float | None
+    kernels: tuple[str, ...]
     output: str
 
 
@@ -109,8 +112,8 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
         if value.key == 'kernels'), 10)
 
     def settled() -> bool:
-        """The kernels are compiled, or plain Python for good (numba absent or failed)."""
-        return bool(kernels) and not kernels[-1][1].startswith('python (')
+        """The kernels are compiled, or plain Python for good (numba absent, no cache)."""
+        return bool(kernels) and kernels[-1][1] not in (KERNELS_LOADING, KERNELS_COMPILING)
     try:
         start = time.monotonic()
         motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
@@ -141,4 +144,4 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
         switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:]) if b >= at),
                           None)
     return StartTimes(first - start, max(gaps, default=float('inf')), len(stamps), compiled,
-                      switch_gap, output)
+                      switch_gap, tuple(dict.fromkeys(value for _, value in kernels)), output)

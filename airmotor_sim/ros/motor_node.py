@@ -34,6 +34,7 @@ Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.ya
 
 from __future__ import annotations
 
+import gc
 import sys
 from functools import partial
 from typing import Any, Sequence
@@ -155,20 +156,22 @@ class MotorNode(HiddenSubscriptions):
         """Compile the kernels in a child process while the loop runs the plain ones."""
         self._compile = BackgroundCompile(self._params, self._config,
                                           partial(self._log_compiling, beside=True),
-                                          self._switch_kernels, self._log_compile_failure)
+                                          self._on_kernels_ready, self._log_staying_plain)
         self._compile.start()
         self.get_logger().info('kernels: python until the compiled ones are loaded '
                                '(a background process compiles or loads them)')
 
-    def _switch_kernels(self) -> None:
-        model_time = self._physics.switch_to_compiled()
+    def _on_kernels_ready(self) -> None:
+        # What loading the kernels built lives as long as the node: out of the garbage
+        # collector's scans, as what start-up built (ros/support.py).
+        gc.freeze()
+        model_time = self._physics.switch_kernels()
         self.get_logger().info('kernels: compiled from now on (switched between two ticks'
                                + (f' at model time {model_time:.3f} s)'
                                   if model_time is not None else ')'))
 
-    def _log_compile_failure(self, reason: str) -> None:
-        self.get_logger().warning(f'kernels: compiling them failed ({reason}); the plain-'
-                                  'Python ones stay in force')
+    def _log_staying_plain(self, reason: str) -> None:
+        self.get_logger().warning(f'kernels: the plain-Python ones stay in force: {reason}')
 
     def _kernels(self) -> str:
         """Which kernels run, for the diagnostics."""

@@ -21,7 +21,7 @@ callbacks' too. rclpy's jump callbacks report jumps of the node clock and change
 time source; the runtime restarts its timing at each
 (:meth:`~airmotor_sim.driver.runtime.MotorRuntime.restart_timing`). The kernels change
 from their plain to their compiled variants under the same lock, between two ticks
-(:meth:`PhysicsThread.switch_to_compiled`).
+(:meth:`PhysicsThread.switch_kernels`).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from airmotor_sim.driver.pacing import (
     request_time_slice,
 )
 from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
-from airmotor_sim.physics import jit
+from airmotor_sim.driver.warmup import switch_to_compiled
 from airmotor_sim.ros.rclpy_fast_path import arrival_ns, take_float64
 from airmotor_sim.ros.support import time_message
 
@@ -225,11 +225,9 @@ class PhysicsThread:
 
     # Kernels ---------------------------------------------------------------------------
 
-    def switch_to_compiled(self) -> float | None:
-        """Put the process on the compiled kernels between two ticks (they are loaded).
-
-        The state carries over as it is; the integrator is made again, to call the
-        compiled kernel's entry point (:func:`airmotor_sim.physics.jit.specialised`).
+    def switch_kernels(self) -> float | None:
+        """Put the process on the compiled kernels between two ticks (they are loaded):
+        :func:`airmotor_sim.driver.warmup.switch_to_compiled` under the lock.
 
         Returns
         -------
@@ -237,12 +235,8 @@ class PhysicsThread:
             The model time of the switch in s (None without a runtime).
         """
         with self.lock:
-            jit.use_compiled()
-            runtime = self._runtime
-            if runtime is None:
-                return None
-            runtime.plant.configure(runtime.params, runtime.plant.settings, runtime.command)
-            return runtime.state.t
+            switch_to_compiled(self._runtime)
+            return None if self._runtime is None else self._runtime.state.t
 
     # Inputs ----------------------------------------------------------------------------
 
