@@ -55,8 +55,9 @@ build: $(STAMP)
 	@# numba's cache checks only the source file of each cached function, not the files
 	@# of the kernels it calls: after an edit, compiled code of an unchanged file would
 	@# keep the old kernels of a changed one. So when a physics source changed, the cache
-	@# is emptied and refilled with what a node runs, as motor_node's first start would
-	@# (half a minute): no test or demo pays it inside its own time limits.
+	@# is emptied and refilled with what a node runs, as motor_node's first start would in
+	@# a background process (half a minute, on the plain-Python kernels meanwhile): the
+	@# tests and the demo have the compiled kernels within seconds of a node's start.
 	@sources=$$(cat airmotor_sim/physics/*.py | sha256sum); \
 	if [ "$$sources" != "$$(cat $(KERNEL_STAMP) 2>/dev/null)" ]; then \
 	  echo 'physics sources changed: recompiling the kernel cache'; \

@@ -123,10 +123,8 @@ class BackgroundCompile:
 
     Parameters
     ----------
-    params : MotorParams
-        The node's validated model parameters.
-    config : NodeConfig
-        The node's validated loop settings.
+    params, config : MotorParams, NodeConfig
+        What the node runs (validated), for the child's warm-up.
     on_compiling : callable
         Called (in the thread) when the child starts compiling, with the cache directory.
     on_ready : callable
