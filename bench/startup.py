@@ -2,7 +2,9 @@
 
 Starts the installed ``motor_node`` (config/motor.yaml) as a process, with a subscriber
 of ``joint_states`` and ``/diagnostics`` already running in this process, and measures
-the wall time from the start of the process to the first joint_states received, to the
+the wall time from the start of the process to its log line ``air motor ready`` (live),
+to the first joint_states received (up to 3 s later where the DDS discovery of its
+writer waits for Fast DDS's next heartbeat, a race of the middleware), to the
 first diagnostics that said ``kernels: compiled`` (the node goes live on the plain-Python
 kernels and switches once a background process has compiled them), the largest interval
 between joint_states stamps from the first until 2 s after the switch (a gap there is a
@@ -65,9 +67,10 @@ def main() -> None:
             runs[PLAIN].append(measure_start(context, env={'NUMBA_DISABLE_JIT': '1'}))
     finally:
         rclpy.shutdown(context=context)
-    header = ['start', 'runs', 'first joint_states median [s]', 'min [s]', 'max [s]',
+    header = ['start', 'runs', 'live median [s]', 'first joint_states median [s]', 'min [s]',
+              'max [s]',
               'kernels compiled median [s]', 'largest gap [ms]', 'largest gap at the switch [ms]']
-    rows = [[label, str(len(times)),
+    rows = [[label, str(len(times)), _figure([t.live for t in times], statistics.median),
              f'{statistics.median(t.first_state for t in times):.2f}',
              f'{min(t.first_state for t in times):.2f}',
              f'{max(t.first_state for t in times):.2f}',

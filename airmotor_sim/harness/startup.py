@@ -30,6 +30,8 @@ from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.scenario import DRIVER_QOS, spin_until
 from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
 
+#: The node's log line as it goes live, with its time (rcutils' default format).
+READY = re.compile(r'\[(\d+\.\d+)\] \[[^\]]*\]: air motor ready')
 #: The node's log line at the switch to the compiled kernels, with the model time.
 SWITCHED = re.compile(r'kernels: compiled from now on \(switched between two ticks at '
                       r'model time ([0-9.]+) s\)')
@@ -41,6 +43,12 @@ class StartTimes:
 
     Attributes
     ----------
+    live : float or None
+        Wall time in s from the start of the process to the node's line ``air motor
+        ready``, as it goes live (None: no such line in the log's default format). The
+        first joint_states can come up to 3 s later: a writer made while the node's
+        participant is still being discovered is announced with Fast DDS's next
+        heartbeat.
     first_state : float
         Wall time in s from the start of the process to the first joint_states received.
     largest_gap : float
@@ -60,6 +68,7 @@ class StartTimes:
         What the node printed.
     """
 
+    live: float | None
     first_state: float
     largest_gap: float
     states: int
@@ -115,7 +124,7 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
         """The kernels are compiled, or plain Python for good (numba absent, no cache)."""
         return bool(kernels) and kernels[-1][1] not in (KERNELS_LOADING, KERNELS_COMPILING)
     try:
-        start = time.monotonic()
+        start, start_wall = time.monotonic(), time.time()
         motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
                                            *ros_args], env=env)
         try:
@@ -143,5 +152,7 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
         at = stamps[0] + round(float(switched.group(1)) * 1e9)
         switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:]) if b >= at),
                           None)
-    return StartTimes(first - start, max(gaps, default=float('inf')), len(stamps), compiled,
+    ready = READY.search(output)
+    live = float(ready.group(1)) - start_wall if ready else None
+    return StartTimes(live, first - start, max(gaps, default=float('inf')), len(stamps), compiled,
                       switch_gap, tuple(dict.fromkeys(value for _, value in kernels)), output)

@@ -119,11 +119,13 @@ class MotorNode(HiddenSubscriptions):
     """
 
     def __init__(self, **kwargs: Any) -> None:
+        # Validating the parameters calls the first kernels: on the plain ones in a fresh
+        # process (compiled beside the running loop), else watch for compilations. Before
+        # the node's DDS participant: a writer made while it is being discovered is
+        # announced only with the next heartbeat, 3 s later.
+        plain = start_plain()
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
-        # Validating the parameters calls the first kernels: on the plain ones in a fresh
-        # process (compiled beside the running loop), else watch for compilations.
-        plain = start_plain()
         with on_first_compile(self._log_compiling):
             try:
                 self._read_parameters(self._declare_parameters())
