@@ -24,7 +24,8 @@ The kernels' types depend on the model's structure (``vanes``, ``volume_model``,
 the node's structure, which is sure to move; the node's own parameters only if that
 combination is not a valid motor.
 
-Run as ``python -m airmotor_sim.driver.warmup REPORT`` it is that child: the motor and
+Run as ``python -m airmotor_sim.driver.warmup REPORT`` it is that child (at the lowest
+priority of normal scheduling, so that the node's loop keeps its core): the motor and
 the loop settings as JSON on stdin (``{"params": ..., "config": ...}``), a line
 ``compiling DIR`` on stdout when the first kernel starts compiling (DIR where it is
 cached, ``None``: nowhere), the pickled :func:`~airmotor_sim.physics.jit.signatures`
@@ -56,6 +57,8 @@ OPENING = 0.002
 DRIVE_TIME = 0.3
 #: What the child prints when its first kernel starts compiling (then the directory).
 COMPILING = 'compiling'
+#: The child's niceness increment: the lowest priority of normal scheduling.
+NICENESS = 19
 
 #: The stages of the kernels in a node, as its diagnostics report them (``kernels``).
 KERNELS_LOADING = 'python (loading compiled)'
@@ -260,6 +263,8 @@ def start_plain() -> bool:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Be the child of :class:`BackgroundCompile` (module docstring); return the exit code."""
+    # Background work: the node's loop and everything else on the machine come first.
+    os.nice(NICENESS)
     report = Path((sys.argv[1:] if argv is None else argv)[0])
     request = json.loads(sys.stdin.read())
     params = MotorParams(**request['params']).validated()

@@ -62,16 +62,26 @@ class Kernel:
     dispatcher : numba dispatcher
         The compiled variant: numba types a kernel as this dispatcher, so compiled
         kernels call each other directly.
+    called_from_python : bool
+        Whether Python code called it before the first :func:`use_plain` (compiled code
+        calls the dispatcher; a kernel called only from there is compiled into each
+        caller's cached code).
     """
 
     def __init__(self, py_func: Callable, dispatcher: Any) -> None:
         functools.update_wrapper(self, py_func)
         self.py_func = py_func
         self.dispatcher = dispatcher
-        self._call: Callable = dispatcher
+        self.called_from_python = False
+        self._call: Callable = self._first_call
 
     def __call__(self, *args: Any) -> Any:
         return self._call(*args)
+
+    def _first_call(self, *args: Any) -> Any:
+        self.called_from_python = True
+        self._call = self.dispatcher
+        return self.dispatcher(*args)
 
     @property
     def name(self) -> str:
@@ -164,7 +174,11 @@ def start_compiler() -> None:
 
 
 def signatures() -> dict[str, list]:
-    """Return the signatures each kernel has been compiled for in this process.
+    """Return the signatures of the kernels Python code called in this process.
+
+    Only those need loading in another process: the cached code of each holds that of
+    the kernels it calls (loading all would take the interpreter lock three times as
+    long).
 
     Returns
     -------
@@ -173,7 +187,7 @@ def signatures() -> dict[str, list]:
         :func:`load_signatures` in another process.
     """
     return {name: list(k.dispatcher.signatures) for name, k in _KERNELS.items()
-            if k.dispatcher.signatures}
+            if k.called_from_python and k.dispatcher.signatures}
 
 
 def load_signatures(compiled: Mapping[str, list]) -> None:
