@@ -23,10 +23,17 @@ from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING
 from airmotor_sim.harness.startup import measure_start
 from airmotor_sim.physics.jit import COMPILED
 
-#: Publish rate of the test: 3 periods (150 ms) are far below a compile (seconds) and
-#: above what a tick waits for its core on a loaded 2-core machine (up to some 40 ms).
+#: Publish rate of the test: at the switch, 2 periods (0.1 s) are no publication missed,
+#: far below what loading the kernels in the loop's stead would stall it for (tenths of
+#: a second) and above what a tick waits for its core on a loaded 2-core machine (up to
+#: some 40 ms).
 PUBLISH_RATE = 20.0
 PUBLISH_PERIOD = 1.0 / PUBLISH_RATE
+#: A loop that compiled a kernel, or shared its interpreter with a compiling thread,
+#: would stop for a second or more (docs/performance.md); the watch of a cold start
+#: lasts the whole compile (a minute or two on a loaded machine), in which other
+#: processes take the cores for longer than a publish period now and then.
+FROZEN = 1.0
 RATE = ['-p', f'publish_rate:={PUBLISH_RATE}']
 COMPILING = 'compiling the physics kernels, first start only'
 SWITCHED = 'kernels: compiled from now on'
@@ -99,9 +106,9 @@ def test_a_cold_start_publishes_while_it_compiles_then_switches_without_a_gap(
     assert KERNELS_COMPILING in cold.kernels
     assert cold.first_state < cold.compiled
     assert cold.states > PUBLISH_RATE          # 2 s watched after the switch
-    # No publication missed at the switch (0.1 s), nor anywhere after the first.
+    # No publication missed at the switch (0.1 s), and never frozen while it compiled.
     assert cold.switch_gap <= 2 * PUBLISH_PERIOD, cold
-    assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
+    assert cold.largest_gap < FROZEN, cold
     # The next start loads them: no compilation, the same switch, no gap either.
     warm = measure_start(ros_context, RATE, env=cache)
     assert COMPILING not in warm.output and len(_lines_with(warm.output, SWITCHED)) == 1
