@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 
 from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING, KERNELS_LOADING
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.scenario import DRIVER_QOS, spin_until
+from airmotor_sim.harness.dds_loop import DRIVER_QOS, spin_until
 from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
 
 #: The node's log line as it goes live, with its time (rcutils' default format).
