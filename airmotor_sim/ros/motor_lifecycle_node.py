@@ -10,8 +10,8 @@ set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle se
   configure.
 - configure: all parameters validated together (a broken rule is logged and the
   transition fails: the node stays unconfigured), the runtime built (model, integrator,
-  initial state) and its kernels compiled beside it as motor_node's (the plain-Python
-  ones until then; a process that has them already runs them once); topics, ``~/reset``
+  initial state) and its kernels compiled beside it as motor_node's in a process of its
+  own (the plain-Python ones until then; else they run once first); topics, ``~/reset``
   and the diagnostics timer created, publishers disabled.
 - activate: commands received while inactive are dropped (valves closed), publishing
   and the physics loop start.
@@ -32,6 +32,7 @@ running at start, as ``ros2 run`` gives it.
 from __future__ import annotations
 
 import sys
+from functools import partial
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
@@ -61,6 +62,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     Parameters
     ----------
+    own_process : bool
+        As :class:`~airmotor_sim.ros.motor_node.MotorNode`'s: configure compiles beside
+        the plain kernels (keyword only).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ...).
 
@@ -70,8 +74,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         If a parameter value breaks its own rule (the node is destroyed first).
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
         Node.__init__(self, NODE_NAME, **kwargs)
+        self._own_process = own_process
         self._init_physics()
         self._configured = False
         self._active = False
@@ -111,7 +116,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Validate the parameters, build the runtime, create topics; compile its kernels."""
-        plain = start_plain()
+        plain = self._own_process and start_plain()
         try:
             # get_parameter_or: an optional parameter declared unset reads as None.
             self._read_parameters({name: self.get_parameter_or(name, Parameter(name)).value
@@ -220,7 +225,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the managed node until SIGINT or SIGTERM: as :func:`motor_node.main
     <airmotor_sim.ros.motor_node.main>` (the same arguments and exit codes; 2 only for a
     value that breaks its own rule or a bad params file)."""
-    return run_node(MotorLifecycleNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+    return run_node(partial(MotorLifecycleNode, own_process=True), NODE_NAME, ALL_SPECS,
+                    args, EventsExecutor)
 
 
 if __name__ == '__main__':

@@ -22,10 +22,12 @@ the runtime and publishes what it returns. Interface (relative names):
 The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`),
 which on the node clock takes the inputs itself (:mod:`airmotor_sim.ros.rclpy_fast_path`).
 The inputs on the simulated clock, the services, parameter changes and diagnostics stay
-on the executor. The node goes live at once on the plain-Python variants of the physics
-kernels while a child process compiles them (or loads them from numba's cache), then
-loads them and switches between two ticks (:mod:`airmotor_sim.driver.warmup`; the
-diagnostics' ``kernels`` says which run). See ``docs/sim_time.md`` for the simulated
+on the executor. Run as a process of its own (:func:`main`) the node goes live at once
+on the plain-Python variants of the physics kernels while a child process compiles them
+(or loads them from numba's cache), then loads them and switches between two ticks
+(:mod:`airmotor_sim.driver.warmup`; the diagnostics' ``kernels`` says which run); built
+in a process with other work, it runs its loop once on a throwaway runtime before it
+goes live, so that numba compiles or loads every kernel then. See ``docs/sim_time.md`` for the simulated
 clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
@@ -108,6 +110,11 @@ class MotorNode(HiddenSubscriptions):
 
     Parameters
     ----------
+    own_process : bool
+        True for a node that has its process to itself (:func:`main`): it goes live at
+        once on the plain kernels and compiles beside them. A node built among other
+        work (in-process tests) warms up on the compiled kernels before it goes live
+        (keyword only).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ``namespace``,
         ``parameter_overrides``, ...).
@@ -118,12 +125,12 @@ class MotorNode(HiddenSubscriptions):
         If a parameter value at start-up breaks a rule (the node is destroyed first).
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
         # Validating the parameters calls the first kernels: on the plain ones in a fresh
-        # process (compiled beside the running loop), else watch for compilations. Before
-        # the node's DDS participant: a writer made while it is being discovered is
-        # announced only with the next heartbeat, 3 s later.
-        plain = start_plain()
+        # process of its own (compiled beside the running loop), else watch for
+        # compilations. Before the node's DDS participant: a writer made while it is being
+        # discovered is announced only with the next heartbeat, 3 s later.
+        plain = own_process and start_plain()
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
         with on_first_compile(self._log_compiling):
@@ -410,7 +417,8 @@ def main(args: Sequence[str] | None = None) -> int:
     follow ``/clock`` (ros2/rclcpp#2457), which is why the node's only timer is on the
     steady clock.
     """
-    return run_node(MotorNode, NODE_NAME, ALL_SPECS, args, EventsExecutor)
+    return run_node(partial(MotorNode, own_process=True), NODE_NAME, ALL_SPECS, args,
+                    EventsExecutor)
 
 
 if __name__ == '__main__':
