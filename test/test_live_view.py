@@ -30,6 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from recording_helpers import wait_until
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
@@ -356,6 +357,8 @@ def test_live_view_serves_the_states_the_motor_publishes_in_order(ros_context) -
     wanted = 150
     try:
         with stopped_afterwards(processes) as outputs:
+            # The reference first, so that the client's whole session is compared.
+            wait_until(lambda: len(published) > 0, 30.0, 'joint_states at the reference')
             session = asyncio.run(_view_session(port, namespace, wanted))
     finally:
         executor.shutdown()
@@ -393,9 +396,7 @@ def test_live_view_serves_the_states_the_motor_publishes_in_order(ros_context) -
     assert np.all(np.diff(served) > 0)
     low, high = max(served[0], published[0]), min(served[-1], published[-1])
     seen = [stamp for stamp in published if low <= stamp <= high]
-    # The reference may match the motor well after the client did (discovery on a
-    # loaded machine): the window both saw is then short, but never empty.
-    assert len(seen) >= 10
+    assert len(seen) >= wanted // 2
     served_in_window = [stamp for stamp in served if low <= stamp <= high]
     assert set(served_in_window) <= set(seen)
     assert len(served_in_window) >= len(seen) // 2
