@@ -45,7 +45,11 @@ def _recorded_faults(directory: Path) -> int:
     """Faults messages in the complete chunks of the bag being recorded in ``directory``."""
     if not list((directory / 'bag').glob('*.mcap')):
         return 0
-    return recover(directory / 'bag', directory / 'peek', overwrite=True).get('/' + FAULTS, 0)
+    try:
+        recovered = recover(directory / 'bag', directory / 'peek', overwrite=True)
+    except ValueError:          # just created: its first bytes (the magic) not written yet
+        return 0
+    return recovered.get('/' + FAULTS, 0)
 
 
 def _call(probe: Probe, client, request):
