@@ -260,17 +260,38 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
     with stopped_afterwards(list(processes)):
         try:
             driver.wait_for_loop(recorders=recorders)
-            start = driver.now()
-            for event in scenario.events:
-                driver.spin_until(lambda: driver.now() - start >= event.time,
-                                    event.time + 10.0, f'the event at {event.time:g} s')
-                driver.set_inputs(event.setpoint, event.load_torque)
-            driver.spin_until(lambda: driver.samples[-1][0] - start >= scenario.duration,
-                                scenario.duration + 10.0, 'the end of the scenario')
-            result = driver.result(start, vanes, scenario), driver.diagnostics
+            result = play_scenario(driver, scenario, vanes), driver.diagnostics
         finally:
             driver.destroy()
     return result
+
+
+def play_scenario(driver: ScenarioDriver, scenario: Scenario, vanes: int) -> ClosedLoopResult:
+    """Play ``scenario`` through ``driver`` on a loop that is up; return the recording.
+
+    Parameters
+    ----------
+    driver : ScenarioDriver
+        Connected to the loop (:meth:`ScenarioDriver.wait_for_loop` has returned).
+    scenario : Scenario
+        Setpoint and load changes, timed from now on the driver's clock.
+    vanes : int
+        N of the motor, for the result.
+
+    Returns
+    -------
+    ClosedLoopResult
+        joint_states from the first event on, times from it; ``driver.commands`` keeps
+        every valve_a command with its receive time.
+    """
+    start = driver.now()
+    for event in scenario.events:
+        driver.spin_until(lambda: driver.now() - start >= event.time,
+                          event.time + 10.0, f'the event at {event.time:g} s')
+        driver.set_inputs(event.setpoint, event.load_torque)
+    driver.spin_until(lambda: driver.samples[-1][0] - start >= scenario.duration,
+                      scenario.duration + 10.0, 'the end of the scenario')
+    return driver.result(start, vanes, scenario)
 
 
 @dataclass(frozen=True)
