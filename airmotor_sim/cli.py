@@ -393,6 +393,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     from airmotor_sim.characteristics.datasheet import read_datasheet
     from airmotor_sim.characteristics.report import (
         format_changes,
+        format_checks,
         format_residuals,
         write_params_file,
     )
@@ -402,17 +403,21 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     base = load_params(base_files, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()
-    result = calibrate(sheet, base, workers=args.workers)
+    result = calibrate(sheet, base, workers=args.workers,
+                       allow_implausible=args.allow_implausible,
+                       progress=lambda line: print(line, file=sys.stderr, flush=True))
     wall = time.perf_counter() - start
     with _writing('--output', args.output):
         path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
                                  node_parameters(*base_files))
     print(f'calibrated {args.datasheet} from {base_file} in {wall:.1f} s '
-          f'({result.evaluations} parameter sets measured); at '
-          f"{sheet.given['supply_pressure']}, valves at full opening:")
-    print('\n'.join(format_residuals(result, sheet)))
-    print('adjusted (base -> calibrated):')
+          f'({result.evaluations} parameter sets measured, {result.stopped}); valves at '
+          f'full opening:')
+    print('\n'.join(format_residuals(result)))
+    print('changed (base -> calibrated):')
     print('\n'.join('  ' + line for line in format_changes(result)))
+    print('plausibility:')
+    print('\n'.join('  ' + line for line in format_checks(result)))
     print(f'wrote {path}; run it with\n  ros2 run airmotor_sim motor_node --ros-args '
           f'--params-file {path}')
     return 0
@@ -487,9 +492,12 @@ def build_parser() -> argparse.ArgumentParser:
     chars.set_defaults(run=_run_characteristics, output_is_directory=True)
     cal = commands.add_parser(
         'calibrate', help="fit the model to a motor's datasheet",
-        description='Adjust the size, ports, friction and leakage of a base params file so '
-                    "that the model reproduces a datasheet's figures within 2 %, and write "
-                    'a complete motor_node params file (docs/characteristics.md).')
+        description="Scale a motor of the base's design to a datasheet (size, valves, "
+                    'inertia, friction and leakage by their laws), fit it within physical '
+                    "bounds until the model reproduces the datasheet's figures within 2 % "
+                    'at every pressure it gives, check it against what catalogue motors '
+                    'obey, and write a complete motor_node params file '
+                    '(docs/characteristics.md).')
     cal.add_argument('datasheet', metavar='DATASHEET.yaml',
                      help='figures at the rated supply pressure, each with its unit')
     cal.add_argument('--output', required=True, metavar='motor.yaml',
@@ -497,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument('--base', action='append', default=[], metavar='FILE.yaml',
                      help='params file to start from (default: the shipped '
                           'config/motor_realistic.yaml); repeatable, merged as --params')
+    cal.add_argument('--allow-implausible', action='store_true',
+                     help='fit within wide bounds and keep a motor that breaks the rules '
+                          'catalogue motors obey (reported) instead of refusing it')
     _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     bench = commands.add_parser(

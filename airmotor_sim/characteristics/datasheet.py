@@ -13,6 +13,10 @@ number with its unit::
     vanes: 8                            # optional
     dimensions:                         # optional, known dimensions
       vane_length: 44.5 mm
+    other_pressures:                    # optional: figures at other supply pressures
+      - supply_pressure: 4 bar gauge
+        free_speed: 1420 rpm
+        max_power: 205 W
 
 :func:`read_datasheet` checks every field and unit and names the first it cannot read
 (:class:`DatasheetError`), so that :mod:`airmotor_sim.characteristics.calibrate` only ever
@@ -62,7 +66,9 @@ FIGURES: dict[str, tuple[str, str]] = {
 REQUIRED = ('supply_pressure', 'free_speed', 'max_power', 'air_consumption_at_max_power')
 #: Dimensions a datasheet may fix (parameter names, lengths).
 DIMENSIONS = ('body_radius', 'rotor_radius', 'eccentricity', 'vane_length')
-FIELDS = ('name', 'supply_pressure', *FIGURES, 'vanes', 'dimensions')
+FIELDS = ('name', 'supply_pressure', *FIGURES, 'vanes', 'dimensions', 'other_pressures')
+#: Fields of an entry of ``other_pressures``.
+PRESSURE_FIELDS = ('supply_pressure', *FIGURES)
 
 
 class DatasheetError(ValueError):
@@ -90,6 +96,9 @@ class Datasheet:
         Known dimensions in m.
     name : str
         The motor's name, if given.
+    other_pressures : tuple of Datasheet
+        The figures the sheet gives at other supply pressures (each with its own
+        ``supply_pressure``, ``figures``, ``given`` and ``units``), in file order.
     """
 
     supply_pressure: float
@@ -99,6 +108,7 @@ class Datasheet:
     vanes: int | None = None
     dimensions: dict[str, float] = field(default_factory=dict)
     name: str = ''
+    other_pressures: tuple[Datasheet, ...] = ()
 
 
 def _unit_key(unit: str) -> str:
@@ -157,13 +167,15 @@ def parse_quantity(name: str, text: Any,
                          f"(one of: {examples}, ...)")
 
 
-def _supply_pressure(text: Any, exhaust_pressure: float) -> float:
+def _supply_pressure(text: Any, exhaust_pressure: float, prefix: str = '') -> float:
     words = text.split() if isinstance(text, str) else []
     reference = words[-1].lower() if words else ''
     if reference not in ('gauge', 'absolute'):
-        raise DatasheetError(f"datasheet field 'supply_pressure' = {text!r}: must say gauge "
-                             f"or absolute, e.g. '6.3 bar gauge' or '7.3 bar absolute'")
-    value = parse_quantity('supply_pressure', ' '.join(words[:-1]), ('pressure',))[0]
+        raise DatasheetError(f"datasheet field '{prefix}supply_pressure' = {text!r}: must "
+                             f"say gauge or absolute, e.g. '6.3 bar gauge' or '7.3 bar "
+                             f"absolute'")
+    value = parse_quantity(f'{prefix}supply_pressure', ' '.join(words[:-1]),
+                           ('pressure',))[0]
     return value + exhaust_pressure if reference == 'gauge' else value
 
 
@@ -211,17 +223,8 @@ def read_datasheet(path: str | Path, base: MotorParams) -> Datasheet:
             raise DatasheetError(f"datasheet '{path}': the field '{name}' is missing")
     if 'speed_at_max_power' not in data and 'stall_torque' not in data:
         raise DatasheetError(f"datasheet '{path}': needs speed_at_max_power or stall_torque")
-    supply = _supply_pressure(data['supply_pressure'], base.exhaust_pressure)
-    density = normal_density(base.gas_constant)
-    figures, given, units = {}, {'supply_pressure': str(data['supply_pressure'])}, {}
-    for name, (kind, _) in FIGURES.items():
-        if name not in data:
-            continue
-        kinds = ('mass flow', 'normal flow') if kind == 'air' else (kind,)
-        value, unit_kind, unit, factor = parse_quantity(name, data[name], kinds)
-        if unit_kind == 'normal flow':
-            value, factor = value * density, factor * density
-        figures[name], given[name], units[name] = value, str(data[name]), (unit, factor)
+    supply, figures, given, units = _figures(data, base, '')
+    others = _other_pressures(data.get('other_pressures'), base, supply)
     vanes = data.get('vanes')
     if vanes is not None:
         spec = PARAM_SPECS['vanes']
@@ -238,7 +241,59 @@ def read_datasheet(path: str | Path, base: MotorParams) -> Datasheet:
             raise DatasheetError(f"datasheet field 'dimensions.{name}': is not a known "
                                  f"dimension (one of {', '.join(DIMENSIONS)})")
         known[name] = parse_quantity(f'dimensions.{name}', text, ('length',))[0]
-    return Datasheet(supply, figures, given, units, vanes, known, str(data.get('name') or ''))
+    return Datasheet(supply, figures, given, units, vanes, known, str(data.get('name') or ''),
+                     others)
+
+
+def _figures(data: dict, base: MotorParams, prefix: str
+             ) -> tuple[float, dict[str, float], dict[str, str], dict[str, tuple[str, float]]]:
+    """Return the supply pressure and the figures of one pressure's fields (SI), the
+    texts as given and the units; ``prefix`` names the entry in messages."""
+    supply = _supply_pressure(data['supply_pressure'], base.exhaust_pressure, prefix)
+    density = normal_density(base.gas_constant)
+    figures, given, units = {}, {'supply_pressure': str(data['supply_pressure'])}, {}
+    for name, (kind, _) in FIGURES.items():
+        if name not in data:
+            continue
+        kinds = ('mass flow', 'normal flow') if kind == 'air' else (kind,)
+        value, unit_kind, unit, factor = parse_quantity(prefix + name, data[name], kinds)
+        if unit_kind == 'normal flow':
+            value, factor = value * density, factor * density
+        figures[name], given[name], units[name] = value, str(data[name]), (unit, factor)
+    return supply, figures, given, units
+
+
+def _other_pressures(entries: Any, base: MotorParams, rated: float
+                     ) -> tuple[Datasheet, ...]:
+    """Read the ``other_pressures`` list: each entry a supply pressure other than the
+    rated and every other entry's, and at least one figure."""
+    if entries is None:
+        return ()
+    if not isinstance(entries, list) or not entries:
+        raise DatasheetError(f"datasheet field 'other_pressures' = {entries!r}: must be a "
+                             f"list of mappings of supply_pressure and figures")
+    out: list[Datasheet] = []
+    for i, entry in enumerate(entries):
+        prefix = f'other_pressures[{i}].'
+        if not isinstance(entry, dict):
+            raise DatasheetError(f"datasheet field '{prefix[:-1]}' = {entry!r}: must be a "
+                                 f"mapping of supply_pressure and figures")
+        for name in entry:
+            if name not in PRESSURE_FIELDS:
+                raise DatasheetError(f"datasheet field '{prefix}{name}': is not a figure "
+                                     f"(one of {', '.join(PRESSURE_FIELDS)})")
+        if 'supply_pressure' not in entry:
+            raise DatasheetError(f"datasheet field '{prefix}supply_pressure' is missing")
+        supply, figures, given, units = _figures(entry, base, prefix)
+        if not figures:
+            raise DatasheetError(f"datasheet field '{prefix[:-1]}': gives no figure (one "
+                                 f"or more of {', '.join(FIGURES)})")
+        if any(abs(supply - p) <= 1e-6 * p for p in [rated, *(o.supply_pressure
+                                                              for o in out)]):
+            raise DatasheetError(f"datasheet field '{prefix}supply_pressure' = "
+                                 f"{entry['supply_pressure']!r}: a pressure given twice")
+        out.append(Datasheet(supply, figures, given, units))
+    return tuple(out)
 
 
 def describe(sheet: Datasheet, name: str, value: float) -> str:

@@ -3,7 +3,8 @@
 :func:`write_tables` writes characteristics.csv (every operating point) and summary.csv
 (the datasheet figures per supply pressure), :func:`format_summary_table` prints the
 latter, :func:`plot_characteristics` draws the catalogue figure; for a calibration,
-:func:`format_residuals` and :func:`format_changes` print what was met and changed, and
+:func:`format_residuals`, :func:`format_changes` and :func:`format_checks` print what
+was met, changed and checked, and
 :func:`write_params_file` writes a motor_node params file of the calibrated motor.
 
 Figures are built with matplotlib's object API (:class:`matplotlib.figure.Figure`), which
@@ -22,7 +23,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from airmotor_sim.characteristics.calibrate import CalibrationResult
-from airmotor_sim.characteristics.datasheet import FIGURES, Datasheet, describe
+from airmotor_sim.characteristics.datasheet import Datasheet
 from airmotor_sim.characteristics.measure import RUNNING, Characteristic, efficiency
 from airmotor_sim.characteristics.units import (
     RPM_PER_RAD_S,
@@ -221,11 +222,10 @@ def _yaml_value(value: Any) -> str:
     return str(value)
 
 
-def format_residuals(result: CalibrationResult, sheet: Datasheet) -> list[str]:
-    """Return the table of datasheet figures against the model's, one line each."""
-    rows = [(name, sheet.given[name],
-             describe(sheet, name, getattr(result.summary, FIGURES[name][1])),
-             f'{error:+.2%}') for name, error in result.residuals.items()]
+def format_residuals(result: CalibrationResult) -> list[str]:
+    """Return the table of the fit's targets against the model's figures, one line each:
+    the datasheet's figures at each of its pressures, then any catalogue factors."""
+    rows = [(r.label, r.given, r.model, f'{r.residual:+.2%}') for r in result.figures]
     rows.insert(0, ('figure', 'datasheet', 'model', 'residual'))
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     return [f'{a:<{widths[0]}s}  {b:>{widths[1]}s}  {c:>{widths[2]}s}  {d:>{widths[3]}s}'
@@ -233,11 +233,16 @@ def format_residuals(result: CalibrationResult, sheet: Datasheet) -> list[str]:
 
 
 def format_changes(result: CalibrationResult) -> list[str]:
-    """Return one line per adjusted parameter: base value and calibrated value."""
-    names = dict.fromkeys(name for item in result.adjusted for name in item.names)
+    """Return one line per parameter the calibration changed: base and calibrated value."""
     return [f'{name:<22s}{getattr(result.base, name):>12.4g} -> '
             f'{getattr(result.params, name):<12.4g} {PARAM_SPECS[name].unit}'
-            for name in names]
+            for name in PARAM_SPECS
+            if getattr(result.base, name) != getattr(result.params, name)]
+
+
+def format_checks(result: CalibrationResult) -> list[str]:
+    """Return one line per plausibility rule: the motor's value, its range, ok or not."""
+    return [f"{'ok ' if check.ok else 'NO '} {check}" for check in result.checks]
 
 
 def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | Path,
@@ -267,9 +272,11 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
              f'# python -m airmotor_sim calibrate, from the base {sources[1]}.',
              (f"# The model's figures at {sheet.given['supply_pressure']}, valves at full "
               f'opening (docs/characteristics.md):'),
-             *(f'#   {line}' for line in format_residuals(result, sheet)),
-             '# Adjusted from the base:',
+             *(f'#   {line}' for line in format_residuals(result)),
+             '# Changed from the base:',
              *(f'#   {line}' for line in format_changes(result)),
+             '# What catalogue motors obey (docs/characteristics.md, "Plausible or refused"):',
+             *(f'#   {line}' for line in format_checks(result)),
              '# Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE',
              '#      python -m airmotor_sim characteristics --params THIS_FILE --output DIR',
              '/**:', '  ros__parameters:']
