@@ -1,7 +1,9 @@
-"""Calibration to a datasheet (issue 17): a round trip through ``python -m airmotor_sim
-calibrate`` (run in process: the command's own code, without a second interpreter's
-start-up), datasheets no parameter set can meet or that contradict themselves, and
-motor_node running the calibrated file."""
+"""Calibration to a datasheet (issues 17 and 28): a round trip through ``python -m
+airmotor_sim calibrate`` (run in process: the command's own code, without a second
+interpreter's start-up), datasheets no parameter set can meet or that contradict
+themselves, an implausible motor refused unless allowed, figures at several pressures,
+the same file whatever the order and the threads of the measurements, and motor_node
+running the calibrated file."""
 
 from __future__ import annotations
 
@@ -12,9 +14,17 @@ from pathlib import Path
 import pytest
 from node_harness import Probe
 
-from airmotor_sim.characteristics.calibrate import TOLERANCE, CalibrationError, calibrate
+from airmotor_sim.characteristics.calibrate import (
+    BUDGET,
+    TOLERANCE,
+    CalibrationError,
+    calibrate,
+    local_map,
+)
 from airmotor_sim.characteristics.datasheet import read_datasheet
+from airmotor_sim.characteristics.datasheet import FIGURES
 from airmotor_sim.characteristics.measure import measure_characteristics, rated_figures
+from airmotor_sim.characteristics.report import write_params_file
 from airmotor_sim.characteristics.units import RPM_PER_RAD_S, normal_density
 from airmotor_sim.cli import load_params, main
 from airmotor_sim.config_schema import read_params_file
@@ -24,6 +34,7 @@ from airmotor_sim.harness.processes import NodeProcess, shipped_config
 
 REALISTIC = str(shipped_config('motor_realistic.yaml'))
 EXAMPLE = str(shipped_config('example_datasheet.yaml'))
+SHEETS = shipped_config('datasheets')
 RATED = 6.3e5 + 101325.0
 
 
@@ -101,6 +112,9 @@ def test_figures_no_parameter_set_meets_are_refused_naming_them(known, tmp_path)
     message = str(error.value)
     assert message.startswith('no parameter set reproduces the datasheet within 2%')
     assert 'air_consumption_at_free_speed' in message and '\n' not in message
+    # What stopped the fit: its budget, a bound, or neither.
+    assert any(text in message for text in (f'budget of {BUDGET} parameter sets',
+                                            'bound of', 'inside its bounds'))
 
 
 @pytest.mark.parametrize('figures, named', [
@@ -146,3 +160,65 @@ def test_example_datasheet_is_calibrated_and_runs_in_motor_node(tmp_path: Path,
     # The node integrates with its own 0.1 ms step on the wall clock: within 3 %.
     assert speed == pytest.approx(sheet.figures['free_speed'], rel=0.03)
     assert math.isfinite(speed)
+
+
+def test_same_sheet_gives_the_same_file_whatever_the_order_and_threads(tmp_path) -> None:
+    # The issue's 0.2 kW, 9000 rpm sheet fits, plausibly; measured on two threads, or one
+    # parameter set after another in reverse order, it gives the same file.
+    base = load_params(REALISTIC, [])
+    sheet = read_datasheet(SHEETS / 'small_0.2kW.yaml', base)
+
+    def backwards(function, items):
+        return [function(item) for item in reversed(list(items))][::-1]
+
+    texts = []
+    for n, mapper in enumerate((local_map(2), backwards)):
+        result = calibrate(sheet, base, mapper=mapper)
+        assert all(abs(r) <= TOLERANCE for r in result.residuals.values())
+        assert all(check.ok for check in result.checks)
+        assert result.evaluations <= BUDGET
+        texts.append(write_params_file(result, sheet, tmp_path / f'{n}.yaml',
+                                       ('sheet', 'base'), {}).read_text())
+    assert texts[0] == texts[1]
+
+
+def test_a_motor_outside_the_rules_of_catalogue_motors_is_refused_unless_allowed(
+        tmp_path: Path, capsys) -> None:
+    # The issue's 0.5 kW, 6000 rpm motor in the paper's 73 mm bore: a short vane (L/D
+    # well below the usual range). Refused, naming the rule; kept when allowed.
+    sheet = tmp_path / 'sheet.yaml'
+    sheet.write_text((SHEETS / 'medium_0.5kW.yaml').read_text()
+                     + 'dimensions:\n  body_radius: 36.5 mm\n')
+    output = tmp_path / 'm.yaml'
+    assert main(['calibrate', str(sheet), '--output', str(output)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith('error: the fitted motor is not plausible: L/D 0.')
+    assert '(outside 0.4 to 2)' in err and '--allow-implausible' in err
+    assert not output.exists()
+    assert main(['calibrate', str(sheet), '--output', str(output),
+                 '--allow-implausible']) == 0
+    assert 'NO  L/D 0.' in capsys.readouterr().out
+    assert '#   NO  L/D 0.' in output.read_text()
+    params = MotorNodeParameters.from_mapping(read_params_file(output)).params
+    assert params.body_radius == 0.0365
+
+
+def test_figures_at_several_pressures_are_all_fitted_from_a_preset_base(tmp_path: Path,
+                                                                      capsys) -> None:
+    # A preset as the base; every figure at each of the sheet's pressures is met, and no
+    # catalogue factor is added.
+    path = SHEETS / 'medium_0.5kW_three_pressures.yaml'
+    output = tmp_path / 'm.yaml'
+    assert main(['calibrate', str(path), '--base', str(shipped_config('motor_medium.yaml')),
+                 '--output', str(output)]) == 0
+    captured = capsys.readouterr()
+    assert 'parameter sets measured' in captured.err
+    assert 'max_power at 5 bar gauge' in captured.out and 'catalogue' not in captured.out
+    params = MotorNodeParameters.from_mapping(read_params_file(output)).params
+    sheet = read_datasheet(path, params)
+    parts = (sheet, *sheet.other_pressures)
+    curves = measure_characteristics(params, [part.supply_pressure for part in parts])
+    for part, curve in zip(parts, curves):
+        for name, value in part.figures.items():
+            assert getattr(curve.summary, FIGURES[name][1]) == pytest.approx(
+                value, rel=TOLERANCE), (part.given['supply_pressure'], name)

@@ -31,6 +31,22 @@ REALISTIC = str(shipped_config('motor_realistic.yaml'))
     ({'dimensions': {'bore': '70 mm'}}, "'dimensions.bore': is not a known dimension"),
     ({'dimensions': {'vane_length': '-4 mm'}}, "'dimensions.vane_length' = '-4 mm': must "
                                                'be > 0'),
+    ({'other_pressures': {'supply_pressure': '4 bar gauge'}},
+     "'other_pressures' = {'supply_pressure': '4 bar gauge'}: must be a list"),
+    ({'other_pressures': ['4 bar gauge']}, "'other_pressures[0]' = '4 bar gauge': must be a "
+                                           'mapping'),
+    ({'other_pressures': [{'free_speed': '1500 rpm'}]},
+     "'other_pressures[0].supply_pressure' is missing"),
+    ({'other_pressures': [{'supply_pressure': '4 bar gauge', 'vanes': 8}]},
+     "'other_pressures[0].vanes': is not a figure"),
+    ({'other_pressures': [{'supply_pressure': '4 bar gauge'}]},
+     "'other_pressures[0]': gives no figure"),
+    ({'other_pressures': [{'supply_pressure': '4 bar', 'max_power': '200 W'}]},
+     "'other_pressures[0].supply_pressure' = '4 bar': must say gauge or absolute"),
+    ({'other_pressures': [{'supply_pressure': '4 bar gauge', 'max_power': '200 rpm'}]},
+     "'other_pressures[0].max_power' = '200 rpm': unknown unit 'rpm'"),
+    ({'other_pressures': [{'supply_pressure': '731.325 kPa absolute', 'max_power': '200 W'}]},
+     "'other_pressures[0].supply_pressure' = '731.325 kPa absolute': a pressure given twice"),
 ])
 def test_bad_datasheet_is_one_error_line(tmp_path: Path, capsys, change: dict,
                                          message: str) -> None:
