@@ -40,15 +40,15 @@
 /**:
   ros__parameters:
     vanes: 8  # number of vanes N
-    body_radius: 0.039152735410649675  # radius B of the motor body (stator bore) [m]
-    eccentricity: 0.004290710729934212  # eccentricity e between rotor and body centres [m]
-    rotor_radius: 0.03486202468071546  # rotor radius r [m]
-    vane_length: 0.15661093554361935  # active vane length L along the axis [m]
+    body_radius: 0.03915273541102865  # radius B of the motor body (stator bore) [m]
+    eccentricity: 0.004290710729975743  # eccentricity e between rotor and body centres [m]
+    rotor_radius: 0.03486202468105291  # rotor radius r [m]
+    vane_length: 0.15661093554511663  # active vane length L along the axis [m]
     sealing_angle: 0.5235987755982988  # sealing angle alpha of the isolating region [rad]
-    inertia: 0.004086379025312763  # rotor and load inertia J [kg m^2]
-    stiction_torque: 5.770637100956537  # stiction torque M_c (breakaway level) [N m]
+    inertia: 0.004086379025510045  # rotor and load inertia J [kg m^2]
+    stiction_torque: 5.770637104295321  # stiction torque M_c (breakaway level) [N m]
     coulomb_ratio: 0.8  # sliding (Coulomb) friction as a fraction of M_c, the paper's partial_c
-    viscous_friction: 0.0017607579436236809  # viscous friction coefficient M_f [N m s/rad]
+    viscous_friction: 0.0017607579375821414  # viscous friction coefficient M_f [N m s/rad]
     supply_pressure: 731325.0  # absolute supply pressure P_s [Pa]
     exhaust_pressure: 101325.0  # absolute exhaust pressure P_e [Pa]
     supply_temperature: 293.0  # supply temperature T_s [K]
@@ -68,20 +68,20 @@
     initial_pressure_a: 0.0  # absolute chamber A pressure at start and after reset; 0 = exhaust_pressure [Pa]
     initial_pressure_b: 0.0  # absolute chamber B pressure at start and after reset; 0 = exhaust_pressure [Pa]
     flow_model: "iso6358"  # valve flow law: 'paper' is (3.13)/(3.14) with port widths, 'iso6358' the sonic conductance and critical pressure ratio of ISO 6358
-    sonic_conductance_a: 2.8342390731005807e-07  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
-    sonic_conductance_b: 2.8342390731005807e-07  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_a: 2.8342390732053105e-07  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_b: 2.8342390732053105e-07  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
     laminar_pressure_ratio: 0.999  # pressure ratio above which the flow falls linearly to zero at 1 (both flow laws)
     valve_bandwidth: 80.0  # spool dynamics: the spool follows the command with this -3 dB bandwidth (first order) or natural frequency (second order); 0: ideal valves [Hz]
     valve_damping: 0.7  # damping ratio of the spool (0: first-order lag; > 0: second order)
     valve_dead_band: 0.0001  # spool overlap d: no flow while |X| <= d, opening |X| - d beyond it [m]
-    internal_leakage: 1.7190520169637036e-08  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
-    external_leakage: 1.4325433474697527e-09  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
-    dead_volume_a: 2.8346445152974557e-05  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
-    dead_volume_b: 2.8346445152974557e-05  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
-    vane_friction: 8.48309232707082e-06  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
-    stribeck_velocity: 2.517065511933403  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
+    internal_leakage: 1.7190520169170407e-08  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
+    external_leakage: 1.4325433474308671e-09  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
+    dead_volume_a: 2.8346445153794322e-05  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
+    dead_volume_b: 2.8346445153794322e-05  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
+    vane_friction: 8.483092329089949e-06  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
+    stribeck_velocity: 2.5170655119090393  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
     thermal_model: "energy"  # chamber gas temperature: 'paper' keeps T_s in the pressure equations (3.16)/(3.17); 'energy' has each chamber's temperature from its mass and energy balance, with the enthalpy of every flow and wall heat transfer
-    heat_transfer: 1.1325374520708587  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
+    heat_transfer: 1.1325374520926483  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
     wall_temperature: 0.0  # temperature of the chamber walls (0: the supply temperature) [K]
     # motor_node's own parameters (the offline simulator ignores them):
     physics_rate: 1000.0  # rate of the physics periods: inputs act from the period they arrive in, and the loop integrates the time elapsed on the node clock [Hz]

@@ -40,15 +40,15 @@
 /**:
   ros__parameters:
     vanes: 8  # number of vanes N
-    body_radius: 0.0181953071693743  # radius B of the motor body (stator bore) [m]
-    eccentricity: 0.00199400626513691  # eccentricity e between rotor and body centres [m]
-    rotor_radius: 0.01620130090423739  # rotor radius r [m]
-    vane_length: 0.07191357166754872  # active vane length L along the axis [m]
+    body_radius: 0.018195308011164323  # radius B of the motor body (stator bore) [m]
+    eccentricity: 0.0019940063573878715  # eccentricity e between rotor and body centres [m]
+    rotor_radius: 0.01620130165377645  # rotor radius r [m]
+    vane_length: 0.07191356313243961  # active vane length L along the axis [m]
     sealing_angle: 0.5235987755982988  # sealing angle alpha of the isolating region [rad]
-    inertia: 8.752186232496578e-05  # rotor and load inertia J [kg m^2]
-    stiction_torque: 0.46902838915205264  # stiction torque M_c (breakaway level) [N m]
+    inertia: 8.75218681338663e-05  # rotor and load inertia J [kg m^2]
+    stiction_torque: 0.4690281597604586  # stiction torque M_c (breakaway level) [N m]
     coulomb_ratio: 0.8  # sliding (Coulomb) friction as a fraction of M_c, the paper's partial_c
-    viscous_friction: 0.00043159698189160813  # viscous friction coefficient M_f [N m s/rad]
+    viscous_friction: 0.0004315974470847273  # viscous friction coefficient M_f [N m s/rad]
     supply_pressure: 731325.0  # absolute supply pressure P_s [Pa]
     exhaust_pressure: 101325.0  # absolute exhaust pressure P_e [Pa]
     supply_temperature: 293.0  # supply temperature T_s [K]
@@ -68,20 +68,20 @@
     initial_pressure_a: 0.0  # absolute chamber A pressure at start and after reset; 0 = exhaust_pressure [Pa]
     initial_pressure_b: 0.0  # absolute chamber B pressure at start and after reset; 0 = exhaust_pressure [Pa]
     flow_model: "iso6358"  # valve flow law: 'paper' is (3.13)/(3.14) with port widths, 'iso6358' the sonic conductance and critical pressure ratio of ISO 6358
-    sonic_conductance_a: 4.0687784037646165e-08  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
-    sonic_conductance_b: 4.0687784037646165e-08  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_a: 4.068778503531782e-08  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_b: 4.068778503531782e-08  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
     laminar_pressure_ratio: 0.999  # pressure ratio above which the flow falls linearly to zero at 1 (both flow laws)
     valve_bandwidth: 80.0  # spool dynamics: the spool follows the command with this -3 dB bandwidth (first order) or natural frequency (second order); 0: ideal valves [Hz]
     valve_damping: 0.7  # damping ratio of the spool (0: first-order lag; > 0: second order)
     valve_dead_band: 0.0001  # spool overlap d: no flow while |X| <= d, opening |X| - d beyond it [m]
-    internal_leakage: 2.783745213286645e-09  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
-    external_leakage: 2.3197876777388705e-10  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
-    dead_volume_a: 2.811136553931729e-06  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
-    dead_volume_b: 2.811136553931729e-06  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
-    vane_friction: 1.8211504003947076e-07  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
-    stribeck_velocity: 5.41623172846875  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
+    internal_leakage: 2.783747579343068e-09  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
+    external_leakage: 2.3197896494525566e-10  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
+    dead_volume_a: 2.8111364803996944e-06  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
+    dead_volume_b: 2.8111364803996944e-06  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
+    vane_friction: 1.8211512638463715e-07  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
+    stribeck_velocity: 5.416231477891523  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
     thermal_model: "energy"  # chamber gas temperature: 'paper' keeps T_s in the pressure equations (3.16)/(3.17); 'energy' has each chamber's temperature from its mass and energy balance, with the enthalpy of every flow and wall heat transfer
-    heat_transfer: 0.2416788412137039  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
+    heat_transfer: 0.24167882371095273  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
     wall_temperature: 0.0  # temperature of the chamber walls (0: the supply temperature) [K]
     # motor_node's own parameters (the offline simulator ignores them):
     physics_rate: 1000.0  # rate of the physics periods: inputs act from the period they arrive in, and the loop integrates the time elapsed on the node clock [Hz]

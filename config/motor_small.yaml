@@ -40,15 +40,15 @@
 /**:
   ros__parameters:
     vanes: 8  # number of vanes N
-    body_radius: 0.012566518487947032  # radius B of the motor body (stator bore) [m]
-    eccentricity: 0.001377152711007894  # eccentricity e between rotor and body centres [m]
-    rotor_radius: 0.011189365776939138  # rotor radius r [m]
-    vane_length: 0.039946337013812325  # active vane length L along the axis [m]
+    body_radius: 0.01256649843309121  # radius B of the motor body (stator bore) [m]
+    eccentricity: 0.001377150513215475  # eccentricity e between rotor and body centres [m]
+    rotor_radius: 0.011189347919875733  # rotor radius r [m]
+    vane_length: 0.03994639191100573  # active vane length L along the axis [m]
     sealing_angle: 0.5235987755982988  # sealing angle alpha of the isolating region [rad]
-    inertia: 1.106126976884091e-05  # rotor and load inertia J [kg m^2]
-    stiction_torque: 0.11632950595479817  # stiction torque M_c (breakaway level) [N m]
+    inertia: 1.1061214359581088e-05  # rotor and load inertia J [kg m^2]
+    stiction_torque: 0.11632699172982226  # stiction torque M_c (breakaway level) [N m]
     coulomb_ratio: 0.8  # sliding (Coulomb) friction as a fraction of M_c, the paper's partial_c
-    viscous_friction: 8.473665294358091e-05  # viscous friction coefficient M_f [N m s/rad]
+    viscous_friction: 8.473959172278865e-05  # viscous friction coefficient M_f [N m s/rad]
     supply_pressure: 731325.0  # absolute supply pressure P_s [Pa]
     exhaust_pressure: 101325.0  # absolute exhaust pressure P_e [Pa]
     supply_temperature: 293.0  # supply temperature T_s [K]
@@ -68,20 +68,20 @@
     initial_pressure_a: 0.0  # absolute chamber A pressure at start and after reset; 0 = exhaust_pressure [Pa]
     initial_pressure_b: 0.0  # absolute chamber B pressure at start and after reset; 0 = exhaust_pressure [Pa]
     flow_model: "iso6358"  # valve flow law: 'paper' is (3.13)/(3.14) with port widths, 'iso6358' the sonic conductance and critical pressure ratio of ISO 6358
-    sonic_conductance_a: 1.6331804991045814e-08  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
-    sonic_conductance_b: 1.6331804991045814e-08  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_a: 1.633181059325045e-08  # ISO 6358 sonic conductance C of valve A at full opening (flow_model 'iso6358') [m^3/(s Pa)]
+    sonic_conductance_b: 1.633181059325045e-08  # ISO 6358 sonic conductance C of valve B at full opening (flow_model 'iso6358') [m^3/(s Pa)]
     laminar_pressure_ratio: 0.999  # pressure ratio above which the flow falls linearly to zero at 1 (both flow laws)
     valve_bandwidth: 80.0  # spool dynamics: the spool follows the command with this -3 dB bandwidth (first order) or natural frequency (second order); 0: ideal valves [Hz]
     valve_damping: 0.7  # damping ratio of the spool (0: first-order lag; > 0: second order)
     valve_dead_band: 0.0001  # spool overlap d: no flow while |X| <= d, opening |X| - d beyond it [m]
-    internal_leakage: 1.1841939657741844e-09  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
-    external_leakage: 9.868283048118202e-11  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
-    dead_volume_a: 7.448335160691492e-07  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
-    dead_volume_b: 7.448335160691492e-07  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
-    vane_friction: 2.7224383182911768e-08  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
-    stribeck_velocity: 7.8422675377052595  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
+    internal_leakage: 1.184209295905209e-09  # laminar leakage conductance from chamber A to B past vane tips and side plates [kg/(s Pa)]
+    external_leakage: 9.868410799210074e-11  # laminar leakage conductance from each chamber to the exhaust [kg/(s Pa)]
+    dead_volume_a: 7.44832162319194e-07  # volume between valve A and chamber A (port drillings, hose), added to V_a [m^3]
+    dead_volume_b: 7.44832162319194e-07  # volume between valve B and chamber B (port drillings, hose), added to V_b [m^3]
+    vane_friction: 2.7224593497998628e-08  # vane-tip friction c_v omega^2 from the centrifugal force of the vanes [N m s^2]
+    stribeck_velocity: 7.84228005316815  # speed over which dry friction falls from stiction_torque to the Coulomb level (0: no Stribeck effect) [rad/s]
     thermal_model: "energy"  # chamber gas temperature: 'paper' keeps T_s in the pressure equations (3.16)/(3.17); 'energy' has each chamber's temperature from its mass and energy balance, with the enthalpy of every flow and wall heat transfer
-    heat_transfer: 0.09271720165180893  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
+    heat_transfer: 0.09271718110339557  # heat transfer coefficient times area, chamber gas to wall, each chamber (thermal_model 'energy'; 0: adiabatic) [W/K]
     wall_temperature: 0.0  # temperature of the chamber walls (0: the supply temperature) [K]
     # motor_node's own parameters (the offline simulator ignores them):
     physics_rate: 1000.0  # rate of the physics periods: inputs act from the period they arrive in, and the loop integrates the time elapsed on the node clock [Hz]

@@ -93,6 +93,12 @@ CATALOGUE_BAND = 0.04
 CATALOGUE_WEIGHT = 1.0
 CATALOGUE_TOLERANCE = 0.1
 
+#: The shares of the stall torque the plausibility rules limit that no bound of a variable
+#: can (they depend on the model's figures): the viscous drag at free speed and the dry
+#: friction. Beyond this fraction of its limit, a share counts as a residual of the fit.
+SHARE_MARGIN = 0.95
+SHARE_LIMITS = (VISCOUS_SHARE_MAX, DRY_FRICTION_SHARE_MAX)
+
 #: A ``map``-like callable: ``mapper(function, items)`` returns ``[function(item) for
 #: item in items]`` in order, evaluated anywhere (threads, processes, a cluster).
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list]
@@ -278,7 +284,8 @@ class CalibrationResult:
     evaluations : int
         Parameter sets measured (including those of the finite differences).
     stopped : str
-        What ended the fit: 'converged', 'budget' or 'tolerance'.
+        What ended the fit: 'converged' (every target met), 'budget', or 'no progress'
+        (an iteration changed the cost or the variables by less than FIT_TOLERANCE).
     """
 
     params: MotorParams
@@ -375,8 +382,10 @@ class _Problem:
         self.evaluations = 0
         self.cache: dict[bytes, tuple[np.ndarray, list[Summary] | None]] = {}
         self.indices: dict[bytes, list[int]] = {}
+        self.excess: dict[bytes, np.ndarray] = {}
+        self.wide = wide
         self.best = (math.inf, np.zeros(len(self.variables)))     # (cost, x)
-        self.stopped = 'tolerance'
+        self.stopped = 'no progress'
 
     def design_at(self, x: np.ndarray) -> Design:
         """Return the design at the variables x."""
@@ -417,6 +426,7 @@ class _Problem:
                 result = next(measured) if item is not None else None
                 summaries = None if result is None else result[0]
                 self.cache[x.tobytes()] = (self._errors(summaries), summaries)
+                self.excess[x.tobytes()] = self._excess(item, summaries)
                 if result is not None:
                     self.indices[x.tobytes()] = result[1]
             # The next batch's guesses: the maximum powers of the batch's first motor, the
@@ -428,7 +438,7 @@ class _Problem:
                 worst = min((float(np.max(np.abs(e[self.sheet_rows])))
                              for e, _ in self.cache.values()), default=math.inf)
                 self.progress(f'calibrate: {self.evaluations}/{BUDGET} parameter sets '
-                              f'measured, best worst figure {math.expm1(worst):+.1%}')
+                              f'measured; worst figure, best so far: {math.expm1(worst):.1%}')
         return [self.cache[x.tobytes()] for x in xs]
 
     def _errors(self, summaries: list[Summary] | None) -> np.ndarray:
@@ -441,16 +451,27 @@ class _Problem:
         return np.where(valid, np.log(np.where(valid, model, 1.0) / self.values),
                         MISSING_FIGURE)
 
+    def _excess(self, item: Item | None, summaries: list[Summary] | None) -> np.ndarray:
+        """Return how far (log) each share of :data:`SHARE_LIMITS` is beyond its margin
+        (0 inside it, and always with implausible results allowed)."""
+        if item is None or summaries is None or self.wide:
+            return np.zeros(len(SHARE_LIMITS))
+        shares = stall_shares(item[0][0], summaries[0])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            beyond = np.log(shares / (SHARE_MARGIN * np.array(SHARE_LIMITS)))
+        return np.where(np.isfinite(beyond), np.maximum(beyond, 0.0), 0.0)
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
         errors, _ = self.measure([x])[0]
+        excess = self.excess[x.tobytes()]
         # A catalogue factor counts by how far it is outside the band around the table.
         beyond = np.abs(self.factors * np.expm1(errors)) - CATALOGUE_BAND
         figures = np.where(self.sheet_rows, errors, CATALOGUE_WEIGHT * np.sign(errors)
                            * np.maximum(beyond, 0.0))
-        residuals = np.concatenate([figures, PRIOR_WEIGHT * x])
+        residuals = np.concatenate([figures, excess, PRIOR_WEIGHT * x])
         cost = float(residuals @ residuals)
         converged = bool(np.all(np.abs(errors[self.sheet_rows]) <= _STOP_LOG)
-                         and np.all(beyond[~self.sheet_rows] <= 0.0))
+                         and np.all(beyond[~self.sheet_rows] <= 0.0) and not excess.any())
         if converged or cost < self.best[0]:
             self.best = (cost, x.copy())
         if converged:
@@ -466,6 +487,13 @@ class _Problem:
         centre = self.residuals(x)
         return np.column_stack([(self.residuals(m) - centre) / step
                                 for m, step in zip(shifted, steps)])
+
+
+def stall_shares(params: MotorParams, summary: Summary) -> np.ndarray:
+    """Return the viscous drag at free speed, M_f times the free speed, and the dry
+    friction ``stiction_torque``, each over the stall torque (:data:`SHARE_LIMITS`)."""
+    return np.array([params.viscous_friction * summary.free_speed,
+                     params.stiction_torque]) / summary.stall_torque
 
 
 def plausibility(params: MotorParams, summary: Summary) -> list[Check]:
@@ -488,15 +516,14 @@ def plausibility(params: MotorParams, summary: Summary) -> list[Check]:
         (:func:`~airmotor_sim.characteristics.scaling.physical_estimates`).
     """
     estimates = physical_estimates(params)
+    viscous, dry = stall_shares(params, summary)
     return [
         Check('L/D', params.vane_length / (2.0 * params.body_radius), *ASPECT_RANGE),
         Check('e/B', params.eccentricity / params.body_radius, *ECCENTRICITY_RANGE),
-        Check('M_f x free speed / stall torque', params.viscous_friction
-              * summary.free_speed / summary.stall_torque, 0.0, VISCOUS_SHARE_MAX),
+        Check('M_f x free speed / stall torque', viscous, 0.0, VISCOUS_SHARE_MAX),
         Check('valve capacity / air at free speed', valve_capacity(params)
               / summary.air_at_free_speed, *CAPACITY_RANGE),
-        Check('dry friction / stall torque', params.stiction_torque / summary.stall_torque,
-              0.0, DRY_FRICTION_SHARE_MAX),
+        Check('dry friction / stall torque', dry, 0.0, DRY_FRICTION_SHARE_MAX),
         Check('vane friction / its estimate', params.vane_friction
               / estimates['vane_friction'], *VANE_FRICTION_RANGE),
         Check('internal leakage / its estimate', params.internal_leakage
