@@ -574,8 +574,8 @@ def calibrate(sheet: Datasheet, base: MotorParams, workers: int | None = None, *
                          **({'vanes': sheet.vanes} if sheet.vanes is not None else {}))
     problem = _Problem(start, sheet, allow_implausible, mapper or local_map(workers),
                        progress)
-    scaled = problem.params_at(np.zeros(len(problem.variables)))
-    x0 = np.clip(np.zeros(len(problem.variables)), problem.low + 1e-9, problem.high - 1e-9)
+    x0 = np.zeros(len(problem.variables))      # the scaled motor: inside every bound
+    scaled = problem.params_at(x0)
     try:
         least_squares(problem.residuals, x0, jac=problem.jacobian,
                       bounds=(problem.low, problem.high), method='trf', x_scale=1.0,
@@ -602,7 +602,7 @@ def calibrate(sheet: Datasheet, base: MotorParams, workers: int | None = None, *
                         for r in missed) + _stop_reason(problem, x, allow_implausible))
     params = problem.params_at(x)
     checks = plausibility(params, summaries[0])
-    for t, row in zip(problem.targets, rows):
+    for t in problem.targets:
         if t.from_catalogue:
             factor = getattr(summaries[t.pressure], t.attribute) / t.sheet.figures[t.name]
             table = t.value / t.sheet.figures[t.name]
