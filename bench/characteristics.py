@@ -9,7 +9,9 @@
   60 s for a sheet on 2 cores (an unloaded machine). Baseline, same run: one parameter
   set's measurement (the scaled motor at the rated pressure and at 4 bar gauge, as the
   fit measures it: :func:`evaluate`), so that
-  the fit's time is also given as a multiple of its evaluations' cost.
+  the fit's time is also given as a multiple of its evaluations' cost, and the
+  calibration's CPU time (on a loaded machine what the work costs; unloaded, the wall
+  time on 2 cores is about the CPU time over the threads' gain).
 
 Wall times exclude the interpreter's and the compiled kernels' start-up (a warm-up run
 first). Usage: python bench/characteristics.py [--output out/bench/characteristics.csv]
@@ -38,6 +40,14 @@ def timed(function) -> tuple[float, object]:
     start = time.perf_counter()
     result = function()
     return time.perf_counter() - start, result
+
+
+def cpu_timed(function) -> tuple[float, float, object]:
+    """Return (wall time in s, CPU time of the process in s, result) of one call: on a
+    loaded machine the CPU time, not the wall time, says what the work costs."""
+    cpu = time.process_time()
+    wall, result = timed(function)
+    return wall, time.process_time() - cpu, result
 
 
 def main() -> None:
@@ -69,11 +79,12 @@ def main() -> None:
         one, _ = timed(lambda: evaluate(item))
         wall = {}
         for workers in (1, os.cpu_count() or 1):
-            wall[workers], result = timed(lambda w=workers: calibrate(sheet, realistic, w))
+            wall[workers], cpu, result = cpu_timed(
+                lambda w=workers: calibrate(sheet, realistic, w))
             worst = max(abs(r) for r in result.residuals.values())
             rows.append(('calibrate', name, str(workers), f'{wall[workers]:.2f}',
                          f'{wall[1] / wall[workers]:.2f}',
-                         f'{result.evaluations} sets ({result.stopped}) = '
+                         f'{cpu:.1f} s CPU; {result.evaluations} sets ({result.stopped}) = '
                          f'{wall[workers] / one:.0f} x one set ({one:.3f} s); worst residual '
                          f'{worst:.2%}; {load_average()}'))
     header = ('task', 'input', 'workers', 'wall s', 'x 1 worker', 'note')
