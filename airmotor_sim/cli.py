@@ -22,7 +22,7 @@ from airmotor_sim.offline.simulate import (
     format_summary,
     simulate,
     summarize,
-    write_csv,
+    write_run,
 )
 from airmotor_sim.physics.integrators import NonFiniteStateError
 from airmotor_sim.physics.model import ValveCommand
@@ -163,7 +163,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     result = simulate(params, command, args.duration, _solver(args))
     if args.output:
         with _writing('--output', args.output):
-            write_csv(result, args.output)
+            write_run(result, args.output)
         print(f'wrote {args.output}')
     if args.plot:
         from airmotor_sim.offline.plotting import plot_run
@@ -215,22 +215,30 @@ def _parse_axis(item: str) -> tuple[str, list]:
 def _run_sweep(args: argparse.Namespace) -> int:
     import time
 
-    from airmotor_sim.offline.batch import SUMMARY_COLUMNS, grid, run_batch
+    from airmotor_sim.offline.batch import SUMMARY_COLUMNS, sweep_rows
     from airmotor_sim.offline.tables import write_table_csv
 
     base = load_params(args.params, args.overrides)
     axes = dict(_parse_axis(item) for item in args.vary)
-    points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
     start = time.perf_counter()
-    summaries = run_batch(cases, args.duration, _solver(args), args.workers)
-    wall = time.perf_counter() - start
+    rows = sweep_rows(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes,
+                      args.duration, _solver(args), args.workers)
+    # Every case is checked before the first row comes: a bad value leaves no file.
+    first = next(rows)
+    motors = 1
+
+    def counted() -> Iterator[list]:
+        nonlocal motors
+        yield first
+        for row in rows:
+            motors += 1
+            yield row
+
     with _writing('--output', args.output):
-        path = write_table_csv(
-            args.output, [*axes, *SUMMARY_COLUMNS],
-            ([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
-             for point, summary in zip(points, summaries)))
-    print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
-          f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
+        path = write_table_csv(args.output, [*axes, *SUMMARY_COLUMNS], counted())
+    wall = time.perf_counter() - start
+    print(f'{motors} motors x {args.duration:g} s simulated in {wall:.2f} s '
+          f'({motors * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
     return 0
 
 
@@ -428,7 +436,10 @@ def build_parser() -> argparse.ArgumentParser:
                               description='Simulate the motor from rest with constant valve '
                                           'and load inputs; print a summary.')
     add_model_arguments(sim)
-    sim.add_argument('--output', metavar='run.csv', help='write the samples as CSV')
+    sim.add_argument('--output', metavar='run.csv',
+                     help='write the samples: as NumPy arrays, one per column, every bit '
+                          'kept, to a name ending in .npz; else as CSV (15 significant '
+                          'digits)')
     sim.add_argument('--plot', metavar='run.png', help='write pressures, volumes and speed')
     sim.set_defaults(run=_run_simulate)
     plot = commands.add_parser('plot', help='plot a recorded or simulated run',

@@ -1,7 +1,13 @@
 """Many motors at once: parameter sweeps on the compiled fast path.
 
-Each motor is simulated from rest by the same :class:`FixedStepIntegrator` the node uses;
-the compiled kernel releases the GIL, so the motors are spread over worker threads.
+The work of one motor is a plain function, :func:`run_case` (a picklable case in, its
+summary out), which :func:`stream_batch` maps over the motors on worker threads (the
+compiled kernel releases the GIL) and which a process pool or a cluster can map as well.
+:func:`stream_batch` keeps only a few cases in flight and hands back each summary, in
+order, as soon as it and those before it are done, and :func:`grid_points` makes the
+cases of a sweep one at a time; so a sweep (:func:`sweep_rows`, streamed to its CSV)
+holds a bounded number of motors in memory however many it runs
+(docs/performance.md, bench/batch.py).
 """
 
 from __future__ import annotations
@@ -9,9 +15,10 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.offline.simulate import SimulationResult, SolverConfig, simulate, summarize
@@ -25,6 +32,10 @@ INPUT_NAMES = ('valve_a', 'valve_b', 'load_torque')
 SUMMARY_COLUMNS = ('mean_speed', 'mean_torque', 'air_consumption', 'mean_p_a', 'mean_p_b',
                    'ripple_p_a', 'ripple_p_b')
 
+#: Cases in flight per worker in :func:`stream_batch`: enough that no worker waits for
+#: the next while the results of the others are handed back.
+IN_FLIGHT_PER_WORKER = 4
+
 
 @dataclass(frozen=True)
 class Case:
@@ -34,51 +45,118 @@ class Case:
     command: ValveCommand
 
 
+def run_case(case: Case, duration: float, solver: SolverConfig = SolverConfig(),
+             summary: Callable[[SimulationResult], Any] = summarize) -> Any:
+    """Simulate one motor from its initial state and return its summary.
+
+    The per-motor work of every batch and sweep, a function of picklable arguments
+    (with a module-level ``summary``), so that any pool can map it over the motors.
+
+    Parameters
+    ----------
+    case : Case
+        The motor and its inputs.
+    duration : float
+        Simulated time in s.
+    solver : SolverConfig
+        Step size and sample interval (the summary uses the samples).
+    summary : callable, optional
+        What is kept of the run (the run itself is dropped); default
+        :func:`airmotor_sim.offline.simulate.summarize`, the steady-state figures.
+
+    Returns
+    -------
+    Any
+        ``summary`` of the run.
+    """
+    return summary(simulate(case.params, case.command, duration, solver))
+
+
+def stream_batch(cases: Iterable[Case], duration: float | Iterable[float],
+                 solver: SolverConfig = SolverConfig(), workers: int | None = None,
+                 summary: Callable[[SimulationResult], Any] = summarize,
+                 progress: Callable[[], None] | None = None) -> Iterator[Any]:
+    """Yield the summary of every case, in order, with a bounded number in flight.
+
+    Parameters
+    ----------
+    cases : iterable of Case
+        The motors, taken from the iterable as workers become free (a generator is
+        never read far ahead: at most ``IN_FLIGHT_PER_WORKER`` cases per worker).
+    duration : float or iterable of float
+        Simulated time of each motor in s: one for all, or one per case.
+    solver, summary
+        As :func:`run_case`'s.
+    workers : int, optional
+        Worker threads; default: the number of CPUs.
+    progress : callable, optional
+        Called without arguments after each case, from the worker threads.
+
+    Yields
+    ------
+    Any
+        One ``summary`` per case, in the order of ``cases``.
+
+    Raises
+    ------
+    ValueError
+        If there are fewer durations than cases, or more.
+    """
+    durations = (itertools.repeat(float(duration)) if isinstance(duration, (int, float))
+                 else iter(duration))
+    count = workers or os.cpu_count() or 1
+
+    def one(case: Case, case_duration: float) -> Any:
+        kept = run_case(case, case_duration, solver, summary)
+        if progress is not None:
+            progress()
+        return kept
+
+    pending: deque[Future] = deque()
+    with ThreadPoolExecutor(max_workers=count) as pool:
+        try:
+            for case in cases:
+                case_duration = next(durations, None)
+                if case_duration is None:
+                    raise ValueError('fewer durations than cases')
+                pending.append(pool.submit(one, case, case_duration))
+                if len(pending) >= IN_FLIGHT_PER_WORKER * count:
+                    yield pending.popleft().result()
+            if not isinstance(duration, (int, float)) and next(durations, None) is not None:
+                raise ValueError('more durations than cases')
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for future in pending:          # the caller stopped early or a case failed
+                future.cancel()
+
+
 def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
               solver: SolverConfig = SolverConfig(), workers: int | None = None,
               summary: Callable[[SimulationResult], Any] = summarize,
               progress: Callable[[], None] | None = None) -> list[Any]:
     """Simulate every case from its initial state and return its summary.
 
-    Parameters
-    ----------
-    cases : sequence of Case
-        The motors.
-    duration : float or sequence of float
-        Simulated time of each motor in s: one for all, or one per case.
-    solver : SolverConfig
-        Step size and sample interval (the summary uses the samples).
-    workers : int, optional
-        Worker threads; default: the number of CPUs.
-    summary : callable, optional
-        What is kept of each run (the run itself is dropped once summarised); default
-        :func:`airmotor_sim.offline.simulate.summarize`, the steady-state figures.
-    progress : callable, optional
-        Called without arguments after each case, from the worker threads.
+    :func:`stream_batch` collected into a list; the arguments are its.
 
     Returns
     -------
     list
         One ``summary`` of each case, in order.
+
+    Raises
+    ------
+    ValueError
+        If the number of durations is not the number of cases.
     """
-    durations = ([float(duration)] * len(cases) if isinstance(duration, (int, float))
-                 else list(duration))
-    if len(durations) != len(cases):
-        raise ValueError(f'{len(durations)} durations for {len(cases)} cases')
-
-    def one(case: Case, case_duration: float) -> Any:
-        kept = summary(simulate(case.params, case.command, case_duration, solver))
-        if progress is not None:
-            progress()
-        return kept
-
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        return list(pool.map(one, cases, durations))
+    if not isinstance(duration, (int, float)) and len(duration) != len(cases):
+        raise ValueError(f'{len(duration)} durations for {len(cases)} cases')
+    return list(stream_batch(cases, duration, solver, workers, summary, progress))
 
 
-def grid(base: MotorParams, base_command: ValveCommand,
-         axes: Mapping[str, Iterable[Any]]) -> tuple[list[dict[str, Any]], list[Case]]:
-    """Return the Cartesian product of varied values as cases.
+def grid_points(base: MotorParams, base_command: ValveCommand,
+                axes: Mapping[str, Iterable[Any]]) -> Iterator[tuple[dict[str, Any], Case]]:
+    """Yield the Cartesian product of varied values as cases, one at a time.
 
     Parameters
     ----------
@@ -88,7 +166,39 @@ def grid(base: MotorParams, base_command: ValveCommand,
         Inputs of every case before varied inputs are set.
     axes : mapping
         ``{name: values}`` for model parameters or ``valve_a``, ``valve_b``,
-        ``load_torque``.
+        ``load_torque``; the last axis varies fastest.
+
+    Yields
+    ------
+    point : dict
+        The varied values of the case.
+    case : Case
+        The validated case.
+
+    Raises
+    ------
+    ParameterError
+        If a varied value is invalid (naming the parameter, value and rule), when the
+        case that holds it is made.
+    """
+    names = list(axes)
+    base_values = base.as_dict()
+    for values in itertools.product(*(list(axes[n]) for n in names)):
+        point = dict(zip(names, values))
+        model_changes = {k: v for k, v in point.items() if k not in INPUT_NAMES}
+        inputs = {k: float(point.get(k, getattr(base_command, k))) for k in INPUT_NAMES}
+        for name, value in inputs.items():
+            if not math.isfinite(value):
+                raise ParameterError(name, value, 'must be a finite number')
+        params = MotorParams.from_mapping({**base_values, **model_changes})
+        yield point, Case(params, ValveCommand(**inputs))
+
+
+def grid(base: MotorParams, base_command: ValveCommand,
+         axes: Mapping[str, Iterable[Any]]) -> tuple[list[dict[str, Any]], list[Case]]:
+    """Return the Cartesian product of varied values as cases.
+
+    :func:`grid_points` collected into two lists; the arguments are its.
 
     Returns
     -------
@@ -102,17 +212,52 @@ def grid(base: MotorParams, base_command: ValveCommand,
     ParameterError
         If a varied value is invalid (naming the parameter, value and rule).
     """
-    names = list(axes)
     points, cases = [], []
-    base_values = base.as_dict()
-    for values in itertools.product(*(list(axes[n]) for n in names)):
-        point = dict(zip(names, values))
-        model_changes = {k: v for k, v in point.items() if k not in INPUT_NAMES}
-        inputs = {k: float(point.get(k, getattr(base_command, k))) for k in INPUT_NAMES}
-        for name, value in inputs.items():
-            if not math.isfinite(value):
-                raise ParameterError(name, value, 'must be a finite number')
-        params = MotorParams.from_mapping({**base_values, **model_changes})
+    for point, case in grid_points(base, base_command, axes):
         points.append(point)
-        cases.append(Case(params, ValveCommand(**inputs)))
+        cases.append(case)
     return points, cases
+
+
+def sweep_rows(base: MotorParams, base_command: ValveCommand,
+               axes: Mapping[str, Sequence[Any]], duration: float,
+               solver: SolverConfig = SolverConfig(),
+               workers: int | None = None) -> Iterator[list[Any]]:
+    """Yield the rows of a sweep, one per motor of the grid, as they are done.
+
+    Every case is checked before the first is simulated (a bad value fails at once,
+    not after a part of the sweep), then made again as the workers take it, so that
+    no list of the motors is held.
+
+    Parameters
+    ----------
+    base, base_command, axes
+        The grid, as :func:`grid_points`'s.
+    duration : float
+        Simulated time of each motor in s.
+    solver, workers
+        As :func:`stream_batch`'s.
+
+    Yields
+    ------
+    list
+        The varied values of the motor (in the order of ``axes``), then its summary's
+        :data:`SUMMARY_COLUMNS`.
+
+    Raises
+    ------
+    ParameterError
+        If a varied value is invalid, before any motor is simulated.
+    """
+    for _ in grid_points(base, base_command, axes):
+        pass
+    order: deque[dict[str, Any]] = deque()       # the points of the cases in flight
+
+    def cases_noting_points() -> Iterator[Case]:
+        for point, case in grid_points(base, base_command, axes):
+            order.append(point)
+            yield case
+
+    for summary in stream_batch(cases_noting_points(), duration, solver, workers):
+        point = order.popleft()
+        yield [point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]

@@ -26,8 +26,8 @@ from airmotor_sim.offline.simulate import (
     SolverConfig,
     simulate,
     summarize,
-    write_table_csv,
 )
+from airmotor_sim.offline.tables import write_table_csv
 from airmotor_sim.physics.fourier import chamber_series
 from airmotor_sim.physics.geometry import ChamberGeometry
 from airmotor_sim.physics.model import ValveCommand

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.offline.tables import write_array_csv
 from airmotor_sim.physics.integrators import (
     SAMPLE_COLUMNS,
     ErrorControlledIntegrator,
@@ -17,7 +17,8 @@ from airmotor_sim.physics.integrators import (
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
-#: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
+#: Columns of the CSV (and NPZ) written by :func:`write_csv` (:func:`write_run`), SI
+#: units, absolute pressures.
 CSV_COLUMNS = SAMPLE_COLUMNS[:10] + ('x_a', 'x_b')
 
 
@@ -181,6 +182,9 @@ def format_summary(summary: dict[str, float]) -> str:
 def write_csv(result: SimulationResult, path: str | Path) -> None:
     """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`.
 
+    Each number to 15 significant digits
+    (:func:`~airmotor_sim.offline.tables.write_array_csv`).
+
     Parameters
     ----------
     result : SimulationResult
@@ -188,5 +192,27 @@ def write_csv(result: SimulationResult, path: str | Path) -> None:
     path : str or Path
         Output file; its directory is created if needed.
     """
-    data = np.column_stack([result[name] for name in CSV_COLUMNS])
-    write_table_csv(path, CSV_COLUMNS, data.tolist())
+    write_array_csv(path, CSV_COLUMNS, np.column_stack([result[name] for name in CSV_COLUMNS]))
+
+
+def write_npz(result: SimulationResult, path: str | Path) -> None:
+    """Write the run as an uncompressed NumPy ``.npz``: one array per column of
+    :data:`CSV_COLUMNS`, under its name, every bit of every number kept.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or Path
+        Output file, named ``*.npz``; its directory is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('wb') as stream:               # as named: savez would append .npz
+        np.savez(stream, **{name: result[name] for name in CSV_COLUMNS})
+
+
+def write_run(result: SimulationResult, path: str | Path) -> None:
+    """Write the run as NPZ (:func:`write_npz`) if its file name ends in ``.npz``, else
+    as CSV (:func:`write_csv`), as ``simulate --output`` does."""
+    (write_npz if Path(path).suffix.lower() == '.npz' else write_csv)(result, path)

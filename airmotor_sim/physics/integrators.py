@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar, Sequence
+from functools import cached_property
+from typing import Callable, ClassVar, Sequence
 
 import numpy as np
 
@@ -235,13 +236,31 @@ def _solution(c: Constants, method: int, x: Vector, k1: Vector, sector: int, a_d
 
 
 @kernel
-def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vector, h: float,
-          sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
-          load: float, direction: float, tolerance: float) -> tuple[float, Vector]:
-    """Illinois regula falsi on tau -> guard(step of size tau from x0), in (0, h].
+def _state_at(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, k_last: Vector,
+              sector: int, a_drives: bool, stuck: bool, direction: float, valve_a: float,
+              valve_b: float, load: float, h: float, tau: float) -> Vector:
+    """Return the state at tau inside the accepted step x -> x1 of size h.
 
-    The steps are those of ``method`` (k1 = f(x0)), so the state at the event is as
-    accurate as the step that crossed it.
+    BS3: its dense output, the cubic Hermite interpolant (:func:`_interpolate`), as
+    accurate as the step and free. RK4: a step of size tau from x, as the node always
+    located its events (its results stay those of earlier releases, bit for bit).
+    """
+    if method == RK4:
+        return _solution(c, method, x, k1, sector, a_drives, stuck, direction, valve_a,
+                         valve_b, load, tau)
+    return _interpolate(x, x1, k1, k_last, h, tau / h)
+
+
+@kernel
+def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vector,
+          k_last: Vector, h: float, sector: int, a_drives: bool, stuck: bool,
+          valve_a: float, valve_b: float, load: float, direction: float,
+          tolerance: float) -> tuple[float, Vector]:
+    """Illinois regula falsi on tau -> guard(state at tau), in (0, h].
+
+    The states inside the step are :func:`_state_at`'s (k1 = f(x0), k_last = f(x1)):
+    BS3's dense output, RK4's sub-steps, so the state at the event is as accurate as the
+    step that crossed it.
     """
     lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
     hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
@@ -254,8 +273,9 @@ def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vect
         tau = h
         for _ in range(MAX_HALVINGS):
             tau *= 0.5
-            g_tau = guard(c, kind, _solution(c, method, x0, k1, sector, a_drives, stuck,
-                                             direction, valve_a, valve_b, load, tau),
+            g_tau = guard(c, kind, _state_at(c, method, x0, k1, x1, k_last, sector,
+                                             a_drives, stuck, direction, valve_a, valve_b,
+                                             load, h, tau),
                           sector, a_drives, direction, load)
             if g_tau < 0.0:
                 lo, g_lo = tau, g_tau
@@ -267,8 +287,8 @@ def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vect
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < tau < hi:
             tau = 0.5 * (lo + hi)
-        x_tau = _solution(c, method, x0, k1, sector, a_drives, stuck, direction, valve_a,
-                          valve_b, load, tau)
+        x_tau = _state_at(c, method, x0, k1, x1, k_last, sector, a_drives, stuck, direction,
+                          valve_a, valve_b, load, h, tau)
         g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
         if g_tau > 0.0:
             hi, g_hi, x_hi = tau, g_tau, x_tau
@@ -286,18 +306,19 @@ def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vect
 
 
 @kernel
-def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, h: float,
-                 sector: int, a_drives: bool, stuck: bool, valve_a: float, valve_b: float,
-                 load: float, direction: float,
+def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector,
+                 k_last: Vector, h: float, sector: int, a_drives: bool, stuck: bool,
+                 valve_a: float, valve_b: float, load: float, direction: float,
                  tolerance: float) -> tuple[int, float, Vector]:
-    """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1."""
+    """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1
+    (k1 = f(x), k_last = f(x1))."""
     first_kind, first_tau, first_x = -1, h, x1
     for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP, SPOOL_B_STOP):
         if kind <= BREAKAWAY and (kind == BREAKAWAY) != stuck:
             continue                         # the spools' stops are armed in every mode
         if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
-            tau, x_tau = _root(c, kind, method, x, k1, x1, h, sector, a_drives, stuck,
-                               valve_a, valve_b, load, direction, tolerance)
+            tau, x_tau = _root(c, kind, method, x, k1, x1, k_last, h, sector, a_drives,
+                               stuck, valve_a, valve_b, load, direction, tolerance)
             if first_kind < 0 or tau < first_tau:
                 first_kind, first_tau, first_x = kind, tau, x_tau
     return first_kind, first_tau, first_x
@@ -418,9 +439,9 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
             # A step cut short by the end of the interval does not shrink the next one.
             h = max(grown, h) if step < h else grown
         retried = False
-        first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, step, sector,
-                                                      a_drives, stuck, valve_a, valve_b,
-                                                      load, direction, tolerance)
+        first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, k_last, step,
+                                                      sector, a_drives, stuck, valve_a,
+                                                      valve_b, load, direction, tolerance)
         if first_kind >= 0 and first_tau == 0.0:
             instant += 1
         else:
@@ -526,17 +547,22 @@ class _KernelIntegrator:
     event_tolerance: float = field(default=1e-10, kw_only=True)
 
     def __post_init__(self) -> None:
-        # The kernel's arguments after the inputs, built once, and the kernel compiled
-        # for their types: the node calls advance at every tick.
+        # The kernel's arguments after the inputs, built once.
         object.__setattr__(self, '_tolerances', (
             self.max_step, self.rtol, tuple(self.atol * v for v in state_scale(self.model)),
             self.event_tolerance))
+
+    @cached_property
+    def _kernel(self) -> Callable:
+        """The kernel compiled for the argument types of :meth:`advance`, which the node
+        calls at every tick; made at the first call (a sweep, which only samples, never
+        pays for it: a quarter of a millisecond, a sixth of a motor's cost)."""
         state, command = self.model.initial_state(), ValveCommand()
-        object.__setattr__(self, '_kernel', jit.specialised(
+        return jit.specialised(
             integrate_k, self.model.constants, self.METHOD, state.t, state.x,
             state.mode.sector, state.mode.a_drives, state.mode.stuck, command.valve_a,
             command.valve_b, command.load_torque, 0.0, 0.0, *self._tolerances, NO_ROWS,
-            math.inf))
+            math.inf)
 
     def _fill(self, state: MotorState, command: ValveCommand, interval: float,
               rows: np.ndarray) -> tuple[bool, Vector, int, bool, bool, float]:

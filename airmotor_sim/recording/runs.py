@@ -42,7 +42,7 @@ _PRESSURE_TOPICS = {CHAMBER_A_PRESSURE: 'p_a', CHAMBER_B_PRESSURE: 'p_b',
 _JOINT_TOPICS = {JOINT_STATES: '', GROUND_TRUTH_JOINT_STATES: 'true_'}
 #: motor_node's /diagnostics key of the cumulative supply mass.
 _AIR_SUPPLIED_KEY = re.compile(r'^air supplied \[kg\]$', re.IGNORECASE)
-#: simulate's CSV column -> series name.
+#: simulate's CSV (or NPZ) column -> series name.
 _CSV_SERIES = {'omega': 'speed', 'phi': 'position', 'torque': 'effort', 'p_a': 'p_a',
                'p_b': 'p_b', 'mdot_a': 'mdot_a', 'mdot_b': 'mdot_b'}
 
@@ -145,12 +145,12 @@ class Run:
 
 
 def load_run(path: str | Path) -> Run:
-    """Load a bag directory or a CSV written by ``python -m airmotor_sim simulate``.
+    """Load a bag directory or a CSV or NPZ written by ``python -m airmotor_sim simulate``.
 
     Parameters
     ----------
     path : str or Path
-        A rosbag2 bag directory (with ``metadata.yaml``) or a ``.csv`` file.
+        A rosbag2 bag directory (with ``metadata.yaml``), a ``.csv`` or a ``.npz`` file.
 
     Returns
     -------
@@ -167,7 +167,9 @@ def load_run(path: str | Path) -> Run:
         return _load_bag(path)
     if path.is_file() and path.suffix.lower() == '.csv':
         return _load_csv(path)
-    raise ValueError(f"'{path}' is neither a bag directory nor a .csv file")
+    if path.is_file() and path.suffix.lower() == '.npz':
+        return _load_npz(path)
+    raise ValueError(f"'{path}' is neither a bag directory nor a .csv or .npz file")
 
 
 def _pick_topic(topics: dict[str, str], relative: str, msgtype: str,
@@ -296,14 +298,30 @@ def _load_csv(path: Path) -> Run:
         data = np.array(body, dtype=float).reshape(len(body), len(header))
     except (OSError, IndexError, ValueError) as exc:
         raise ValueError(f"'{path}' is not a CSV of numbers with a header row: {exc}") from None
-    columns = {name.strip(): data[:, i] for i, name in enumerate(header)}
-    if 't' not in columns or 'omega' not in columns or not len(body):
+    return _simulated_run(path, 'CSV', {name.strip(): data[:, i]
+                                        for i, name in enumerate(header)})
+
+
+def _load_npz(path: Path) -> Run:
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            columns = {name: np.asarray(archive[name], dtype=float) for name in archive.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"'{path}' is not an NPZ of numeric arrays: {exc}") from None
+    if len({len(c) for c in columns.values()}) > 1 or any(c.ndim != 1 for c in columns.values()):
+        raise ValueError(f"'{path}': its arrays are not columns of one length")
+    return _simulated_run(path, 'NPZ', columns)
+
+
+def _simulated_run(path: Path, kind: str, columns: dict[str, np.ndarray]) -> Run:
+    """The Run of a simulated run's columns, read from a CSV or NPZ file ``kind``."""
+    if 't' not in columns or 'omega' not in columns or not len(columns['t']):
         raise ValueError(f"'{path}' has no samples with 't' and 'omega' columns "
                          "(as written by 'python -m airmotor_sim simulate --output')")
     t = columns['t']
     series = {name: Series(t, columns[column]) for column, name in _CSV_SERIES.items()
               if column in columns}
-    return Run(source=f'CSV {path}', start=float(t[0]), end=float(t[-1]), series=series,
+    return Run(source=f'{kind} {path}', start=float(t[0]), end=float(t[-1]), series=series,
                air_source=('inflow through the valves, positive parts of mdot_a and mdot_b'
                            if 'mdot_a' in series and 'mdot_b' in series else ''))
 
