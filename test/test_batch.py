@@ -1,6 +1,7 @@
 """Parameter sweeps: the batch API and ``python -m airmotor_sim sweep``."""
 
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -9,7 +10,15 @@ import numpy as np
 import pytest
 
 from airmotor_sim.config_schema import ParameterError
-from airmotor_sim.offline.batch import SUMMARY_COLUMNS, grid, run_batch
+from airmotor_sim.offline.batch import (
+    IN_FLIGHT_PER_WORKER,
+    SUMMARY_COLUMNS,
+    grid,
+    grid_points,
+    run_batch,
+    stream_batch,
+    sweep_rows,
+)
 from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
 from airmotor_sim.physics.integrators import AdaptiveIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
@@ -42,6 +51,61 @@ def test_batch_gives_the_same_summaries_as_single_runs() -> None:
         assert summary == single
     speeds = [s['mean_speed'] for s in batch]
     assert speeds[1] > speeds[0] and speeds[3] > speeds[2]   # more supply, more speed
+
+
+def test_streamed_sweep_rows_are_the_rows_of_the_collected_batch() -> None:
+    axes = {'vanes': [4, 8], 'supply_pressure': [4e5, 6e5], 'load_torque': [0.0, -0.4]}
+    points, cases = grid(MotorParams(), FORWARD, axes)
+    collected = [[point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
+                 for point, summary in zip(points, run_batch(cases, 0.2, workers=2))]
+    streamed = list(sweep_rows(MotorParams(), FORWARD, axes, 0.2, workers=2))
+    assert streamed == collected
+    assert len({row[3] for row in streamed}) == 8            # eight different motors
+
+
+def test_a_stream_reads_its_cases_only_a_few_ahead() -> None:
+    """Memory flat in the number of motors: the cases are taken as workers free up."""
+    _, cases = grid(MotorParams(), FORWARD, {'load_torque': [0.0, -0.1, -0.2]})
+    taken = []
+
+    def many():
+        for i in range(1000):
+            taken.append(i)
+            yield cases[i % 3]
+
+    stream = stream_batch(many(), 0.01, workers=2)
+    first = next(stream)
+    assert first['mean_speed'] > 0.0
+    assert len(taken) <= IN_FLIGHT_PER_WORKER * 2 + 1
+    stream.close()                                  # the pending cases are dropped
+    assert len(taken) < 1000
+
+
+def test_a_stream_needs_one_duration_per_case() -> None:
+    _, cases = grid(MotorParams(), FORWARD, {'vanes': [4, 8]})
+    with pytest.raises(ValueError, match='fewer durations than cases'):
+        list(stream_batch(cases, [0.01]))
+    with pytest.raises(ValueError, match='more durations than cases'):
+        list(stream_batch(cases, [0.01, 0.01, 0.01]))
+    with pytest.raises(ValueError, match='1 durations for 2 cases'):
+        run_batch(cases, [0.01])
+
+
+def test_a_sweep_refuses_a_bad_value_before_it_simulates_a_motor() -> None:
+    rows = sweep_rows(MotorParams(), FORWARD, {'vanes': [4, 8, 2]}, 0.1)
+    with pytest.raises(ParameterError, match="'vanes' = 2"):
+        next(rows)
+    rows = sweep_rows(MotorParams(), FORWARD, {'vanes': [4, 8], 'valve_b': [-0.002, math.inf]},
+                      0.1)
+    with pytest.raises(ParameterError, match="'valve_b' = inf"):
+        next(rows)
+
+
+def test_cases_differing_in_their_inputs_share_their_parameters() -> None:
+    pairs = list(grid_points(MotorParams(), FORWARD, {'vanes': [4, 8], 'load_torque': [0.0, 0.1]}))
+    assert pairs[0][1].params is pairs[1][1].params
+    assert pairs[1][1].params is not pairs[2][1].params
+    assert pairs[2][1].params.vanes == 8 and pairs[3][1].command.load_torque == 0.1
 
 
 @pytest.mark.parametrize('command', [ValveCommand(0.002, -0.002), ValveCommand(0.005, -0.005)])

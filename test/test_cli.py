@@ -65,6 +65,24 @@ def test_method_and_tolerances_select_the_solver_of_the_api(tmp_path: Path) -> N
     assert np.max(np.abs(default['p_a'] - written[:, 3])) > 1e-6     # not the default solver
 
 
+def test_simulate_writes_npz_with_every_bit_and_other_names_as_csv(tmp_path: Path,
+                                                                   capsys) -> None:
+    """In this process, through cli.main: the NPZ holds the run's columns exactly, the
+    summary and plot commands read it; any other name gets the CSV, as before."""
+    args = ['simulate', '--duration', '0.05', '--valve-a', '0.004', '--valve-b', '-0.004']
+    assert cli.main(args + ['--output', str(tmp_path / 'r.npz')]) == 0
+    expected = simulate(MotorParams(), ValveCommand(0.004, -0.004), 0.05)
+    with np.load(tmp_path / 'r.npz') as archive:
+        assert sorted(archive.files) == sorted(CSV_COLUMNS)
+        for name in CSV_COLUMNS:
+            assert np.array_equal(archive[name], expected[name]), name
+    assert cli.main(['summary', str(tmp_path / 'r.npz')]) == 0
+    assert 'NPZ' in capsys.readouterr().out
+    assert cli.main(args + ['--output', str(tmp_path / 'r.dat')]) == 0
+    with (tmp_path / 'r.dat').open() as stream:
+        assert tuple(next(csv.reader(stream))) == CSV_COLUMNS
+
+
 @pytest.mark.parametrize('args, message', [
     (['--set', 'vanes=2'], "parameter 'vanes' = 2: must be an integer >= 3"),
     (['--set', 'vanes'], "'--set' = 'vanes': must have the form NAME=VALUE"),

@@ -15,7 +15,13 @@ from recording_helpers import talker_messages, write_bag
 from rosbags.typesys import Stores, get_typestore
 
 from airmotor_sim.cli import main
-from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize, write_csv
+from airmotor_sim.offline.simulate import (
+    SolverConfig,
+    simulate,
+    summarize,
+    write_csv,
+    write_npz,
+)
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.recording.bag import BagWriter
@@ -227,13 +233,35 @@ def test_csv_plot_names_what_is_not_recorded(csv_run, tmp_path: Path) -> None:
     assert notes == ['not recorded: setpoint', 'not recorded: valve A command, valve B command']
 
 
+def test_an_npz_run_is_the_csv_run_of_the_same_samples(csv_run, tmp_path: Path) -> None:
+    path, result = csv_run
+    write_npz(result, tmp_path / 'run.npz')
+    from_npz, from_csv = load_run(tmp_path / 'run.npz'), load_run(path)
+    assert from_npz.source == f'NPZ {tmp_path / "run.npz"}'
+    assert set(from_npz.series) == set(from_csv.series)
+    for name, series in from_npz.series.items():
+        assert np.array_equal(series.values, result[_CSV_NAMES[name]]), name
+        np.testing.assert_allclose(series.values, from_csv.series[name].values, rtol=5e-15)
+
+
+#: Series name -> simulate's column.
+_CSV_NAMES = {'speed': 'omega', 'position': 'phi', 'effort': 'torque', 'p_a': 'p_a',
+              'p_b': 'p_b', 'mdot_a': 'mdot_a', 'mdot_b': 'mdot_b'}
+
+
 def test_bad_runs_give_one_error_line(tmp_path: Path, capsys) -> None:
     (tmp_path / 'notes.txt').write_text('x')
     (tmp_path / 'bad.csv').write_text('a,b\n1,2\n')
     (tmp_path / 'nobag').mkdir()
+    (tmp_path / 'bad.npz').write_bytes(b'not a zip')
+    np.savez(tmp_path / 'ragged.npz', t=np.arange(3.0), omega=np.arange(2.0))
+    np.savez(tmp_path / 'nospeed.npz', t=np.arange(3.0))
     for args, message in [(['summary', 'missing'], 'neither a bag directory nor a .csv'),
                           (['summary', 'notes.txt'], 'neither a bag directory nor a .csv'),
                           (['summary', 'bad.csv'], "no samples with 't' and 'omega'"),
+                          (['summary', 'bad.npz'], 'is not an NPZ of numeric arrays'),
+                          (['summary', 'ragged.npz'], 'its arrays are not columns of one'),
+                          (['summary', 'nospeed.npz'], "no samples with 't' and 'omega'"),
                           (['plot', 'nobag', '--output', 'x.png'], 'not a readable rosbag2'),
                           (['summary', 'bad.csv', '--start', 'nan'], None)]:
         if message is None:

@@ -158,6 +158,10 @@ def grid_points(base: MotorParams, base_command: ValveCommand,
                 axes: Mapping[str, Iterable[Any]]) -> Iterator[tuple[dict[str, Any], Case]]:
     """Yield the Cartesian product of varied values as cases, one at a time.
 
+    Consecutive cases that differ in their inputs only share one :class:`MotorParams`
+    (with the inputs' axes last, as in most sweeps, it is made once per motor, not once
+    per load point; they are immutable).
+
     Parameters
     ----------
     base : MotorParams
@@ -183,15 +187,23 @@ def grid_points(base: MotorParams, base_command: ValveCommand,
     """
     names = list(axes)
     base_values = base.as_dict()
+    params, changes = base, None
     for values in itertools.product(*(list(axes[n]) for n in names)):
         point = dict(zip(names, values))
         model_changes = {k: v for k, v in point.items() if k not in INPUT_NAMES}
-        inputs = {k: float(point.get(k, getattr(base_command, k))) for k in INPUT_NAMES}
-        for name, value in inputs.items():
-            if not math.isfinite(value):
-                raise ParameterError(name, value, 'must be a finite number')
-        params = MotorParams.from_mapping({**base_values, **model_changes})
-        yield point, Case(params, ValveCommand(**inputs))
+        if model_changes != changes:
+            params = MotorParams.from_mapping({**base_values, **model_changes})
+            changes = model_changes
+        yield point, Case(params, _command(base_command, point))
+
+
+def _command(base_command: ValveCommand, point: Mapping[str, Any]) -> ValveCommand:
+    """The inputs of a grid point: the varied ones, else the base command's."""
+    inputs = {k: float(point.get(k, getattr(base_command, k))) for k in INPUT_NAMES}
+    for name, value in inputs.items():
+        if not math.isfinite(value):
+            raise ParameterError(name, value, 'must be a finite number')
+    return ValveCommand(**inputs)
 
 
 def grid(base: MotorParams, base_command: ValveCommand,
@@ -225,9 +237,10 @@ def sweep_rows(base: MotorParams, base_command: ValveCommand,
                workers: int | None = None) -> Iterator[list[Any]]:
     """Yield the rows of a sweep, one per motor of the grid, as they are done.
 
-    Every case is checked before the first is simulated (a bad value fails at once,
-    not after a part of the sweep), then made again as the workers take it, so that
-    no list of the motors is held.
+    Every combination of the model parameters and every input value is checked before
+    the first motor is simulated (a bad value fails at once, not after a part of the
+    sweep); the cases are made again as the workers take them, so that no list of the
+    motors is held.
 
     Parameters
     ----------
@@ -249,8 +262,12 @@ def sweep_rows(base: MotorParams, base_command: ValveCommand,
     ParameterError
         If a varied value is invalid, before any motor is simulated.
     """
-    for _ in grid_points(base, base_command, axes):
+    model_axes = {n: v for n, v in axes.items() if n not in INPUT_NAMES}
+    for _ in grid_points(base, base_command, model_axes):          # every motor once
         pass
+    for name in set(axes) & set(INPUT_NAMES):
+        for value in axes[name]:
+            _command(base_command, {name: value})
     order: deque[dict[str, Any]] = deque()       # the points of the cases in flight
 
     def cases_noting_points() -> Iterator[Case]:
