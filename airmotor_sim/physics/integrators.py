@@ -12,9 +12,10 @@ the same transitions at them:
   with its velocity zeroed (an inelastic stop).
 
 The two compiled ones share one kernel, :func:`integrate_k`. It splits a step at the
-first event inside it (located by regula falsi on sub-steps of the same method) and
-carries on from there, so that the order of the method holds across vane passages, and
-controls each step's local error with an embedded estimate:
+first event inside it (located by regula falsi on the states inside the step: BS3's
+dense output, RK4's sub-steps) and carries on from there, so that the order of the
+method holds across vane passages, and controls each step's local error with an
+embedded estimate:
 
 - :class:`FixedStepIntegrator`, what the real-time node calls every tick: classical
   RK4 at ``max_step``, within the stability limit of
