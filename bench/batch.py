@@ -15,9 +15,11 @@ speed over the second half against solve_ivp at rtol 1e-10 on the subset.
 
 Memory: the peak of the Python heap (tracemalloc) of a sweep of 100 and of 1000 motors
 (0.05 s each, untimed), streamed as the sweep does and collected as before; and the
-process's peak RSS. Targets: at least 250 times the baseline's one-core throughput on 2
-cores (issue 29; 100 before it), mean-speed error <= 1e-3, memory flat in the number of
-motors.
+process's peak RSS. Beside the wall times, the CPU times: on a loaded machine the
+sweep's two threads wait for cores more than the baseline's one, and the CPU time per
+motor, on two cores, gives the throughput the sweep has when both are free. Targets:
+at least 250 times the baseline's one-core throughput on 2 cores (issue 29; 100 before
+it), mean-speed error <= 1e-3, memory flat in the number of motors.
 
 Usage: python bench/batch.py [--motors 1000] [--subset 12] [--repeat 2]
        [--output out/bench/batch.csv]
@@ -106,11 +108,13 @@ def main() -> None:
             'cases made, then run_batch (as before)': collected(len(cases), DURATION),
         }
         best = dict.fromkeys(timed, float('inf'))
+        cpu = dict.fromkeys(timed, float('inf'))
         for _ in range(args.repeat):
             for label, function in timed.items():
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 function()
                 best[label] = min(best[label], time.perf_counter() - start)
+                cpu[label] = min(cpu[label], time.process_time() - start_cpu)
         with sweep_csv.open(newline='') as stream:
             speeds = [float(row['mean_speed']) for row in csv.DictReader(stream)]
         memory = {label: (heap_peak_mib(make(100, 0.05)), heap_peak_mib(make(1000, 0.05)))
@@ -124,16 +128,23 @@ def main() -> None:
         worst = max(worst, abs(speeds[i] - mean_ref) / max(abs(mean_ref), 1.0))
     labels = list(timed)
     base_rate = len(subset) * DURATION / best[labels[0]]
+    base_cpu_rate = len(subset) * DURATION / cpu[labels[0]]
+    # cpu_ratio_2_cores: the throughput on two cores of the CPU time each motor took,
+    # against the baseline's on one: what the wall ratio is when both cores are free.
     header = ('run', 'motors', 'wall_s', 'motor_s_per_wall_s', 'ratio_to_baseline',
-              'worst_mean_speed_rel_error', 'heap_peak_MiB_100', 'heap_peak_MiB_1000')
-    rows = [(labels[0], len(subset), best[labels[0]], base_rate, 1.0, float('nan'),
-             float('nan'), float('nan'))]
+              'cpu_s', 'cpu_ratio_2_cores', 'worst_mean_speed_rel_error', 'heap_peak_MiB_100',
+              'heap_peak_MiB_1000')
+    rows = [(labels[0], len(subset), best[labels[0]], base_rate, 1.0, cpu[labels[0]], 1.0,
+             float('nan'), float('nan'), float('nan'))]
     for label in labels[1:]:
         rate = len(cases) * DURATION / best[label]
-        rows.append((label, len(cases), best[label], rate, rate / base_rate,
-                     worst if 'streamed' in label else float('nan'), *memory[label]))
+        cpu_rate = 2 * len(cases) * DURATION / cpu[label]
+        rows.append((label, len(cases), best[label], rate, rate / base_rate, cpu[label],
+                     cpu_rate / base_cpu_rate, worst if 'streamed' in label else float('nan'),
+                     *memory[label]))
     print_table(header, [(r[0], str(r[1]), f'{r[2]:.2f}', f'{r[3]:.1f}', f'{r[4]:.1f}x',
-                          f'{r[5]:.1e}', f'{r[6]:.2f}', f'{r[7]:.2f}') for r in rows])
+                          f'{r[5]:.2f}', f'{r[6]:.1f}x', f'{r[7]:.1e}', f'{r[8]:.2f}',
+                          f'{r[9]:.2f}') for r in rows])
     print(f'peak RSS of the process {peak_rss_mib():.0f} MiB; {load_average()}')
     print(f'wrote {write_table_csv(args.output, header, rows)}')
 

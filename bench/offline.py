@@ -25,7 +25,9 @@ start-up and the first moments from rest cancel); and where the time goes: the
 integration without samples, the samples, the CSV formatting by the compiled writer and
 by the csv module (the writer before issue 29; its row is the "before" of the CSV run).
 Each variant once per round, the rounds repeated and the best of each kept, so that all
-saw the same load. Target: simulate with the CSV >= 50x the baseline.
+saw the same load; wall time, and the process's CPU time beside it (what a loaded
+machine inflates less: the time the process ran, not the time it waited for a core).
+Target: simulate with the CSV >= 50x the baseline.
 
 Usage: python bench/offline.py [--output out/bench/offline.csv] [--repeat 3] [--seconds 10]
 """
@@ -129,18 +131,25 @@ def simulate_rows(seconds: float, repeat: int) -> list[tuple]:
                      **{(label, 'long'): f for label, f in parts.items()}}
             for function in timed.values():            # load kernels, warm the caches
                 function()
-            best = dict.fromkeys(timed, float('inf'))
+            wall = dict.fromkeys(timed, float('inf'))
+            cpu = dict.fromkeys(timed, float('inf'))
             for _ in range(repeat):
                 for key, function in timed.items():
-                    start = time.perf_counter()
+                    start, start_cpu = time.perf_counter(), time.process_time()
                     function()
-                    best[key] = min(best[key], time.perf_counter() - start)
-            cost = {label: (best[label, 'long'] - best[label, 'short']) / (seconds - short)
-                    for label in long_runs}
-            cost.update({label: best[label, 'long'] / seconds for label in parts})
-            base = cost[next(iter(long_runs))]
-            for label, per_second in cost.items():
-                rows.append((vanes, transition, label, per_second * 1e3, base / per_second))
+                    wall[key] = min(wall[key], time.perf_counter() - start)
+                    cpu[key] = min(cpu[key], time.process_time() - start_cpu)
+            costs = []
+            for best in (wall, cpu):
+                cost = {label: (best[label, 'long'] - best[label, 'short']) / (seconds - short)
+                        for label in long_runs}
+                cost.update({label: best[label, 'long'] / seconds for label in parts})
+                costs.append(cost)
+            base_wall, base_cpu = (cost[next(iter(long_runs))] for cost in costs)
+            for label in costs[0]:
+                rows.append((vanes, transition, label, costs[0][label] * 1e3,
+                             base_wall / costs[0][label], costs[1][label] * 1e3,
+                             base_cpu / costs[1][label]))
     return rows
 
 
@@ -174,10 +183,11 @@ def main() -> None:
                           f'{r[6]:.1f}') for r in rows])
     print(f'wrote {write_table_csv(args.output, header, rows)}')
     print(f'\nsimulate at 1 ms samples, {args.seconds:g} s from rest; {load_average()}')
-    cli_header = ('vanes', 'transition', 'run', 'wall_ms_per_sim_s', 'speedup_vs_baseline')
+    cli_header = ('vanes', 'transition', 'run', 'wall_ms_per_sim_s', 'speedup_vs_baseline',
+                  'cpu_ms_per_sim_s', 'cpu_speedup_vs_baseline')
     cli_rows = simulate_rows(args.seconds, args.repeat)
-    print_table(cli_header, [(str(r[0]), r[1], r[2], f'{r[3]:.2f}', f'{r[4]:.1f}x')
-                             for r in cli_rows])
+    print_table(cli_header, [(str(r[0]), r[1], r[2], f'{r[3]:.2f}', f'{r[4]:.1f}x',
+                              f'{r[5]:.2f}', f'{r[6]:.1f}x') for r in cli_rows])
     second = Path(args.output).with_name(Path(args.output).stem + '_simulate.csv')
     print(f'wrote {write_table_csv(second, cli_header, cli_rows)}')
 

@@ -33,8 +33,10 @@ SUMMARY_COLUMNS = ('mean_speed', 'mean_torque', 'air_consumption', 'mean_p_a', '
                    'ripple_p_a', 'ripple_p_b')
 
 #: Cases in flight per worker in :func:`stream_batch`: enough that no worker waits for
-#: the next while the results of the others are handed back.
-IN_FLIGHT_PER_WORKER = 4
+#: the next while the thread that hands out the cases and takes the results waits for
+#: a core (with 4 per worker, the workers idled on a loaded machine), few enough that
+#: they hold no memory to speak of (a case and its summary are some 2 kB).
+IN_FLIGHT_PER_WORKER = 32
 
 
 @dataclass(frozen=True)
