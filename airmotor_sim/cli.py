@@ -386,8 +386,41 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_calibrate_recording(args: argparse.Namespace) -> int:
+    from airmotor_sim.characteristics.identify import identify, recording_from_run
+    from airmotor_sim.characteristics.recording_report import (
+        format_estimates,
+        plot_fit,
+        summary_lines,
+        write_params,
+        write_report,
+    )
+    from airmotor_sim.driver.node_config import NodeConfig, node_parameters
+    from airmotor_sim.recording.runs import load_run
+    if not Path(args.recording).is_dir():
+        raise ParameterError('--recording', args.recording, 'is not a bag directory')
+    base_files = args.base or [_default_file('motor.yaml', '--base')]
+    base = load_params(base_files, [])
+    node = NodeConfig.from_mapping(node_parameters(*base_files))
+    recording = recording_from_run(load_run(args.recording), base, node.command_timeout)
+    result = identify(recording, base, progress=lambda line: print(line, file=sys.stderr))
+    output = Path(args.output)
+    with _writing('--output', args.output):
+        path = write_params(result, output, (args.recording, ' + '.join(base_files)),
+                            node_parameters(*base_files))
+        figure = plot_fit(result, recording, output.with_suffix('.png'))
+        report = write_report(result, recording, output.with_suffix('.md'), path, figure)
+    print(f'calibrated from the recording {args.recording}:')
+    print('\n'.join(format_estimates(result) + summary_lines(result)))
+    print(f'wrote {path}, {report}, {figure}')
+    return 0
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
     import time
+
+    if args.recording:
+        return _run_calibrate_recording(args)
 
     from airmotor_sim.characteristics.calibrate import calibrate
     from airmotor_sim.characteristics.datasheet import read_datasheet
@@ -486,12 +519,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_workers_argument(chars)
     chars.set_defaults(run=_run_characteristics, output_is_directory=True)
     cal = commands.add_parser(
-        'calibrate', help="fit the model to a motor's datasheet",
+        'calibrate', help="fit the model to a motor's datasheet or to a recording",
         description='Adjust the size, ports, friction and leakage of a base params file so '
                     "that the model reproduces a datasheet's figures within 2 %, and write "
-                    'a complete motor_node params file (docs/characteristics.md).')
-    cal.add_argument('datasheet', metavar='DATASHEET.yaml',
-                     help='figures at the rated supply pressure, each with its unit')
+                    'a complete motor_node params file (docs/characteristics.md). With '
+                    '--recording: fit friction, inertia, valves and leakage to a rosbag2 '
+                    'recording of the motor; write the params file, a report (.md) and a '
+                    'figure (.png) beside it.')
+    source = cal.add_mutually_exclusive_group(required=True)
+    source.add_argument('datasheet', metavar='DATASHEET.yaml', nargs='?',
+                        help='figures at the rated supply pressure, each with its unit')
+    source.add_argument('--recording', metavar='BAG_DIR',
+                        help='a rosbag2 bag of the motor: valve commands, joint_states, '
+                             'load torque and chamber pressures where recorded (base '
+                             'default: the shipped config/motor.yaml)')
     cal.add_argument('--output', required=True, metavar='motor.yaml',
                      help='params file to write')
     cal.add_argument('--base', action='append', default=[], metavar='FILE.yaml',

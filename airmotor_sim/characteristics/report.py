@@ -32,7 +32,7 @@ from airmotor_sim.characteristics.units import (
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.tables import write_table_csv
-from airmotor_sim.physics.params import PARAM_SPECS
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 #: Columns of characteristics.csv: one row per supply pressure and load point.
 POINT_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_gauge', 'load_fraction',
@@ -263,17 +263,42 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
         The file written.
     """
     title = f' ({sheet.name})' if sheet.name else ''
-    lines = [f'# A motor calibrated to the datasheet {sources[0]}{title} by',
-             f'# python -m airmotor_sim calibrate, from the base {sources[1]}.',
-             (f"# The model's figures at {sheet.given['supply_pressure']}, valves at full "
-              f'opening (docs/characteristics.md):'),
-             *(f'#   {line}' for line in format_residuals(result, sheet)),
-             '# Adjusted from the base:',
-             *(f'#   {line}' for line in format_changes(result)),
+    header = [f'# A motor calibrated to the datasheet {sources[0]}{title} by',
+              f'# python -m airmotor_sim calibrate, from the base {sources[1]}.',
+              (f"# The model's figures at {sheet.given['supply_pressure']}, valves at full "
+               f'opening (docs/characteristics.md):'),
+              *(f'#   {line}' for line in format_residuals(result, sheet)),
+              '# Adjusted from the base:',
+              *(f'#   {line}' for line in format_changes(result))]
+    return write_motor_params_file(result.params, header, path, node_values)
+
+
+def write_motor_params_file(params: MotorParams, header: Sequence[str], path: str | Path,
+                            node_values: Mapping[str, Any]) -> Path:
+    """Write a complete motor_node params file (the layout of config/motor.yaml).
+
+    Parameters
+    ----------
+    params : MotorParams
+        The motor.
+    header : sequence of str
+        Comment lines (each starting with ``#``) that say where the motor comes from.
+    path : str or Path
+        The file to write; its directory is created if needed.
+    node_values : mapping
+        motor_node's own parameters to keep (of the base file); the others take their
+        defaults.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    lines = [*header,
              '# Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE',
              '#      python -m airmotor_sim characteristics --params THIS_FILE --output DIR',
              '/**:', '  ros__parameters:']
-    values = {**MotorNodeParameters.DEFAULTS, **result.params.as_dict(),
+    values = {**MotorNodeParameters.DEFAULTS, **params.as_dict(),
               **{k: v for k, v in node_values.items() if k in NODE_SPECS}}
     for name, value in values.items():
         spec = MotorNodeParameters.SPECS[name]
