@@ -6,10 +6,12 @@ variants of ``ros2 bag record`` it reads."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -117,7 +119,7 @@ def test_a_run_without_speed_or_valve_commands_is_refused_naming_the_topic(
 
 def test_a_motor_is_identified_from_a_noisy_delayed_recording() -> None:
     recording = recording_from_run(
-        _synthetic_run(TRUE, list(EXCITATION), delay=0.004, speed_noise=0.05,
+        _synthetic_run(TRUE, [replace(s, duration=0.5) for s in EXCITATION], delay=0.004, speed_noise=0.05,
                        pressure_noise=500.0), BASE, 0.5)
     result = identify(recording, BASE)
     assert result.delay == pytest.approx(0.004, abs=0.002)
@@ -179,6 +181,44 @@ def _write_bag(path: Path, series: dict[str, Series], storage: StoragePlugin,
             writer.write(connections[name], 10**18 + round(t * 1e9),
                          TS.serialize_cdr(_message(name, value), _BAG_TOPICS[name][1]))
     return path
+
+
+def _write_split_bag(path: Path, series: dict[str, Series], at: float) -> Path:
+    """Write ``series`` as a sqlite3 bag split into two files at ``at`` s, as
+    ``ros2 bag record --max-bag-duration`` splits one."""
+    parts = [_write_bag(path.with_name(f'part{i}'), {
+        name: Series(s.t[keep(s.t)], s.values[keep(s.t)]) for name, s in series.items()},
+        StoragePlugin.SQLITE3) for i, keep in enumerate((lambda t: t < at, lambda t: t >= at))]
+    infos = [yaml.safe_load((part / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+             for part in parts]
+    path.mkdir()
+    names = [f'{path.name}_{i}.db3' for i in range(2)]
+    for part, name in zip(parts, names):
+        (part / f'{part.name}.db3').rename(path / name)
+    info = infos[0]
+    info['relative_file_paths'] = names
+    info['files'] = [{**entry, 'path': name} for entry, name in
+                     zip(infos[0]['files'] + infos[1]['files'], names)]
+    info['message_count'] += infos[1]['message_count']
+    for topic, other in zip(info['topics_with_message_count'],
+                            infos[1]['topics_with_message_count']):
+        topic['message_count'] += other['message_count']
+    last = infos[1]['starting_time']['nanoseconds_since_epoch'] + \
+        infos[1]['duration']['nanoseconds']
+    info['duration']['nanoseconds'] = last - info['starting_time']['nanoseconds_since_epoch']
+    (path / 'metadata.yaml').write_text(yaml.safe_dump(
+        {'rosbag2_bagfile_information': info}, sort_keys=False))
+    return path
+
+
+def test_a_split_bag_gives_the_recording_of_the_whole(tmp_path: Path) -> None:
+    run = _synthetic_run(TRUE, [Step(0.002, -0.002, 0.0, 0.5)], 0.0, 0.0, 0.0)
+    bag = _write_split_bag(tmp_path / 'bag', run.series, 0.4)
+    assert sorted(p.name for p in bag.iterdir()) == ['bag_0.db3', 'bag_1.db3', 'metadata.yaml']
+    recording = recording_from_run(load_run(bag), BASE, 0.5)
+    expected = recording_from_run(run, BASE, 0.5)
+    assert recording.speed.values == pytest.approx(expected.speed.values)
+    assert [c for _, c in recording.changes] == [c for _, c in expected.changes]
 
 
 @pytest.mark.parametrize('storage, compression', [

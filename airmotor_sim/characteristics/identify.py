@@ -72,7 +72,8 @@ REPLAY_INTERVAL = 1e-3
 #: (free of the ripple, which a recording at the usual 100 Hz aliases) lasting at least
 #: this long, so that the recording's mean spans several samples, in s.
 SHORTEST_WINDOW = 0.03
-#: Longest window (a slow rotor, or one at rest), in s.
+#: Longest window of whole pitches, in s; a slower rotor (one at rest) is compared over
+#: SHORTEST_WINDOW: its ripple is slow enough for the recording to follow it.
 LONGEST_WINDOW = 0.1
 #: A fitted parameter's standard error may be at most this fraction of its value (of
 #: its scale, for a value below the scale); beyond it the recording does not identify it.
@@ -163,6 +164,10 @@ class Recording:
         Rotor speed in rad/s.
     pressure_a, pressure_b : Series or None
         Chamber pressures in Pa (absolute), where recorded.
+    position : Series or None
+        Rotor angle in rad (unwrapped), where recorded with the speed: the mean speed
+        over a window is then its change of angle, free of the lag of a velocity that
+        an encoder's driver computes over its publish period.
     recorded : tuple of str
         The input topics found (valve commands, load torque).
     """
@@ -174,6 +179,7 @@ class Recording:
     speed: Series
     pressure_a: Series | None = None
     pressure_b: Series | None = None
+    position: Series | None = None
     recorded: tuple[str, ...] = ()
 
     @property
@@ -188,6 +194,26 @@ def _missing(run: Run, what: str, topics: tuple[str, ...], why: str) -> Recordin
     names = ' or '.join(f'{topic} ({TOPIC_TYPES[topic]})' for topic in topics)
     return RecordingError(f'{run.source} has no {what}: no {names} message; the '
                           f'calibration needs it for {why} (the bag holds {held})')
+
+
+#: Largest median age of a recorded message (receive time minus header stamp) at which
+#: its stamp is taken as the time it describes, in s; beyond it (or below 0) the stamps
+#: are of another clock (or not set) and the receive times are used.
+STAMP_AGE_LIMIT = 1.0
+
+
+def _described(run: Run, name: str, stamps: str) -> Series | None:
+    """Return series ``name`` of the run on the time axis of its header stamps (the time
+    each sample describes, free of the recorder's receive jitter), where the bag holds
+    plausible ones; else on its receive times. None if the run has no such series."""
+    series, stamped = run.series.get(name), run.series.get(stamps)
+    if series is None or stamped is None or len(stamped.t) != len(series.t):
+        return series
+    age = float(np.median(stamped.t - stamped.values)) if len(series.t) else -1.0
+    order = np.argsort(stamped.values, kind='stable')
+    if not 0.0 <= age <= STAMP_AGE_LIMIT:
+        return series
+    return Series(stamped.values[order], series.values[order])
 
 
 def recording_from_run(run: Run, base: MotorParams, command_timeout: float) -> Recording:
@@ -213,7 +239,7 @@ def recording_from_run(run: Run, base: MotorParams, command_timeout: float) -> R
         If the run has no rotor speed (joint_states with velocities) or no valve command
         (at least one of the two topics), naming the topic.
     """
-    speed = run.series.get('speed')
+    speed = _described(run, 'speed', 'joint_stamp')
     if speed is None or len(speed.values) < 10:
         raise _missing(run, 'rotor speed', (JOINT_STATES,),
                        'the speed to fit (at least 10 joint_states with a velocity)')
@@ -249,9 +275,13 @@ def recording_from_run(run: Run, base: MotorParams, command_timeout: float) -> R
                                                (VALVE_B_COMMAND, 'valve_b'),
                                                (LOAD_TORQUE, 'load_torque'))
                      if name in run.series)
-    pressures = [run.series.get(name) for name in ('p_a', 'p_b')]
+    pressures = [_described(run, name, f'{name}_stamp') for name in ('p_a', 'p_b')]
     pressures = [s if s is not None and len(s.values) >= 10 else None for s in pressures]
-    return Recording(run.source, start, end, tuple(changes), speed, *pressures, recorded)
+    position = _described(run, 'position', 'joint_stamp')
+    if position is None or len(position.t) != len(speed.t):
+        position = None
+    return Recording(run.source, start, end, tuple(changes), speed, *pressures, position,
+                     recorded)
 
 
 def _running_integral(t: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -306,7 +336,7 @@ class Replay:
         speed = np.abs(np.interp(t, self.t, self.outputs['speed']))
         pitch_time = self.pitch / np.maximum(speed, 1e-9)
         window = np.ceil(SHORTEST_WINDOW / pitch_time) * pitch_time
-        return np.minimum(window, LONGEST_WINDOW) / 2
+        return np.where(window > LONGEST_WINDOW, SHORTEST_WINDOW, window) / 2
 
     def means(self, name: str, t: np.ndarray, half_widths: np.ndarray) -> np.ndarray:
         """Return output ``name`` averaged over the windows ``t`` +- ``half_widths``."""
@@ -507,11 +537,16 @@ class _Problem:
         """Recorded minus replayed output, per output, in its unit, both averaged over
         a vane pitch of the replay around each recorded sample."""
         found = {}
+        position = self.recording.position
         for name, series in self.recording.outputs.items():
             t = series.t[self.kept[name]]
             h = result.half_widths(t - delay)
-            found[name] = (window_means(series.t, series.values, t, h)
-                           - result.means(name, t - delay, h))
+            if name == 'speed' and position is not None:
+                recorded = (np.interp(t + h, position.t, position.values)
+                            - np.interp(t - h, position.t, position.values)) / (2 * h)
+            else:
+                recorded = window_means(series.t, series.values, t, h)
+            found[name] = recorded - result.means(name, t - delay, h)
         return found
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
@@ -535,13 +570,32 @@ class _Problem:
         return np.column_stack(columns)
 
 
+def _correlation_factor(problem: _Problem, r: np.ndarray) -> float:
+    """Return by how much correlated residuals inflate the variance of the estimates.
+
+    Neighbouring residuals are not independent (the windows overlap, the model's error
+    is smooth): with a lag-one correlation rho, n samples carry the information of about
+    n (1 - rho) / (1 + rho) independent ones. The factor (1 + rho) / (1 - rho) of each
+    output is weighted by its share of the sum of squares.
+    """
+    total, weighted, start = float(r @ r), 0.0, 0
+    for kept in problem.kept.values():
+        part = r[start:start + int(np.count_nonzero(kept))]
+        start += len(part)
+        if len(part) < 3 or not np.any(part):
+            continue
+        rho = float(np.clip(np.corrcoef(part[:-1], part[1:])[0, 1], 0.0, 0.99))
+        weighted += float(part @ part) * (1 + rho) / (1 - rho)
+    return weighted / total if total > 0.0 else 1.0
+
+
 def _uncertainty(problem: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return the standard errors of the variables and the relative error of each
     parameter (last: the delay's standard error in ms, not relative)."""
     r = problem.residuals(x)
     jac = problem.jacobian(x)
     dof = max(len(r) - len(x), 1)
-    variance = float(r @ r) / dof
+    variance = float(r @ r) / dof * _correlation_factor(problem, r)
     covariance = np.linalg.pinv(jac.T @ jac) * variance
     errors = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     # A variable the residuals do not depend on at all has no information.

@@ -1,5 +1,6 @@
 """Running the installed package as a user does: executables as processes, the DDS
-scenario driver, the command flooder, the closed-loop demo, and the host's readings
+scenario driver, the command flooder, the closed-loop demo, the excitation of a
+calibration recording, and the host's readings
 (CPU, stolen time, memory) the benchmarks report.
 
 Used by ``make demo``, the benchmarks in bench/ and the tests. The top of the

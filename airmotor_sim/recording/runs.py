@@ -99,7 +99,9 @@ class Run:
     start, end : float
         Time span of the run in s (from the first to the last sample or message).
     series : dict[str, Series]
-        Series by the names of :data:`SERIES`; only those present in the source.
+        Series by name; only those present in the source. From a bag also the header
+        stamps of joint_states and of each pressure (``joint_stamp``, ``p_a_stamp``,
+        ...: values in s on the run's time axis), the time each sample describes.
     topic_times : dict[str, tuple[str, numpy.ndarray]]
         For a bag: every topic with its type and its message times in s.
     air_source : str
@@ -209,6 +211,20 @@ def _values(role: str, msg) -> list[tuple[str, float]]:
     return []
 
 
+def _described(role: str, msg, start_ns: int) -> list[tuple[str, float]]:
+    """Return the (series name, s) of the header stamp of a joint_states or pressure
+    message on the run's axis: the time the state describes, beside its receive time
+    (``joint_stamp``, ``true_joint_stamp``, ``p_a_stamp``, ...)."""
+    if role in _JOINT_TOPICS:
+        name = _JOINT_TOPICS[role] + 'joint_stamp'
+    elif role in _PRESSURE_TOPICS:
+        name = _PRESSURE_TOPICS[role] + '_stamp'
+    else:
+        return []
+    stamp = msg.header.stamp
+    return [(name, (stamp.sec * 1_000_000_000 + stamp.nanosec - start_ns) * 1e-9)]
+
+
 def _air_supplied(msg, status_name: str) -> tuple[str, float] | None:
     """Return (status name, kg) of the status reporting ``air supplied [kg]``, if any.
 
@@ -260,7 +276,7 @@ def _load_bag(path: Path) -> Run:
                 values = [] if found is None else [('air_supplied', found[1])]
                 air_status = air_status or (found[0] if found else '')
             else:
-                values = _values(role, msg)
+                values = _values(role, msg) + _described(role, msg, reader.start_time)
             for name, value in values:
                 ts, vs = samples.setdefault(name, ([], []))
                 ts.append(t)
