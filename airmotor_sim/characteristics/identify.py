@@ -118,29 +118,36 @@ class Unknown:
         What in a recording shows it, for the report and the docs.
     flow_model : str
         The flow law it belongs to ('' for both).
+    primary : bool
+        Fitted first, alone: the parameters that set the response at every operating
+        point. The others then start from that fit, so that they enter where they improve
+        it rather than make up for a primary one at its base value (a dead band and
+        leakage taking the place of a narrower valve port).
     """
 
     name: str
     scale: float
     excited_by: str
     flow_model: str = ''
+    primary: bool = False
 
 
 #: The parameters a recording may identify, in the report's order.
 UNKNOWNS = (
-    Unknown('inertia', 1e-4, 'the speed transients after each step'),
-    Unknown('viscous_friction', 1e-3, 'steady speeds at several openings and loads'),
+    Unknown('inertia', 1e-4, 'the speed transients after each step', primary=True),
+    Unknown('viscous_friction', 1e-3, 'steady speeds at several openings and loads',
+            primary=True),
     Unknown('stiction_torque', 0.05, 'the rotor starting and stopping at small openings'),
     Unknown('coulomb_ratio', 0.1, 'steady speeds at low and high speed, load steps'),
     Unknown('vane_friction', 1e-6, 'steady speeds at high speed'),
     Unknown('port_width_a', 1e-4, 'steady speeds and chamber pressures at several '
-            'openings', 'paper'),
+            'openings', 'paper', primary=True),
     Unknown('port_width_b', 1e-4, 'steady speeds and chamber pressures at several '
-            'openings', 'paper'),
+            'openings', 'paper', primary=True),
     Unknown('sonic_conductance_a', 1e-9, 'steady speeds and chamber pressures at several '
-            'openings', 'iso6358'),
+            'openings', 'iso6358', primary=True),
     Unknown('sonic_conductance_b', 1e-9, 'steady speeds and chamber pressures at several '
-            'openings', 'iso6358'),
+            'openings', 'iso6358', primary=True),
     Unknown('valve_dead_band', 5e-5, 'small openings, near where the rotor starts'),
     Unknown('internal_leakage', 1e-9, 'chamber pressures with the rotor slow or held'),
     Unknown('external_leakage', 1e-10, 'chamber pressures with both valves closed'),
@@ -610,7 +617,10 @@ def _uncertainty(problem: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
 def _best_delay(problem: _Problem) -> float:
     """Return the delay in ms on the grid of :data:`DELAY_STEP` with which the base's
     replay matches the recording best."""
-    grid = np.arange(DELAY_BOUNDS[0], DELAY_BOUNDS[1] + DELAY_STEP / 2, DELAY_STEP) * 1e3
+    # Whole ms: least_squares' first trust region is as large as the start vector, which
+    # a delay of 1e-14 ms (of the floating-point grid) with every factor at 1 would shrink.
+    grid = np.round(np.arange(DELAY_BOUNDS[0], DELAY_BOUNDS[1] + DELAY_STEP / 2,
+                              DELAY_STEP) * 1e3)
     costs = [float(np.sum(problem.residuals(np.array([d])) ** 2)) for d in grid]
     return float(grid[int(np.argmin(costs))])
 
@@ -618,6 +628,15 @@ def _best_delay(problem: _Problem) -> float:
 def _rms(problem: _Problem, result: Replay, delay: float) -> dict[str, float]:
     return {name: float(np.sqrt(np.mean(d ** 2)))
             for name, d in problem.differences(result, delay).items()}
+
+
+def _fit(problem: _Problem, x0: np.ndarray):
+    """Return scipy's least-squares result for ``problem`` from ``x0``."""
+    low, high = problem.bounds()
+    return least_squares(problem.residuals, np.clip(x0, low, high), jac=problem.jacobian,
+                         bounds=(low, high), x_scale=1.0, method='trf',
+                         max_nfev=MAX_EVALUATIONS // (len(problem.unknowns) + 2),
+                         xtol=1e-4, ftol=1e-6)
 
 
 def identify(recording: Recording, base: MotorParams,
@@ -647,14 +666,18 @@ def identify(recording: Recording, base: MotorParams,
     x_start = dict(start)
     delay_start = _best_delay(_Problem(recording, base, [], solver))
     evaluations = 1
+    primary = [u for u in unknowns if u.primary]
+    problem = _Problem(recording, base, primary, solver)
+    fit = _fit(problem, np.array([x_start[u.name] for u in primary] + [delay_start]))
+    evaluations += problem.evaluations
+    x_start.update((u.name, float(v)) for u, v in zip(primary, fit.x))
+    delay_start = float(fit.x[-1])
+    if progress is not None:
+        progress(f'fit of the {len(primary)} primary parameters: cost {fit.cost:.4g}, '
+                 f'{problem.evaluations} replays')
     while True:
         problem = _Problem(recording, base, active, solver)
-        x0 = np.array([x_start[u.name] for u in active] + [delay_start])
-        low, high = problem.bounds()
-        fit = least_squares(problem.residuals, np.clip(x0, low, high), jac=problem.jacobian,
-                            bounds=(low, high), x_scale='jac', method='trf',
-                            max_nfev=MAX_EVALUATIONS // (len(active) + 2),
-                            xtol=1e-4, ftol=1e-6)
+        fit = _fit(problem, np.array([x_start[u.name] for u in active] + [delay_start]))
         errors, relative = _uncertainty(problem, fit.x)
         evaluations += problem.evaluations
         worst = int(np.argmax(relative[:-1])) if active else -1
