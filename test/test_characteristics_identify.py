@@ -137,12 +137,17 @@ def test_a_motor_is_identified_from_a_noisy_delayed_recording() -> None:
             assert got[figure] == pytest.approx(want[figure], rel=0.03), (point, figure)
 
 
-def test_a_recording_of_a_motor_at_rest_identifies_nothing() -> None:
+@pytest.mark.parametrize('base_file, valves', [
+    ('motor.yaml', 'port_width'), ('motor_realistic.yaml', 'sonic_conductance')])
+def test_a_recording_of_a_motor_at_rest_identifies_nothing(base_file: str,
+                                                          valves: str) -> None:
+    base = load_params(str(shipped_config(base_file)), [])
     recording = recording_from_run(
-        _synthetic_run(TRUE, [Step(0.0, 0.0, 0.0, 1.0)], 0.0, 0.01, 100.0), BASE, 0.5)
-    result = identify(recording, BASE)
+        _synthetic_run(base, [Step(0.0, 0.0, 0.0, 1.0)], 0.0, 0.01, 100.0), base, 0.5)
+    result = identify(recording, base)
+    assert {f'{valves}_a', f'{valves}_b'} <= {e.name for e in result.estimates}
     assert not any(e.identified for e in result.estimates)
-    assert result.params == BASE
+    assert result.params == base
     assert all(e.value == e.base and math.isnan(e.std_error) for e in result.estimates)
 
 

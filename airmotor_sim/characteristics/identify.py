@@ -72,6 +72,9 @@ REPLAY_INTERVAL = 1e-3
 #: (free of the ripple, which a recording at the usual 100 Hz aliases) lasting at least
 #: this long, so that the recording's mean spans several samples, in s.
 SHORTEST_WINDOW = 0.03
+#: Time after both valves closed from which the rotor is taken to be at rest and the
+#: trapped pressures to change by leakage only, in s.
+TRAPPED_SETTLE = 0.2
 #: Longest window of whole pitches, in s; a slower rotor (one at rest) is compared over
 #: SHORTEST_WINDOW: its ripple is slow enough for the recording to follow it.
 LONGEST_WINDOW = 0.1
@@ -470,17 +473,36 @@ class Identification:
     base_replay: Replay = field(repr=False, default=None)
 
 
-def _compared(recording: Recording, name: str, base: MotorParams) -> np.ndarray:
-    """Return which samples of output ``name`` the fit compares: every speed, the
-    pressures but where both valves are closed (the air trapped in a chamber then has a
-    pressure set by the angle the rotor stopped at, which no parameter predicts)."""
+def _closed_spans(recording: Recording, base: MotorParams) -> list[tuple[float, float]]:
+    """Return the spans (start, end) in s over which both valves are closed."""
+    ends = [t for t, _ in recording.changes[1:]] + [recording.end]
+    return [(t, end) for (t, c), end in zip(recording.changes, ends)
+            if max(abs(c.valve_a), abs(c.valve_b)) <= base.valve_dead_band]
+
+
+def _compared(recording: Recording, name: str, base: MotorParams
+              ) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
+    """Return which samples of output ``name`` the fit compares as they are, and those it
+    compares as changes from a reference time.
+
+    Every speed is compared as it is, the pressures but where both valves are closed:
+    the air trapped in a chamber then has a pressure set by the angle the rotor stopped
+    at, which no parameter predicts. From :data:`TRAPPED_SETTLE` after the valves closed
+    the rotor is at rest and the trapped pressures change by leakage only: those samples
+    are compared as changes from that time (one reference time per closed span).
+    """
     t = recording.outputs[name].t
+    kept = np.ones(len(t), dtype=bool)
+    changes = []
     if name == 'speed':
-        return np.ones(len(t), dtype=bool)
-    starts = np.array([start for start, _ in recording.changes])
-    closed = np.array([max(abs(c.valve_a), abs(c.valve_b)) <= base.valve_dead_band
-                       for _, c in recording.changes])
-    return ~closed[np.clip(np.searchsorted(starts, t, 'right') - 1, 0, None)]
+        return kept, changes
+    for start, end in _closed_spans(recording, base):
+        kept &= ~((t >= start) & (t < end))
+        reference = start + TRAPPED_SETTLE
+        later = np.flatnonzero((t > reference) & (t < end))
+        if len(later):
+            changes.append((reference, later))
+    return kept, changes
 
 
 class _Problem:
@@ -496,8 +518,13 @@ class _Problem:
         self.scales = {'speed': max(float(np.ptp(speed)), 1.0),
                        'p_a': base.supply_pressure - base.exhaust_pressure,
                        'p_b': base.supply_pressure - base.exhaust_pressure}
-        self.kept = {name: _compared(recording, name, base) for name in recording.outputs}
-        self.size = sum(int(np.count_nonzero(kept)) for kept in self.kept.values())
+        compared = {name: _compared(recording, name, base) for name in recording.outputs}
+        self.kept = {name: kept for name, (kept, _) in compared.items()}
+        self.trapped = {name: changes for name, (_, changes) in compared.items()}
+        #: Residuals per output, in the order of :meth:`residuals`.
+        self.counts = {name: int(np.count_nonzero(kept)) + sum(len(i) for _, i in changes)
+                       for name, (kept, changes) in compared.items()}
+        self.size = sum(self.counts.values())
 
     def _linear(self, unknown: Unknown) -> bool:
         return getattr(self.base, unknown.name) == 0.0
@@ -553,7 +580,14 @@ class _Problem:
                             - np.interp(t - h, position.t, position.values)) / (2 * h)
             else:
                 recorded = window_means(series.t, series.values, t, h)
-            found[name] = recorded - result.means(name, t - delay, h)
+            parts = [recorded - result.means(name, t - delay, h)]
+            for reference, indices in self.trapped[name]:
+                at = np.concatenate(([reference], series.t[indices]))
+                h = np.full(len(at), SHORTEST_WINDOW / 2)
+                change = (window_means(series.t, series.values, at, h)
+                          - result.means(name, at - delay, h))
+                parts.append(change[1:] - change[0])
+            found[name] = np.concatenate(parts)
         return found
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
@@ -586,8 +620,8 @@ def _correlation_factor(problem: _Problem, r: np.ndarray) -> float:
     output is weighted by its share of the sum of squares.
     """
     total, weighted, start = float(r @ r), 0.0, 0
-    for kept in problem.kept.values():
-        part = r[start:start + int(np.count_nonzero(kept))]
+    for count in problem.counts.values():
+        part = r[start:start + count]
         start += len(part)
         if len(part) < 3 or not np.any(part):
             continue
