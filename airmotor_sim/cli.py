@@ -537,7 +537,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='params file to write')
     cal.add_argument('--base', action='append', default=[], metavar='FILE.yaml',
                      help='params file to start from (default: the shipped '
-                          'config/motor_realistic.yaml); repeatable, merged as --params')
+                          'config/motor_realistic.yaml, with --recording config/motor.yaml); '
+                          'repeatable, merged as --params')
     _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     bench = commands.add_parser(

@@ -119,8 +119,8 @@ def test_a_run_without_speed_or_valve_commands_is_refused_naming_the_topic(
 
 def test_a_motor_is_identified_from_a_noisy_delayed_recording() -> None:
     recording = recording_from_run(
-        _synthetic_run(TRUE, [replace(s, duration=0.5) for s in EXCITATION], delay=0.004, speed_noise=0.05,
-                       pressure_noise=500.0), BASE, 0.5)
+        _synthetic_run(TRUE, [replace(s, duration=0.5) for s in EXCITATION], delay=0.004,
+                       speed_noise=0.05, pressure_noise=500.0), BASE, 0.5)
     result = identify(recording, BASE)
     assert result.delay == pytest.approx(0.004, abs=0.002)
     estimates = {e.name: e for e in result.estimates}

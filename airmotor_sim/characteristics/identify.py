@@ -15,21 +15,27 @@ the recorded inputs through the model and adjusts the parameters that set the re
   (:class:`~airmotor_sim.offline.simulate.SolverConfig`) on the physics period's grid
   (1 ms: an input acts from the period it arrives in), segment by segment.
 - The residuals are the recorded speed and, where recorded, both chamber pressures
-  minus the replay's at the same instants, each channel divided by its scale (the
-  recorded speed range; the supply minus the exhaust pressure), so that a channel
-  weighs the same whatever its unit.
+  minus the replay's, each as a mean over whole vane pitches of the replay around each
+  recorded sample (:meth:`Replay.half_widths`: a recording at 100 Hz aliases the ripple,
+  whose phase varies with every parameter and would make the sum of squares rough), on
+  the samples' header stamps where plausible (:func:`_described`), with the speed from
+  the recorded angle where recorded; each output divided by its scale (the recorded
+  speed range; the supply minus the exhaust pressure).
+- While both valves are closed the trapped pressures are compared as changes from
+  :data:`TRAPPED_SETTLE` after closing (their level depends on where the rotor stopped,
+  their change on leakage only).
 - Sensor and transport delays shift every output against the inputs: one delay, the
   time by which the recording lags the model, is fitted with the parameters (the
-  outputs are compared at ``t - delay``). Noise averages out in the sum of squares;
-  the velocity of an encoder (a difference of positions over the publish period) lags
-  by half a period, which the delay absorbs too.
+  outputs are compared at ``t - delay``).
 - Not every parameter shows in every recording: friction needs several steady speeds,
   the split between the two valves needs the pressures, leakage a rotor that is slow
-  or held, inertia the transients. After each fit the standard error of every
+  or held, inertia the transients. The primary parameters (:attr:`Unknown.primary`) are
+  fitted first, then all from there. After each fit the standard error of every
   parameter follows from the Jacobian of the residuals (s^2 (J^T J)^-1, s^2 the
-  residuals' variance); the parameter with the largest relative uncertainty beyond
-  :data:`RELATIVE_LIMIT` is set back to its base value and the fit repeated with the
-  others, until every fitted parameter is within it. Those put back are reported as
+  residuals' variance times the factor of their correlation,
+  :func:`_correlation_factor`); the parameter with the largest relative uncertainty
+  beyond :data:`RELATIVE_LIMIT` is set back to its base value and the fit repeated with
+  the others, until every fitted parameter is within it. Those put back are reported as
   not identified by the recording. Variables are log factors of the base value (a
   parameter of base value 0, such as a leakage, is linear in its :attr:`Unknown.scale`).
 
@@ -41,7 +47,7 @@ against each other at every operating point), and the bench knows them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -51,8 +57,6 @@ from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.command import CommandSettings, CommandStage, Input
 from airmotor_sim.driver.events import EventLog
 from airmotor_sim.interfaces import (
-    CHAMBER_A_PRESSURE,
-    CHAMBER_B_PRESSURE,
     JOINT_STATES,
     LOAD_TORQUE,
     TOPIC_TYPES,
@@ -470,7 +474,7 @@ class Identification:
     rms_fitted: dict[str, float]
     evaluations: int
     fitted: Replay
-    base_replay: Replay = field(repr=False, default=None)
+    base_replay: Replay
 
 
 def _closed_spans(recording: Recording, base: MotorParams) -> list[tuple[float, float]]:
@@ -630,6 +634,32 @@ def _correlation_factor(problem: _Problem, r: np.ndarray) -> float:
     return weighted / total if total > 0.0 else 1.0
 
 
+#: Singular values of the column-normalised Jacobian below this have no information:
+#: the combinations of variables along them are not determined.
+SINGULAR_LIMIT = 1e-8
+
+
+def _unscaled_variances(jac: np.ndarray) -> np.ndarray:
+    """Return the diagonal of (J^T J)^-1, infinite for a variable the residuals do not
+    determine (a zero column, or one in a combination along a vanishing singular value).
+
+    The columns are normalised first, so that a column that is merely small (a parameter
+    with a weak effect) is not mistaken for a missing one.
+    """
+    norms = np.linalg.norm(jac, axis=0)
+    variances = np.full(jac.shape[1], math.inf)
+    live = norms > 0.0
+    if not np.any(live):
+        return variances
+    _, singular, vt = np.linalg.svd(jac[:, live] / norms[live], full_matrices=False)
+    weights = vt ** 2
+    determined = singular > SINGULAR_LIMIT * singular[0]
+    inside = (weights[~determined] > 1e-12).any(axis=0)
+    scaled = (weights[determined] / singular[determined, None] ** 2).sum(axis=0)
+    variances[live] = np.where(inside, math.inf, scaled) / norms[live] ** 2
+    return variances
+
+
 def _uncertainty(problem: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return the standard errors of the variables and the relative error of each
     parameter (last: the delay's standard error in ms, not relative)."""
@@ -637,10 +667,7 @@ def _uncertainty(problem: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
     jac = problem.jacobian(x)
     dof = max(len(r) - len(x), 1)
     variance = float(r @ r) / dof * _correlation_factor(problem, r)
-    covariance = np.linalg.pinv(jac.T @ jac) * variance
-    errors = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    # A variable the residuals do not depend on at all has no information.
-    errors[~np.any(jac != 0.0, axis=0)] = math.inf
+    errors = np.sqrt(_unscaled_variances(jac) * variance)
     relative = errors.copy()
     for i, unknown in enumerate(problem.unknowns):
         if problem._linear(unknown):

@@ -28,6 +28,11 @@ _EXCITED_BY = {unknown.name: unknown.excited_by for unknown in UNKNOWNS}
 _UNITS = {'speed': ('rad/s', 1.0), 'p_a': ('kPa', 1e-3), 'p_b': ('kPa', 1e-3)}
 
 
+def _percent(fraction: float) -> str:
+    """Return a relative uncertainty in %, or '> 1000%' (a parameter with no effect)."""
+    return '> 1000%' if fraction > 10.0 else f'{fraction:.0%}'
+
+
 def estimate_rows(result: Identification) -> list[tuple[str, str, str, str, str]]:
     """Return one row per parameter: name, base, calibrated, standard error, status."""
     rows = []
@@ -40,7 +45,7 @@ def estimate_rows(result: Identification) -> list[tuple[str, str, str, str, str]
         else:
             rows.append((e.name, f'{e.base:.4g}{unit}', f'{e.value:.4g}{unit}', '-',
                          f'kept from the base: not identified (uncertainty '
-                         f'{e.relative_error:.0%} > {RELATIVE_LIMIT:.0%}; needs '
+                         f'{_percent(e.relative_error)} > {RELATIVE_LIMIT:.0%}; needs '
                          f'{_EXCITED_BY[e.name]})'))
     return rows
 

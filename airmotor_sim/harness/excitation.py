@@ -18,7 +18,7 @@ it; ``python -m airmotor_sim calibrate --recording BAG`` then fits the model to 
 - both valves on exhaust: a coast-down to rest with the chambers vented, friction
   against inertia;
 - reverse (B on supply): the valves in their other roles;
-- both valves closed: leakage (the speed only: trapped air's pressure is not compared);
+- both valves closed: leakage (the change of the trapped air's pressures);
 - load steps at two openings: the drive torque against friction.
 
 The sequence is for a motor of the stroke of config/motor.yaml (5 mm); ``--stroke``
@@ -71,7 +71,8 @@ class Step:
 
 #: The standard excitation, 14 s (see the module docstring for what each step excites).
 EXCITATION = (
-    Step(-0.005, -0.005), Step(0.005, -0.005), Step(0.002, -0.002), Step(0.001, -0.001), Step(0.0005, -0.0005),
+    Step(-0.005, -0.005),
+    Step(0.005, -0.005), Step(0.002, -0.002), Step(0.001, -0.001), Step(0.0005, -0.0005),
     Step(0.005, -0.002), Step(0.002, -0.005), Step(-0.005, -0.005),
     Step(-0.003, 0.003), Step(-0.001, 0.001), Step(0.0, 0.0),
     Step(0.005, -0.005, -1.5), Step(0.002, -0.002, -1.0), Step(-0.005, -0.005),
