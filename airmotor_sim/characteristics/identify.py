@@ -530,7 +530,8 @@ class _Problem:
                        for name, (kept, changes) in compared.items()}
         self.size = sum(self.counts.values())
 
-    def _linear(self, unknown: Unknown) -> bool:
+    def is_linear(self, unknown: Unknown) -> bool:
+        """True if ``unknown`` is fitted linearly (its base value is 0)."""
         return getattr(self.base, unknown.name) == 0.0
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -538,7 +539,7 @@ class _Problem:
         low, high = [], []
         for unknown in self.unknowns:
             spec, value = PARAM_SPECS[unknown.name], getattr(self.base, unknown.name)
-            if self._linear(unknown):
+            if self.is_linear(unknown):
                 low.append(0.0)
                 high.append(min(spec.high, MAX_FACTOR * unknown.scale) / unknown.scale)
             else:
@@ -550,7 +551,7 @@ class _Problem:
 
     def values(self, x: np.ndarray) -> dict[str, float]:
         """The parameter values at the variables ``x``."""
-        return {u.name: (u.scale * float(v) if self._linear(u)
+        return {u.name: (u.scale * float(v) if self.is_linear(u)
                          else getattr(self.base, u.name) * math.exp(float(v)))
                 for u, v in zip(self.unknowns, x)}
 
@@ -670,7 +671,7 @@ def _uncertainty(problem: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
     errors = np.sqrt(_unscaled_variances(jac) * variance)
     relative = errors.copy()
     for i, unknown in enumerate(problem.unknowns):
-        if problem._linear(unknown):
+        if problem.is_linear(unknown):
             relative[i] = errors[i] / max(x[i], 1.0)
     return errors, relative
 
@@ -762,7 +763,7 @@ def identify(recording: Recording, base: MotorParams,
         if unknown.name in values:
             i = active.index(unknown)
             value = values[unknown.name]
-            error = (errors[i] * unknown.scale if problem._linear(unknown)
+            error = (errors[i] * unknown.scale if problem.is_linear(unknown)
                      else errors[i] * value)
             estimates.append(Estimate(unknown.name, base_value, value, error, True,
                                       float(relative[i])))
