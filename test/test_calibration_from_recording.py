@@ -15,6 +15,7 @@ from airmotor_sim.cli import load_params, main
 from airmotor_sim.config_schema import read_params_file, shipped_config
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.harness.excitation import EXCITATION, ExcitationDriver
+from airmotor_sim.harness.excitation import main as run_excitation
 from airmotor_sim.harness.processes import NodeProcess
 from airmotor_sim.offline.simulate import simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
@@ -79,3 +80,10 @@ def test_a_motor_calibrated_from_its_recording_predicts_unseen_operating_points(
         # The base itself does not predict them: the recording taught the fit something.
         assert abs(before['mean_speed'] / want['mean_speed'] - 1) > 2 * TOLERANCE or \
             abs(before['mean_p_b'] / want['mean_p_b'] - 1) > 2 * TOLERANCE, point
+
+
+def test_the_excitation_without_a_motor_to_drive_is_one_line_and_exit_2(ros_domain_id,
+                                                                       capsys) -> None:
+    assert run_excitation(['--subscribers', '1', '--timeout', '0.5']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '1 subscribers of the valve and load topics' in err, err

@@ -145,12 +145,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f'the valves\' stroke in m (default {STROKE:g})')
     parser.add_argument('--load-scale', type=float, default=1.0, metavar='F',
                         help='factor of the loads (default 1)')
+    parser.add_argument('--timeout', type=float, default=30.0, metavar='S',
+                        help='how long to wait for the subscribers, s (default 30)')
     args = parser.parse_args(argv)
     context = Context()
     rclpy.init(context=context)
     driver = ExcitationDriver(context)
     try:
-        driver.wait_for_subscribers(args.subscribers, 30.0)
+        driver.wait_for_subscribers(args.subscribers, args.timeout)
         steps = scaled(EXCITATION, args.stroke, args.load_scale)
         print(f'excitation: {len(steps)} steps, {sum(s.duration for s in steps):g} s')
         driver.run(steps)
