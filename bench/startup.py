@@ -1,10 +1,15 @@
 """Start-up of motor_node: time from launch to the first joint_states, cold and warm.
 
 Starts the installed ``motor_node`` (config/motor.yaml) as a process, with a subscriber
-of ``joint_states`` already running in this process, and measures the wall time from
-the start of the process to the first joint_states received, and the largest interval
-between joint_states stamps in the 2 s after it (a gap there is a motor that froze after
-going live; the publish period is 10 ms). Rows:
+of ``joint_states`` and ``/diagnostics`` already running in this process, and measures
+the wall time from the start of the process to its log line ``air motor ready`` (live),
+to the first joint_states received (up to 3 s later where the DDS discovery of its
+writer waits for Fast DDS's next heartbeat, a race of the middleware), to the
+first diagnostics that said ``kernels: compiled`` (the node goes live on the plain-Python
+kernels and switches once a background process has compiled them), the largest interval
+between joint_states stamps from the first until 2 s after the switch (a gap there is a
+motor that froze; the publish period is 10 ms), and the interval across the switch.
+Rows:
 
 - cold: ``NUMBA_CACHE_DIR`` an empty directory, as on the first start after an install
   (the kernels are compiled);
@@ -21,6 +26,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import tempfile
+from typing import Callable
 
 import rclpy
 from rclpy.context import Context
@@ -32,6 +38,15 @@ from airmotor_sim.offline.tables import print_table, write_table_csv
 COLD = 'cold (empty kernel cache)'
 WARM = 'warm (cached kernels)'
 PLAIN = 'plain Python (NUMBA_DISABLE_JIT=1)'
+#: The longest wait in s for a cold start's kernels (a loaded machine).
+TIMEOUT = 300.0
+
+
+def _figure(values: list[float | None], pick: Callable[[list[float]], float],
+            scale: float = 1.0, digits: int = 2) -> str:
+    """``pick`` of the known values, scaled; '-' where none is known (no switch)."""
+    known = [v for v in values if v is not None]
+    return f'{scale * pick(known):.{digits}f}' if known else '-'
 
 
 def main() -> None:
@@ -47,17 +62,21 @@ def main() -> None:
         for _ in range(options.repeat):
             with tempfile.TemporaryDirectory() as cache:
                 for label in (COLD, WARM):      # the same directory: filled, then read
-                    runs[label].append(measure_start(context, env={'NUMBA_CACHE_DIR': cache}))
+                    runs[label].append(measure_start(context, env={'NUMBA_CACHE_DIR': cache},
+                                                     timeout=TIMEOUT))
             runs[PLAIN].append(measure_start(context, env={'NUMBA_DISABLE_JIT': '1'}))
     finally:
         rclpy.shutdown(context=context)
-    header = ['start', 'runs', 'first joint_states median [s]', 'min [s]', 'max [s]',
-              'largest gap after it [ms]']
-    rows = [[label, str(len(times)),
+    header = ['start', 'runs', 'live median [s]', 'first joint_states median [s]', 'min [s]',
+              'max [s]',
+              'kernels compiled median [s]', 'largest gap [ms]', 'largest gap at the switch [ms]']
+    rows = [[label, str(len(times)), _figure([t.live for t in times], statistics.median),
              f'{statistics.median(t.first_state for t in times):.2f}',
              f'{min(t.first_state for t in times):.2f}',
              f'{max(t.first_state for t in times):.2f}',
-             f'{1e3 * max(t.largest_gap for t in times):.1f}']
+             _figure([t.compiled for t in times], statistics.median),
+             f'{1e3 * max(t.largest_gap for t in times):.1f}',
+             _figure([t.switch_gap for t in times], max, 1e3, 1)]
             for label, times in runs.items()]
     print_table(header, rows)
     print(f'wrote {write_table_csv(options.output, header, rows)}')

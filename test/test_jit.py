@@ -39,3 +39,66 @@ def test_package_works_without_numba_and_matches_the_compiled_path() -> None:
     for plain_column, fast_column in zip(plain['rows'], fast['rows']):
         np.testing.assert_allclose(fast_column, plain_column, rtol=1e-10)
     assert max(plain['rows'][0]) > 10.0 and max(plain['rows'][3]) > 10.0   # both spun
+
+
+SWITCH = '''
+import json
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.runtime import Input, MotorRuntime
+from airmotor_sim.driver.warmup import switch_to_compiled, warm_up
+from airmotor_sim.physics import jit
+from airmotor_sim.physics.params import MotorParams
+
+params, config = MotorParams(vanes=5), NodeConfig()
+warm_up(params, config)                 # the compiled kernels are loaded, as the node's are
+PERIOD = 10_000_000                     # a batched tick per publication, ns
+SWITCH_TICK, TICKS = 70, 150
+
+
+def run(switch: bool) -> dict:
+    """Drive a runtime forward then back; with ``switch``, on the plain kernels until
+    SWITCH_TICK, then switched as the node switches."""
+    wall = [0]
+    if switch:
+        jit.use_plain()
+    runtime = MotorRuntime(params, config, wall_clock=lambda: wall[0])
+    compiled_while_plain, states = [], []
+    with jit.on_first_compile(compiled_while_plain.append):
+        for tick in range(TICKS):
+            now = tick * PERIOD
+            wall[0] = now
+            if tick == SWITCH_TICK and switch:
+                before = runtime.state
+                switch_to_compiled(runtime)
+                states.append(['kept', runtime.state == before])
+            opening = 0.004 if tick < TICKS // 2 else -0.004
+            runtime.receive(Input.VALVE_A, opening, now)
+            runtime.receive(Input.VALVE_B, -opening, now)
+            runtime.tick(now)
+            states.append([runtime.state.t, *runtime.state.x])
+    kernel = type(runtime.plant.integrator._kernel).__name__
+    return {'states': states, 'compiled_while_plain': compiled_while_plain, 'kernel': kernel,
+            'mode': runtime.state.mode.sector}
+
+
+print(json.dumps({'compiled': run(False), 'switched': run(True)}))
+'''
+
+
+def test_switching_from_the_plain_to_the_compiled_kernels_between_ticks_changes_nothing() -> (
+        None):
+    if not jit.COMPILED:
+        return                              # one variant only: nothing to switch
+    proc = subprocess.run([sys.executable, '-c', SWITCH], capture_output=True, text=True,
+                          timeout=300, check=True)
+    runs = json.loads(proc.stdout)
+    compiled, switched = runs['compiled']['states'], runs['switched']['states']
+    kept = switched.pop(70)                 # SWITCH_TICK: the state at the switch
+    assert kept == ['kept', True]
+    # The plain kernels called no compiled code (nothing compiled, nothing to load).
+    assert runs['switched']['compiled_while_plain'] == []
+    # After the switch the integrator calls the compiled entry point, as a node's does.
+    assert runs['switched']['kernel'] == runs['compiled']['kernel'] != 'Kernel'
+    np.testing.assert_allclose(np.array(switched), np.array(compiled), rtol=1e-9, atol=1e-12)
+    speeds = np.array(compiled)[:, 2]
+    assert speeds.max() > 10.0 and speeds.min() < -10.0          # it turned both ways

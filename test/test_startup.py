@@ -1,8 +1,10 @@
-"""Start-up: the physics kernels are compiled (or loaded) before motor_node goes live.
+"""Start-up: motor_node goes live at once, then switches to the compiled kernels.
 
 A cold start has an empty kernel cache (``NUMBA_CACHE_DIR`` an empty directory, as on
-the first start after an install): the node says once that it compiles, then publishes
-without a gap. No time is asserted but the gap rule; bench/startup.py has the figures.
+the first start after an install): the node publishes on the plain-Python kernels while
+a background process compiles them, says so once, and switches to them between two
+ticks without missing a publication. No time is asserted but the gap rules;
+bench/startup.py has the figures.
 """
 
 from __future__ import annotations
@@ -17,18 +19,33 @@ from pathlib import Path
 import pytest
 
 import airmotor_sim
+from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING
 from airmotor_sim.harness.startup import measure_start
 from airmotor_sim.physics.jit import COMPILED
 
-#: Publish rate of the test: 3 periods (150 ms) are far below a compile (seconds) and
-#: above what a tick waits for its core on a loaded 2-core machine (up to some 40 ms).
+#: Publish rate of the test: at the switch, 2 periods (0.1 s) are no publication missed,
+#: far below what loading the kernels in the loop's stead would stall it for (tenths of
+#: a second) and above what a tick waits for its core on a loaded 2-core machine (up to
+#: some 40 ms).
 PUBLISH_RATE = 20.0
 PUBLISH_PERIOD = 1.0 / PUBLISH_RATE
+#: A loop that compiled a kernel, or shared its interpreter with a compiling thread,
+#: would stop for a second or more (docs/performance.md); the watch of a cold start
+#: lasts the whole compile (a minute or two on a loaded machine), in which other
+#: processes take the cores for longer than a publish period now and then.
+FROZEN = 1.0
 RATE = ['-p', f'publish_rate:={PUBLISH_RATE}']
 COMPILING = 'compiling the physics kernels, first start only'
+SWITCHED = 'kernels: compiled from now on'
+#: The longest a cold start may take to have its kernels compiled (a loaded machine).
+COMPILE_TIMEOUT = 300.0
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason='the physics runs as plain Python: '
                                                      'nothing is compiled')
+
+
+def _lines_with(output: str, text: str) -> list[int]:
+    return [i for i, line in enumerate(output.splitlines()) if text in line]
 
 
 _WARM_UP_AND_RUN = '''
@@ -71,21 +88,32 @@ for values in eval(sys.argv[1]):
 MOTORS = [{}, {'vanes': 16, 'supply_pressure': 4e5}, {'vanes': 5, 'volume_model': 'fourier'}]
 
 
-def test_a_cold_start_compiles_first_then_publishes_without_a_gap_and_never_compiles_again(
+def test_a_cold_start_publishes_while_it_compiles_then_switches_without_a_gap(
         ros_context, tmp_path: Path) -> None:
     cache = {'NUMBA_CACHE_DIR': str(tmp_path / 'numba')}
-    cold = measure_start(ros_context, RATE, env=cache)
-    lines = cold.output.splitlines()
-    compiling = [i for i, line in enumerate(lines) if COMPILING in line]
-    ready = [i for i, line in enumerate(lines) if 'air motor ready' in line]
-    assert len(compiling) == 1 and ready and compiling[0] < ready[0], cold.output
-    assert f'(cached in {tmp_path / "numba"}' in lines[compiling[0]]
+    cold = measure_start(ros_context, RATE, env=cache, timeout=COMPILE_TIMEOUT)
+    ready = _lines_with(cold.output, 'air motor ready')
+    compiling = _lines_with(cold.output, COMPILING)
+    switched = _lines_with(cold.output, SWITCHED)
+    # Live first, then the compile line (once), then the switch (once).
+    assert len(compiling) == len(switched) == 1 and ready, cold.output
+    assert ready[0] < compiling[0] < switched[0], cold.output
+    assert f'(cached in {tmp_path / "numba"}' in cold.output.splitlines()[compiling[0]]
     assert any((tmp_path / 'numba').rglob('*.nbi'))            # the cache was written
-    assert cold.states > PUBLISH_RATE          # 2 s watched
-    assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
-    # The next start loads them: no compilation, no gap either.
+    # It published on the plain kernels while they compiled: its first state came
+    # before its diagnostics said compiled, and they said compiling before.
+    assert cold.kernels[-1] == KERNELS_COMPILED, cold.kernels
+    assert KERNELS_COMPILING in cold.kernels
+    assert cold.first_state < cold.compiled
+    assert cold.states > PUBLISH_RATE          # 2 s watched after the switch
+    # No publication missed at the switch (0.1 s), and never frozen while it compiled.
+    assert cold.switch_gap <= 2 * PUBLISH_PERIOD, cold
+    assert cold.largest_gap < FROZEN, cold
+    # The next start loads them: no compilation, the same switch, no gap either.
     warm = measure_start(ros_context, RATE, env=cache)
-    assert COMPILING not in warm.output
+    assert COMPILING not in warm.output and len(_lines_with(warm.output, SWITCHED)) == 1
+    assert KERNELS_COMPILING not in warm.kernels and warm.kernels[-1] == KERNELS_COMPILED
+    assert warm.switch_gap <= 2 * PUBLISH_PERIOD, warm
     assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
     # The cache now holds what the node's warm-up compiled (a kernel its loop compiled
     # live would have left a gap of seconds above). Whatever a node's loop then does,

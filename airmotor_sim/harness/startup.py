@@ -1,28 +1,40 @@
 """How long motor_node takes to go live, and whether it then publishes without a gap.
 
 :func:`measure_start` starts the installed executable as ``ros2 run`` would, with a
-subscriber of ``joint_states`` already in the graph, and takes the time from the start
-of the process to the first joint_states received, then the largest interval between
-consecutive joint_states stamps over the next seconds. Used by ``bench/startup.py`` and
-``test/test_startup.py`` (a cold start has an empty kernel cache: ``NUMBA_CACHE_DIR``
-set to an empty directory).
+subscriber of ``joint_states`` and ``/diagnostics`` already in the graph, and takes the
+time from the start of the process to the first joint_states received, then the largest
+interval between consecutive joint_states stamps over the next seconds. A node goes live
+on the plain-Python kernels and switches to the compiled ones once a background process
+has compiled them (:mod:`airmotor_sim.driver.warmup`): the watch goes on until its
+diagnostics say ``kernels: compiled``, and the interval of the stamps across the switch
+is taken apart. Used by ``bench/startup.py`` and ``test/test_startup.py`` (a cold start
+has an empty kernel cache: ``NUMBA_CACHE_DIR`` set to an empty directory).
 """
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
+from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING, KERNELS_LOADING
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
 from airmotor_sim.harness.dds_loop import DRIVER_QOS, spin_until
-from airmotor_sim.interfaces import JOINT_STATES
+from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
+
+#: The node's log line as it goes live, with its time (rcutils' default format).
+READY = re.compile(r'\[(\d+\.\d+)\] \[[^\]]*\]: air motor ready')
+#: The node's log line at the switch to the compiled kernels, with the model time.
+SWITCHED = re.compile(r'kernels: compiled from now on \(switched between two ticks at '
+                      r'model time ([0-9.]+) s\)')
 
 
 @dataclass(frozen=True)
@@ -31,6 +43,12 @@ class StartTimes:
 
     Attributes
     ----------
+    live : float or None
+        Wall time in s from the start of the process to the node's line ``air motor
+        ready``, as it goes live (None: no such line in the log's default format). The
+        first joint_states can come up to 3 s later: a writer made while the node's
+        participant is still being discovered is announced with Fast DDS's next
+        heartbeat.
     first_state : float
         Wall time in s from the start of the process to the first joint_states received.
     largest_gap : float
@@ -38,13 +56,25 @@ class StartTimes:
         window after the first.
     states : int
         joint_states received in that window.
+    compiled : float or None
+        Wall time in s from the start of the process to the first diagnostics that said
+        ``kernels: compiled`` (None: none in the window).
+    switch_gap : float or None
+        The interval in s between the joint_states stamps before and after the switch to
+        the compiled kernels (None: no switch logged in the window).
+    kernels : tuple of str
+        The diagnostics' ``kernels`` in the order they came, each once.
     output : str
         What the node printed.
     """
 
+    live: float | None
     first_state: float
     largest_gap: float
     states: int
+    compiled: float | None
+    switch_gap: float | None
+    kernels: tuple[str, ...]
     output: str
 
 
@@ -62,9 +92,11 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
     env : mapping, optional
         Environment variables for the node (``NUMBA_CACHE_DIR``).
     watch : float
-        Wall time in s to watch the stamps after the first joint_states.
+        Wall time in s to watch the stamps after the first joint_states, and after the
+        diagnostics said ``kernels: compiled`` (where the node compiles).
     timeout : float
-        Longest wall time in s to wait for the first joint_states.
+        Longest wall time in s to wait for the first joint_states, and then for the
+        compiled kernels.
 
     Returns
     -------
@@ -74,22 +106,33 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
     Raises
     ------
     RuntimeError
-        If the node does not stop cleanly, or no joint_states come within ``timeout``.
+        If the node does not stop cleanly, no joint_states come within ``timeout``, or
+        the kernels are neither compiled nor plain Python for good within ``timeout``.
     """
     node = Node('start_watcher', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     arrivals: list[tuple[float, int]] = []          # (monotonic s, stamp ns)
+    kernels: list[tuple[float, str]] = []           # (monotonic s, diagnostics' kernels)
     node.create_subscription(JointState, JOINT_STATES, lambda m: arrivals.append(
         (time.monotonic(), Time.from_msg(m.header.stamp).nanoseconds)), DRIVER_QOS)
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, lambda m: kernels.extend(
+        (time.monotonic(), value.value) for status in m.status for value in status.values
+        if value.key == 'kernels'), 10)
+
+    def settled() -> bool:
+        """The kernels are compiled, or plain Python for good (numba absent, no cache)."""
+        return bool(kernels) and kernels[-1][1] not in (KERNELS_LOADING, KERNELS_COMPILING)
     try:
-        start = time.monotonic()
+        start, start_wall = time.monotonic(), time.time()
         motor = NodeProcess('motor_node', ['--params-file', str(shipped_config('motor.yaml')),
                                            *ros_args], env=env)
         try:
             spin_until(executor, lambda: bool(arrivals), timeout, 'the first joint_states')
             first = arrivals[0][0]
-            spin_until(executor, lambda: time.monotonic() > first + watch, watch + 5.0,
+            spin_until(executor, settled, timeout, 'the compiled kernels')
+            end = max(first, kernels[-1][0]) + watch
+            spin_until(executor, lambda: time.monotonic() > end, end - time.monotonic() + 5.0,
                        f'{watch:g} s of joint_states')
         except TimeoutError as exc:
             raise RuntimeError(f'{exc}\n{motor.stop()[1]}') from None
@@ -100,6 +143,16 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
     finally:
         executor.shutdown()
         node.destroy_node()
-    stamps = [stamp for arrival, stamp in arrivals if arrival <= first + watch]
+    stamps = [stamp for arrival, stamp in arrivals if arrival <= end]
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
-    return StartTimes(first - start, max(gaps, default=float('inf')), len(stamps), output)
+    compiled = next((at - start for at, value in kernels if value == KERNELS_COMPILED), None)
+    switched = SWITCHED.search(output)
+    switch_gap = None
+    if switched and stamps:
+        at = stamps[0] + round(float(switched.group(1)) * 1e9)
+        switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:]) if b >= at),
+                          None)
+    ready = READY.search(output)
+    live = float(ready.group(1)) - start_wall if ready else None
+    return StartTimes(live, first - start, max(gaps, default=float('inf')), len(stamps), compiled,
+                      switch_gap, tuple(dict.fromkeys(value for _, value in kernels)), output)

@@ -13,23 +13,84 @@ the user cannot write, such as ``/opt/ros``, so compiles once per user and machi
 Where none is writable the kernels are compiled without a cache, at every start.
 Compiling all kernels takes several seconds; loading them from the cache a fraction of
 one. :func:`on_first_compile` tells a caller when a compilation starts (a cache miss).
+
+Each kernel is a :class:`Kernel`: the compiled dispatcher and the plain function, and a
+call runs the variant in force in the process. A process starts on the compiled ones;
+:func:`use_plain` puts it on the plain ones, so that a node can go live at once on a
+cold cache while the compiled ones are made elsewhere (:mod:`airmotor_sim.driver.warmup`
+compiles them in a child process, which holds no lock of this one), then
+:func:`load_signatures` loads them from the cache and :func:`use_compiled` switches
+back between two ticks. Both variants are the same source functions; inside a plain one
+the calls of other kernels are plain too, inside a compiled one they are compiled.
 """
 
 from __future__ import annotations
 
+import functools
+import time
 from contextlib import contextmanager
-from typing import Callable, Iterator, TypeVar
+from typing import Any, Callable, Iterator, Mapping, TypeVar
 
 F = TypeVar('F', bound=Callable)
 
 try:
     import numba
     from numba.core import event
+    from numba.extending import typeof_impl
 except ImportError:  # pragma: no cover - exercised by a subprocess test
     numba = None
 
 #: True when the hot path is compiled.
 COMPILED = numba is not None and not numba.config.DISABLE_JIT
+
+
+class Kernel:
+    """A physics function with its two variants, called as the one in force.
+
+    Parameters
+    ----------
+    py_func : callable
+        The plain function.
+    dispatcher : numba dispatcher
+        Its compiled variant.
+
+    Attributes
+    ----------
+    py_func : callable
+        The plain function (its calls of other kernels run the variant in force, as
+        every call does).
+    dispatcher : numba dispatcher
+        The compiled variant: numba types a kernel as this dispatcher, so compiled
+        kernels call each other directly.
+    called_from_python : bool
+        Whether Python code called it before the first :func:`use_plain` (compiled code
+        calls the dispatcher; a kernel called only from there is compiled into each
+        caller's cached code).
+    """
+
+    def __init__(self, py_func: Callable, dispatcher: Any) -> None:
+        functools.update_wrapper(self, py_func)
+        self.py_func = py_func
+        self.dispatcher = dispatcher
+        self.called_from_python = False
+        self._call: Callable = self._first_call
+
+    def __call__(self, *args: Any) -> Any:
+        return self._call(*args)
+
+    def _first_call(self, *args: Any) -> Any:
+        self.called_from_python = True
+        self._call = self.dispatcher
+        return self.dispatcher(*args)
+
+    @property
+    def name(self) -> str:
+        """The module and qualified name of the function."""
+        return f'{self.py_func.__module__}.{self.py_func.__qualname__}'
+
+
+#: Every kernel of the package, by :attr:`Kernel.name`.
+_KERNELS: dict[str, Kernel] = {}
 
 
 def kernel(function: F) -> F:
@@ -43,16 +104,108 @@ def kernel(function: F) -> F:
     Returns
     -------
     callable
-        The compiled function (its plain version as ``.py_func``) or ``function``.
+        A :class:`Kernel` of ``function`` (its plain version as ``.py_func``), or
+        ``function`` itself without numba.
     """
-    if numba is None:
+    if not COMPILED:
         return function
     try:
-        return numba.njit(cache=True, nogil=True)(function)
+        dispatcher = numba.njit(cache=True, nogil=True)(function)
     except RuntimeError as exc:            # no writable cache directory at all
         if 'cannot cache function' not in str(exc):
             raise
-        return numba.njit(nogil=True)(function)
+        dispatcher = numba.njit(nogil=True)(function)
+    wrapped = Kernel(function, dispatcher)
+    _KERNELS[wrapped.name] = wrapped
+    return wrapped
+
+
+if numba is not None:
+    @typeof_impl.register(Kernel)
+    def _typeof_kernel(value: Kernel, _context: object) -> object:
+        return numba.types.Dispatcher(value.dispatcher)
+
+
+def compiled_in_force() -> bool:
+    """Return True when calls of the kernels run their compiled variants."""
+    return COMPILED and not _plain_in_force
+
+
+def loaded() -> bool:
+    """Return True once any kernel has a compiled variant in this process (compiled or
+    loaded from the cache)."""
+    return any(k.dispatcher.overloads for k in _KERNELS.values())
+
+
+#: Whether the plain variants are in force (:func:`use_plain`, :func:`use_compiled`).
+_plain_in_force = False
+
+
+def use_plain() -> None:
+    """Run the plain variants of every kernel from now on, in the whole process."""
+    global _plain_in_force
+    _plain_in_force = True
+    for k in _KERNELS.values():
+        k._call = k.py_func
+
+
+def use_compiled() -> None:
+    """Run the compiled variants of every kernel from now on (the start's default).
+
+    Load them first (:func:`load_signatures`): a variant that is not there yet is
+    compiled at its first call.
+    """
+    global _plain_in_force
+    _plain_in_force = False
+    for k in _KERNELS.values():
+        k._call = k.dispatcher
+
+
+def start_compiler() -> None:
+    """Do numba's own start-up now: the tables of its code generator (half a second).
+
+    The first compilation or cache load does it otherwise, holding the interpreter lock
+    for long stretches (imports); a node does it before it goes live, so that loading the
+    kernels beside its running loop later does not stall the loop.
+    """
+    if COMPILED:
+        from numba.core.registry import cpu_target
+        cpu_target.target_context.refresh()
+
+
+def signatures() -> dict[str, list]:
+    """Return the signatures of the kernels Python code called in this process.
+
+    Only those need loading in another process: the cached code of each holds that of
+    the kernels it calls (loading all would take the interpreter lock three times as
+    long).
+
+    Returns
+    -------
+    dict
+        :attr:`Kernel.name` to the list of numba signatures (picklable), for
+        :func:`load_signatures` in another process.
+    """
+    return {name: list(k.dispatcher.signatures) for name, k in _KERNELS.items()
+            if k.called_from_python and k.dispatcher.signatures}
+
+
+def load_signatures(compiled: Mapping[str, list]) -> None:
+    """Make the compiled variants of :func:`signatures`' answer ready in this process.
+
+    Each is loaded from numba's cache, where the process that compiled it left it (a
+    fraction of a second for all), else compiled (seconds; with no writable cache
+    directory). Holds numba's compiler lock, not the calls of the plain variants.
+
+    Parameters
+    ----------
+    compiled : mapping
+        :func:`signatures` of another process running the same package.
+    """
+    for name, sigs in compiled.items():
+        for sig in sigs:
+            _KERNELS[name].dispatcher.compile(sig)
+            time.sleep(0)                # a thread waiting for the interpreter lock runs
 
 
 @contextmanager
@@ -119,11 +272,12 @@ def specialised(function: Callable, *args: object) -> Callable:
     Returns
     -------
     callable
-        The entry point for these argument types, or ``function`` itself when it is
-        not compiled.
+        The entry point for these argument types, or ``function`` itself while the
+        plain variants are in force (or without numba).
     """
     function(*args)
-    if not COMPILED:
+    if not compiled_in_force():
         return function
-    signature = tuple(function.typeof_pyval(arg) for arg in args)
-    return function.overloads[signature].entry_point
+    dispatcher = function.dispatcher
+    signature = tuple(dispatcher.typeof_pyval(arg) for arg in args)
+    return dispatcher.overloads[signature].entry_point

@@ -10,8 +10,9 @@ set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle se
   configure.
 - configure: all parameters validated together (a broken rule is logged and the
   transition fails: the node stays unconfigured), the runtime built (model, integrator,
-  initial state) and its compiled kernels run once; topics, ``~/reset`` and the
-  diagnostics timer created, publishers disabled.
+  initial state) and its kernels compiled beside it as motor_node's in a process of its
+  own (the plain-Python ones until then; else they run once first); topics, ``~/reset``
+  and the diagnostics timer created, publishers disabled.
 - activate: commands received while inactive are dropped (valves closed), publishing
   and the physics loop start.
 - deactivate: the physics loop stops, the valves close and the state is held: time
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import functools
 import sys
+from functools import partial
 from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
@@ -48,7 +50,7 @@ from rclpy.qos import QoSProfile
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.runtime import Sample
-from airmotor_sim.driver.warmup import warm_up
+from airmotor_sim.driver.warmup import start_plain, warm_up
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.ros.motor_node import NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
@@ -81,6 +83,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     Parameters
     ----------
+    own_process : bool
+        As :class:`~airmotor_sim.ros.motor_node.MotorNode`'s: configure compiles beside
+        the plain kernels (keyword only).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ...).
 
@@ -90,8 +95,9 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         If a parameter value breaks its own rule (the node is destroyed first).
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
         Node.__init__(self, NODE_NAME, **kwargs)
+        self._own_process = own_process
         self._init_physics()
         self._configured = False
         self._active = False
@@ -131,7 +137,8 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
 
     @_reported
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Validate the parameters, build the runtime, compile its kernels, create topics."""
+        """Validate the parameters, build the runtime, create topics; compile its kernels."""
+        plain = self._own_process and start_plain()
         try:
             # get_parameter_or: an optional parameter declared unset reads as None.
             self._read_parameters({name: self.get_parameter_or(name, Parameter(name)).value
@@ -139,11 +146,14 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
-        with on_first_compile(self._log_compiling):
-            warm_up(self._motor_parameters.params, self._motor_parameters.config)
+        if not plain:
+            with on_first_compile(self._kernels.log_compiling):
+                warm_up(self._motor_parameters.params, self._motor_parameters.config)
         self._set_up()
         self._configured = True
         self.get_logger().info(self._motor_parameters.summary() + '; configured (inactive)')
+        if plain:
+            self._kernels.compile_beside(self._motor_parameters)
         return super().on_configure(state)
 
     @_reported
@@ -241,8 +251,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the managed node until SIGINT or SIGTERM: as :func:`motor_node.main
     <airmotor_sim.ros.motor_node.main>` (the same arguments and exit codes; 2 only for a
     value that breaks its own rule or a bad params file)."""
-    return run_node(MotorLifecycleNode, NODE_NAME, MotorNodeParameters.SPECS, args,
-                    EventsExecutor)
+    return run_node(partial(MotorLifecycleNode, own_process=True), NODE_NAME,
+                    MotorNodeParameters.SPECS, args, EventsExecutor)
 
 
 if __name__ == '__main__':

@@ -22,9 +22,12 @@ publishes what it returns. Interface (relative names):
 The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`),
 which on the node clock takes the inputs itself (:mod:`airmotor_sim.ros.rclpy_fast_path`).
 The inputs on the simulated clock, the services, parameter changes and diagnostics stay
-on the executor. Before anything goes live, the node runs its loop once on a throwaway
-runtime (:mod:`airmotor_sim.driver.warmup`), so that numba compiles or loads every kernel
-then. See ``docs/sim_time.md`` for the simulated clock.
+on the executor. Run as a process of its own (:func:`main`) the node goes live at once
+on the plain-Python variants of the physics kernels while a child process compiles them
+(or loads them from numba's cache), then switches between two ticks
+(:mod:`airmotor_sim.ros.kernel_switch`); built in a process with other work, it runs its
+loop once on a throwaway runtime first (:mod:`airmotor_sim.driver.warmup`). See
+``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
 ``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
@@ -54,7 +57,7 @@ from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.driver.warmup import warm_up
+from airmotor_sim.driver.warmup import start_plain, warm_up
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
@@ -73,6 +76,7 @@ from airmotor_sim.interfaces import (
     motor_status_name,
 )
 from airmotor_sim.physics.jit import on_first_compile
+from airmotor_sim.ros.kernel_switch import KernelSwitch
 from airmotor_sim.ros.physics_thread import PhysicsThread
 from airmotor_sim.ros.qos import CLOCK_QOS, LATCHED_QOS, TOPIC_QOS
 from airmotor_sim.ros.rclpy_fast_path import HiddenSubscriptions, float64_data
@@ -92,6 +96,11 @@ class MotorNode(HiddenSubscriptions):
 
     Parameters
     ----------
+    own_process : bool
+        True for a node that has its process to itself (:func:`main`): it goes live at
+        once on the plain kernels and compiles beside them. A node built among other
+        work (in-process tests) warms up on the compiled kernels before it goes live
+        (keyword only).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ``namespace``,
         ``parameter_overrides``, ...).
@@ -102,18 +111,23 @@ class MotorNode(HiddenSubscriptions):
         If a parameter value at start-up breaks a rule (the node is destroyed first).
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
+        # Validating the parameters calls the first kernels: on the plain ones in a fresh
+        # process of its own (compiled beside the running loop), else watch for
+        # compilations. Before the node's DDS participant: a writer made while it is being
+        # discovered is announced only with the next heartbeat, 3 s later.
+        plain = own_process and start_plain()
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
-        # Validating the parameters calls the first kernels: watch for compilations from here.
-        with on_first_compile(self._log_compiling):
+        with on_first_compile(self._kernels.log_compiling):
             try:
                 self._read_parameters(self._declare_parameters())
             except ParameterError:
                 self.destroy_node()
                 raise
-            # Before anything goes live: the loop must never stop to compile a kernel.
-            warm_up(self._motor_parameters.params, self._motor_parameters.config)
+            if not plain:
+                # Before anything goes live: the loop must never stop to compile a kernel.
+                warm_up(self._motor_parameters.params, self._motor_parameters.config)
         accept_exponent_doubles(self, MotorNodeParameters.SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
@@ -121,6 +135,8 @@ class MotorNode(HiddenSubscriptions):
         self.get_logger().info(self._motor_parameters.summary())
         self._log_events()                   # what the runtime says at start (watchdog off)
         self._start_physics()
+        if plain:
+            self._kernels.compile_beside(self._motor_parameters)
 
     # Set-up, start and stop: called once here, and by the transitions of the managed
     # node (:mod:`airmotor_sim.ros.motor_lifecycle_node`). -----------------------------
@@ -129,6 +145,7 @@ class MotorNode(HiddenSubscriptions):
         self._runtime: MotorRuntime | None = None       # made by _set_up
         self._physics = PhysicsThread(self, self._publish_tick, self._log_events,
                                       self._on_physics_failure)
+        self._kernels = KernelSwitch(self.get_logger(), self._physics)
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return the values (ParameterError for a bad one)."""
@@ -189,7 +206,8 @@ class MotorNode(HiddenSubscriptions):
         self._physics.start()
 
     def destroy_node(self) -> None:
-        """Stop the physics thread, then destroy the node."""
+        """Stop the physics thread (and a compilation of its kernels), then destroy the node."""
+        self._kernels.stop()
         self._physics.stop()
         self._physics.detach()
         super().destroy_node()
@@ -219,12 +237,6 @@ class MotorNode(HiddenSubscriptions):
             self._runtime.request(self._motor_parameters.params, self._motor_parameters.config)
 
     # Callbacks -----------------------------------------------------------------------
-
-    def _log_compiling(self, cache_directory: str | None) -> None:
-        when = (f'first start only (cached in {cache_directory})' if cache_directory else
-                'at every start (no writable cache directory: set NUMBA_CACHE_DIR)')
-        self.get_logger().info(f'compiling the physics kernels, {when}; this takes several '
-                               'seconds')
 
     def _log_events(self) -> None:
         # One call site per severity: rclpy's logger refuses to change the severity of
@@ -271,7 +283,8 @@ class MotorNode(HiddenSubscriptions):
             name=motor_status_name(self.get_fully_qualified_name()),
             message=report.message,
             hardware_id=f'airmotor_sim{self.get_fully_qualified_name()}',
-            values=[KeyValue(key=key, value=value) for key, value in report.values])
+            values=[KeyValue(key=key, value=value) for key, value in report.values]
+            + [KeyValue(key='kernels', value=self._kernels.status())])
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=time_message(now)),
                                                   status=[status]))
 
@@ -336,7 +349,8 @@ def main(args: Sequence[str] | None = None) -> int:
     follow ``/clock`` (ros2/rclcpp#2457), which is why the node's only timer is on the
     steady clock.
     """
-    return run_node(MotorNode, NODE_NAME, MotorNodeParameters.SPECS, args, EventsExecutor)
+    return run_node(partial(MotorNode, own_process=True), NODE_NAME,
+                    MotorNodeParameters.SPECS, args, EventsExecutor)
 
 
 if __name__ == '__main__':

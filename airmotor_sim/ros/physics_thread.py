@@ -28,6 +28,9 @@ paced by the wall clock: a second jump callback, for every forward move of the c
 time source has set the clock; the loop waits for the update that makes its next tick due
 and ticks at once, judged late by the wall time since that update. The same record gives
 the diagnostics the time since ``/clock`` last moved.
+
+The kernels change from their plain to their compiled variants under the same lock,
+between two ticks (:meth:`PhysicsThread.switch_kernels`).
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from airmotor_sim.driver.pacing import (
     request_time_slice,
 )
 from airmotor_sim.driver.runtime import Input, MotorRuntime, Sample
+from airmotor_sim.driver.warmup import switch_to_compiled
 from airmotor_sim.ros.rclpy_fast_path import arrival_ns, take_float64
 from airmotor_sim.ros.support import time_message
 
@@ -255,6 +259,21 @@ class PhysicsThread:
             self._log_events()
         finally:
             self.lock.release()
+
+    # Kernels ---------------------------------------------------------------------------
+
+    def switch_kernels(self) -> float | None:
+        """Put the process on the compiled kernels between two ticks (they are loaded):
+        :func:`airmotor_sim.driver.warmup.switch_to_compiled` under the lock.
+
+        Returns
+        -------
+        float or None
+            The model time of the switch in s (None without a runtime).
+        """
+        with self.lock:
+            switch_to_compiled(self._runtime)
+            return None if self._runtime is None else self._runtime.state.t
 
     # Inputs ----------------------------------------------------------------------------
 
