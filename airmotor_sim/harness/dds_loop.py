@@ -12,6 +12,7 @@ a :class:`~airmotor_sim.evaluation.runners.ClosedLoopResult`, so the offline fig
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -45,13 +46,38 @@ from airmotor_sim.interfaces import (
     fully_qualified_name,
     motor_status_name,
 )
+from airmotor_sim.ros.recorder_node import MATCHED
 
+#: What a bag recorder of a scenario must have publishers of before the scenario starts.
+RECORDED = (JOINT_STATES, VALVE_A_COMMAND, VALVE_B_COMMAND, SPEED_SETPOINT)
+_MATCHED_LINE = re.compile(re.escape(MATCHED).replace(r'\{topic\}', r'(\S+)')
+                           .replace(r'\{count\}', r'(\d+)'))
 #: Deep, reliable queues on the driver's side so that no sample is dropped.
 DRIVER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Setpoint and load are published again this often (s), as a user's script would.
 REPUBLISH_PERIOD = 0.2
 #: Longest idle wait of :func:`spin_until` before it checks its condition again, s.
 SPIN_POLL_PERIOD = 0.005
+
+
+def recorder_matched(output: str, topics: Sequence[str]) -> bool:
+    """Whether a ``record`` process's log says each topic has a publisher matched.
+
+    Parameters
+    ----------
+    output : str
+        What the recorder printed so far (its :data:`~airmotor_sim.ros.recorder_node.MATCHED`
+        lines; the latest of a topic counts).
+    topics : sequence of str
+        Names relative to the root namespace.
+
+    Returns
+    -------
+    bool
+        True if the latest count of each topic is at least one.
+    """
+    latest = {topic: int(count) for topic, count in _MATCHED_LINE.findall(output)}
+    return all(latest.get('/' + topic, 0) > 0 for topic in topics)
 
 
 def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float,
@@ -165,25 +191,29 @@ class ScenarioDriver:
         """Spin until ``condition()`` holds; raise TimeoutError naming ``what``."""
         spin_until(self.executor, condition, timeout, what)
 
-    def wait_for_loop(self, timeout: float = 30.0, recorders: int = 0) -> None:
+    def wait_for_loop(self, timeout: float = 30.0, recorder: NodeProcess | None = None) -> None:
         """Wait until both nodes are up and connected to each other and to the driver.
 
         The graph must show the controller subscribed to joint_states and the motor to
         the valve commands (besides the driver's own subscriptions), the controller
         and the motor must take setpoints and loads, and joint_states and valve commands
-        must arrive. ``recorders`` more subscribers of joint_states and both valve
-        topics (bag recorders started beside the loop) must be there too, so that a
-        recording holds the whole scenario.
+        must arrive. A bag ``recorder`` started beside the loop must have said that its
+        subscriptions of :data:`RECORDED` are matched with their publishers
+        (:func:`recorder_matched`), so that the recording holds the whole scenario: a
+        subscriber in the graph may not be matched with a publisher of another process
+        yet.
         """
         node = self.node
         self.spin_until(lambda: self._setpoint_pub.get_subscription_count() > 0
                         and self._load_pub.get_subscription_count() > 0
-                        and node.count_subscribers(JOINT_STATES) >= 2 + recorders
-                        and node.count_subscribers(VALVE_A_COMMAND) >= 2 + recorders
-                        and node.count_subscribers(VALVE_B_COMMAND) >= 1 + recorders
-                        and len(self.samples) > 5 and len(self.commands) > 5,
+                        and node.count_subscribers(JOINT_STATES) >= 2
+                        and node.count_subscribers(VALVE_A_COMMAND) >= 2
+                        and node.count_subscribers(VALVE_B_COMMAND) >= 1
+                        and len(self.samples) > 5 and len(self.commands) > 5
+                        and (recorder is None
+                             or recorder_matched(recorder.output_so_far(), RECORDED)),
                         timeout, 'motor_node and speed_controller'
-                        + (' and the recorder' if recorders else ''))
+                        + (' and the recorder' if recorder is not None else ''))
 
     def mean_speed(self, seconds: float) -> float:
         """Return the mean speed (rad/s) over the last ``seconds`` of recorded stamps."""
@@ -221,7 +251,7 @@ class ScenarioDriver:
 def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
                  motor_args: Sequence[str] = (), controller_args: Sequence[str] = (),
                  use_sim_time: bool = False,
-                 recorders: int = 0) -> tuple[ClosedLoopResult, dict[str, str]]:
+                 recorder: NodeProcess | None = None) -> tuple[ClosedLoopResult, dict[str, str]]:
     """Run a scenario on the two real nodes and return the recording.
 
     Parameters
@@ -238,9 +268,9 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
     use_sim_time : bool
         Time the scenario on ``/clock`` (give the motor ``publish_clock`` and the
         controller ``use_sim_time`` through the arguments); else on the system clock.
-    recorders : int
-        Bag recorders running beside the loop: the scenario starts once they have
-        subscribed too (see :meth:`ScenarioDriver.wait_for_loop`).
+    recorder : NodeProcess, optional
+        A bag recorder running beside the loop: the scenario starts once it has its
+        publishers (see :meth:`ScenarioDriver.wait_for_loop`).
 
     Returns
     -------
@@ -259,7 +289,7 @@ def run_scenario(context: Context, scenario: Scenario, vanes: int = 8,
     driver = ScenarioDriver(context, use_sim_time=use_sim_time)
     with stopped_afterwards(list(processes)):
         try:
-            driver.wait_for_loop(recorders=recorders)
+            driver.wait_for_loop(recorder=recorder)
             start = driver.now()
             for event in scenario.events:
                 driver.spin_until(lambda: driver.now() - start >= event.time,

@@ -114,7 +114,7 @@ def main(args: Sequence[str] | None = None) -> int:
     rclpy.init(context=context)
     try:
         run, diagnostics = run_scenario(context, scenario, vanes=options.vanes,
-                                        recorders=1 if recorder is not None else 0)
+                                        recorder=recorder)
     except RuntimeError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1

@@ -84,6 +84,16 @@ class NodeProcess:
             stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True,
             env={**os.environ, **env} if env else None)
 
+    def output_so_far(self) -> str:
+        """Return what the running process has printed so far (all of it once stopped).
+
+        Read without moving the file's offset, which the process shares to write.
+        """
+        if self._output is not None:
+            return self._output
+        descriptor = self._log.fileno()
+        return os.pread(descriptor, os.fstat(descriptor).st_size, 0).decode(errors='replace')
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str]:
         """Send ``sig`` to the process group, wait (kill after ``timeout`` s).
 

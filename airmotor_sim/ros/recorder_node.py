@@ -24,6 +24,7 @@ from typing import Sequence
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -70,6 +71,10 @@ DRAIN_TIMEOUT = 2.0
 #: Period in s of :meth:`~airmotor_sim.recording.bag.BagWriter.flush`: at most this much of the
 #: recording (plus what is in transit) is lost if the recorder is killed with SIGKILL.
 FLUSH_PERIOD = 1.0
+#: The log line when the publishers a subscription is matched with change: a harness
+#: that records a run starts it once the recorder has its publishers
+#: (:func:`airmotor_sim.harness.processes.recorder_matched`).
+MATCHED = '{topic}: matched {count} publisher(s)'
 
 
 def _to_bag_qos(profile: QoSProfile) -> Qos:
@@ -143,9 +148,14 @@ class Recorder(Node):
         qos = requested_qos(offers)
         subscription = self.create_subscription(
             msg_class, topic, lambda data, topic=topic: self._on_message(topic, data),
-            _to_rclpy_qos(qos), raw=True)
+            _to_rclpy_qos(qos), raw=True,
+            event_callbacks=SubscriptionEventCallbacks(matched=partial(self._on_matched,
+                                                                       topic)))
         self._subscriptions_by_topic[topic] = (subscription, qos)
         self._types[topic] = msgtype
+
+    def _on_matched(self, topic: str, status: object) -> None:
+        self.get_logger().info(MATCHED.format(topic=topic, count=status.current_count))
 
     def _on_message(self, topic: str, data: bytes) -> None:
         stamp = self.get_clock().now().nanoseconds
