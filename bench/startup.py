@@ -5,15 +5,18 @@ of ``joint_states`` and ``/diagnostics`` already running in this process, and me
 the wall time from the start of the process to its log line ``air motor ready`` (live),
 to the first joint_states received (up to 3 s later where the DDS discovery of its
 writer waits for Fast DDS's next heartbeat, a race of the middleware), to the
-first diagnostics that said ``kernels: compiled`` (the node goes live on the plain-Python
-kernels and switches once a background process has compiled them), the largest interval
-between joint_states stamps from the first until 2 s after the switch (a gap there is a
-motor that froze; the publish period is 10 ms), and the interval across the switch.
-Rows:
+first diagnostics that said ``kernels: compiled`` (on a cold cache the node goes live on
+the plain-Python kernels and switches once a background process has compiled them), the
+largest interval between joint_states stamps from the first until 2 s after the switch
+(a gap there is a motor that froze; the publish period is 10 ms), and the interval
+across the switch. The first joint_states is also given as a ratio to the baseline's
+median, and each row says whether it meets issue 27's target (first joint_states within
+:data:`TARGET_FIRST` s, no interval over :data:`TARGET_GAP` s). Rows:
 
 - cold: ``NUMBA_CACHE_DIR`` an empty directory, as on the first start after an install
-  (the kernels are compiled);
-- warm: the same directory again (the kernels are loaded from the cache);
+  (the node goes live on the plain kernels while a child process compiles them);
+- warm: the same directory again (the kernels are loaded from the cache before the node
+  goes live);
 - plain Python (the baseline of the same run): ``NUMBA_DISABLE_JIT=1``, nothing compiled
   or loaded, the start-up of the node without numba.
 
@@ -40,6 +43,10 @@ WARM = 'warm (cached kernels)'
 PLAIN = 'plain Python (NUMBA_DISABLE_JIT=1)'
 #: The longest wait in s for a cold start's kernels (a loaded machine).
 TIMEOUT = 300.0
+#: Issue 27's target: the first joint_states within this many s of the start, and no
+#: interval between joint_states longer than this many s afterwards.
+TARGET_FIRST = 3.0
+TARGET_GAP = 0.1
 
 
 def _figure(values: list[float | None], pick: Callable[[list[float]], float],
@@ -68,15 +75,19 @@ def main() -> None:
     finally:
         rclpy.shutdown(context=context)
     header = ['start', 'runs', 'live median [s]', 'first joint_states median [s]', 'min [s]',
-              'max [s]',
-              'kernels compiled median [s]', 'largest gap [ms]', 'largest gap at the switch [ms]']
+              'max [s]', 'first joint_states / baseline', 'kernels compiled median [s]',
+              'largest gap [ms]', 'largest gap at the switch [ms]', 'target met']
+    baseline = statistics.median(t.first_state for t in runs[PLAIN])
     rows = [[label, str(len(times)), _figure([t.live for t in times], statistics.median),
              f'{statistics.median(t.first_state for t in times):.2f}',
              f'{min(t.first_state for t in times):.2f}',
              f'{max(t.first_state for t in times):.2f}',
+             f'{statistics.median(t.first_state for t in times) / baseline:.2f}',
              _figure([t.compiled for t in times], statistics.median),
              f'{1e3 * max(t.largest_gap for t in times):.1f}',
-             _figure([t.switch_gap for t in times], max, 1e3, 1)]
+             _figure([t.switch_gap for t in times], max, 1e3, 1),
+             'yes' if all(t.first_state <= TARGET_FIRST and t.largest_gap <= TARGET_GAP
+                          for t in times) else 'no']
             for label, times in runs.items()]
     print_table(header, rows)
     print(f'wrote {write_table_csv(options.output, header, rows)}')

@@ -1,11 +1,13 @@
 """The compiled fast path (numba) against the plain-Python path of the same code."""
 
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
 
+from airmotor_sim.driver.warmup import KERNELS_COMPILED
 from airmotor_sim.physics import jit
 
 RUN = '''
@@ -102,3 +104,56 @@ def test_switching_from_the_plain_to_the_compiled_kernels_between_ticks_changes_
     np.testing.assert_allclose(np.array(switched), np.array(compiled), rtol=1e-9, atol=1e-12)
     speeds = np.array(compiled)[:, 2]
     assert speeds.max() > 10.0 and speeds.min() < -10.0          # it turned both ways
+
+
+COLD_THEN_WARM = '''
+import json
+import threading
+from airmotor_sim.driver.node_config import NodeConfig
+from airmotor_sim.driver.warmup import (BackgroundCompile, start_plain, switch_to_compiled,
+                                        warm_up_if_cached)
+from airmotor_sim.physics import jit
+from airmotor_sim.physics.params import MotorParams
+
+assert start_plain()                    # a fresh process, as a node's own
+params, config = MotorParams(), NodeConfig()        # validated on the plain kernels
+compiled = []
+with jit.on_first_compile(compiled.append):
+    plain = warm_up_if_cached(params, config)
+result = {'plain': plain, 'compiled_in_force': jit.compiled_in_force(),
+          'compiled_here': compiled}
+if plain:                               # what the node does on a cold cache
+    done, failures = threading.Event(), []
+    background = BackgroundCompile(params, config, lambda where: None, done.set,
+                                   lambda reason: (failures.append(reason), done.set()))
+    background.start()
+    done.wait(600.0)
+    switch_to_compiled(None)
+    result.update(failures=failures, status=background.status,
+                  after_switch=jit.compiled_in_force())
+print(json.dumps(result))
+'''
+
+
+def test_a_warm_cache_is_loaded_before_going_live_a_cold_one_compiled_in_a_child(
+        tmp_path) -> None:
+    if not jit.COMPILED:
+        return                              # one variant only: nothing to load
+    env = {**os.environ, 'NUMBA_CACHE_DIR': str(tmp_path)}
+
+    def start() -> dict:
+        proc = subprocess.run([sys.executable, '-P', '-c', COLD_THEN_WARM], env=env,
+                              capture_output=True, text=True, timeout=900, check=True)
+        return json.loads(proc.stdout.splitlines()[-1])
+
+    cold = start()
+    # Cold: the probe stopped at the first kernel, compiled and cached nothing; the
+    # plain kernels stayed in force while the child compiled, then the compiled ones
+    # were loaded here (from the cache the child filled) and switched to.
+    assert cold['plain'] and not cold['compiled_in_force'], cold
+    assert cold['failures'] == [] and cold['status'] == KERNELS_COMPILED, cold
+    assert cold['after_switch']
+    assert any(tmp_path.rglob('*.nbi'))
+    # Warm: everything loaded before going live, nothing compiled in this process.
+    warm = start()
+    assert warm == {'plain': False, 'compiled_in_force': True, 'compiled_here': []}, warm

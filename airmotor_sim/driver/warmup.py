@@ -10,14 +10,19 @@ stops, sticks and turns back), a load torque, the diagnostics report, a paramete
 change, a reset, for each vane transition (which can be changed at run time) and on the
 simulated clock as well as the node clock.
 
-A node does not wait for it (:class:`BackgroundCompile`): it goes live on the plain
-variants of the kernels (:func:`airmotor_sim.physics.jit.use_plain`, a fraction of a
-millisecond a tick at the defaults) while a child process runs :func:`warm_up`, which
-compiles into numba's cache or just loads from it, and reports the signatures it made.
-The node then loads those from the cache in a thread of its own and switches to the
-compiled variants between two ticks. The compilation is in another process because it
-holds the interpreter lock for long stretches: a thread of the node compiling would
-stall its physics thread for tenths of a second at a time.
+A node of its own process (:func:`start_plain`) first runs :func:`warm_up_if_cached`:
+where numba's cache holds every kernel (every start but the first after an install or a
+change of the physics sources) the compiled kernels are loaded then, in about a second,
+before the node goes live, as before. Only on a cold cache does the node not wait
+(:class:`BackgroundCompile`): it goes live on the plain variants of the kernels
+(:func:`airmotor_sim.physics.jit.use_plain`, about a millisecond a tick at the defaults,
+a tenth of a publish period) while a child process runs :func:`warm_up`, which compiles
+into numba's cache, and reports the signatures it made. The node then loads those from
+the now warm cache in a thread of its own, one signature at a time (some 50 ms in all,
+the loop ticking in between), and switches to the compiled variants between two ticks.
+The compilation is in another process because it holds the interpreter lock for long
+stretches: a thread of the node compiling would stall its physics thread for tenths of
+a second at a time.
 
 The kernels' types depend on the model's structure (``vanes``, ``volume_model``,
 ``fourier_harmonics``), not on its values, so the warm-up runs the default motor with
@@ -41,6 +46,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+from functools import partial
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -118,8 +124,8 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
 class BackgroundCompile:
     """Compile a node's kernels in a child process, load them in a thread, then call back.
 
-    The caller has put the process on the plain variants (:func:`start_plain`) and goes
-    live; :meth:`start` starts the child (:func:`warm_up` on the node's motor and
+    The caller has put the process on the plain variants (:func:`start_plain`; the
+    cache lacked a kernel, :func:`warm_up_if_cached`) and goes live; :meth:`start` starts the child (:func:`warm_up` on the node's motor and
     settings). When it has finished, the signatures it compiled or loaded are loaded here
     (:func:`airmotor_sim.physics.jit.load_signatures`: from the cache it filled), and
     ``on_ready`` switches to them between two ticks.
@@ -239,11 +245,12 @@ def switch_to_compiled(runtime: MotorRuntime | None) -> None:
 def start_plain() -> bool:
     """Put the process on the plain kernels if it has no compiled one yet.
 
-    A node calls this first: on a process that has not loaded a kernel, it goes live at
-    once on the plain ones and compiles with :class:`BackgroundCompile`; a process that
-    already has them (a second node, a managed node configured again) warms up as before.
-    numba's own start-up (its code generator's tables, half a second) is done now,
-    before anything goes live: it holds the interpreter lock for long stretches.
+    A node calls this first, then :func:`warm_up_if_cached` once it has its parameters:
+    on a process that has not loaded a kernel, the parameters are validated on the plain
+    ones; a process that already has them (a second node, a managed node configured
+    again) warms up as before. numba's own start-up (its code generator's tables, half a
+    second) is done now, before anything goes live: it holds the interpreter lock for
+    long stretches.
 
     Returns
     -------
@@ -258,6 +265,33 @@ def start_plain() -> bool:
         return False
     jit.use_plain()
     jit.start_compiler()
+    return True
+
+
+def warm_up_if_cached(params: MotorParams, config: NodeConfig) -> bool:
+    """:func:`warm_up` on the compiled kernels if numba's cache holds them all.
+
+    A node on the plain kernels (:func:`start_plain`) calls this before it goes live.
+    On a warm cache the compiled kernels are loaded now, before anything goes live, and
+    stay in force: loading them beside a running loop would stall it (the loading holds
+    the interpreter lock for tenths of a second). On a cold cache the warm-up stops at
+    the first kernel it would compile, having compiled nothing, and the plain ones are put
+    back in force: the node goes live on them and compiles with :class:`BackgroundCompile`.
+
+    Parameters
+    ----------
+    params, config : MotorParams, NodeConfig
+        What the node runs (validated).
+
+    Returns
+    -------
+    bool
+        True if the plain variants stay in force (the cache lacks a kernel).
+    """
+    jit.use_compiled()
+    if jit.from_cache_only(partial(warm_up, params, config)):
+        return False
+    jit.use_plain()
     return True
 
 

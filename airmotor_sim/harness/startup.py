@@ -3,11 +3,11 @@
 :func:`measure_start` starts the installed executable as ``ros2 run`` would, with a
 subscriber of ``joint_states`` and ``/diagnostics`` already in the graph, and takes the
 time from the start of the process to the first joint_states received, then the largest
-interval between consecutive joint_states stamps over the next seconds. A node goes live
-on the plain-Python kernels and switches to the compiled ones once a background process
-has compiled them (:mod:`airmotor_sim.driver.warmup`): the watch goes on until its
-diagnostics say ``kernels: compiled``, and the interval of the stamps across the switch
-is taken apart. Used by ``bench/startup.py`` and ``test/test_startup.py`` (a cold start
+interval between consecutive joint_states stamps over the next seconds. On a cold cache
+a node goes live on the plain-Python kernels and switches to the compiled ones once a
+background process has compiled them (:mod:`airmotor_sim.driver.warmup`): the watch goes
+on until its diagnostics say ``kernels: compiled``, and the interval of the stamps across
+the switch is taken apart. Used by ``bench/startup.py`` and ``test/test_startup.py`` (a cold start
 has an empty kernel cache: ``NUMBA_CACHE_DIR`` set to an empty directory).
 """
 
@@ -32,9 +32,10 @@ from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
 
 #: The node's log line as it goes live, with its time (rcutils' default format).
 READY = re.compile(r'\[(\d+\.\d+)\] \[[^\]]*\]: air motor ready')
-#: The node's log line at the switch to the compiled kernels, with the model time.
-SWITCHED = re.compile(r'kernels: compiled from now on \(switched between two ticks at '
-                      r'model time ([0-9.]+) s\)')
+#: The node's log line at the switch to the compiled kernels, with the time of the tick
+#: before it (the clock of the stamps).
+SWITCHED = re.compile(r'kernels: compiled from now on \(switched between two ticks, after '
+                      r'the tick at ([0-9]+) ns\)')
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,11 @@ class StartTimes:
         the compiled kernels (None: no switch logged in the window).
     kernels : tuple of str
         The diagnostics' ``kernels`` in the order they came, each once.
+    stamps : tuple of int
+        The joint_states stamps in ns of the window, in the order they came.
+    switch_stamp : int or None
+        The time in ns of the node's last tick before the switch, on the clock of the
+        stamps (None: no switch logged).
     output : str
         What the node printed.
     """
@@ -75,6 +81,8 @@ class StartTimes:
     compiled: float | None
     switch_gap: float | None
     kernels: tuple[str, ...]
+    stamps: tuple[int, ...]
+    switch_stamp: int | None
     output: str
 
 
@@ -147,12 +155,13 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
     compiled = next((at - start for at, value in kernels if value == KERNELS_COMPILED), None)
     switched = SWITCHED.search(output)
-    switch_gap = None
+    switch_gap = switch_stamp = None
     if switched and stamps:
-        at = stamps[0] + round(float(switched.group(1)) * 1e9)
-        switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:]) if b >= at),
-                          None)
+        switch_stamp = int(switched.group(1))
+        switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])
+                           if b > switch_stamp), None)
     ready = READY.search(output)
     live = float(ready.group(1)) - start_wall if ready else None
     return StartTimes(live, first - start, max(gaps, default=float('inf')), len(stamps), compiled,
-                      switch_gap, tuple(dict.fromkeys(value for _, value in kernels)), output)
+                      switch_gap, tuple(dict.fromkeys(value for _, value in kernels)),
+                      tuple(stamps), switch_stamp, output)

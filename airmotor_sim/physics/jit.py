@@ -234,6 +234,39 @@ def on_first_compile(callback: Callable[[str | None], None]) -> Iterator[None]:
         yield
 
 
+class CacheMiss(Exception):
+    """A kernel was about to compile where :func:`from_cache_only` allows loading only."""
+
+
+def _refuse(cache_directory: str | None) -> None:
+    raise CacheMiss(f'not in the kernel cache (cache directory: {cache_directory})')
+
+
+def from_cache_only(run: Callable[[], None]) -> bool:
+    """Run ``run`` on the compiled kernels if numba's cache holds every one it calls.
+
+    Loading a kernel from the cache takes milliseconds, compiling it seconds: ``run``
+    stops where it would start the first compilation (nothing compiled, the kernels
+    loaded so far stay loaded).
+
+    Parameters
+    ----------
+    run : callable
+        What calls the kernels (the compiled variants must be in force).
+
+    Returns
+    -------
+    bool
+        True if ``run`` ran to its end; False if it stopped at a kernel not cached.
+    """
+    try:
+        with on_first_compile(_refuse):
+            run()
+    except CacheMiss:
+        return False
+    return True
+
+
 if numba is not None:
     class _FirstCompile(event.Listener):
         """A numba compile-event listener that calls back on its first kernel of ours."""

@@ -1,7 +1,8 @@
 """Which physics kernels motor_node runs, and the switch from the plain to the compiled.
 
-A motor_node that has its process to itself goes live at once on the plain-Python
-variants of the kernels, while a child process compiles them
+A motor_node that has its process to itself loads the compiled kernels before it goes
+live where numba's cache holds them; on a cold cache it goes live at once on the
+plain-Python variants of the kernels, while a child process compiles them
 (:class:`~airmotor_sim.driver.warmup.BackgroundCompile`); when they are loaded,
 :class:`KernelSwitch` has the physics thread switch to them between two ticks
 (:meth:`~airmotor_sim.ros.physics_thread.PhysicsThread.switch_kernels`). A node built
@@ -65,10 +66,10 @@ class KernelSwitch:
         # What loading the kernels built lives as long as the node: out of the garbage
         # collector's scans, as what start-up built (ros/support.py).
         gc.freeze()
-        model_time = self._physics.switch_kernels()
+        last_tick_ns = self._physics.switch_kernels()
         self._logger.info('kernels: compiled from now on (switched between two ticks'
-                          + (f' at model time {model_time:.3f} s)'
-                             if model_time is not None else ')'))
+                          + (f', after the tick at {last_tick_ns} ns)'
+                             if last_tick_ns is not None else ')'))
 
     def _on_staying_plain(self, reason: str) -> None:
         self._logger.warning(f'kernels: the plain-Python ones stay in force: {reason}')

@@ -10,8 +10,8 @@ set-up, start and stop), driven through the ROS 2 lifecycle: ``ros2 lifecycle se
   configure.
 - configure: all parameters validated together (a broken rule is logged and the
   transition fails: the node stays unconfigured), the runtime built (model, integrator,
-  initial state) and its kernels compiled beside it as motor_node's in a process of its
-  own (the plain-Python ones until then; else they run once first); topics, ``~/reset``
+  initial state) and its kernels loaded (run once); on a cold cache, in a process of its
+  own, compiled beside it as motor_node's (the plain-Python ones until then); topics, ``~/reset``
   and the diagnostics timer created, publishers disabled.
 - activate: commands received while inactive are dropped (valves closed), publishing
   and the physics loop start.
@@ -50,7 +50,7 @@ from rclpy.qos import QoSProfile
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.runtime import Sample
-from airmotor_sim.driver.warmup import start_plain, warm_up
+from airmotor_sim.driver.warmup import start_plain, warm_up, warm_up_if_cached
 from airmotor_sim.physics.jit import on_first_compile
 from airmotor_sim.ros.motor_node import NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
@@ -84,8 +84,8 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
     Parameters
     ----------
     own_process : bool
-        As :class:`~airmotor_sim.ros.motor_node.MotorNode`'s: configure compiles beside
-        the plain kernels (keyword only).
+        As :class:`~airmotor_sim.ros.motor_node.MotorNode`'s: on a cold kernel cache
+        configure compiles beside the plain kernels (keyword only).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ...).
 
@@ -146,9 +146,12 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
-        if not plain:
+        params, config = self._motor_parameters.params, self._motor_parameters.config
+        if plain:
+            plain = warm_up_if_cached(params, config)
+        else:
             with on_first_compile(self._kernels.log_compiling):
-                warm_up(self._motor_parameters.params, self._motor_parameters.config)
+                warm_up(params, config)
         self._set_up()
         self._configured = True
         self.get_logger().info(self._motor_parameters.summary() + '; configured (inactive)')

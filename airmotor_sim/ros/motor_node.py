@@ -22,11 +22,13 @@ publishes what it returns. Interface (relative names):
 The physics loop runs in a thread of its own (:mod:`airmotor_sim.ros.physics_thread`),
 which on the node clock takes the inputs itself (:mod:`airmotor_sim.ros.rclpy_fast_path`).
 The inputs on the simulated clock, the services, parameter changes and diagnostics stay
-on the executor. Run as a process of its own (:func:`main`) the node goes live at once
-on the plain-Python variants of the physics kernels while a child process compiles them
-(or loads them from numba's cache), then switches between two ticks
-(:mod:`airmotor_sim.ros.kernel_switch`); built in a process with other work, it runs its
-loop once on a throwaway runtime first (:mod:`airmotor_sim.driver.warmup`). See
+on the executor. Before anything goes live, the node runs its loop once on a throwaway
+runtime (:mod:`airmotor_sim.driver.warmup`), so that numba loads every kernel from its
+cache then. Run as a process of its own (:func:`main`) on a cold cache, it goes live at
+once on the plain-Python variants of the physics kernels instead, while a child process
+compiles them, then loads them and switches between two ticks
+(:mod:`airmotor_sim.ros.kernel_switch`); built in a process with other work, it compiles
+them before it goes live. See
 ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
@@ -57,7 +59,7 @@ from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.driver.warmup import start_plain, warm_up
+from airmotor_sim.driver.warmup import start_plain, warm_up, warm_up_if_cached
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
@@ -97,10 +99,10 @@ class MotorNode(HiddenSubscriptions):
     Parameters
     ----------
     own_process : bool
-        True for a node that has its process to itself (:func:`main`): it goes live at
-        once on the plain kernels and compiles beside them. A node built among other
-        work (in-process tests) warms up on the compiled kernels before it goes live
-        (keyword only).
+        True for a node that has its process to itself (:func:`main`): on a cold kernel
+        cache it goes live at once on the plain kernels and compiles beside them. A node
+        built among other work (in-process tests) compiles them before it goes live
+        (keyword only). Either loads cached kernels before it goes live.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``cli_args``, ``namespace``,
         ``parameter_overrides``, ...).
@@ -113,9 +115,9 @@ class MotorNode(HiddenSubscriptions):
 
     def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
         # Validating the parameters calls the first kernels: on the plain ones in a fresh
-        # process of its own (compiled beside the running loop), else watch for
-        # compilations. Before the node's DDS participant: a writer made while it is being
-        # discovered is announced only with the next heartbeat, 3 s later.
+        # process of its own (numba's start-up done before the node's DDS participant: a
+        # writer made while it is being discovered is announced only with the next
+        # heartbeat, 3 s later), else watch for compilations.
         plain = own_process and start_plain()
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
@@ -125,9 +127,14 @@ class MotorNode(HiddenSubscriptions):
             except ParameterError:
                 self.destroy_node()
                 raise
-            if not plain:
-                # Before anything goes live: the loop must never stop to compile a kernel.
-                warm_up(self._motor_parameters.params, self._motor_parameters.config)
+        params, config = self._motor_parameters.params, self._motor_parameters.config
+        if plain:
+            # A warm cache: the compiled kernels loaded before anything goes live.
+            plain = warm_up_if_cached(params, config)
+        else:
+            # Before anything goes live: the loop must never stop to compile a kernel.
+            with on_first_compile(self._kernels.log_compiling):
+                warm_up(params, config)
         accept_exponent_doubles(self, MotorNodeParameters.SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)

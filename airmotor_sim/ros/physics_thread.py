@@ -262,18 +262,19 @@ class PhysicsThread:
 
     # Kernels ---------------------------------------------------------------------------
 
-    def switch_kernels(self) -> float | None:
+    def switch_kernels(self) -> int | None:
         """Put the process on the compiled kernels between two ticks (they are loaded):
         :func:`airmotor_sim.driver.warmup.switch_to_compiled` under the lock.
 
         Returns
         -------
-        float or None
-            The model time of the switch in s (None without a runtime).
+        int or None
+            The time in ns of the tick before the switch, on the clock of the stamps
+            (None without a runtime, or before the first tick).
         """
         with self.lock:
             switch_to_compiled(self._runtime)
-            return None if self._runtime is None else self._runtime.state.t
+            return None if self._runtime is None else self._runtime.loop_clock.last_tick_ns
 
     # Inputs ----------------------------------------------------------------------------
 
