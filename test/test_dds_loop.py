@@ -14,7 +14,7 @@ from airmotor_sim.control.speed_loop import ControllerConfig
 from airmotor_sim.evaluation.runners import run_closed_loop
 from airmotor_sim.harness.demo import DURATION, SETPOINT_STEPS, demo_scenario, phase_table
 from airmotor_sim.harness.processes import start_loop
-from airmotor_sim.harness.dds_loop import ScenarioDriver
+from airmotor_sim.harness.dds_loop import ScenarioDriver, recorder_matched
 from airmotor_sim.physics.params import MotorParams
 
 TOLERANCE = 0.02        # of the setpoint, on the mean speed over 0.5 s
@@ -58,6 +58,16 @@ def test_demo_table_reports_each_phase() -> None:
     for line, (_, target) in zip(lines[2:], SETPOINT_STEPS):
         reached = float(line.split()[3])
         assert reached == pytest.approx(target, abs=0.01 * abs(target) + 0.05)
+
+
+def test_a_recording_starts_when_the_recorder_has_a_publisher_for_each_topic() -> None:
+    # The recorder's log (record's MATCHED lines): the latest count of a topic counts.
+    log = ('[INFO] [1.0] [airmotor_recorder]: /joint_states: matched 1 publisher(s)\n'
+           '[INFO] [1.1] [airmotor_recorder]: /valve_a/command: matched 1 publisher(s)\n')
+    assert recorder_matched(log, ['joint_states', 'valve_a/command'])
+    assert not recorder_matched(log, ['joint_states', 'valve_b/command'])    # none yet
+    gone = log + '[INFO] [2.0] [airmotor_recorder]: /joint_states: matched 0 publisher(s)\n'
+    assert not recorder_matched(gone, ['joint_states'])
 
 
 def test_demo_runs_both_nodes_and_prints_what_was_reached(ros_domain_id, tmp_path) -> None:

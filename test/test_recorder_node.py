@@ -18,6 +18,7 @@ import pytest
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from airmotor_sim.harness.dds_loop import recorder_matched
 from recording_helpers import (
     installed_executable,
     read_bag,
@@ -125,6 +126,8 @@ def test_default_topics_recorded_completely_until_sigint(tmp_path: Path, ros_con
     assert stopped.code == 0, stopped.err
     assert 'Traceback' not in stopped.err
     assert 'stopped by SIGINT' in stopped.err
+    # It said when each subscription had its publisher (what the demo waits for).
+    assert recorder_matched(stopped.err, [topic.lstrip('/') for topic in DEFAULTS]), stopped.err
 
     bag = tmp_path / 'run'
     topics = read_bag(bag)
