@@ -8,8 +8,8 @@ writer waits for Fast DDS's next heartbeat, a race of the middleware), to the
 first diagnostics that said ``kernels: compiled`` (on a cold cache the node goes live on
 the plain-Python kernels and switches once a background process has compiled them), the
 largest interval between joint_states stamps from the first until 2 s after the switch
-(a gap there is a motor that froze; the publish period is 10 ms), and the interval
-across the switch. The first joint_states is also given as a ratio to the baseline's
+(a gap there is a motor that froze; the publish period is 10 ms), the largest while the
+node loaded the compiled kernels beside its loop, and the interval across the switch. The first joint_states is also given as a ratio to the baseline's
 median, and each row says whether it meets issue 27's target (first joint_states within
 :data:`TARGET_FIRST` s, no interval over :data:`TARGET_GAP` s). Rows:
 
@@ -76,7 +76,8 @@ def main() -> None:
         rclpy.shutdown(context=context)
     header = ['start', 'runs', 'live median [s]', 'first joint_states median [s]', 'min [s]',
               'max [s]', 'first joint_states / baseline', 'kernels compiled median [s]',
-              'largest gap [ms]', 'largest gap at the switch [ms]', 'target met']
+              'largest gap [ms]', 'largest gap while loading [ms]',
+              'largest gap at the switch [ms]', 'target met']
     baseline = statistics.median(t.first_state for t in runs[PLAIN])
     rows = [[label, str(len(times)), _figure([t.live for t in times], statistics.median),
              f'{statistics.median(t.first_state for t in times):.2f}',
@@ -85,6 +86,7 @@ def main() -> None:
              f'{statistics.median(t.first_state for t in times) / baseline:.2f}',
              _figure([t.compiled for t in times], statistics.median),
              f'{1e3 * max(t.largest_gap for t in times):.1f}',
+             _figure([t.load_gap for t in times], max, 1e3, 1),
              _figure([t.switch_gap for t in times], max, 1e3, 1),
              'yes' if all(t.first_state <= TARGET_FIRST and t.largest_gap <= TARGET_GAP
                           for t in times) else 'no']

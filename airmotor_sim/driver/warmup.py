@@ -46,6 +46,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from functools import partial
 from pathlib import Path
 from typing import Callable, Sequence
@@ -157,6 +158,8 @@ class BackgroundCompile:
         self._thread = threading.Thread(target=self._run, name='kernel_compile', daemon=True)
         #: Where the kernels are: one of the ``KERNELS_*`` texts.
         self.status = KERNELS_LOADING
+        #: Wall time in s that loading the compiled kernels here took (once loaded).
+        self.load_time: float | None = None
 
     def start(self) -> None:
         """Start the child and the thread that waits for it."""
@@ -174,7 +177,9 @@ class BackgroundCompile:
             signatures = self._compile_in_child()
             if signatures is None or self._stopping.is_set():
                 return
+            start = time.monotonic()
             jit.load_signatures(signatures)
+            self.load_time = time.monotonic() - start
         except Exception as exc:             # a broken install, a full disk: stay plain
             if not self._stopping.is_set():
                 self.status = KERNELS_FAILED

@@ -34,8 +34,8 @@ from airmotor_sim.interfaces import DIAGNOSTICS, JOINT_STATES
 READY = re.compile(r'\[(\d+\.\d+)\] \[[^\]]*\]: air motor ready')
 #: The node's log line at the switch to the compiled kernels, with the time of the tick
 #: before it (the clock of the stamps).
-SWITCHED = re.compile(r'kernels: compiled from now on \(switched between two ticks, after '
-                      r'the tick at ([0-9]+) ns\)')
+SWITCHED = re.compile(r'kernels: compiled from now on \(loaded in ([0-9.]+) s, switched '
+                      r'between two ticks, after the tick at ([0-9]+) ns\)')
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,10 @@ class StartTimes:
         the compiled kernels (None: no switch logged in the window).
     kernels : tuple of str
         The diagnostics' ``kernels`` in the order they came, each once.
+    load_gap : float or None
+        The largest interval in s between joint_states stamps while the node loaded the
+        compiled kernels (beside its running loop, just before the switch; None: no
+        switch logged).
     stamps : tuple of int
         The joint_states stamps in ns of the window, in the order they came.
     switch_stamp : int or None
@@ -81,6 +85,7 @@ class StartTimes:
     compiled: float | None
     switch_gap: float | None
     kernels: tuple[str, ...]
+    load_gap: float | None
     stamps: tuple[int, ...]
     switch_stamp: int | None
     output: str
@@ -155,13 +160,16 @@ def measure_start(context: Context, ros_args: Sequence[str] = (),
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
     compiled = next((at - start for at, value in kernels if value == KERNELS_COMPILED), None)
     switched = SWITCHED.search(output)
-    switch_gap = switch_stamp = None
+    switch_gap = switch_stamp = load_gap = None
     if switched and stamps:
-        switch_stamp = int(switched.group(1))
+        switch_stamp = int(switched.group(2))
         switch_gap = next(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])
                            if b > switch_stamp), None)
+        loading = switch_stamp - round(float(switched.group(1)) * 1e9)
+        load_gap = max(((b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])
+                        if b >= loading and a <= switch_stamp), default=None)
     ready = READY.search(output)
     live = float(ready.group(1)) - start_wall if ready else None
     return StartTimes(live, first - start, max(gaps, default=float('inf')), len(stamps), compiled,
                       switch_gap, tuple(dict.fromkeys(value for _, value in kernels)),
-                      tuple(stamps), switch_stamp, output)
+                      load_gap, tuple(stamps), switch_stamp, output)

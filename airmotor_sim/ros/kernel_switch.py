@@ -18,8 +18,14 @@ from functools import partial
 from rclpy.impl.rcutils_logger import RcutilsLogger
 
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
-from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_PLAIN, BackgroundCompile
-from airmotor_sim.physics.jit import compiled_in_force
+from airmotor_sim.driver.warmup import (
+    KERNELS_COMPILED,
+    KERNELS_PLAIN,
+    BackgroundCompile,
+    warm_up,
+    warm_up_if_cached,
+)
+from airmotor_sim.physics.jit import compiled_in_force, on_first_compile
 from airmotor_sim.ros.physics_thread import PhysicsThread
 
 
@@ -38,6 +44,33 @@ class KernelSwitch:
         self._logger = logger
         self._physics = physics
         self._compile: BackgroundCompile | None = None
+
+    def warm_up(self, parameters: MotorNodeParameters, plain: bool) -> bool:
+        """Make the kernels of ``parameters`` ready before the node goes live.
+
+        Parameters
+        ----------
+        parameters : MotorNodeParameters
+            What the node runs.
+        plain : bool
+            Whether the process is on the plain kernels (:func:`start_plain
+            <airmotor_sim.driver.warmup.start_plain>`): then the compiled ones are loaded
+            if numba's cache holds them all (:func:`warm_up_if_cached
+            <airmotor_sim.driver.warmup.warm_up_if_cached>`), else the plain ones stay in
+            force. Otherwise they are compiled or loaded now, the compile logged.
+
+        Returns
+        -------
+        bool
+            True if the plain kernels stay in force: call :meth:`compile_beside` once
+            the node is live.
+        """
+        params, config = parameters.params, parameters.config
+        if plain:
+            return warm_up_if_cached(params, config)
+        with on_first_compile(self.log_compiling):
+            warm_up(params, config)
+        return False
 
     def compile_beside(self, parameters: MotorNodeParameters) -> None:
         """Compile the kernels in a child process while the loop runs the plain ones.
@@ -67,7 +100,8 @@ class KernelSwitch:
         # collector's scans, as what start-up built (ros/support.py).
         gc.freeze()
         last_tick_ns = self._physics.switch_kernels()
-        self._logger.info('kernels: compiled from now on (switched between two ticks'
+        self._logger.info(f'kernels: compiled from now on (loaded in '
+                          f'{self._compile.load_time:.3f} s, switched between two ticks'
                           + (f', after the tick at {last_tick_ns} ns)'
                              if last_tick_ns is not None else ')'))
 

@@ -50,8 +50,7 @@ from rclpy.qos import QoSProfile
 from airmotor_sim.config_schema import ParameterError
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.runtime import Sample
-from airmotor_sim.driver.warmup import start_plain, warm_up, warm_up_if_cached
-from airmotor_sim.physics.jit import on_first_compile
+from airmotor_sim.driver.warmup import start_plain
 from airmotor_sim.ros.motor_node import NODE_NAME, MotorNode
 from airmotor_sim.ros.support import run_node
 
@@ -146,12 +145,7 @@ class MotorLifecycleNode(LifecycleNodeMixin, MotorNode):
         except ParameterError as exc:
             self.get_logger().error(f'configure refused: {exc}')
             return TransitionCallbackReturn.FAILURE
-        params, config = self._motor_parameters.params, self._motor_parameters.config
-        if plain:
-            plain = warm_up_if_cached(params, config)
-        else:
-            with on_first_compile(self._kernels.log_compiling):
-                warm_up(params, config)
+        plain = self._kernels.warm_up(self._motor_parameters, plain)
         self._set_up()
         self._configured = True
         self.get_logger().info(self._motor_parameters.summary() + '; configured (inactive)')

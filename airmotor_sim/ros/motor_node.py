@@ -59,7 +59,7 @@ from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import DIAGNOSTICS_PERIOD
 from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.driver.warmup import start_plain, warm_up, warm_up_if_cached
+from airmotor_sim.driver.warmup import start_plain
 from airmotor_sim.interfaces import (
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
@@ -127,14 +127,8 @@ class MotorNode(HiddenSubscriptions):
             except ParameterError:
                 self.destroy_node()
                 raise
-        params, config = self._motor_parameters.params, self._motor_parameters.config
-        if plain:
-            # A warm cache: the compiled kernels loaded before anything goes live.
-            plain = warm_up_if_cached(params, config)
-        else:
-            # Before anything goes live: the loop must never stop to compile a kernel.
-            with on_first_compile(self._kernels.log_compiling):
-                warm_up(params, config)
+        # Before anything goes live: the loop must never stop to compile or load a kernel.
+        plain = self._kernels.warm_up(self._motor_parameters, plain)
         accept_exponent_doubles(self, MotorNodeParameters.SPECS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
