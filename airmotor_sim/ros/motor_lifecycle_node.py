@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import functools
 import sys
-from functools import partial
 from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
@@ -248,7 +247,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the managed node until SIGINT or SIGTERM: as :func:`motor_node.main
     <airmotor_sim.ros.motor_node.main>` (the same arguments and exit codes; 2 only for a
     value that breaks its own rule or a bad params file)."""
-    return run_node(partial(MotorLifecycleNode, own_process=True), NODE_NAME,
+    return run_node(functools.partial(MotorLifecycleNode, own_process=True), NODE_NAME,
                     MotorNodeParameters.SPECS, args, EventsExecutor)
 
 

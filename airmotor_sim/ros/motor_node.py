@@ -28,8 +28,7 @@ cache then. Run as a process of its own (:func:`main`) on a cold cache, it goes 
 once on the plain-Python variants of the physics kernels instead, while a child process
 compiles them, then loads them and switches between two ticks
 (:mod:`airmotor_sim.ros.kernel_switch`); built in a process with other work, it compiles
-them before it goes live. See
-``docs/sim_time.md`` for the simulated clock.
+them before it goes live. See ``docs/sim_time.md`` for the simulated clock.
 
 Run it with ``ros2 run airmotor_sim motor_node --ros-args --params-file motor.yaml``;
 ``motor_lifecycle_node`` runs the same node as a managed (lifecycle) node.
@@ -115,9 +114,8 @@ class MotorNode(HiddenSubscriptions):
 
     def __init__(self, *, own_process: bool = False, **kwargs: Any) -> None:
         # Validating the parameters calls the first kernels: on the plain ones in a fresh
-        # process of its own (numba's start-up done before the node's DDS participant: a
-        # writer made while it is being discovered is announced only with the next
-        # heartbeat, 3 s later), else watch for compilations.
+        # process of its own (numba's own start-up done first, start_plain), else watch
+        # for compilations.
         plain = own_process and start_plain()
         super().__init__(NODE_NAME, **kwargs)
         self._init_physics()
