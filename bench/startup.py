@@ -3,14 +3,15 @@
 Starts the installed ``motor_node`` (config/motor.yaml) as a process, with a subscriber
 of ``joint_states`` and ``/diagnostics`` already running in this process, and measures
 the wall time from the start of the process to its log line ``air motor ready`` (live),
-to the first joint_states received (up to 3 s later where the DDS discovery of its
-writer waits for Fast DDS's next heartbeat, a race of the middleware), to the
-first diagnostics that said ``kernels: compiled`` (on a cold cache the node goes live on
-the plain-Python kernels and switches once a background process has compiled them), the
-largest interval between joint_states stamps from the first until 2 s after the switch
-(a gap there is a motor that froze; the publish period is 10 ms), the largest while the
-node loaded the compiled kernels beside its loop, and the interval across the switch. The first joint_states is also given as a ratio to the baseline's
-median, and each row says whether it meets issue 27's target (first joint_states within
+to the first joint_states received (about 3.7 s after the start where Fast DDS's
+discovery of the new participant waits for its next announcement, in the baseline too),
+to the first diagnostics that said ``kernels: compiled`` (on a cold cache the node goes
+live on the plain-Python kernels and switches once a background process has compiled
+them), the largest interval between joint_states stamps from the first until 2 s after
+the switch (a gap there is a motor that froze; the publish period is 10 ms), the largest
+while the node loaded the compiled kernels beside its loop, and the interval across the
+switch. The first joint_states is also given as a ratio to the baseline's median, and
+each row says whether it meets issue 27's target (first joint_states within
 :data:`TARGET_FIRST` s, no interval over :data:`TARGET_GAP` s). Rows:
 
 - cold: ``NUMBA_CACHE_DIR`` an empty directory, as on the first start after an install
