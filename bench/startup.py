@@ -19,7 +19,9 @@ each row says whether it meets issue 27's target (first joint_states within
 - warm: the same directory again (the kernels are loaded from the cache before the node
   goes live);
 - plain Python (the baseline of the same run): ``NUMBA_DISABLE_JIT=1``, nothing compiled
-  or loaded, the start-up of the node without numba.
+  or loaded, the start-up of the node without numba;
+- the same, watched as long as the cold start before it was (tens of seconds): the
+  baseline of the largest gap, what the machine's load does to a loop over that long.
 
 Usage (after ``make build``, in the environment of ``make env``):
     python -P bench/startup.py [--repeat 3] [--output out/bench/startup.csv]
@@ -42,6 +44,7 @@ from airmotor_sim.offline.tables import print_table, write_table_csv
 COLD = 'cold (empty kernel cache)'
 WARM = 'warm (cached kernels)'
 PLAIN = 'plain Python (NUMBA_DISABLE_JIT=1)'
+PLAIN_LONG = 'plain Python, watched as long as the cold start'
 #: The longest wait in s for a cold start's kernels (a loaded machine).
 TIMEOUT = 300.0
 #: Issue 27's target: the first joint_states within this many s of the start, and no
@@ -65,7 +68,7 @@ def main() -> None:
     print(f'machine: {machine()}')
     context = Context()
     rclpy.init(context=context)
-    runs: dict[str, list] = {COLD: [], WARM: [], PLAIN: []}
+    runs: dict[str, list] = {COLD: [], WARM: [], PLAIN: [], PLAIN_LONG: []}
     try:
         for _ in range(options.repeat):
             with tempfile.TemporaryDirectory() as cache:
@@ -73,6 +76,11 @@ def main() -> None:
                     runs[label].append(measure_start(context, env={'NUMBA_CACHE_DIR': cache},
                                                      timeout=TIMEOUT))
             runs[PLAIN].append(measure_start(context, env={'NUMBA_DISABLE_JIT': '1'}))
+            # The machine's own gaps over a window as long as the cold start's watch.
+            cold = runs[COLD][-1]
+            runs[PLAIN_LONG].append(measure_start(
+                context, env={'NUMBA_DISABLE_JIT': '1'},
+                watch=(cold.stamps[-1] - cold.stamps[0]) * 1e-9, timeout=TIMEOUT))
     finally:
         rclpy.shutdown(context=context)
     header = ['start', 'runs', 'live median [s]', 'first joint_states median [s]', 'min [s]',
