@@ -92,7 +92,7 @@ def launch_set(context: Context, factor: float, seconds: float) -> list[str]:
         driver = ScenarioDriver(context, use_sim_time=True)
         try:
             with stopped_afterwards([*processes, recorder]):
-                driver.wait_for_loop(recorders=1)
+                driver.wait_for_loop(recorder=recorder)
                 start = driver.now()
                 run = play_scenario(driver, scenario, vanes=8)
                 achieved = driver.diagnostics.get('real time factor', 'n/a')

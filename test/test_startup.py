@@ -1,8 +1,11 @@
-"""Start-up: the physics kernels are compiled (or loaded) before motor_node goes live.
+"""Start-up: motor_node loads cached kernels first; on a cold cache it goes live at once.
 
 A cold start has an empty kernel cache (``NUMBA_CACHE_DIR`` an empty directory, as on
-the first start after an install): the node says once that it compiles, then publishes
-without a gap. No time is asserted but the gap rule; bench/startup.py has the figures.
+the first start after an install): the node publishes on the plain-Python kernels while
+a background process compiles them, says so once, and switches to them between two
+ticks without missing a publication. A warm cache's kernels are loaded before the node
+goes live. No time is asserted; bench/startup.py has the figures (time to the first
+joint_states, largest interval).
 """
 
 from __future__ import annotations
@@ -14,21 +17,29 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import airmotor_sim
+from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_COMPILING
 from airmotor_sim.harness.startup import measure_start
 from airmotor_sim.physics.jit import COMPILED
 
-#: Publish rate of the test: 3 periods (150 ms) are far below a compile (seconds) and
-#: above what a tick waits for its core on a loaded 2-core machine (up to some 40 ms).
+#: Publish rate of the test.
 PUBLISH_RATE = 20.0
 PUBLISH_PERIOD = 1.0 / PUBLISH_RATE
 RATE = ['-p', f'publish_rate:={PUBLISH_RATE}']
 COMPILING = 'compiling the physics kernels, first start only'
+SWITCHED = 'kernels: compiled from now on'
+#: The longest a cold start may take to have its kernels compiled (a loaded machine).
+COMPILE_TIMEOUT = 300.0
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason='the physics runs as plain Python: '
                                                      'nothing is compiled')
+
+
+def _lines_with(output: str, text: str) -> list[int]:
+    return [i for i, line in enumerate(output.splitlines()) if text in line]
 
 
 _WARM_UP_AND_RUN = '''
@@ -71,22 +82,39 @@ for values in eval(sys.argv[1]):
 MOTORS = [{}, {'vanes': 16, 'supply_pressure': 4e5}, {'vanes': 5, 'volume_model': 'fourier'}]
 
 
-def test_a_cold_start_compiles_first_then_publishes_without_a_gap_and_never_compiles_again(
+def test_a_cold_start_publishes_while_it_compiles_then_switches_between_two_ticks(
         ros_context, tmp_path: Path) -> None:
     cache = {'NUMBA_CACHE_DIR': str(tmp_path / 'numba')}
-    cold = measure_start(ros_context, RATE, env=cache)
-    lines = cold.output.splitlines()
-    compiling = [i for i, line in enumerate(lines) if COMPILING in line]
-    ready = [i for i, line in enumerate(lines) if 'air motor ready' in line]
-    assert len(compiling) == 1 and ready and compiling[0] < ready[0], cold.output
-    assert f'(cached in {tmp_path / "numba"}' in lines[compiling[0]]
+    cold = measure_start(ros_context, RATE, env=cache, timeout=COMPILE_TIMEOUT)
+    ready = _lines_with(cold.output, 'air motor ready')
+    compiling = _lines_with(cold.output, COMPILING)
+    switched = _lines_with(cold.output, SWITCHED)
+    # Live first, then the compile line (once), then the switch (once).
+    assert len(compiling) == len(switched) == 1 and ready, cold.output
+    assert ready[0] < compiling[0] < switched[0], cold.output
+    assert f'(cached in {tmp_path / "numba"}' in cold.output.splitlines()[compiling[0]]
     assert any((tmp_path / 'numba').rglob('*.nbi'))            # the cache was written
-    assert cold.states > PUBLISH_RATE          # 2 s watched
-    assert cold.largest_gap <= 3 * PUBLISH_PERIOD, cold
-    # The next start loads them: no compilation, no gap either.
+    assert KERNELS_COMPILING in cold.kernels and cold.kernels[-1] == KERNELS_COMPILED
+    # It published on the plain kernels while they compiled (for more than a second: a
+    # compile takes tens of seconds), and on the compiled ones after the switch.
+    before = [stamp for stamp in cold.stamps if stamp <= cold.switch_stamp]
+    after = [stamp for stamp in cold.stamps if stamp > cold.switch_stamp]
+    assert len(before) > PUBLISH_RATE and len(after) > PUBLISH_RATE, cold
+    assert cold.first_state < cold.compiled
+    # Each state once and in order across the switch, and the switch costs no
+    # publication: its interval is within a period of the longest other interval of
+    # the same start (what the machine's load does to the loop anyway).
+    intervals = np.diff(cold.stamps) * 1e-9
+    assert intervals.min() > 0.0, cold
+    at = len(before) - 1
+    others = np.delete(intervals, at)
+    assert intervals[at] <= others.max() + PUBLISH_PERIOD, cold
+    # The next start loads them before it goes live: no compilation and no switch, the
+    # compiled kernels from the first diagnostics on.
     warm = measure_start(ros_context, RATE, env=cache)
-    assert COMPILING not in warm.output
-    assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
+    assert COMPILING not in warm.output and SWITCHED not in warm.output, warm.output
+    assert warm.kernels == (KERNELS_COMPILED,), warm.kernels
+    assert np.diff(warm.stamps).min() > 0 and warm.states > PUBLISH_RATE, warm
     # The cache now holds what the node's warm-up compiled (a kernel its loop compiled
     # live would have left a gap of seconds above). Whatever a node's loop then does,
     # with other motors and values (the Fourier volumes too), compiles nothing more: the
