@@ -1,7 +1,9 @@
 """Many motors at once: parameter sweeps on the compiled fast path.
 
 Each motor is simulated from rest by the same :class:`FixedStepIntegrator` the node uses;
-the compiled kernel releases the GIL, so the motors are spread over worker threads.
+the compiled kernel releases the GIL, so the motors are spread over worker threads, or,
+given a :class:`~airmotor_sim.offline.cluster.RunPool` (``sweep --scheduler``), over the
+pool's processes or a dask cluster, one :func:`run_case` per motor.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.offline.cluster import RunPool
 from airmotor_sim.offline.simulate import SimulationResult, SolverConfig, simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -34,10 +37,23 @@ class Case:
     command: ValveCommand
 
 
+def run_case(job: tuple[Case, float, SolverConfig, Callable[[SimulationResult], Any]]) -> Any:
+    """Simulate one case of a batch and return its summary: the work a pool maps.
+
+    Parameters
+    ----------
+    job : tuple
+        (case, duration in s, solver, summary function) as :func:`run_batch` takes them.
+    """
+    case, duration, solver, summary = job
+    return summary(simulate(case.params, case.command, duration, solver))
+
+
 def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
               solver: SolverConfig = SolverConfig(), workers: int | None = None,
               summary: Callable[[SimulationResult], Any] = summarize,
-              progress: Callable[[], None] | None = None) -> list[Any]:
+              progress: Callable[[], None] | None = None,
+              pool: RunPool | None = None) -> list[Any]:
     """Simulate every case from its initial state and return its summary.
 
     Parameters
@@ -54,7 +70,11 @@ def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
         What is kept of each run (the run itself is dropped once summarised); default
         :func:`airmotor_sim.offline.simulate.summarize`, the steady-state figures.
     progress : callable, optional
-        Called without arguments after each case, from the worker threads.
+        Called without arguments after each case, from the worker threads (with a
+        ``pool``: here, as results come in).
+    pool : RunPool, optional
+        Runs the cases instead of worker threads (``workers`` is then unused), e.g. on
+        a dask cluster; ``summary`` must then be picklable (a module-level function).
 
     Returns
     -------
@@ -65,9 +85,13 @@ def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
                  else list(duration))
     if len(durations) != len(cases):
         raise ValueError(f'{len(durations)} durations for {len(cases)} cases')
+    if pool is not None:
+        return pool.map(run_case, [(case, case_duration, solver, summary)
+                                   for case, case_duration in zip(cases, durations)],
+                        progress and (lambda done, total: progress()))
 
     def one(case: Case, case_duration: float) -> Any:
-        kept = summary(simulate(case.params, case.command, case_duration, solver))
+        kept = run_case((case, case_duration, solver, summary))
         if progress is not None:
             progress()
         return kept
