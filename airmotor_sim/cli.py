@@ -86,6 +86,13 @@ def _add_workers_argument(parser: argparse.ArgumentParser) -> None:
                         help='worker threads (default: number of CPUs)')
 
 
+def _add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--scheduler', metavar='ADDRESS',
+                        help='run the simulations on a dask.distributed cluster: the '
+                             "scheduler's address (tcp://host:port) or its scheduler file "
+                             '(docs/cluster.md); results as in a local run')
+
+
 def _add_params_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
                         help='parameter file (ROS 2 params file or flat mapping); '
@@ -128,7 +135,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, an output path that cannot be written: one under a
     file, or a directory where a file goes (or the reverse for a directory output)."""
     directory = getattr(args, 'output_is_directory', False)
-    for option in ('--output', '--plot'):
+    for option in ('--output', '--plot', '--table'):
         path = getattr(args, option[2:], None)
         if not path:
             continue
@@ -222,7 +229,12 @@ def _run_sweep(args: argparse.Namespace) -> int:
     axes = dict(_parse_axis(item) for item in args.vary)
     points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
     start = time.perf_counter()
-    summaries = run_batch(cases, args.duration, _solver(args), args.workers)
+    if args.scheduler:
+        from airmotor_sim.offline.cluster import RunPool
+        with RunPool.from_options(args) as pool:
+            summaries = run_batch(cases, args.duration, _solver(args), pool=pool)
+    else:
+        summaries = run_batch(cases, args.duration, _solver(args), args.workers)
     wall = time.perf_counter() - start
     with _writing('--output', args.output):
         path = write_table_csv(
@@ -386,6 +398,67 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_tune_controller(args: argparse.Namespace) -> int:
+    import errno
+    import os
+    import time
+
+    from airmotor_sim.control.speed_loop import ControllerConfig
+    from airmotor_sim.driver.node_config import NodeConfig, node_parameters
+    from airmotor_sim.evaluation.tuner import (
+        DDS_LOOPS,
+        DEFAULT_BUDGET,
+        TABLE_COLUMNS,
+        Plant,
+        figure_table,
+        params_file_text,
+        tune,
+    )
+    from airmotor_sim.offline.cluster import RunPool
+    from airmotor_sim.offline.tables import print_table, write_table_csv
+    params = load_params(args.params, args.set)
+    node_files = [*args.params, *([args.sensors] if args.sensors else [])]
+    node = NodeConfig.from_mapping(node_parameters(*node_files))
+    start_files = args.controller or [_default_file('speed_controller.yaml', '--controller')]
+    start = ControllerConfig.from_mapping(
+        merge_params_files(start_files, node_name='speed_controller'))
+    output = Path(args.output)
+    with _writing('--output', args.output):     # refused before the search, not after
+        output.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(output.parent, os.W_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(output.parent))
+    began = time.monotonic()
+
+    def progress(judged: int, budget: int, score: float, worst: tuple) -> None:
+        steps = ', '.join(f'{settling:.3f} s {overshoot:.1f} %' for settling, overshoot in worst)
+        print(f'tune-controller: {judged}/{budget} settings, best {score:.3f} of the targets '
+              f'({steps}), {time.monotonic() - began:.0f} s', file=sys.stderr, flush=True)
+    with RunPool.from_options(args) as pool:
+        print(f'tune-controller: judging each setting in {len(DDS_LOOPS)} DDS loops on '
+              f'{pool.where}',
+              file=sys.stderr, flush=True)
+        budget = DEFAULT_BUDGET if args.budget is None else args.budget
+        result = tune(Plant(params, node), start, pool, budget, progress)
+    wall = time.monotonic() - began
+    motor = ' + '.join(node_files)
+    header = [f'speed_controller tuned for {motor} by python -m airmotor_sim tune-controller',
+              f'(docs/controller.md), from {" + ".join(start_files)}: {result.evaluations} '
+              'settings judged on the benchmark\'s steps in the loop over DDS',
+              '(motor_node\'s driver core with these sensor models, the DDS latency at 3 timer '
+              'phases and 2 command deliveries; figures: the worst loop):']
+    with _writing('--output', args.output):
+        output.write_text(params_file_text(result, header))
+    rows = figure_table(result)
+    print(f'{motor}: {result.evaluations} settings judged in {wall:.0f} s; the worst of '
+          f'{len(DDS_LOOPS)} loops over DDS (timer phases, deliveries), before and after:')
+    print_table(TABLE_COLUMNS, rows)
+    print('targets ' + ('met' if result.meets_targets else 'NOT met') + f'; wrote {args.output}')
+    if args.table:
+        with _writing('--table', args.table):
+            print(f'wrote {write_table_csv(args.table, TABLE_COLUMNS, rows)}')
+    return 0
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
     import time
 
@@ -454,6 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--output', default='sweep.csv', metavar='sweep.csv',
                        help='CSV file to write (default sweep.csv)')
     _add_workers_argument(sweep)
+    _add_scheduler_argument(sweep)
     sweep.set_defaults(run=_run_sweep)
     cmp = commands.add_parser(
         'compare', help='compare the Fourier volume model with the exact one',
@@ -521,6 +595,38 @@ def build_parser() -> argparse.ArgumentParser:
                        help='override a motor parameter (repeatable)')
     bench.add_argument('--output', metavar='figures.csv', help='write the figures as CSV')
     bench.set_defaults(run=_run_benchmark_controller)
+    tuner = commands.add_parser(
+        'tune-controller', help="search the speed controller's settings for a motor",
+        description="Search speed_controller's gains, feedforward, overlap compensation "
+                    'and reference rate limit for the lowest worst-case settling time and '
+                    'overshoot on the benchmark\'s steps 0 -> 40 -> -20 rad/s (targets: '
+                    'within 2 % in 0.3 s, at most 10 % overshoot), judged through '
+                    "motor_node's driver core with the motor's sensor models and the latency "
+                    'of the loop over DDS (timer phases, deliveries); a fixed budget of settings, '
+                    'deterministic. Writes a speed_controller params file and prints the '
+                    'figures before and after (docs/controller.md).')
+    tuner.add_argument('--params', action='append', required=True, metavar='MOTOR.yaml',
+                       help='motor params file; repeatable, merged as with ROS\'s '
+                            '--params-file')
+    tuner.add_argument('--sensors', metavar='SENSORS.yaml',
+                       help="params file of motor_node's sensor models (default: those of "
+                            'the motor file, usually none)')
+    tuner.add_argument('--controller', action='append', default=[], metavar='FILE.yaml',
+                       help='speed_controller params file to start from (default: the '
+                            'shipped config/speed_controller.yaml); repeatable')
+    tuner.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                       help='override a motor parameter (repeatable)')
+    tuner.add_argument('--output', required=True, metavar='speed_controller.yaml',
+                       help='params file to write')
+    tuner.add_argument('--table', metavar='tuning.csv',
+                       help='also write the targets and figures before and after as CSV')
+    tuner.add_argument('--budget', type=_count, default=None, metavar='N',
+                       help='settings to judge, the start included (default 300: about 5 '
+                            'minutes on 2 cores)')
+    tuner.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='worker processes (default: number of CPUs)')
+    _add_scheduler_argument(tuner)
+    tuner.set_defaults(run=_run_tune_controller)
     return parser
 
 

@@ -467,6 +467,22 @@ def shipped_config(name: str) -> Path:
     return Path(get_package_share_directory('airmotor_sim')) / 'config' / name
 
 
+def yaml_scalar(value: Any) -> str:
+    """Return a scalar as YAML that both PyYAML and the ROS 2 params parser read back
+    (for the params files the package writes)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return '"' + value.replace('\\', '\\\\').replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        text = repr(value)
+        mantissa, e, exponent = text.partition('e')
+        if e and '.' not in mantissa:
+            text = f'{mantissa}.0e{exponent}'     # PyYAML reads 1e-09 as a string
+        return text
+    return str(value)
+
+
 def specs_table(*specs: ParamSpec) -> dict[str, ParamSpec]:
     """Return ``{name: spec}`` in declaration order, refusing a name given twice.
 

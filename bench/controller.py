@@ -1,28 +1,39 @@
-"""The standard controller benchmark (issue 19) over DDS, beside the same run offline.
+"""The standard controller benchmark (issue 19) over DDS, beside the same run offline,
+for the shipped speed_controller defaults and for tuned ones, on two motors.
 
-The installed motor_node with config/motor_realistic.yaml and the sensor models of
-config/sensors_realistic.yaml (two params files, as a user would give them) and the
-installed speed_controller with config/speed_controller.yaml (or ``--controller FILE``),
-in real time; this
-process plays :data:`airmotor_sim.evaluation.controller_benchmark.BENCHMARK_SCENARIO`:
-setpoints on speed_setpoint, the load on load_torque, the supply drop as a parameter
-change of motor_node (``supply_pressure``, as ``ros2 param set`` does). The figures are
-taken on ``ground_truth/joint_states`` (the true state the sensor models measure), so
-they are the offline ones' (``python -m airmotor_sim benchmark-controller``), printed
-first as the baseline of the same run; over DDS they include the latency of the
-setpoint messages and of the nodes' executors. The air used is not recorded over DDS.
-Beside them, the rate at which this process received the controller's valve commands
-over the run, against its ``control_rate`` (the tests check the timer's period, not a
-rate on the wall clock, which a loaded machine lowers).
+Two motors: config/motor_realistic.yaml with the sensor models of
+config/sensors_realistic.yaml (two params files, as a user would give them), and the
+paper's motor, config/motor.yaml (ideal sensors). Two controllers on each: the shipped
+config/speed_controller.yaml, and one tuned for that motor by
+``python -m airmotor_sim tune-controller`` (``--tuned-realistic`` / ``--tuned-paper``
+FILE; without, this script runs the tuner first, its time printed, and writes the file
+to out/bench/). For each pair the installed motor_node and speed_controller run in real
+time and this process plays
+:data:`airmotor_sim.evaluation.controller_benchmark.BENCHMARK_SCENARIO`: setpoints on
+speed_setpoint, the load on load_torque, the supply drop as a parameter change of
+motor_node (``supply_pressure``, as ``ros2 param set`` does). The figures are taken on
+the true state (``ground_truth/joint_states`` with sensor models, ``joint_states``
+without), so they are the offline ones' (``python -m airmotor_sim benchmark-controller``,
+printed first as the baseline of the same run); over DDS they include the latency of
+the messages and of the nodes' executors. The air used is not recorded over DDS.
+Beside them: the rate at which this process received the controller's valve commands,
+against its ``control_rate`` (the tests check the timer's period, not a rate on the wall
+clock, which a loaded machine lowers), and the latency of joint_states from its stamp
+(less the sensor delay) to this process's callback, which the tuner's model of the DDS
+loop takes (:data:`airmotor_sim.evaluation.runners.DDS_LATENCY`).
 
 Usage (after ``make build``, in the environment of ``make env``; ROS_DOMAIN_ID from the
 environment):
-    python -P bench/controller.py [--controller FILE.yaml] [--output out/bench/controller.csv]
+    python -P bench/controller.py [--tuned-realistic FILE] [--tuned-paper FILE]
+        [--output out/bench/controller.csv]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,37 +54,71 @@ from airmotor_sim.evaluation.controller_benchmark import (
     figure_rows,
 )
 from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
-from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
+from airmotor_sim.evaluation.tuner import Plant, params_file_text, tune
 from airmotor_sim.harness.dds_loop import DRIVER_QOS, ScenarioDriver
-from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, MOTOR_NODE
+from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
+from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, JOINT_STATES, MOTOR_NODE
+from airmotor_sim.offline.cluster import RunPool
 from airmotor_sim.offline.tables import print_table, write_table_csv
+from airmotor_sim.physics.params import MotorParams
 
-MOTOR = shipped_config('motor_realistic.yaml')
-SENSORS = shipped_config('sensors_realistic.yaml')
+DEFAULT = shipped_config('speed_controller.yaml')
 
 
-def offline_rows(controller: Path) -> list[tuple[str, ...]]:
+@dataclass(frozen=True)
+class Motor:
+    """A motor of the benchmark: its name and params files (motor first)."""
+
+    name: str
+    files: tuple[Path, ...]
+
+    @property
+    def node(self) -> NodeConfig:
+        """motor_node's settings of the files (the sensor models)."""
+        return NodeConfig.from_mapping(node_parameters(*self.files))
+
+    @property
+    def params(self) -> MotorParams:
+        """The model's parameters of the files."""
+        return load_params([str(f) for f in self.files], [])
+
+
+MOTORS = (Motor('realistic', (shipped_config('motor_realistic.yaml'),
+                              shipped_config('sensors_realistic.yaml'))),
+          Motor('paper', (shipped_config('motor.yaml'),)))
+
+
+def offline_rows(motor: Motor, controller: Path) -> list[tuple[str, ...]]:
     """The benchmark offline (deterministic), with the same files."""
-    node = NodeConfig.from_mapping(node_parameters(MOTOR, SENSORS))
     config = ControllerConfig.from_mapping(read_params_file(controller, 'speed_controller'))
-    run = run_driver_loop(load_params(str(MOTOR), []), node, config, BENCHMARK_SCENARIO)
+    run = run_driver_loop(motor.params, motor.node, config, BENCHMARK_SCENARIO)
     return figure_rows(benchmark_figures(run))
 
 
-def dds_rows(context: Context, controller: Path) -> tuple[list[tuple[str, ...]], float]:
-    """The benchmark on the installed nodes over DDS, in real time, and the rate of the
-    valve commands received over it in Hz."""
-    processes = [NodeProcess('motor_node', ['--params-file', str(MOTOR),
-                                            '--params-file', str(SENSORS)]),
+def dds_rows(context: Context, motor: Motor, controller: Path
+             ) -> tuple[list[tuple[str, ...]], float, np.ndarray]:
+    """The benchmark on the installed nodes over DDS, in real time; the rate of the
+    valve commands received over it in Hz, and the latencies of joint_states in s."""
+    motor_args = [arg for path in motor.files for arg in ('--params-file', str(path))]
+    processes = [NodeProcess('motor_node', motor_args),
                  NodeProcess('speed_controller', ['--params-file', str(controller)])]
     driver = ScenarioDriver(context)
+    node = motor.node
     truth: list[tuple[float, float, float]] = []
+    arrivals: list[float] = []
 
     def on_truth(message: JointState) -> None:
         stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
         truth.append((stamp, message.position[0], message.velocity[0]))
-    driver.node.create_subscription(JointState, GROUND_TRUTH_JOINT_STATES, on_truth,
-                                    DRIVER_QOS)
+
+    def on_state(message: JointState) -> None:
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        arrivals.append(driver.node.get_clock().now().nanoseconds * 1e-9 - stamp
+                        - node.sensor_delay)
+    driver.node.create_subscription(JointState, JOINT_STATES, on_state, DRIVER_QOS)
+    driver.node.create_subscription(
+        JointState, GROUND_TRUTH_JOINT_STATES if node.sensors_on else JOINT_STATES,
+        on_truth, DRIVER_QOS)
     parameters = driver.node.create_client(SetParameters, f'/{MOTOR_NODE}/set_parameters')
     with stopped_afterwards(processes):
         try:
@@ -98,39 +143,63 @@ def dds_rows(context: Context, controller: Path) -> tuple[list[tuple[str, ...]],
     data = np.array([row for row in truth if row[0] >= start])
     t = data[:, 0] - start
     zeros = np.zeros_like(t)
-    run = ClosedLoopResult(t, zeros, zeros, data[:, 1], data[:, 2], zeros,
-                           load_params(str(MOTOR), []).vanes)
-    return figure_rows(benchmark_figures(run)), command_rate
+    run = ClosedLoopResult(t, zeros, zeros, data[:, 1], data[:, 2], zeros, motor.params.vanes)
+    return figure_rows(benchmark_figures(run)), command_rate, np.array(arrivals)
+
+
+def tuned_file(motor: Motor, given: Path | None, directory: Path) -> Path:
+    """The tuned file given, or one the tuner writes now (its time printed)."""
+    if given is not None:
+        return given
+    began = time.monotonic()
+    start = ControllerConfig.from_mapping(read_params_file(DEFAULT, 'speed_controller'))
+    with RunPool() as pool:
+        result = tune(Plant(motor.params, motor.node), start, pool)
+    path = directory / f'speed_controller_{motor.name}.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(params_file_text(result, [f'tuned for {motor.name} by bench/controller.py']))
+    print(f'tuned for {motor.name} in {time.monotonic() - began:.0f} s '
+          f'({result.evaluations} settings, on {pool.where}): {path}', flush=True)
+    return path
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--controller', type=Path,
-                        default=shipped_config('speed_controller.yaml'),
-                        help="speed_controller's params file (default: the shipped one)")
+    parser.add_argument('--tuned-realistic', type=Path, metavar='FILE',
+                        help='tuned params file of the realistic motor (default: tune now)')
+    parser.add_argument('--tuned-paper', type=Path, metavar='FILE',
+                        help="tuned params file of the paper's motor (default: tune now)")
     parser.add_argument('--output', default='out/bench/controller.csv')
     args = parser.parse_args()
-    print(f'speed_controller with {args.controller}')
-    offline = offline_rows(args.controller)
-    print('offline (python -m airmotor_sim benchmark-controller), the baseline:')
-    print_table(COLUMNS, offline)
+    given = {'realistic': args.tuned_realistic, 'paper': args.tuned_paper}
+    directory = Path(args.output).parent
+    csv_rows = []
     context = Context()
     rclpy.init(context=context)
     try:
-        over_dds, command_rate = dds_rows(context, args.controller)
+        for motor in MOTORS:
+            tuned = tuned_file(motor, given[motor.name], directory)
+            for label, controller in (('default', DEFAULT), ('tuned', tuned)):
+                title = f"{' + '.join(f.name for f in motor.files)}, {label} controller"
+                offline = offline_rows(motor, controller)
+                print(f'{title} ({controller}), offline, the baseline:')
+                print_table(COLUMNS, offline)
+                over_dds, command_rate, latency = dds_rows(context, motor, controller)
+                print(f'{title}, over DDS (the installed nodes in real time):')
+                print_table(COLUMNS, over_dds)
+                control_rate = read_params_file(controller, 'speed_controller').get(
+                    'control_rate', ControllerConfig().control_rate)
+                print(f'valve commands received at {command_rate:.1f} Hz (control_rate '
+                      f'{control_rate:g} Hz); latency of joint_states to this process: '
+                      f'median {np.median(latency) * 1e3:.2f} ms, 95 % within '
+                      f'{np.percentile(latency, 95) * 1e3:.2f} ms', flush=True)
+                csv_rows += [(motor.name, label, 'offline', *row) for row in offline]
+                csv_rows += [(motor.name, label, 'dds', *row) for row in over_dds]
     finally:
         rclpy.shutdown(context=context)
-    print('over DDS, the installed motor_node and speed_controller in real time:')
-    print_table(COLUMNS, over_dds)
-    control_rate = read_params_file(args.controller, 'speed_controller').get(
-        'control_rate', ControllerConfig().control_rate)
-    print(f'valve commands received at {command_rate:.1f} Hz (control_rate '
-          f'{control_rate:g} Hz)')
-    written = write_table_csv(args.output, ('case', *COLUMNS),
-                              [('offline', *row) for row in offline]
-                              + [('dds', *row) for row in over_dds])
+    written = write_table_csv(args.output, ('motor', 'controller', 'loop', *COLUMNS), csv_rows)
     print(f'wrote {written}')
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

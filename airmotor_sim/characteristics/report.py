@@ -29,6 +29,7 @@ from airmotor_sim.characteristics.units import (
     gauge_bar,
     normal_litres_per_minute,
 )
+from airmotor_sim.config_schema import yaml_scalar
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.tables import write_table_csv
@@ -206,21 +207,6 @@ def plot_characteristics(curves: Sequence[Characteristic], path: str | Path,
     fig.savefig(path, dpi=90, pil_kwargs={'optimize': True})
 
 
-def _yaml_value(value: Any) -> str:
-    """Return a scalar as YAML that both PyYAML and the ROS 2 params parser read back."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, str):
-        return '"' + value.replace('\\', '\\\\').replace('"', '\\"') + '"'
-    if isinstance(value, float):
-        text = repr(value)
-        mantissa, e, exponent = text.partition('e')
-        if e and '.' not in mantissa:
-            text = f'{mantissa}.0e{exponent}'     # PyYAML reads 1e-09 as a string
-        return text
-    return str(value)
-
-
 def format_residuals(result: CalibrationResult, sheet: Datasheet) -> list[str]:
     """Return the table of datasheet figures against the model's, one line each."""
     rows = [(name, sheet.given[name],
@@ -278,7 +264,7 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
     for name, value in values.items():
         spec = MotorNodeParameters.SPECS[name]
         unit = f' [{spec.unit}]' if spec.unit and spec.unit != '1' else ''
-        lines.append(f'    {name}: {_yaml_value(value)}  # {spec.description}{unit}')
+        lines.append(f'    {name}: {yaml_scalar(value)}  # {spec.description}{unit}')
     # The model's parameters come first in the table, then the node's own.
     lines.insert(len(lines) - len(NODE_SPECS),
                  "    # motor_node's own parameters (the offline simulator ignores them):")

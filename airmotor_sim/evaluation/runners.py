@@ -19,6 +19,7 @@ A run is a :class:`ClosedLoopResult`; :mod:`airmotor_sim.evaluation.metrics` mea
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -163,16 +164,71 @@ def run_closed_loop(params: MotorParams, config: ControllerConfig, scenario: Sce
     return run_loop(params, loop, 1.0 / loop.config.control_rate, scenario, **options)
 
 
+@dataclass(frozen=True)
+class LoopLatency:
+    """What the loop over DDS adds to :func:`run_driver_loop`: when the controller's
+    timer fires, and how long its inputs and its commands travel.
+
+    In one process the controller samples on the physics grid and what the motor
+    publishes reaches it at once; over DDS (:mod:`airmotor_sim.harness.dds_loop`) the
+    two nodes run on timers of their own, so the controller fires at some phase of the
+    motor's publication grid (a different one in every run), uses the newest
+    joint_states its executor has delivered by then, and its command acts from when
+    motor_node received it (from the physics period it arrived in; with
+    ``command_delay`` that long after). The defaults (all 0) are the loop in one
+    process, bit for bit.
+
+    Attributes
+    ----------
+    timer_phase : float
+        The controller's samples come this long after the motor's publications
+        (modulo the control period), s.
+    state_delivery : float
+        From motor_node's publication (or a setpoint's publication by the scenario)
+        until the controller has it, s: DDS and the controller's executor.
+    command_delivery : float
+        From the controller's sample until motor_node has received its valve
+        commands, s.
+    """
+
+    timer_phase: float = 0.0
+    state_delivery: float = 0.0
+    command_delivery: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) and v >= 0.0 for v in
+                   (self.timer_phase, self.state_delivery, self.command_delivery)):
+            raise ValueError(f'{self}: every time must be finite and >= 0')
+
+
+#: The latency of the loop over DDS on one machine, measured by ``bench/controller.py``
+#: (its ``latency`` line): joint_states from its stamp to a Python subscriber of another
+#: process, median 0.5 ms, 95 % within 1.5 ms. The controller's timer phase is what each
+#: DDS run draws, so :data:`DDS_TIMER_PHASES` spans it; the commands' delivery is given
+#: a range, :data:`DDS_COMMAND_DELIVERIES`: the loop over DDS overshoots as this loop
+#: does with commands 2-4 ms late (the shipped defaults of issue 29: 0 -> 40 rad/s by
+#: 15-20 %, here 16-21 % at 2-4 ms), more than the median delivery explains: a busy
+#: controller executor, the second valve's message, a late physics tick.
+DDS_LATENCY = LoopLatency(state_delivery=0.0006, command_delivery=0.0006)
+#: Timer phases that span a control period of 5 ms (200 Hz), s.
+DDS_TIMER_PHASES = (0.0002, 0.0022, 0.0042)
+#: Command deliveries from the median to the late ones, s.
+DDS_COMMAND_DELIVERIES = (0.0006, 0.0025)
+
+
 def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerConfig,
-                    scenario: Scenario) -> ClosedLoopResult:
+                    scenario: Scenario, latency: LoopLatency = LoopLatency()
+                    ) -> ClosedLoopResult:
     """Run the motor driver core and the speed loop together, on the simulated clock.
 
     Every physics tick (1 / ``node.physics_rate``) the runtime advances; what it
     publishes (every 1 / ``node.publish_rate``, through the sensor models and faults)
-    the controller receives at once; every control sample (1 / ``config.control_rate``)
-    the controller computes the valve commands, which the runtime receives then and
-    which act from the next tick on (after ``node.command_delay``). Deterministic: the
-    same arguments give the same run, bit for bit.
+    the controller receives ``latency.state_delivery`` later; every control sample
+    (1 / ``config.control_rate``, from ``latency.timer_phase``) the controller
+    computes the valve commands, which the runtime receives
+    ``latency.command_delivery`` later and which act from the physics period they
+    arrive in (after ``node.command_delay``). Deterministic: the same arguments give
+    the same run, bit for bit.
 
     Parameters
     ----------
@@ -184,30 +240,42 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
         Controller settings (its ``initial_setpoint`` is replaced by 0; the scenario sets it).
     scenario : Scenario
         Setpoint, load, supply pressure and fault changes.
+    latency : LoopLatency
+        What the loop over DDS adds (default: none, the loop in one process).
 
     Returns
     -------
     ClosedLoopResult
         One row per control sample, with ``measured`` and ``air_supplied``; phi and
-        omega are the true state.
+        omega are the true state at the physics tick the sample falls in.
     """
     runtime = MotorRuntime(params, node.replace(publish_clock=True, lockstep=False,
                                                 real_time_factor=0.0))
     loop = SpeedLoop(config.replace(initial_setpoint=0.0))
     tick_ns = round(1e9 / runtime.config.physics_rate)
     control_ns = round(1e9 / loop.config.control_rate)
+    state_ns = round(latency.state_delivery * 1e9)
+    command_ns = round(latency.command_delivery * 1e9)
     pending = list(scenario.events)
+    # What travels to the controller, in the order sent: (arrival ns, is a setpoint,
+    # value); and the valve commands to the motor: (arrival ns, valve_a, valve_b).
+    to_controller: deque[tuple[int, bool, float]] = deque()
+    to_motor: deque[tuple[int, float, float]] = deque()
     setpoint = load = 0.0
     measured = math.nan
     rows = []
-    next_control_ns = 0
+    next_control_ns = round(latency.timer_phase * 1e9) % control_ns
     for k in range(round(scenario.duration * 1e9 / tick_ns)):
         now_ns = k * tick_ns
         t = now_ns / 1e9
+        while to_motor and to_motor[0][0] < now_ns:
+            arrival_ns, valve_a, valve_b = to_motor.popleft()
+            runtime.receive(Input.VALVE_A, valve_a, arrival_ns)
+            runtime.receive(Input.VALVE_B, valve_b, arrival_ns)
         for event in _due(pending, t, 1e-9):
             if event.setpoint is not None:
                 setpoint = event.setpoint
-                loop.set_setpoint(setpoint)
+                to_controller.append((now_ns + state_ns, True, setpoint))
             if event.load_torque is not None:
                 load = event.load_torque
                 runtime.receive(Input.LOAD_TORQUE, load, now_ns)
@@ -218,13 +286,19 @@ def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerCon
                 runtime.set_fault(*event.fault)
         sample = runtime.tick_simulated()
         if sample is not None:
-            measured = sample.velocity
-            loop.measure(measured, t)
-        if now_ns >= next_control_ns:
+            to_controller.append((now_ns + state_ns, False, sample.velocity))
+        while next_control_ns < now_ns + tick_ns:
+            sample_ns = next_control_ns
             next_control_ns += control_ns
-            out = loop.step(t)
-            runtime.receive(Input.VALVE_A, out.valve_a, now_ns)
-            runtime.receive(Input.VALVE_B, out.valve_b, now_ns)
+            while to_controller and to_controller[0][0] <= sample_ns:
+                arrival_ns, is_setpoint, value = to_controller.popleft()
+                if is_setpoint:
+                    loop.set_setpoint(value)
+                else:
+                    measured = value
+                    loop.measure(measured, arrival_ns / 1e9)
+            out = loop.step(sample_ns / 1e9)
+            to_motor.append((sample_ns + command_ns, out.valve_a, out.valve_b))
             state = runtime.state
             rows.append((t, setpoint, load, state.phi, state.omega, out.u, measured,
                          runtime.plant.air_consumed()[0]))
