@@ -93,6 +93,23 @@ def _add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
                              '(docs/cluster.md); results as in a local run')
 
 
+def _add_controller_arguments(parser: argparse.ArgumentParser, motor: str | None,
+                              sensors: str, controller: str) -> None:
+    """Add ``--params`` (required if ``motor``, its default, is None), ``--sensors``,
+    ``--controller`` and ``--set`` of the commands that run the speed controller."""
+    parser.add_argument('--params', action='append', default=[], required=motor is None,
+                        metavar='FILE.yaml',
+                        help='motor params file' + (f' ({motor})' if motor else '')
+                             + "; repeatable, merged as with ROS's --params-file")
+    parser.add_argument('--sensors', metavar='FILE.yaml',
+                        help=f"params file of motor_node's sensor models ({sensors})")
+    parser.add_argument('--controller', action='append', default=[], metavar='FILE.yaml',
+                        help=f'speed_controller params file ({controller}); repeatable, '
+                             'merged as --params')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='override a motor parameter (repeatable)')
+
+
 def _add_params_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
                         help='parameter file (ROS 2 params file or flat mapping); '
@@ -434,7 +451,7 @@ def _run_tune_controller(args: argparse.Namespace) -> int:
         print(f'tune-controller: {judged}/{budget} settings, best {score:.3f} of the targets '
               f'({steps}), {time.monotonic() - began:.0f} s', file=sys.stderr, flush=True)
     with RunPool.from_options(args) as pool:
-        print(f'tune-controller: judging each setting in {len(DDS_LOOPS)} DDS loops on '
+        print(f'tune-controller: judging each setting in {len(DDS_LOOPS)} loops on '
               f'{pool.where}',
               file=sys.stderr, flush=True)
         budget = DEFAULT_BUDGET if args.budget is None else args.budget
@@ -444,13 +461,15 @@ def _run_tune_controller(args: argparse.Namespace) -> int:
     header = [f'speed_controller tuned for {motor} by python -m airmotor_sim tune-controller',
               f'(docs/controller.md), from {" + ".join(start_files)}: {result.evaluations} '
               'settings judged on the benchmark\'s steps in the loop over DDS',
-              '(motor_node\'s driver core with these sensor models, the DDS latency at 3 timer '
-              'phases and 2 command deliveries; figures: the worst loop):']
+              f'(motor_node\'s driver core with these sensor models, in {len(DDS_LOOPS)} loops: in '
+              'one process, and with the median and the late DDS latency at 3 timer phases; '
+              'figures: the worst loop):']
     with _writing('--output', args.output):
         output.write_text(params_file_text(result, header))
     rows = figure_table(result)
     print(f'{motor}: {result.evaluations} settings judged in {wall:.0f} s; the worst of '
-          f'{len(DDS_LOOPS)} loops over DDS (timer phases, deliveries), before and after:')
+          f'{len(DDS_LOOPS)} loops (in one process, and over DDS at 3 timer phases), before '
+          'and after:')
     print_table(TABLE_COLUMNS, rows)
     print('targets ' + ('met' if result.meets_targets else 'NOT met') + f'; wrote {args.output}')
     if args.table:
@@ -581,18 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
                     'to 0; print rise time, settling time, overshoot, steady error, IAE, '
                     'ITAE and air used per phase, with the sensor models and with ideal '
                     'sensors (docs/sensors.md).')
-    bench.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
-                       help='motor params file (default: the shipped '
-                            'config/motor_realistic.yaml); repeatable, merged as with '
-                            "ROS's --params-file")
-    bench.add_argument('--sensors', metavar='FILE.yaml',
-                       help="params file of motor_node's sensor models (default: the shipped "
-                            'config/sensors_realistic.yaml)')
-    bench.add_argument('--controller', action='append', default=[], metavar='FILE.yaml',
-                       help='speed_controller params file (default: its built-in defaults); '
-                            'repeatable, merged as --params')
-    bench.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                       help='override a motor parameter (repeatable)')
+    _add_controller_arguments(bench, 'default: the shipped config/motor_realistic.yaml',
+                              'default: the shipped config/sensors_realistic.yaml',
+                              'default: its built-in defaults')
     bench.add_argument('--output', metavar='figures.csv', help='write the figures as CSV')
     bench.set_defaults(run=_run_benchmark_controller)
     tuner = commands.add_parser(
@@ -602,20 +612,11 @@ def build_parser() -> argparse.ArgumentParser:
                     'overshoot on the benchmark\'s steps 0 -> 40 -> -20 rad/s (targets: '
                     'within 2 % in 0.3 s, at most 10 % overshoot), judged through '
                     "motor_node's driver core with the motor's sensor models and the latency "
-                    'of the loop over DDS (timer phases, deliveries); a fixed budget of settings, '
-                    'deterministic. Writes a speed_controller params file and prints the '
-                    'figures before and after (docs/controller.md).')
-    tuner.add_argument('--params', action='append', required=True, metavar='MOTOR.yaml',
-                       help='motor params file; repeatable, merged as with ROS\'s '
-                            '--params-file')
-    tuner.add_argument('--sensors', metavar='SENSORS.yaml',
-                       help="params file of motor_node's sensor models (default: those of "
-                            'the motor file, usually none)')
-    tuner.add_argument('--controller', action='append', default=[], metavar='FILE.yaml',
-                       help='speed_controller params file to start from (default: the '
-                            'shipped config/speed_controller.yaml); repeatable')
-    tuner.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                       help='override a motor parameter (repeatable)')
+                    'of the loop over DDS (timer phases, deliveries); a fixed budget of '
+                    'settings, deterministic. Writes a speed_controller params file and '
+                    'prints the figures before and after (docs/controller.md).')
+    _add_controller_arguments(tuner, None, 'default: those of the motor file, usually none',
+                              'to start from; default: the shipped config/speed_controller.yaml')
     tuner.add_argument('--output', required=True, metavar='speed_controller.yaml',
                        help='params file to write')
     tuner.add_argument('--table', metavar='tuning.csv',

@@ -56,6 +56,7 @@ from airmotor_sim.evaluation.controller_benchmark import (
 from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
 from airmotor_sim.evaluation.tuner import Plant, params_file_text, tune
 from airmotor_sim.harness.dds_loop import DRIVER_QOS, ScenarioDriver
+from airmotor_sim.harness.host import load_average, machine
 from airmotor_sim.harness.processes import NodeProcess, shipped_config, stopped_afterwards
 from airmotor_sim.interfaces import GROUND_TRUTH_JOINT_STATES, JOINT_STATES, MOTOR_NODE
 from airmotor_sim.offline.cluster import RunPool
@@ -174,6 +175,7 @@ def main() -> None:
     given = {'realistic': args.tuned_realistic, 'paper': args.tuned_paper}
     directory = Path(args.output).parent
     csv_rows = []
+    print(machine())
     context = Context()
     rclpy.init(context=context)
     try:
@@ -192,7 +194,7 @@ def main() -> None:
                 print(f'valve commands received at {command_rate:.1f} Hz (control_rate '
                       f'{control_rate:g} Hz); latency of joint_states to this process: '
                       f'median {np.median(latency) * 1e3:.2f} ms, 95 % within '
-                      f'{np.percentile(latency, 95) * 1e3:.2f} ms', flush=True)
+                      f'{np.percentile(latency, 95) * 1e3:.2f} ms; {load_average()}', flush=True)
                 csv_rows += [(motor.name, label, 'offline', *row) for row in offline]
                 csv_rows += [(motor.name, label, 'dds', *row) for row in over_dds]
     finally:

@@ -165,6 +165,6 @@ def test_the_tuner_on_a_cluster_finds_the_local_result(scheduler_file: str) -> N
     plant = Plant(MotorParams(), NodeConfig(), DDS_LOOPS[:1])
     start = ControllerConfig(kp=1e-6)
     with RunPool(workers=1) as pool:
-        local = tune(plant, start, pool, budget=13)
+        local = tune(plant, start, pool, budget=15)
     with RunPool(scheduler=scheduler_file) as pool:
-        assert tune(plant, start, pool, budget=13) == local
+        assert tune(plant, start, pool, budget=15) == local

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,13 @@ from airmotor_sim.evaluation.controller_benchmark import (
     benchmark_figures,
     phase_figures,
 )
-from airmotor_sim.evaluation.runners import ClosedLoopResult, run_driver_loop
+from airmotor_sim.evaluation.runners import (
+    DDS_LATE_LATENCY,
+    ClosedLoopResult,
+    LoopLatency,
+    run_driver_loop,
+)
+from airmotor_sim.evaluation.scenario import Event, Scenario
 from airmotor_sim.harness.processes import shipped_config
 
 
@@ -135,3 +142,34 @@ def test_feedforward_and_rate_limit_act_as_documented() -> None:
         references.append(loop.reference)
     assert references[:3] == pytest.approx([2.0, 4.0, 6.0])      # 400 rad/s^2 at 200 Hz
     assert references[-1] == 40.0
+
+
+def test_the_latency_of_the_dds_loop_moves_the_samples_and_worsens_the_defaults() -> None:
+    params, node = _realistic()
+    config = ControllerConfig()
+    in_process = run_driver_loop(params, node, config, BENCHMARK_SCENARIO)
+    assert np.array_equal(in_process.t[:3], [0.0, 0.005, 0.01])
+    # The controller samples 2.2 ms after the publications: in the ticks at 2, 7, ... ms.
+    phased = run_driver_loop(params, node, config, BENCHMARK_SCENARIO,
+                             LoopLatency(timer_phase=0.0022))
+    assert np.allclose(phased.t[:3], [0.002, 0.007, 0.012])
+    late = benchmark_figures(run_driver_loop(params, node, config, BENCHMARK_SCENARIO,
+                                             replace(DDS_LATE_LATENCY, timer_phase=0.0002)))
+    one = benchmark_figures(in_process)
+    assert late[0].overshoot > one[0].overshoot + 5.0     # issue 29: 15-20 % over DDS
+    with pytest.raises(ValueError, match='must be finite and >= 0'):
+        LoopLatency(command_delivery=-0.001)
+
+
+def test_a_command_delivered_late_acts_late() -> None:
+    """Open loop through the controller's feedforward: a setpoint step's first opening
+    reaches the motor ``command_delivery`` later (to the physics tick)."""
+    params, node = _realistic(sensors=False)
+    config = ControllerConfig(kp=0.0, ki=0.0, kd=0.0, setpoint_rate_limit=0.0)
+    scenario = Scenario(0.2, (Event(0.0, setpoint=40.0),))
+    moved = []
+    for delivery in (0.0, 0.01):
+        run = run_driver_loop(params, node, config, scenario,
+                              LoopLatency(command_delivery=delivery))
+        moved.append(run.t[np.argmax(np.abs(run.omega) > 1e-3)])
+    assert 0.009 <= moved[1] - moved[0] <= 0.011

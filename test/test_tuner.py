@@ -46,9 +46,9 @@ def test_a_small_budget_improves_a_bad_controller_and_writes_a_loadable_file(
         tmp_path: Path) -> None:
     seen = []
     with RunPool(workers=2) as pool:
-        result = tune(PLANT, BAD, pool, budget=37,
+        result = tune(PLANT, BAD, pool, budget=43,
                       progress=lambda *report: seen.append(report))
-    assert result.evaluations == 37 and [report[0] for report in seen] == [13, 25, 37]
+    assert result.evaluations == 43 and [report[0] for report in seen] == [15, 29, 43]
     assert result.tuned_score < result.start_score
     assert all(after[0] < before[0] for before, after in
                zip(result.start_figures, result.tuned_figures)), 'every step settles faster'
@@ -68,14 +68,14 @@ def test_a_small_budget_improves_a_bad_controller_and_writes_a_loadable_file(
 
 def test_the_search_is_deterministic() -> None:
     with RunPool(workers=1) as pool:
-        first = tune(PLANT, BAD, pool, budget=13)
+        first = tune(PLANT, BAD, pool, budget=15)
     with RunPool(workers=2) as pool:
-        assert tune(PLANT, BAD, pool, budget=13) == first
+        assert tune(PLANT, BAD, pool, budget=15) == first
 
 
 def test_a_budget_too_small_for_one_round_is_refused() -> None:
-    with pytest.raises(ValueError, match='budget = 12: must be at least 13'):
-        tune(PLANT, BAD, RunPool(workers=1), budget=12)
+    with pytest.raises(ValueError, match='budget = 14: must be at least 15'):
+        tune(PLANT, BAD, RunPool(workers=1), budget=14)
 
 
 def test_the_command_writes_the_file_and_the_table(tmp_path: Path) -> None:
@@ -85,11 +85,11 @@ def test_the_command_writes_the_file_and_the_table(tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, '-m', 'airmotor_sim', 'tune-controller',
          '--params', str(shipped_config('motor.yaml')), '--controller', str(start),
-         '--budget', '13', '--workers', '1', '--output', 'out/tuned.yaml',
+         '--budget', '15', '--workers', '1', '--output', 'out/tuned.yaml',
          '--table', 'out/tuning.csv'],
         cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert 'tune-controller: 13/13 settings' in done.stderr
+    assert 'tune-controller: 15/15 settings' in done.stderr
     assert 'settling_s' in done.stdout and 'wrote out/tuned.yaml' in done.stdout
     tuned = ControllerConfig.from_mapping(read_params_file(tmp_path / 'out/tuned.yaml',
                                                            'speed_controller'))
@@ -104,7 +104,7 @@ def test_the_command_writes_the_file_and_the_table(tmp_path: Path) -> None:
     (['--params', str(shipped_config('motor.yaml')), '--output', 'afile/t.yaml'],
      "'--output' = 'afile/t.yaml': cannot be written: 'afile' is a file"),
     (['--params', str(shipped_config('motor.yaml')), '--output', 't.yaml', '--budget', '3'],
-     'budget = 3: must be at least 13'),
+     'budget = 3: must be at least 15'),
     (['--params', str(shipped_config('motor.yaml')), '--output', 't.yaml',
       '--workers', '2', '--scheduler', 'tcp://127.0.0.1:1'], 'cannot be given with'),
 ])

@@ -202,18 +202,19 @@ class LoopLatency:
 
 
 #: The latency of the loop over DDS on one machine, measured by ``bench/controller.py``
-#: (its ``latency`` line): joint_states from its stamp to a Python subscriber of another
-#: process, median 0.5 ms, 95 % within 1.5 ms. The controller's timer phase is what each
-#: DDS run draws, so :data:`DDS_TIMER_PHASES` spans it; the commands' delivery is given
-#: a range, :data:`DDS_COMMAND_DELIVERIES`: the loop over DDS overshoots as this loop
-#: does with commands 2-4 ms late (the shipped defaults of issue 29: 0 -> 40 rad/s by
-#: 15-20 %, here 16-21 % at 2-4 ms), more than the median delivery explains: a busy
-#: controller executor, the second valve's message, a late physics tick.
+#: (its ``latency`` lines): joint_states from its stamp to a Python subscriber of another
+#: process, median 0.5 ms and 95 % within 1.5 ms on a quiet machine (the median is 4 ms
+#: and more when the cores are shared by several loads). The controller's timer phase is
+#: what each DDS run draws, so :data:`DDS_TIMER_PHASES` spans it, and
+#: :data:`DDS_LATE_LATENCY` is the loop with late deliveries: the loop over DDS
+#: overshoots as this loop does with commands 2-4 ms late (the shipped defaults of issue
+#: 29 by 15-20 % on 0 -> 40 rad/s, this loop by 16-21 % at 2-4 ms), more than the
+#: median delivery explains: executors that are busy or wait for a core, the second
+#: valve's message, a late physics tick.
 DDS_LATENCY = LoopLatency(state_delivery=0.0006, command_delivery=0.0006)
+DDS_LATE_LATENCY = LoopLatency(state_delivery=0.0015, command_delivery=0.003)
 #: Timer phases that span a control period of 5 ms (200 Hz), s.
 DDS_TIMER_PHASES = (0.0002, 0.0022, 0.0042)
-#: Command deliveries from the median to the late ones, s.
-DDS_COMMAND_DELIVERIES = (0.0006, 0.0025)
 
 
 def run_driver_loop(params: MotorParams, node: NodeConfig, config: ControllerConfig,

@@ -4,32 +4,35 @@ motor, as the loop over DDS sees it: ``python -m airmotor_sim tune-controller``.
 Why a tuner, and why this one: settings that meet the targets in one process (the
 controller sampling on the physics grid, measurements and commands passed at once)
 can miss them over DDS, where the controller's timer falls at some phase of the
-motor's publications and every message takes a fraction of a millisecond: on the
-realistic motor the shipped defaults settled in 0.295 s with 6 % overshoot offline,
-and overshot by 14-20 % over DDS. So every setting is judged by
+motor's publications and every message takes time: on the realistic motor the shipped
+defaults settle in 0.295 s with 6 % overshoot offline, and overshot the 0 -> 40 rad/s
+step by 15-20 % over DDS (issue 29). So every setting is judged by
 :func:`~airmotor_sim.evaluation.runners.run_driver_loop` (motor_node's driver core with
-the motor's sensor models) with the latency the DDS loop adds
-(:data:`~airmotor_sim.evaluation.runners.DDS_LATENCY`), at each of the timer phases of
-:data:`~airmotor_sim.evaluation.runners.DDS_TIMER_PHASES`, on the speed steps of the
-controller benchmark (:data:`STEP_PHASES`), and its score is the worst of them
-(:func:`score`): a setting that meets the targets at every phase meets them whatever
-phase a DDS run draws.
+the motor's sensor models) in the loops of :data:`DDS_LOOPS`: in one process, and with
+the latency the DDS loop adds (:data:`~airmotor_sim.evaluation.runners.DDS_LATENCY`
+and :data:`~airmotor_sim.evaluation.runners.DDS_LATE_LATENCY`) at each of the timer
+phases of :data:`~airmotor_sim.evaluation.runners.DDS_TIMER_PHASES`, on the speed steps
+of the controller benchmark (:data:`STEP_PHASES`); its score is the worst of them
+(:func:`score`): a setting that meets the targets in every loop meets them whatever
+phase a DDS run draws. What no setting helps, and this model leaves out, is a machine
+whose cores are shared by more work than they have time for: then the nodes' timers
+and ticks come late by many milliseconds (see docs/controller.md).
 
 The search (:func:`tune`) is a compass search in the logarithms of the settings of
-:data:`TUNED_NAMES` (gains, feedforward, the overlap's compensation, the reference's
-rate limit: the loop's scales are ratios): from the start, all 2n neighbours a step
-away are judged at once (in parallel, by a
+:data:`TUNED_NAMES` (gains, the derivative's filter, feedforward, the overlap's
+compensation, the reference's rate limit: the loop's scales are ratios): from the
+start, all 2n neighbours a step away are judged at once (in parallel, by a
 :class:`~airmotor_sim.offline.cluster.RunPool`: local processes or a dask cluster),
-the best is taken if it scores better, else the step is halved; it ends when the
-budget of settings is spent or the step has become too small to matter. The runs are
-deterministic and the pool returns results in order, so the same inputs give the same
-tuned file wherever it ran.
+the best is taken if it scores better, else the step is halved; below 2 % the search
+starts again from the best with the first step, until the budget of settings is
+spent. The runs are deterministic and the pool returns results in order, so the same
+inputs give the same tuned file wherever it ran.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 from airmotor_sim.control.speed_loop import CONTROLLER_SPECS, ControllerConfig
@@ -43,7 +46,7 @@ from airmotor_sim.evaluation.controller_benchmark import (
     benchmark_figures,
 )
 from airmotor_sim.evaluation.runners import (
-    DDS_COMMAND_DELIVERIES,
+    DDS_LATE_LATENCY,
     DDS_LATENCY,
     DDS_TIMER_PHASES,
     LoopLatency,
@@ -68,9 +71,12 @@ SMALLEST = {'kp': 1e-7, 'ki': 1e-5, 'kd': 1e-9, 'derivative_filter_time': 1e-4,
 STEP_PHASES = PHASES[:2]
 STEPS_SCENARIO = Scenario(STEP_PHASES[-1].end, tuple(
     event for event in BENCHMARK_SCENARIO.events if event.time < STEP_PHASES[-1].end))
-#: The loops a setting is judged in: the DDS latency at each timer phase.
-DDS_LOOPS = tuple(LoopLatency(phase, DDS_LATENCY.state_delivery, delivery)
-                  for delivery in DDS_COMMAND_DELIVERIES for phase in DDS_TIMER_PHASES)
+#: The loops a setting is judged in: the loop in one process (where
+#: ``benchmark-controller`` judges it; over DDS a run with little latency comes close),
+#: and the DDS latency, median and late, at each timer phase.
+DDS_LOOPS = (LoopLatency(), *(replace(latency, timer_phase=phase)
+                              for latency in (DDS_LATENCY, DDS_LATE_LATENCY)
+                              for phase in DDS_TIMER_PHASES))
 #: Settings judged by default (each in every loop of DDS_LOOPS).
 DEFAULT_BUDGET = 300
 #: The first step (a factor of 2) and the smallest (2 %), as logarithms.
