@@ -461,15 +461,15 @@ def _run_tune_controller(args: argparse.Namespace) -> int:
     header = [f'speed_controller tuned for {motor} by python -m airmotor_sim tune-controller',
               f'(docs/controller.md), from {" + ".join(start_files)}: {result.evaluations} '
               'settings judged on the benchmark\'s steps in the loop over DDS',
-              f'(motor_node\'s driver core with these sensor models, in {len(DDS_LOOPS)} loops: in '
-              'one process, and with the median and the late DDS latency at 3 timer phases; '
-              'figures: the worst loop):']
+              f'(motor_node\'s driver core with these sensor models, in {len(DDS_LOOPS)} loops: '
+              'the median and the late DDS latency at 3 timer phases; figures: the worst '
+              'loop):']
     with _writing('--output', args.output):
         output.write_text(params_file_text(result, header))
     rows = figure_table(result)
     print(f'{motor}: {result.evaluations} settings judged in {wall:.0f} s; the worst of '
-          f'{len(DDS_LOOPS)} loops (in one process, and over DDS at 3 timer phases), before '
-          'and after:')
+          f'{len(DDS_LOOPS)} loops over DDS (2 latencies at 3 timer phases), before and '
+          'after:')
     print_table(TABLE_COLUMNS, rows)
     print('targets ' + ('met' if result.meets_targets else 'NOT met') + f'; wrote {args.output}')
     if args.table:
@@ -622,7 +622,7 @@ def build_parser() -> argparse.ArgumentParser:
     tuner.add_argument('--table', metavar='tuning.csv',
                        help='also write the targets and figures before and after as CSV')
     tuner.add_argument('--budget', type=_count, default=None, metavar='N',
-                       help='settings to judge, the start included (default 300: about 5 '
+                       help='settings to judge, the start included (default 300: 4-8 '
                             'minutes on 2 cores)')
     tuner.add_argument('--workers', type=int, default=None, metavar='N',
                        help='worker processes (default: number of CPUs)')

@@ -22,10 +22,15 @@ clock, which a loaded machine lowers), and the latency of joint_states from its 
 (less the sensor delay) to this process's callback, which the tuner's model of the DDS
 loop takes (:data:`airmotor_sim.evaluation.runners.DDS_LATENCY`).
 
+On cores shared with other work the nodes' timers and ticks come late by milliseconds
+and the figures over DDS with them; ``--priority N`` runs motor_node's physics thread
+(``physics_priority``) and speed_controller (``chrt -f``) on SCHED_FIFO, as on a test
+bench.
+
 Usage (after ``make build``, in the environment of ``make env``; ROS_DOMAIN_ID from the
 environment):
     python -P bench/controller.py [--tuned-realistic FILE] [--tuned-paper FILE]
-        [--output out/bench/controller.csv]
+        [--priority N] [--output out/bench/controller.csv]
 """
 
 from __future__ import annotations
@@ -96,13 +101,17 @@ def offline_rows(motor: Motor, controller: Path) -> list[tuple[str, ...]]:
     return figure_rows(benchmark_figures(run))
 
 
-def dds_rows(context: Context, motor: Motor, controller: Path
+def dds_rows(context: Context, motor: Motor, controller: Path, priority: int = 0
              ) -> tuple[list[tuple[str, ...]], float, np.ndarray]:
     """The benchmark on the installed nodes over DDS, in real time; the rate of the
-    valve commands received over it in Hz, and the latencies of joint_states in s."""
+    valve commands received over it in Hz, and the latencies of joint_states in s.
+    ``priority`` > 0: motor_node's physics thread and the whole speed_controller on
+    SCHED_FIFO at that priority (``physics_priority``, ``chrt``)."""
     motor_args = [arg for path in motor.files for arg in ('--params-file', str(path))]
-    processes = [NodeProcess('motor_node', motor_args),
-                 NodeProcess('speed_controller', ['--params-file', str(controller)])]
+    realtime = ['-p', f'physics_priority:={priority}'] if priority else []
+    processes = [NodeProcess('motor_node', [*motor_args, *realtime]),
+                 NodeProcess('speed_controller', ['--params-file', str(controller)],
+                             prefix=['chrt', '-f', str(priority)] if priority else ())]
     driver = ScenarioDriver(context)
     node = motor.node
     truth: list[tuple[float, float, float]] = []
@@ -170,6 +179,10 @@ def main() -> None:
                         help='tuned params file of the realistic motor (default: tune now)')
     parser.add_argument('--tuned-paper', type=Path, metavar='FILE',
                         help="tuned params file of the paper's motor (default: tune now)")
+    parser.add_argument('--priority', type=int, default=0, metavar='N',
+                        help="SCHED_FIFO priority of motor_node's physics thread and of "
+                             'speed_controller (as on a test bench; needs CAP_SYS_NICE; '
+                             'default 0: normal scheduling)')
     parser.add_argument('--output', default='out/bench/controller.csv')
     args = parser.parse_args()
     given = {'realistic': args.tuned_realistic, 'paper': args.tuned_paper}
@@ -186,8 +199,10 @@ def main() -> None:
                 offline = offline_rows(motor, controller)
                 print(f'{title} ({controller}), offline, the baseline:')
                 print_table(COLUMNS, offline)
-                over_dds, command_rate, latency = dds_rows(context, motor, controller)
-                print(f'{title}, over DDS (the installed nodes in real time):')
+                over_dds, command_rate, latency = dds_rows(context, motor, controller,
+                                                             args.priority)
+                print(f'{title}, over DDS (the installed nodes in real time'
+                      + (f', on SCHED_FIFO {args.priority}' if args.priority else '') + '):')
                 print_table(COLUMNS, over_dds)
                 control_rate = read_params_file(controller, 'speed_controller').get(
                     'control_rate', ControllerConfig().control_rate)

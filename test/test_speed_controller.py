@@ -433,6 +433,12 @@ def test_on_simulated_time_a_clock_jump_over_periods_runs_the_missed_samples(
         assert len(motor.valve_a) == count + 1
         assert controller.loop.pid.integral == pytest.approx(integral + 4 * per_sample,
                                                              rel=1e-9)
+        # A call 2.6 ms late and the next on time: two periods, two samples (counted on
+        # the calls' times they were 7.6 and 2.4 ms apart: three samples).
+        tick(7_600_000)
+        tick(2_400_000)
+        assert controller.loop.pid.integral == pytest.approx(integral + 6 * per_sample,
+                                                             rel=1e-9)
     finally:
         executor.shutdown()
         motor.node.destroy_node()

@@ -8,8 +8,8 @@ motor's publications and every message takes time: on the realistic motor the sh
 defaults settle in 0.295 s with 6 % overshoot offline, and overshot the 0 -> 40 rad/s
 step by 15-20 % over DDS (issue 29). So every setting is judged by
 :func:`~airmotor_sim.evaluation.runners.run_driver_loop` (motor_node's driver core with
-the motor's sensor models) in the loops of :data:`DDS_LOOPS`: in one process, and with
-the latency the DDS loop adds (:data:`~airmotor_sim.evaluation.runners.DDS_LATENCY`
+the motor's sensor models) in the loops of :data:`DDS_LOOPS`, with the latency the DDS
+loop adds (:data:`~airmotor_sim.evaluation.runners.DDS_LATENCY`
 and :data:`~airmotor_sim.evaluation.runners.DDS_LATE_LATENCY`) at each of the timer
 phases of :data:`~airmotor_sim.evaluation.runners.DDS_TIMER_PHASES`, on the speed steps
 of the controller benchmark (:data:`STEP_PHASES`); its score is the worst of them
@@ -71,12 +71,12 @@ SMALLEST = {'kp': 1e-7, 'ki': 1e-5, 'kd': 1e-9, 'derivative_filter_time': 1e-4,
 STEP_PHASES = PHASES[:2]
 STEPS_SCENARIO = Scenario(STEP_PHASES[-1].end, tuple(
     event for event in BENCHMARK_SCENARIO.events if event.time < STEP_PHASES[-1].end))
-#: The loops a setting is judged in: the loop in one process (where
-#: ``benchmark-controller`` judges it; over DDS a run with little latency comes close),
-#: and the DDS latency, median and late, at each timer phase.
-DDS_LOOPS = (LoopLatency(), *(replace(latency, timer_phase=phase)
-                              for latency in (DDS_LATENCY, DDS_LATE_LATENCY)
-                              for phase in DDS_TIMER_PHASES))
+#: The loops a setting is judged in: the DDS latency, median and late, at each timer
+#: phase. Not the loop in one process (``benchmark-controller`` shows it): over DDS there
+#: is always latency, and with the loop in one process among them the best setting found
+#: on the realistic motor settled in 0.305 s in its worst loop, 0.295 s without.
+DDS_LOOPS = tuple(replace(latency, timer_phase=phase)
+                  for latency in (DDS_LATENCY, DDS_LATE_LATENCY) for phase in DDS_TIMER_PHASES)
 #: Settings judged by default (each in every loop of DDS_LOOPS).
 DEFAULT_BUDGET = 300
 #: The first step (a factor of 2) and the smallest (2 %), as logarithms.
@@ -89,7 +89,8 @@ WORST_RATIO = 10.0
 @dataclass(frozen=True)
 class Plant:
     """What a setting is judged on: a motor, motor_node's settings (its sensor models)
-    and the loops' latencies."""
+    and the loops' latencies (the k-th loop with the sensor noise of ``noise_seed`` +
+    k)."""
 
     params: MotorParams
     node: NodeConfig
@@ -100,21 +101,23 @@ class Plant:
 StepFigures = tuple[tuple[float, float], ...]
 
 
-def step_figures(job: tuple[Plant, ControllerConfig, LoopLatency]) -> StepFigures:
+def step_figures(job: tuple[Plant, ControllerConfig, LoopLatency, int]) -> StepFigures:
     """Run the benchmark with one setting in one loop; return its steps' figures.
 
     Parameters
     ----------
     job : tuple
-        (plant, controller settings, latency): what a pool maps.
+        (plant, controller settings, latency, noise seed of the sensor models): what a
+        pool maps.
 
     Returns
     -------
     tuple
         (settling time s, overshoot %) of each phase of :data:`STEP_PHASES`.
     """
-    plant, config, latency = job
-    run = run_driver_loop(plant.params, plant.node, config, STEPS_SCENARIO, latency)
+    plant, config, latency, seed = job
+    run = run_driver_loop(plant.params, plant.node.replace(noise_seed=seed), config,
+                          STEPS_SCENARIO, latency)
     return tuple((f.settling_time, f.overshoot) for f in benchmark_figures(run, STEP_PHASES))
 
 
@@ -215,7 +218,11 @@ def tune(plant: Plant, start: ControllerConfig, pool: RunPool,
                          f'(the start and one round of {round_size})')
 
     def judge(settings: list[ControllerConfig]) -> list[tuple[float, StepFigures]]:
-        jobs = [(plant, config, loop) for config in settings for loop in plant.loops]
+        # Each loop with noise of its own: the 2 % band of -20 rad/s is 0.4 rad/s, about
+        # the encoder's resolution, and a setting tuned on one draw of the noise settles
+        # in 0.285 s on it and in 0.36 s on the next.
+        jobs = [(plant, config, loop, plant.node.noise_seed + k) for config in settings
+                for k, loop in enumerate(plant.loops)]
         figures = pool.map(step_figures, jobs)
         per_setting = len(plant.loops)
         return [(score(figures[i:i + per_setting]), worst(figures[i:i + per_setting]))

@@ -17,8 +17,9 @@ instead of holding them). It is built from the command line's ``--workers`` and
   serialise on the GIL).
 - ``--scheduler ADDRESS`` (``tcp://host:port``, or the path of a scheduler file that
   ``dask scheduler --scheduler-file`` wrote): a :class:`distributed.Client`; the items
-  go in chunks (a few per worker thread, so that the scheduler handles thousands of
-  tasks, not millions). Every worker must import ``airmotor_sim`` (the same version):
+  go in chunks (a few per worker thread, at most :data:`MAX_CHUNK` items each), so that
+  the scheduler handles thousands of tasks rather than one per item, and a bounded
+  number of them is in flight at a time. Every worker must import ``airmotor_sim`` (the same version):
   the function is sent by reference, as its module and name, and its arguments as
   pickles; :meth:`RunPool.__enter__` checks it, and waits a while for a first worker.
 
@@ -45,6 +46,9 @@ R = TypeVar('R')
 #: Chunks in flight per worker slot (process or worker thread): enough to keep every
 #: slot busy while results travel back, few enough that memory stays flat.
 CHUNKS_IN_FLIGHT = 4
+#: Most items in a chunk of :meth:`RunPool.map`: a chunk is one task (a few hundred of
+#: them are cheap for a scheduler), and what is in flight stays a few thousand items.
+MAX_CHUNK = 64
 #: How long :meth:`RunPool.__enter__` waits for the scheduler to answer, and then for a
 #: first worker to join it, s.
 CONNECT_TIMEOUT = 30.0
@@ -231,5 +235,6 @@ class RunPool:
         return self._executor.submit
 
     def _chunk_size(self, count: int) -> int:
-        """Items per task for ``count`` items: every slot gets CHUNKS_IN_FLIGHT chunks."""
-        return max(1, math.ceil(count / (CHUNKS_IN_FLIGHT * self.slots)))
+        """Items per task for ``count`` items: every slot gets CHUNKS_IN_FLIGHT chunks, of
+        at most MAX_CHUNK items."""
+        return min(MAX_CHUNK, max(1, math.ceil(count / (CHUNKS_IN_FLIGHT * self.slots))))

@@ -267,12 +267,27 @@ class SpeedController(Node):
 
     def _on_tick(self) -> None:
         now = self._now()
+        due = self._due_time(now)
         periods = 1
         if self._last_tick is not None:
-            elapsed = (now - self._last_tick) * self._loop.config.control_rate
+            elapsed = (due - self._last_tick) * self._loop.config.control_rate
             periods = min(MAX_MISSED_PERIODS + 1, max(1, round(elapsed)))
-        self._last_tick = now
+        self._last_tick = due
         self._control(now, periods)
+
+    def _due_time(self, now: float) -> float:
+        """The time this timer call was due, s: the last point of the timer's grid.
+
+        The periods a call runs are counted between the times the calls were due, not
+        the times they came: a call that the executor runs 2.6 ms late and the next one
+        on time are 2.4 ms apart but one period, and counted on their arrival times they
+        ran three samples in two periods (on a loaded machine 10-20 % more samples than
+        the clock had: an integral and a reference ramp that ran ahead, and overshoot).
+        """
+        until = self._timer.time_until_next_call()
+        if until is None:
+            return now
+        return now + until * 1e-9 - 1.0 / self._loop.config.control_rate
 
     def _control(self, t: float, periods: int = 1) -> None:
         setpoint = self._joint.speed_setpoint(t, punctual=periods == 1)
