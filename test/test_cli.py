@@ -121,7 +121,7 @@ def test_repeated_params_merge_as_ros_params_files(tmp_path: Path) -> None:
     (['calibrate', 'sheet.yaml', '--output', 'm.yaml'], '--base'),
     (['benchmark-controller'], '--params'), (['benchmark-controller'], '--controller'),
     (['tune-controller', '--output', 't.yaml'], '--params'),
-    (['tune-controller', '--output', 't.yaml'], '--controller'),
+    (['tune-controller', '--output', 't.yaml', '--params', 'm.yaml'], '--controller'),
 ])
 def test_every_params_option_is_repeatable(command: list, option: str) -> None:
     args = cli.build_parser().parse_args([*command, option, 'a.yaml', option, 'b.yaml'])

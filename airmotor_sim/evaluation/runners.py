@@ -206,11 +206,11 @@ class LoopLatency:
 #: process, median 0.5 ms and 95 % within 1.5 ms on a quiet machine (the median is 4 ms
 #: and more when the cores are shared by several loads). The controller's timer phase is
 #: what each DDS run draws, so :data:`DDS_TIMER_PHASES` spans it, and
-#: :data:`DDS_LATE_LATENCY` is the loop with late deliveries: the loop over DDS
-#: overshoots as this loop does with commands 2-4 ms late (the shipped defaults of issue
-#: 29 by 15-20 % on 0 -> 40 rad/s, this loop by 16-21 % at 2-4 ms), more than the
-#: median delivery explains: executors that are busy or wait for a core, the second
-#: valve's message, a late physics tick.
+#: :data:`DDS_LATE_LATENCY` is the loop with late deliveries, for executors that are busy
+#: or wait for a core, the second valve's message, a late physics tick: with it the
+#: shipped defaults overshoot 0 -> 40 rad/s by 16-21 %, as over DDS on a loaded machine
+#: before speed_controller counted its timer's periods on the timer's grid (issue 29:
+#: 15-20 %; after, 14 % in one run at a load average of 17).
 DDS_LATENCY = LoopLatency(state_delivery=0.0006, command_delivery=0.0006)
 DDS_LATE_LATENCY = LoopLatency(state_delivery=0.0015, command_delivery=0.003)
 #: Timer phases that span a control period of 5 ms (200 Hz), s.
