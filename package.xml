@@ -36,7 +36,9 @@
   <!-- rosbags (pure-Python rosbag2 reader/writer) has no rosdep key:
        install it with pip (pinned in requirements.txt; see README.md).
        numba (optional, the compiled fast path) likewise, and foxglove-sdk (optional,
-       the Foxglove WebSocket server of live_view: pip install foxglove-sdk==0.30.3). -->
+       the Foxglove WebSocket server of live_view: pip install foxglove-sdk==0.30.3),
+       and dask's distributed (optional, the scheduler option: sweeps and tuning on a dask
+       cluster, docs/cluster.md). -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- pytest.ini sets a per-test timeout -->

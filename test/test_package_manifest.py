@@ -29,7 +29,8 @@ PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy',
                'websockets': 'python3-websockets'}
 #: No rosdep key: installed with pip (requirements.txt pins them; the README says so), by
 #: import name and distribution name.
-PIP_ONLY = {'rosbags': 'rosbags', 'numba': 'numba', 'foxglove': 'foxglove-sdk'}
+PIP_ONLY = {'rosbags': 'rosbags', 'numba': 'numba', 'foxglove': 'foxglove-sdk',
+            'distributed': 'distributed'}
 #: Used without an import: `ros2 launch` runs the shipped launch file, pytest.ini's
 #: `timeout` needs the pytest-timeout plugin.
 RUN_BY_TOOLS = {'ros2launch': 'exec_depend', 'python3-pytest-timeout': 'test_depend'}

@@ -65,9 +65,9 @@ SMALLEST = {'kp': 1e-7, 'ki': 1e-5, 'kd': 1e-9, 'derivative_filter_time': 1e-4,
             'feedforward_gain': 1e-7,
             'dead_band_compensation': 1e-6, 'setpoint_rate_limit': 10.0}
 #: The phases judged: the benchmark's speed steps with targets, 0 -> 40 and 40 -> -20
-#: rad/s, in the benchmark's scenario cut after them (the stop, -20 -> 0 rad/s, meets
-#: its targets by a wide margin whatever the search does: ``benchmark-controller``
-#: shows every phase of the tuned file).
+#: rad/s, in the benchmark's scenario cut after them (the stop, -20 -> 0 rad/s, met its
+#: targets by a wide margin, 0.1 s and 0 %, with every setting the searches found:
+#: ``benchmark-controller`` shows every phase of the tuned file).
 STEP_PHASES = PHASES[:2]
 STEPS_SCENARIO = Scenario(STEP_PHASES[-1].end, tuple(
     event for event in BENCHMARK_SCENARIO.events if event.time < STEP_PHASES[-1].end))

@@ -19,9 +19,10 @@ instead of holding them). It is built from the command line's ``--workers`` and
   ``dask scheduler --scheduler-file`` wrote): a :class:`distributed.Client`; the items
   go in chunks (a few per worker thread, at most :data:`MAX_CHUNK` items each), so that
   the scheduler handles thousands of tasks rather than one per item, and a bounded
-  number of them is in flight at a time. Every worker must import ``airmotor_sim`` (the same version):
-  the function is sent by reference, as its module and name, and its arguments as
-  pickles; :meth:`RunPool.__enter__` checks it, and waits a while for a first worker.
+  number of them is in flight at a time. Every worker must import ``airmotor_sim``
+  (the same version): the function is sent by reference, as its module and name, and
+  its arguments as pickles; :meth:`RunPool.__enter__` checks it, and waits a while for
+  a first worker.
 
 The function and the items must be picklable (a module-level function, dataclasses of
 numbers), and the function deterministic: then every way of running gives the same
