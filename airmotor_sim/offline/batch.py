@@ -2,7 +2,8 @@
 
 The work of one motor is a plain function, :func:`run_case` (a picklable case in, its
 summary out), which :func:`stream_batch` maps over the motors on worker threads (the
-compiled kernel releases the GIL) and which a process pool or a cluster can map as well.
+compiled kernel releases the GIL) or, given a :class:`~airmotor_sim.offline.cluster.RunPool`
+(``sweep --scheduler``), over the pool's processes or a dask cluster (:func:`run_job`).
 :func:`stream_batch` keeps only a few cases in flight and hands back each summary, in
 order, as soon as it and those before it are done, and :func:`grid_points` makes the
 cases of a sweep one at a time; so a sweep (:func:`sweep_rows`, streamed to its CSV)
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from airmotor_sim.config_schema import ParameterError
+from airmotor_sim.offline.cluster import RunPool
 from airmotor_sim.offline.simulate import SimulationResult, SolverConfig, simulate, summarize
 from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
@@ -37,6 +39,9 @@ SUMMARY_COLUMNS = ('mean_speed', 'mean_torque', 'air_consumption', 'mean_p_a', '
 #: a core (with 4 per worker, the workers idled on a loaded machine), few enough that
 #: they hold no memory to speak of (a case and its summary are some 2 kB).
 IN_FLIGHT_PER_WORKER = 32
+#: Motors per task of a pool: a task's overhead on a cluster (about a millisecond)
+#: stays small beside its simulations.
+POOL_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -74,10 +79,22 @@ def run_case(case: Case, duration: float, solver: SolverConfig = SolverConfig(),
     return summary(simulate(case.params, case.command, duration, solver))
 
 
+def run_job(job: tuple[Case, float, SolverConfig, Callable[[SimulationResult], Any]]) -> Any:
+    """Return :func:`run_case` of one job: the function a :class:`RunPool` maps.
+
+    Parameters
+    ----------
+    job : tuple
+        (case, duration in s, solver, summary function), all picklable.
+    """
+    return run_case(*job)
+
+
 def stream_batch(cases: Iterable[Case], duration: float | Iterable[float],
                  solver: SolverConfig = SolverConfig(), workers: int | None = None,
                  summary: Callable[[SimulationResult], Any] = summarize,
-                 progress: Callable[[], None] | None = None) -> Iterator[Any]:
+                 progress: Callable[[], None] | None = None,
+                 pool: RunPool | None = None) -> Iterator[Any]:
     """Yield the summary of every case, in order, with a bounded number in flight.
 
     Parameters
@@ -92,7 +109,12 @@ def stream_batch(cases: Iterable[Case], duration: float | Iterable[float],
     workers : int, optional
         Worker threads; default: the number of CPUs.
     progress : callable, optional
-        Called without arguments after each case, from the worker threads.
+        Called without arguments after each case, from the worker threads (with a
+        ``pool``: here, as results come in).
+    pool : RunPool, optional
+        Runs the cases instead of worker threads (``workers`` is then unused), e.g. on
+        a dask cluster, with a bounded number in flight; ``summary`` must then be
+        picklable (a module-level function).
 
     Yields
     ------
@@ -106,6 +128,9 @@ def stream_batch(cases: Iterable[Case], duration: float | Iterable[float],
     """
     durations = (itertools.repeat(float(duration)) if isinstance(duration, (int, float))
                  else iter(duration))
+    if pool is not None:
+        yield from _stream_on_pool(pool, cases, durations, duration, solver, summary, progress)
+        return
     count = workers or os.cpu_count() or 1
 
     def one(case: Case, case_duration: float) -> Any:
@@ -133,13 +158,36 @@ def stream_batch(cases: Iterable[Case], duration: float | Iterable[float],
                 future.cancel()
 
 
+def _stream_on_pool(pool: RunPool, cases: Iterable[Case], durations: Iterator[float],
+                    duration: float | Iterable[float], solver: SolverConfig,
+                    summary: Callable[[SimulationResult], Any],
+                    progress: Callable[[], None] | None) -> Iterator[Any]:
+    """:func:`stream_batch` on a pool: the same jobs, the same checks of the durations."""
+    def jobs() -> Iterator[tuple]:
+        for case in cases:
+            case_duration = next(durations, None)
+            if case_duration is None:
+                raise ValueError('fewer durations than cases')
+            yield case, case_duration, solver, summary
+        if not isinstance(duration, (int, float)) and next(durations, None) is not None:
+            raise ValueError('more durations than cases')
+
+    for kept in pool.imap(run_job, jobs(), chunk_size=POOL_CHUNK):
+        if progress is not None:
+            progress()
+        yield kept
+
+
 def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
               solver: SolverConfig = SolverConfig(), workers: int | None = None,
               summary: Callable[[SimulationResult], Any] = summarize,
-              progress: Callable[[], None] | None = None) -> list[Any]:
+              progress: Callable[[], None] | None = None,
+              pool: RunPool | None = None) -> list[Any]:
     """Simulate every case from its initial state and return its summary.
 
     :func:`stream_batch` collected into a list; the arguments are its.
+    pool : RunPool, optional
+        As :func:`stream_batch`'s.
 
     Returns
     -------
@@ -153,7 +201,7 @@ def run_batch(cases: Sequence[Case], duration: float | Sequence[float],
     """
     if not isinstance(duration, (int, float)) and len(duration) != len(cases):
         raise ValueError(f'{len(duration)} durations for {len(cases)} cases')
-    return list(stream_batch(cases, duration, solver, workers, summary, progress))
+    return list(stream_batch(cases, duration, solver, workers, summary, progress, pool))
 
 
 def grid_points(base: MotorParams, base_command: ValveCommand,
@@ -236,7 +284,8 @@ def grid(base: MotorParams, base_command: ValveCommand,
 def sweep_rows(base: MotorParams, base_command: ValveCommand,
                axes: Mapping[str, Sequence[Any]], duration: float,
                solver: SolverConfig = SolverConfig(),
-               workers: int | None = None) -> Iterator[list[Any]]:
+               workers: int | None = None, pool: RunPool | None = None
+               ) -> Iterator[list[Any]]:
     """Yield the rows of a sweep, one per motor of the grid, as they are done.
 
     Every combination of the model parameters and every input value is checked before
@@ -250,7 +299,7 @@ def sweep_rows(base: MotorParams, base_command: ValveCommand,
         The grid, as :func:`grid_points`'s.
     duration : float
         Simulated time of each motor in s.
-    solver, workers
+    solver, workers, pool
         As :func:`stream_batch`'s.
 
     Yields
@@ -277,6 +326,6 @@ def sweep_rows(base: MotorParams, base_command: ValveCommand,
             order.append(point)
             yield case
 
-    for summary in stream_batch(cases_noting_points(), duration, solver, workers):
+    for summary in stream_batch(cases_noting_points(), duration, solver, workers, pool=pool):
         point = order.popleft()
         yield [point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
