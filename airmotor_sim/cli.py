@@ -516,10 +516,15 @@ def _run_tune_controller(args: argparse.Namespace) -> int:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
+    import contextlib
     import time
 
     if args.recording:
+        if args.scheduler:
+            raise ParameterError('--scheduler', args.scheduler,
+                                 'is for a datasheet: a recording is fitted here')
         return _run_calibrate_recording(args)
+    from airmotor_sim.offline.cluster import RunPool
 
     from airmotor_sim.characteristics.calibrate import calibrate
     from airmotor_sim.characteristics.datasheet import read_datasheet
@@ -535,9 +540,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     base = load_params(base_files, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()
-    result = calibrate(sheet, base, workers=args.workers,
-                       allow_implausible=args.allow_implausible,
-                       progress=lambda line: print(line, file=sys.stderr, flush=True))
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(RunPool.from_options(args)) if args.scheduler else None
+        result = calibrate(sheet, base, workers=args.workers,
+                           allow_implausible=args.allow_implausible,
+                           mapper=pool.map if pool is not None else None,
+                           progress=lambda line: print(line, file=sys.stderr, flush=True))
     wall = time.perf_counter() - start
     with _writing('--output', args.output):
         path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
@@ -653,6 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help='fit within wide bounds and keep a motor that breaks the rules '
                           'catalogue motors obey (reported) instead of refusing it')
     _add_workers_argument(cal)
+    _add_scheduler_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     bench = commands.add_parser(
         'benchmark-controller', help='the standard speed-controller benchmark',

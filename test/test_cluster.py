@@ -168,3 +168,22 @@ def test_the_tuner_on_a_cluster_finds_the_local_result(scheduler_file: str) -> N
         local = tune(plant, start, pool, budget=15)
     with RunPool(scheduler=scheduler_file) as pool:
         assert tune(plant, start, pool, budget=15) == local
+
+
+def test_calibrate_on_a_cluster_writes_the_local_file(scheduler_file: str,
+                                                      tmp_path: Path) -> None:
+    from airmotor_sim.harness.processes import shipped_config
+
+    sheet = str(shipped_config('datasheets') / 'small_0.2kW.yaml')
+    assert main(['calibrate', sheet, '--output', str(tmp_path / 'local.yaml')]) == 0
+    assert main(['calibrate', sheet, '--scheduler', scheduler_file,
+                 '--output', str(tmp_path / 'cluster.yaml')]) == 0
+    local = (tmp_path / 'local.yaml').read_text()
+    assert 'sonic_conductance_a' in local
+    assert (tmp_path / 'cluster.yaml').read_text() == local
+
+
+def test_calibrate_from_a_recording_refuses_a_scheduler(tmp_path: Path, capsys) -> None:
+    assert main(['calibrate', '--recording', str(tmp_path), '--scheduler', 'tcp://x:1',
+                 '--output', str(tmp_path / 'motor.yaml')]) == 2
+    assert "--scheduler" in capsys.readouterr().err
