@@ -25,13 +25,9 @@ from airmotor_sim.driver.events import EventLog
 from airmotor_sim.driver.faults import LEAK, SUPPLY_LOSS
 from airmotor_sim.driver.node_config import NodeConfig
 from airmotor_sim.driver.sensors import Sample
-from airmotor_sim.physics.integrators import FixedStepIntegrator, NonFiniteStateError
-from airmotor_sim.physics.model import (
-    M_EXHAUSTED,
-    M_SUPPLIED,
-    AirMotorModel,
-    ValveCommand,
-)
+from airmotor_sim.physics.cells import CellMotorModel, motor_model, node_integrator
+from airmotor_sim.physics.integrators import NonFiniteStateError
+from airmotor_sim.physics.model import M_EXHAUSTED, M_SUPPLIED, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
 #: The throttle key of the non-finite state error.
@@ -79,8 +75,8 @@ class Plant:
         self.params = params
         self.settings = settings
         self._log = log
-        self.model = AirMotorModel(params)
-        self.integrator = FixedStepIntegrator(self.model, settings.max_step)
+        self.model = motor_model(params)
+        self.integrator = node_integrator(self.model, settings.max_step)
         self.state = self.model.initial_state()
         #: How many non-finite states were replaced by the initial state since start.
         self.recoveries = 0
@@ -100,10 +96,10 @@ class Plant:
         (:meth:`AirMotorModel.rebase`)."""
         if params != self.params:
             self.params = params
-            self.model = AirMotorModel(params)
+            self.model = motor_model(params)
             self.state = self.model.rebase(self.state, command)
         self.settings = settings
-        self.integrator = FixedStepIntegrator(self.model, settings.max_step)
+        self.integrator = node_integrator(self.model, settings.max_step)
 
     def advance(self, command: ValveCommand, duration: float, now_ns: int) -> bool:
         """Integrate the state over ``duration`` s with ``command``.
@@ -201,6 +197,12 @@ class Plant:
         x = self.state.x
         return (self._air_before_initial[0] + x[M_SUPPLIED],
                 self._air_before_initial[1] + x[M_EXHAUSTED])
+
+    def cell_pressures(self) -> list[float] | None:
+        """Return the pressure of each cell in Pa (``volume_model: cells``), else None."""
+        if not isinstance(self.model, CellMotorModel):
+            return None
+        return self.model.cell_pressures(self.state).tolist()
 
     def sample(self, stamp_ns: int, command: ValveCommand) -> Sample:
         """Return the current state's outputs (the ground truth) stamped ``stamp_ns``."""

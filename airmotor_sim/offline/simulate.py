@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.physics.cells import CellIntegrator, CellMotorModel, cell_columns, motor_model
 from airmotor_sim.physics.integrators import (
+    BS3,
+    RK4,
     SAMPLE_COLUMNS,
     ErrorControlledIntegrator,
     FixedStepIntegrator,
@@ -17,7 +20,8 @@ from airmotor_sim.physics.integrators import (
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
-#: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures.
+#: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures; with
+#: ``volume_model: cells`` followed by the cell pressures ``p_cell_0`` ... (Pa).
 CSV_COLUMNS = SAMPLE_COLUMNS[:10] + ('x_a', 'x_b')
 
 
@@ -65,8 +69,12 @@ class SolverConfig:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} = {value!r}: must be a finite number > 0')
 
-    def integrator(self, model: AirMotorModel) -> FixedStepIntegrator | ErrorControlledIntegrator:
+    def integrator(self, model: AirMotorModel | CellMotorModel
+                   ) -> FixedStepIntegrator | ErrorControlledIntegrator | CellIntegrator:
         """Return the integrator these settings describe, for ``model``."""
+        if isinstance(model, CellMotorModel):
+            return CellIntegrator(model, self.max_step, RK4 if self.method == 'rk4' else BS3,
+                                  rtol=self.rtol, atol=self.atol)
         if self.method == 'rk4':
             return FixedStepIntegrator(model, self.max_step, rtol=self.rtol, atol=self.atol)
         return ErrorControlledIntegrator(model, self.max_step, rtol=self.rtol, atol=self.atol)
@@ -80,7 +88,8 @@ class SimulationResult:
     ----------
     columns : dict[str, numpy.ndarray]
         ``CSV_COLUMNS`` plus ``m_a``, ``m_b`` (chamber masses, kg) and ``m_supplied``,
-        ``m_exhausted`` (cumulative mass through the supply and exhaust ports, kg).
+        ``m_exhausted`` (cumulative mass through the supply and exhaust ports, kg); with
+        ``volume_model: cells`` also ``p_cell_0`` ... ``p_cell_{N-1}`` (Pa).
     params : MotorParams
         The parameters of the run.
     command : ValveCommand
@@ -125,12 +134,13 @@ def simulate(params: MotorParams, command: ValveCommand, duration: float,
     for name in ('valve_a', 'valve_b', 'load_torque'):
         if not math.isfinite(getattr(command, name)):
             raise ValueError(f'{name} = {getattr(command, name)!r}: must be finite')
-    model = AirMotorModel(params)
+    model = motor_model(params)
     integrator = solver.integrator(model)
     samples = int(round(duration / solver.sample_interval))
     rows, _ = integrator.sample(model.initial_state(), command, solver.sample_interval, samples)
-    return SimulationResult({n: rows[:, i] for i, n in enumerate(SAMPLE_COLUMNS)}, params,
-                            command)
+    names = SAMPLE_COLUMNS + (cell_columns(params.vanes) if params.volume_model == 'cells'
+                              else ())
+    return SimulationResult({n: rows[:, i] for i, n in enumerate(names)}, params, command)
 
 
 def summarize(result: SimulationResult) -> dict[str, float]:
@@ -179,7 +189,8 @@ def format_summary(summary: dict[str, float]) -> str:
 
 
 def write_csv(result: SimulationResult, path: str | Path) -> None:
-    """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`.
+    """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`
+    (and the cell pressures of a cell-model run).
 
     Parameters
     ----------
@@ -188,5 +199,6 @@ def write_csv(result: SimulationResult, path: str | Path) -> None:
     path : str or Path
         Output file; its directory is created if needed.
     """
-    data = np.column_stack([result[name] for name in CSV_COLUMNS])
-    write_table_csv(path, CSV_COLUMNS, data.tolist())
+    names = CSV_COLUMNS + tuple(name for name in result.columns if name.startswith('p_cell_'))
+    data = np.column_stack([result[name] for name in names])
+    write_table_csv(path, names, data.tolist())

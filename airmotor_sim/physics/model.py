@@ -319,6 +319,32 @@ def spool_positions_k(c: Constants, x: Vector, valve_a: float,
 
 
 @kernel
+def spool_rates_k(c: Constants, x: Vector, valve_a: float,
+                  valve_b: float) -> tuple[float, float, float, float]:
+    """Return d/dt of the spool states (SPOOL_A ... SPOOL_B_RATE); zeros for ideal valves.
+
+    Spool dynamics (not in the paper): the spool follows the command, clamped to its
+    stroke, through a first-order lag of bandwidth omega or, with a damping ratio
+    zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x', which would
+    overshoot the stroke but for the end stops (SPOOL_A_STOP, SPOOL_B_STOP).
+    """
+    spools = c[C_SPOOLS]
+    rate_a = rate_b = accel_a = accel_b = 0.0
+    if spools[SP_OMEGA] > 0.0:
+        omega_n, limit = spools[SP_OMEGA], spools[SP_LIMIT]
+        error_a = min(max(valve_a, -limit), limit) - x[SPOOL_A]
+        error_b = min(max(valve_b, -limit), limit) - x[SPOOL_B]
+        if spools[SP_DAMPING] > 0.0:
+            rate_a, rate_b = x[SPOOL_A_RATE], x[SPOOL_B_RATE]
+            damping = 2.0 * spools[SP_DAMPING] * omega_n
+            accel_a = omega_n * omega_n * error_a - damping * rate_a
+            accel_b = omega_n * omega_n * error_b - damping * rate_b
+        else:
+            rate_a, rate_b = omega_n * error_a, omega_n * error_b
+    return rate_a, accel_a, rate_b, accel_b
+
+
+@kernel
 def outputs_k(c: Constants, x: Vector, sector: int, a_drives: bool, valve_a: float,
               valve_b: float) -> tuple[float, float, float, float, float, float, float,
                                        float, float]:
@@ -346,23 +372,7 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     th = c[C_THERMO]
     phi, omega, p_a, p_b = x[PHI], x[OMEGA], x[P_A], x[P_B]
     v_a, v_b, slope = chamber_volumes_k(c, phi, sector, a_drives)
-    spools = c[C_SPOOLS]
-    rate_a = rate_b = accel_a = accel_b = 0.0
-    if spools[SP_OMEGA] > 0.0:
-        # Spool dynamics (not in the paper): the spool follows the command, clamped to
-        # its stroke, through a first-order lag of bandwidth omega or, with a damping
-        # ratio zeta > 0, the second-order x'' = omega^2 (X - x) - 2 zeta omega x',
-        # which would overshoot the stroke but for the end stops (SPOOL_A_STOP, B).
-        omega_n, limit = spools[SP_OMEGA], spools[SP_LIMIT]
-        error_a = min(max(valve_a, -limit), limit) - x[SPOOL_A]
-        error_b = min(max(valve_b, -limit), limit) - x[SPOOL_B]
-        if spools[SP_DAMPING] > 0.0:
-            rate_a, rate_b = x[SPOOL_A_RATE], x[SPOOL_B_RATE]
-            damping = 2.0 * spools[SP_DAMPING] * omega_n
-            accel_a = omega_n * omega_n * error_a - damping * rate_a
-            accel_b = omega_n * omega_n * error_b - damping * rate_b
-        else:
-            rate_a, rate_b = omega_n * error_a, omega_n * error_b
+    rate_a, accel_a, rate_b, accel_b = spool_rates_k(c, x, valve_a, valve_b)
     valve_a, valve_b = spool_positions_k(c, x, valve_a, valve_b)
     w_a, w_b = valve_flows_k(c, x, v_a, v_b, valve_a, valve_b)
     if stuck:
@@ -613,8 +623,10 @@ class AirMotorModel:
         #: volumes (the geometry itself) or the continuous series of Section V. Both
         #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
         #: ``has_sectors`` says whether vane passages exist.
-        self.chambers = (self.geometry if params.volume_model == 'exact'
-                         else FourierChambers(params))
+        #: With ``volume_model = 'cells'`` this is the lumped exact model of the same
+        #: motor (the cell model is :class:`airmotor_sim.physics.cells.CellMotorModel`).
+        self.chambers = (FourierChambers(params) if params.volume_model == 'fourier'
+                         else self.geometry)
         self.valve_a = Valve(params, 'a')
         self.valve_b = Valve(params, 'b')
         self.conservative = params.vane_transition == 'conservative'

@@ -32,7 +32,7 @@ from airmotor_sim.physics.fourier import FourierChambers
 from airmotor_sim.physics.geometry import ChamberGeometry
 
 VANE_TRANSITIONS = ('paper', 'conservative')
-VOLUME_MODELS = ('exact', 'fourier')
+VOLUME_MODELS = ('exact', 'fourier', 'cells')
 FLOW_MODELS = ('paper', 'iso6358')
 THERMAL_MODELS = ('paper', 'energy')
 
@@ -96,11 +96,23 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
               choices=VANE_TRANSITIONS),
     ParamSpec('volume_model', str, '',
               "chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, "
-              "'fourier' the continuous series (5.1)-(5.4) of Section V",
+              "'fourier' the continuous series (5.1)-(5.4) of Section V, 'cells' every cell "
+              "between two vanes its own control volume (docs/model.md, \"Cells\")",
               choices=VOLUME_MODELS, read_only=True),
     ParamSpec('fourier_harmonics', int, '1',
               "number of harmonics kept in the series when volume_model is 'fourier'",
               low=1, high=1000),
+    ParamSpec('port_a_end', float, 'rad',
+              "volume_model 'cells': angle where port A ends, from the widest gap "
+              '(port A runs from the contact line at -pi to it); 0: -sealing_angle',
+              low=-math.pi, high=0.0, low_open=True),
+    ParamSpec('port_b_start', float, 'rad',
+              "volume_model 'cells': angle where port B starts, from the widest gap "
+              '(port B runs from it to the contact line at pi); 0: +sealing_angle',
+              low=0.0, high=math.pi, high_open=True),
+    ParamSpec('tip_leakage', float, 'kg/(s Pa)',
+              "volume_model 'cells': laminar leakage conductance across each vane tip, "
+              'between the two cells it separates', low=0.0, high=1e-6),
     ParamSpec('initial_angle', float, 'rad', 'rotor angle phi at start and after reset',
               low=-MAX_ANGLE, high=MAX_ANGLE),
     ParamSpec('initial_velocity', float, 'rad/s', 'rotor speed at start and after reset',
@@ -202,6 +214,9 @@ class MotorParams(ConfigTable):
     vane_transition: str = 'paper'
     volume_model: str = 'exact'
     fourier_harmonics: int = 10
+    port_a_end: float = 0.0
+    port_b_start: float = 0.0
+    tip_leakage: float = 0.0
     initial_angle: float = 0.0
     initial_velocity: float = 0.0
     initial_pressure_a: float = EXHAUST
@@ -224,6 +239,17 @@ class MotorParams(ConfigTable):
     thermal_model: str = 'paper'
     heat_transfer: float = 0.0
     wall_temperature: float = 0.0
+
+    @property
+    def port_arcs(self) -> tuple[float, float]:
+        """Return (end of port A, start of port B) in rad for ``volume_model: cells``.
+
+        0 stands for the sealing angle: port A ends at -alpha and port B starts at
+        +alpha, the boundaries of the paper's driving chamber ((3.5) with psi >= -alpha,
+        its mirror image (3.10) with psi <= alpha).
+        """
+        return (self.port_a_end or -self.sealing_angle,
+                self.port_b_start or self.sealing_angle)
 
     @property
     def start_pressure_a(self) -> float:
