@@ -16,6 +16,8 @@ CHAMBER_B_PRESSURE = 'chamber_b/pressure'
 #: Published only with ``thermal_model: energy``.
 CHAMBER_A_TEMPERATURE = 'chamber_a/temperature'
 CHAMBER_B_TEMPERATURE = 'chamber_b/temperature'
+#: Published only with ``volume_model: cells``: the true pressure of every cell in Pa.
+CELL_PRESSURES = 'cell_pressures'
 VALVE_A_COMMAND = 'valve_a/command'
 VALVE_B_COMMAND = 'valve_b/command'
 SPEED_SETPOINT = 'speed_setpoint'
@@ -69,6 +71,7 @@ TOPIC_TYPES: dict[str, str] = {
     CHAMBER_B_PRESSURE: 'sensor_msgs/msg/FluidPressure',
     CHAMBER_A_TEMPERATURE: 'sensor_msgs/msg/Temperature',
     CHAMBER_B_TEMPERATURE: 'sensor_msgs/msg/Temperature',
+    CELL_PRESSURES: 'std_msgs/msg/Float64MultiArray',
     VALVE_A_COMMAND: 'std_msgs/msg/Float64',
     VALVE_B_COMMAND: 'std_msgs/msg/Float64',
     SPEED_SETPOINT: 'std_msgs/msg/Float64',

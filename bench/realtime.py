@@ -36,11 +36,13 @@ commanded at 50 Hz from this process) and measures, over a window of ``--seconds
   see or avoid.
 
 Rows: the defaults (N = 8), publish_rate 1000 Hz, N = 16, physics_priority 50
-(SCHED_FIFO, where the machine allows it), and four namespaced nodes at once (the worst
-node; CPU summed).
+(SCHED_FIFO, where the machine allows it), four namespaced nodes at once (the worst
+node; CPU summed), and the cell model (``volume_model: cells``, issue 30) at N = 8 and
+N = 16 at the default rates. ``--only TEXT`` runs the rows whose label contains TEXT.
 
 Usage (after ``make build``, in the environment of ``make env``):
     python -P bench/realtime.py [--seconds 60] [--trials 100] [--output out/bench/realtime.csv]
+        [--only TEXT]
 """
 
 from __future__ import annotations
@@ -79,8 +81,8 @@ from airmotor_sim.harness.processes import (
 )
 from airmotor_sim.harness.relay import RELAY_IN, RELAY_OUT
 from airmotor_sim.offline.tables import print_table, write_table_csv
-from airmotor_sim.physics.integrators import FixedStepIntegrator
-from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.cells import motor_model, node_integrator
+from airmotor_sim.physics.model import ValveCommand
 from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.ros.qos import TOPIC_QOS
 from airmotor_sim.ros.rclpy_fast_path import take_waiting
@@ -110,11 +112,12 @@ def peak_rss_mib(pid: int) -> float:
     return float('nan')
 
 
-def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0) -> float:
+def physics_cpu_share(vanes: int, publish_rate: float, seconds: float = 2.0,
+                      volume_model: str = 'exact') -> float:
     """CPU s per simulated s the physics alone costs advanced as the node's batched ticks
     advance it at the defaults, one publish period per call, back to back (a baseline)."""
-    model = AirMotorModel(MotorParams(vanes=vanes))
-    integrator = FixedStepIntegrator(model, NodeConfig().max_step)
+    model = motor_model(MotorParams(vanes=vanes, volume_model=volume_model))
+    integrator = node_integrator(model, NodeConfig().max_step)
     state = integrator.advance(model.initial_state(), FORWARD, 0.2)
     start = time.process_time()
     for _ in range(round(seconds * publish_rate)):
@@ -372,7 +375,8 @@ def run_window(probe: Probe, links_and_pids: list[tuple[MotorLink, int]], second
                               else bare_at_loop_rate.result(seconds + 30.0))
 
 
-def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) -> Row:
+def single(label: str, extra: list[str], vanes: int, publish_rate: float, args,
+           volume_model: str = 'exact') -> Row:
     motor = start_motor('/', extra)
     probe = Probe(['/'])
     try:
@@ -386,7 +390,8 @@ def single(label: str, extra: list[str], vanes: int, publish_rate: float, args) 
         probe.close()
         stop_process_group(motor)
     return Row(label, 1, figures, bare, bare_at_loop_rate,
-               physics_cpu_share(vanes, publish_rate), publish_rate, latency, stolen)
+               physics_cpu_share(vanes, publish_rate, volume_model=volume_model), publish_rate,
+               latency, stolen)
 
 
 def four_nodes(label: str, extra: list[str], args) -> Row:
@@ -422,17 +427,25 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--trials', type=int, default=100)
     parser.add_argument('--output', default='out/bench/realtime.csv')
+    parser.add_argument('--only', default='', metavar='TEXT',
+                        help='run only the rows whose label contains TEXT')
     args = parser.parse_args()
     print(f'{machine()}; window {args.seconds:g} s; {load_average()} at the start')
+    cells = ['-p', 'volume_model:=cells']
+    runs = {
+        'defaults (N = 8)': lambda label: single(label, [], 8, 100.0, args),
+        'publish_rate 1000 Hz': lambda label: single(label, ['-p', 'publish_rate:=1000.0'], 8,
+                                                     1000.0, args),
+        'N = 16': lambda label: single(label, ['-p', 'vanes:=16'], 16, 100.0, args),
+        'physics_priority 50': lambda label: single(label, PRIORITY, 8, 100.0, args),
+        '4 nodes (worst node, CPU summed)': lambda label: four_nodes(label, [], args),
+        'cells, N = 8': lambda label: single(label, cells, 8, 100.0, args, 'cells'),
+        'cells, N = 16': lambda label: single(label, [*cells, '-p', 'vanes:=16'], 16, 100.0,
+                                              args, 'cells'),
+    }
     relay = start_relay()
     try:
-        rows = [
-            single('defaults (N = 8)', [], 8, 100.0, args),
-            single('publish_rate 1000 Hz', ['-p', 'publish_rate:=1000.0'], 8, 1000.0, args),
-            single('N = 16', ['-p', 'vanes:=16'], 16, 100.0, args),
-            single('physics_priority 50', PRIORITY, 8, 100.0, args),
-            four_nodes('4 nodes (worst node, CPU summed)', [], args),
-        ]
+        rows = [run(label) for label, run in runs.items() if args.only in label]
     finally:
         stop_process_group(relay)
     print(f'{load_average()} at the end')

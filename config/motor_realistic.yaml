@@ -34,7 +34,7 @@
     port_width_b: 0.003  # effective port width A_b of valve B [m]
     max_spool_displacement: 0.005  # largest |X| of a valve spool; commands beyond it are clamped [m]
     vane_transition: "conservative"  # the passing cell's gas moves with it (mass and energy conserved; needed by the energy model)
-    volume_model: "exact"  # chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, 'fourier' the continuous series (5.1)-(5.4) of Section V
+    volume_model: "exact"  # chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, 'fourier' the continuous series (5.1)-(5.4) of Section V, 'cells' every cell between two vanes its own control volume (docs/model.md)
     fourier_harmonics: 10  # number of harmonics kept in the series when volume_model is 'fourier'
     initial_angle: 0.0  # rotor angle phi at start and after reset [rad]
     initial_velocity: 0.0  # rotor speed at start and after reset [rad/s]

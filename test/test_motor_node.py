@@ -325,3 +325,34 @@ def test_ros2_run_finds_the_executable() -> None:
     executable = installed_executable('motor_node')
     assert executable.is_file() and os.access(executable, os.X_OK)
     assert shipped_config('motor.yaml').is_file()
+
+
+@pytest.mark.parametrize('rig', [('volume_model:=cells', 'vanes:=8')], indirect=True)
+def test_the_cell_model_publishes_every_cells_pressure(rig: Rig) -> None:
+    from std_msgs.msg import Float64MultiArray
+
+    from airmotor_sim.interfaces import CELL_PRESSURES
+
+    cells: list[Float64MultiArray] = []
+    rig.probe.node.create_subscription(Float64MultiArray, CELL_PRESSURES, cells.append, QOS)
+    expected = offline_speed(FORWARD, volume_model='cells', vanes=8)
+    probe = rig.probe
+    probe.hold(*FORWARD)
+    probe.wait_for_samples(0.4)
+    speed = probe.mean_speed(0.4)
+    spin_until(rig.executor, lambda: len(cells) > 10, 10.0, 'cell pressures')
+    message = cells[-1]
+    assert [(d.label, d.size) for d in message.layout.dim] == [('cell', 8)]
+    pressures = np.array(message.data)
+    assert len(pressures) == 8
+    # Running forward: some cells are at the supply side's pressure, some at the exhaust's.
+    assert pressures.max() > 4.5e5 and pressures.min() < 3.5e5
+    assert speed == pytest.approx(expected, rel=0.02)
+
+
+def test_the_lumped_model_has_no_cell_pressures_topic(rig: Rig) -> None:
+    from airmotor_sim.interfaces import CELL_PRESSURES
+
+    rig.probe.wait_for_samples(0.1)
+    topics = {name for name, _ in rig.probe.node.get_topic_names_and_types()}
+    assert '/joint_states' in topics and '/' + CELL_PRESSURES not in topics

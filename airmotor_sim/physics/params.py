@@ -97,7 +97,7 @@ PARAM_SPECS: dict[str, ParamSpec] = specs_table(
     ParamSpec('volume_model', str, '',
               "chamber volumes: 'exact' is the piecewise (3.5)-(3.11) with vane passages, "
               "'fourier' the continuous series (5.1)-(5.4) of Section V, 'cells' every cell "
-              "between two vanes its own control volume (docs/model.md, \"Cells\")",
+              "between two vanes its own control volume (docs/model.md)",
               choices=VOLUME_MODELS, read_only=True),
     ParamSpec('fourier_harmonics', int, '1',
               "number of harmonics kept in the series when volume_model is 'fourier'",

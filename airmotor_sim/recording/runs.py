@@ -19,6 +19,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from airmotor_sim.interfaces import (
+    CELL_PRESSURES,
     CHAMBER_A_PRESSURE,
     CHAMBER_B_PRESSURE,
     DIAGNOSTICS,
@@ -45,6 +46,9 @@ _AIR_SUPPLIED_KEY = re.compile(r'^air supplied \[kg\]$', re.IGNORECASE)
 #: simulate's CSV column -> series name.
 _CSV_SERIES = {'omega': 'speed', 'phi': 'position', 'torque': 'effort', 'p_a': 'p_a',
                'p_b': 'p_b', 'mdot_a': 'mdot_a', 'mdot_b': 'mdot_b'}
+#: Prefix of the series (and of simulate's CSV columns) of the cell pressures, Pa
+#: (``volume_model: cells``: ``p_cell_0`` ...).
+CELL_PREFIX = 'p_cell_'
 
 
 @dataclass(frozen=True)
@@ -206,6 +210,8 @@ def _values(role: str, msg) -> list[tuple[str, float]]:
         return [(_PRESSURE_TOPICS[role], float(msg.fluid_pressure))]
     if role in _FLOAT_TOPICS:
         return [(_FLOAT_TOPICS[role], float(msg.data))]
+    if role == CELL_PRESSURES:
+        return [(f'{CELL_PREFIX}{k}', float(value)) for k, value in enumerate(msg.data)]
     return []
 
 
@@ -301,7 +307,9 @@ def _load_csv(path: Path) -> Run:
         raise ValueError(f"'{path}' has no samples with 't' and 'omega' columns "
                          "(as written by 'python -m airmotor_sim simulate --output')")
     t = columns['t']
-    series = {name: Series(t, columns[column]) for column, name in _CSV_SERIES.items()
+    names = {**_CSV_SERIES, **{column: column for column in columns
+                                if column.startswith(CELL_PREFIX)}}
+    series = {name: Series(t, columns[column]) for column, name in names.items()
               if column in columns}
     return Run(source=f'CSV {path}', start=float(t[0]), end=float(t[-1]), series=series,
                air_source=('inflow through the valves, positive parts of mdot_a and mdot_b'
@@ -454,12 +462,17 @@ def overview_figure(run: Run, title: str = ''):
 
     Three panels on a shared time axis: speed and setpoint in rad/s, both chamber
     pressures in kPa (absolute), both valve spool displacements in mm. A quantity the
-    run does not hold is named in its panel as not recorded.
+    run does not hold is named in its panel as not recorded. A run of the cell model
+    (series ``p_cell_0`` ...) has a fourth panel, :func:`_plot_cell_pressures`.
     """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 8))
-    axes = fig.subplots(3, 1, sharex=True)
+    cells = sorted((name for name in run.series if name.startswith(CELL_PREFIX)),
+                   key=lambda name: int(name[len(CELL_PREFIX):]))
+    fig = Figure(figsize=(9, 11 if cells else 8))
+    axes = list(fig.subplots(4 if cells else 3, 1))
+    for ax in axes[1:3]:
+        ax.sharex(axes[0])
     panels = (
         (axes[0], 'speed [rad/s]', 1.0, (('speed', 'speed'), ('setpoint', 'setpoint'))),
         (axes[1], 'pressure [kPa, absolute]', 1e-3,
@@ -486,11 +499,44 @@ def overview_figure(run: Run, title: str = ''):
             ax.legend(loc='best', fontsize=8)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel('time [s]')
-    axes[-1].set_xlim(run.start, run.end)
+    axes[2].set_xlabel('time [s]')
+    axes[2].set_xlim(run.start, run.end)
+    if cells:
+        _plot_cell_pressures(axes[3], run, cells)
     fig.suptitle(title or run.source, fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _plot_cell_pressures(ax, run: Run, cells: list[str]) -> None:
+    """Draw each cell's pressure over the last revolution of the run against the angle
+    of its trailing vane, theta_k = phi + k 2pi/N wrapped to [-180, 180) deg (0 at the
+    widest gap, +-180 at the contact line): in steady running the cells' curves lie on
+    one another, the pressure a cell goes through in a revolution."""
+    position = run.series.get('position')
+    if position is None or len(position.values) < 2:
+        ax.text(0.01, 0.5, 'cell pressures: no rotor position recorded', transform=ax.transAxes)
+        return
+    phi = position.values
+    # The last revolution, or the whole run if it turned less.
+    first = np.nonzero(np.abs(phi - phi[-1]) >= 2.0 * math.pi)[0]
+    start = position.t[first[-1]] if len(first) else position.t[0]
+    pitch = 2.0 * math.pi / len(cells)
+    for k, name in enumerate(cells):
+        series = run.series[name].window(start, run.end)
+        angle = np.interp(series.t, position.t, phi) + k * pitch
+        degrees = np.degrees((angle + math.pi) % (2.0 * math.pi) - math.pi)
+        order = np.argsort(degrees)
+        ax.plot(degrees[order], series.values[order] * 1e-3, linewidth=0.8,
+                label=f'cell {k}' if len(cells) <= 8 else None)
+    ax.set_xlim(-180.0, 180.0)
+    ax.set_xlabel('angle of the cell\'s trailing vane [deg] (0: widest gap, +-180: contact '
+                  'line)')
+    ax.set_ylabel('cell pressure [kPa, absolute]')
+    ax.set_title(f'cell pressures over the last revolution from t = {start:.3f} s', fontsize=9)
+    ax.grid(True, alpha=0.3)
+    if len(cells) <= 8:
+        ax.legend(loc='best', fontsize=7, ncol=2)
 
 
 def plot_overview(run: Run, path: str | Path, title: str = '') -> None:

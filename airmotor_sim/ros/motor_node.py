@@ -12,6 +12,8 @@ publishes what it returns. Interface (relative names):
   (diagnostic_msgs/DiagnosticArray, 1 Hz of wall time); with ``publish_clock``, also
   ``/clock`` (rosgraph_msgs/Clock) at every physics tick; with ``thermal_model`` energy,
   ``chamber_a/temperature``, ``chamber_b/temperature`` (sensor_msgs/Temperature, deg C);
+  with ``volume_model`` cells, ``cell_pressures`` (std_msgs/Float64MultiArray, the true
+  absolute pressure of cell 0 ... N-1 in Pa, with each publication of the state);
 - with a sensor model on (:mod:`airmotor_sim.driver.sensors`), also the true state on
   ``ground_truth/joint_states`` and ``ground_truth/chamber_{a,b}/pressure``;
 - publishes the injected faults on ``faults`` (std_msgs/String, transient local);
@@ -45,7 +47,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Header, String
+from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, String
 from std_srvs.srv import SetBool, Trigger
 
 from airmotor_sim.config_schema import ParameterError
@@ -56,6 +58,7 @@ from airmotor_sim.driver.runtime import Input, MotorRuntime
 from airmotor_sim.driver.sensors import Sample
 from airmotor_sim.driver.warmup import warm_up
 from airmotor_sim.interfaces import (
+    CELL_PRESSURES,
     CHAMBER_A_PRESSURE,
     CHAMBER_A_TEMPERATURE,
     CHAMBER_B_PRESSURE,
@@ -165,6 +168,11 @@ class MotorNode(HiddenSubscriptions):
                          GROUND_TRUTH_JOINT_STATES, GROUND_TRUTH_PRESSURE_A,
                          GROUND_TRUTH_PRESSURE_B)
             if config.sensors_on else None)
+        # volume_model is read-only: the cell pressures' topic exists for the node's life.
+        self._cell_pressures = (self._create_output(Float64MultiArray, CELL_PRESSURES, TOPIC_QOS)
+                                if params.volume_model == 'cells' else None)
+        self._cell_layout = [MultiArrayDimension(label='cell', size=params.vanes,
+                                                 stride=params.vanes)]
         self._faults = self._create_output(String, FAULTS, LATCHED_QOS)
         self._faults_published: tuple[str, ...] = ()
         self._diagnostics = self._create_output(DiagnosticArray, DIAGNOSTICS, TOPIC_QOS)
@@ -257,6 +265,10 @@ class MotorNode(HiddenSubscriptions):
         """Publish what a tick returned: the measured sample and the ground truth."""
         if sample is not None:
             self._measured.publish(sample, self._runtime.measurement.sensors.pressure_variance)
+            if self._cell_pressures is not None:
+                message = Float64MultiArray(data=self._runtime.plant.cell_pressures())
+                message.layout.dim = self._cell_layout
+                self._cell_pressures.publish(message)
         if truth is not None and self._ground_truth is not None:
             self._ground_truth.publish(truth, 0.0)
 
