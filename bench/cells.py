@@ -24,6 +24,7 @@ import argparse
 import math
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Wedge
@@ -37,6 +38,9 @@ from airmotor_sim.physics.params import MotorParams
 
 COMMAND = ValveCommand(0.002, -0.002, 0.0)
 DURATION = 1.0
+# Reproducible SVGs: no date, fixed element ids.
+matplotlib.rcParams['svg.hashsalt'] = 'airmotor_sim'
+SVG_METADATA = {'Date': None}
 
 
 def cells_params(vanes: int, **changes) -> MotorParams:
@@ -96,7 +100,7 @@ def plot_blow_by(path: Path) -> list[tuple]:
     ax.set_title('blow-by (a cell open to both ports), sealing angle 30 deg: red', fontsize=9)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=SVG_METADATA)
     return rows
 
 
@@ -143,7 +147,7 @@ def plot_geometry(path: Path, vanes: int = 8) -> None:
     ax.set_xlabel('mm')
     ax.legend(loc='lower right', fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=SVG_METADATA)
 
 
 def plot_trapped(path: Path) -> float:
@@ -163,7 +167,7 @@ def plot_trapped(path: Path) -> float:
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=SVG_METADATA)
     return float(summarize(result)['mean_speed'])
 
 

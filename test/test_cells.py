@@ -52,7 +52,7 @@ def test_port_a_is_the_papers_driving_chamber() -> None:
     """Port A's gas is chamber A of (3.5) without the isolated volume V_n: the cells from
     the contact line up to the first vane at psi >= -alpha."""
     params = cell_params(vanes=8)
-    model, lumped = CellMotorModel(params), AirMotorModel(params)
+    model, lumped = CellMotorModel(params), AirMotorModel(params.replace(volume_model='exact'))
     for phi in np.linspace(-0.5, 0.5, 23):
         volume, _ = model.control_volumes(phi)
         turns, across, labels = model.topology(phi)
@@ -295,3 +295,8 @@ def test_compiled_kernels_match_the_plain_python() -> None:
             -OPEN, 0.0)
     plain = getattr(kernel, 'py_func', kernel)
     np.testing.assert_allclose(kernel(*args), plain(*args), rtol=1e-12, atol=1e-18)
+
+
+def test_the_lumped_model_refuses_the_cells() -> None:
+    with pytest.raises(ValueError, match="volume_model = 'cells'"):
+        AirMotorModel(cell_params())

@@ -24,7 +24,7 @@ from typing import Any, ClassVar, Mapping
 from airmotor_sim.config_schema import ParameterError, ParamSpec, specs_table, unknown_name_error
 from airmotor_sim.driver.node_config import NODE_SPECS, NodeConfig
 from airmotor_sim.physics.integrators import RK4_STABLE_STEP
-from airmotor_sim.physics.model import AirMotorModel
+from airmotor_sim.physics.cells import motor_model
 from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 #: Parameters of motor_node that ROS itself declares, beside the package's.
@@ -44,8 +44,8 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
     can most of the time.
 
     RK4 is stable for steps up to ``RK4_STABLE_STEP / rate``
-    (:meth:`AirMotorModel.fast_rates`, the worst case of the estimate the node's RK4
-    limits its step with). The viscous rate, the gas spring, the valve spools', the
+    (:meth:`~airmotor_sim.physics.model.AirMotorModel.fast_rates`, the worst case of the
+    estimate the node's RK4 limits its step with; the cell model's are its lumped model's). The viscous rate, the gas spring, the valve spools', the
     leakage's and the wall heat exchange's rates last as long as the motor runs: if one
     needs more than :data:`MAX_STEPS_PER_SECOND`, the physics cannot keep up with the
     clock. The valve-flow rate peaks only while a chamber settles at its port pressure
@@ -74,7 +74,7 @@ def check_integrable(params: MotorParams, config: NodeConfig) -> str | None:
         ``heat_transfer``), with the rate, the step it needs and
         the steps per tick at ``physics_rate``.
     """
-    rates = AirMotorModel(params).fast_rates()
+    rates = motor_model(params).fast_rates()
     # The lasting rates, with the parameter that sets each.
     lasting = {'viscous': ('viscous_friction / inertia', 'inertia'),
                'gas_spring': ('the gas-spring frequency', 'inertia'),

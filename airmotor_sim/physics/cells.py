@@ -1,4 +1,4 @@
-"""The per-cell model (``volume_model: cells``): every cell between two vanes its own control volume.
+"""The per-cell model (``volume_model: cells``): each cell between two vanes a control volume.
 
 The paper lumps the cells open to a port into chamber A or B and keeps the two apart by
 the sealing angle. Here the geometry of Section 3.1 is taken cell by cell, in the frame
@@ -877,8 +877,9 @@ class CellMotorModel:
 
     def __init__(self, params: MotorParams) -> None:
         self.params = params
-        #: The lumped model of the same motor: its constants drive the valves etc.
-        self.lumped = AirMotorModel(params)
+        #: The lumped exact model of the same motor: its constants drive the valves,
+        #: friction, leakage and thermodynamics of the cells too.
+        self.lumped = AirMotorModel(params.replace(volume_model='exact'))
         self.geometry = self.lumped.geometry
         self.constants = self.lumped.constants
         pitch = 2.0 * math.pi / params.vanes

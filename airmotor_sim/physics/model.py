@@ -623,10 +623,12 @@ class AirMotorModel:
         #: volumes (the geometry itself) or the continuous series of Section V. Both
         #: give ``volumes(phi, sector, a_drives)`` and ``sector_of(phi, a_drives)``;
         #: ``has_sectors`` says whether vane passages exist.
-        #: With ``volume_model = 'cells'`` this is the lumped exact model of the same
-        #: motor (the cell model is :class:`airmotor_sim.physics.cells.CellMotorModel`).
-        self.chambers = (FourierChambers(params) if params.volume_model == 'fourier'
-                         else self.geometry)
+        if params.volume_model == 'cells':
+            raise ValueError("volume_model = 'cells': this needs the cell model "
+                             '(airmotor_sim.physics.cells; simulate, sweep, characteristics '
+                             'and motor_node run it), not the lumped one')
+        self.chambers = (self.geometry if params.volume_model == 'exact'
+                         else FourierChambers(params))
         self.valve_a = Valve(params, 'a')
         self.valve_b = Valve(params, 'b')
         self.conservative = params.vane_transition == 'conservative'
