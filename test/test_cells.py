@@ -300,3 +300,24 @@ def test_compiled_kernels_match_the_plain_python() -> None:
 def test_the_lumped_model_refuses_the_cells() -> None:
     with pytest.raises(ValueError, match="volume_model = 'cells'"):
         AirMotorModel(cell_params())
+
+
+def test_a_cell_state_is_a_motor_state_and_checks_its_length() -> None:
+    from airmotor_sim.physics.cells import CellState
+    from airmotor_sim.physics.model import MotorState
+
+    state = CellMotorModel(cell_params(vanes=4)).initial_state()
+    assert isinstance(state, MotorState) and state.is_finite()
+    assert state.p_a == state.x[2] and len(state.x) == 12 + 2 * 7
+    with pytest.raises(ValueError, match='cell state'):
+        CellState(0.0, state.x[:-1], state.mode)
+
+
+def test_new_parameters_carry_the_state_over_mixing_the_new_groups() -> None:
+    model = CellMotorModel(cell_params(vanes=8))
+    state = CellIntegrator(model, 1e-4).advance(model.initial_state(), FORWARD, 0.2)
+    wider = CellMotorModel(cell_params(vanes=8, port_a_end=-0.2, port_b_start=0.2))
+    moved = wider.rebase(state, FORWARD)
+    assert moved.phi == state.phi and moved.mode.sector == wider.segment_of(state.phi)
+    assert wider.gas_mass(moved) == pytest.approx(model.gas_mass(state), rel=1e-13)
+    assert wider.gas_energy(moved) == pytest.approx(model.gas_energy(state), rel=1e-12)

@@ -120,6 +120,7 @@ from airmotor_sim.physics.model import (
     AirMotorModel,
     Mode,
     MotorOutputs,
+    MotorState,
     ValveCommand,
     Vector,
     guard,
@@ -218,23 +219,41 @@ def topology(cc: tuple, segment: int) -> tuple[np.ndarray, int, np.ndarray]:
 @kernel
 def cv_volumes(c: tuple, cc: tuple, phi: float, turns: np.ndarray,
                across: int) -> tuple[np.ndarray, np.ndarray]:
-    """Return the control volumes (m^3) and their rates dV/dphi (m^3/rad)."""
+    """Return the control volumes (m^3) and their rates dV/dphi (m^3/rad).
+
+    F and F' are evaluated once per vane: the leading vane of cell k is the trailing
+    vane of cell k + 1, and F(theta + 2pi) = F(theta) + pi L K.
+    """
     g = c[C_GEOMETRY]
     n = int(cc[CC_VANES])
     pitch = cc[CC_PITCH]
+    swept = g[geometry.G_TOTAL_VOLUME]                    # pi L K, F over one turn
+    primitive = np.empty(n)
+    area = np.empty(n)
+    for k in range(n):
+        theta = phi + k * pitch - TWO_PI * turns[k]
+        sine, cosine = math.sin(theta), math.cos(theta)
+        primitive[k] = (g[geometry.G_HALF_LK] * theta
+                        + g[geometry.G_QUARTER_LE2] * 2.0 * sine * cosine
+                        + g[geometry.G_LBE] * sine)
+        area[k] = (g[geometry.G_D0] + g[geometry.G_D2] * (2.0 * cosine * cosine - 1.0)
+                   + g[geometry.G_D1] * cosine)
+    at_contact = g[geometry.G_HALF_LK] * math.pi            # F(pi)
     volume = np.empty(n + 3)
     rate = np.empty(n + 3)
     for k in range(n):
-        low = phi + k * pitch - TWO_PI * turns[k]
-        high = low + pitch
+        ahead = k + 1 if k + 1 < n else 0
+        # Turns between this cell's leading vane and vane k + 1 as the segment wraps it.
+        turns_ahead = turns[ahead] - turns[k] + (0 if k + 1 < n else 1)
+        high = primitive[ahead] + swept * turns_ahead     # F(theta_k + 2pi/N)
         if k == across:
-            volume[k] = geometry.primitive(g, math.pi) - geometry.primitive(g, low)
-            rate[k] = -vane_area(g, low)
-            volume[n] = geometry.primitive(g, high) - geometry.primitive(g, math.pi)
-            rate[n] = vane_area(g, high)
+            volume[k] = at_contact - primitive[k]
+            rate[k] = -area[k]
+            volume[n] = high - at_contact
+            rate[n] = area[ahead]
         else:
-            volume[k] = geometry.primitive(g, high) - geometry.primitive(g, low)
-            rate[k] = vane_area(g, high) - vane_area(g, low)
+            volume[k] = high - primitive[k]
+            rate[k] = area[ahead] - area[k]
     volume[n + 1] = c[C_CHAMBERS][CH_DEAD_A]
     volume[n + 2] = c[C_CHAMBERS][CH_DEAD_B]
     rate[n + 1] = rate[n + 2] = 0.0
@@ -313,7 +332,10 @@ def cell_derivatives_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, stuck: 
     omega = x[OMEGA]
     dx = np.zeros(masses + count)
     if not stuck:
-        applied = cell_torque(c, cc, x, turns, across) + load
+        # (3.20) summed over the vanes, as sum_i P_i dV_i/dphi (cell_torque).
+        applied = load
+        for i in range(count):
+            applied += x[CV_PRESSURES + i] * rate[i]
         dx[PHI] = omega
         dx[OMEGA] = (applied - friction.sliding_torque(c[C_FRICTION], omega, direction)) \
             * th[TH_INV_INERTIA]
@@ -816,44 +838,20 @@ def sample_cells_k(c: tuple, cc: tuple, method: int, t: float, x: np.ndarray, se
 
 
 @dataclass(frozen=True)
-class CellState:
-    """State of the cell model at time ``t`` (the attributes of
-    :class:`~airmotor_sim.physics.model.MotorState`).
+class CellState(MotorState):
+    """State of the cell model at time ``t``: a
+    :class:`~airmotor_sim.physics.model.MotorState` with a longer ``x``.
 
-    Attributes
-    ----------
-    t : float
-        Simulated time in s.
-    x : tuple of float
-        The lumped model's 12 slots (P_A, P_B, M_A, M_B of the ports), then the N + 3
-        control volumes' pressures and masses (module docstring).
-    mode : Mode
-        ``sector`` is the segment; ``a_drives`` is unused (True); ``stuck``.
+    ``x`` holds the lumped model's 12 slots (P_A, P_B, M_A, M_B those of the ports: ``p_a``
+    and ``p_b`` are the pressures at the ports), then the N + 3 control volumes'
+    pressures and masses (module docstring). ``mode.sector`` is the segment;
+    ``mode.a_drives`` is unused (True).
     """
 
-    t: float
-    x: tuple
-    mode: Mode
-
-    @property
-    def phi(self) -> float:
-        """Rotor angle in rad, unwrapped."""
-        return self.x[PHI]
-
-    @property
-    def omega(self) -> float:
-        """Rotor speed in rad/s."""
-        return self.x[OMEGA]
-
-    @property
-    def p_a(self) -> float:
-        """Absolute pressure at port A in Pa (of the gas port A is open to)."""
-        return self.x[P_A]
-
-    @property
-    def p_b(self) -> float:
-        """Absolute pressure at port B in Pa."""
-        return self.x[P_B]
+    def __post_init__(self) -> None:
+        if len(self.x) < STATE_SIZE + 2 * 6 or (len(self.x) - STATE_SIZE) % 2:
+            raise ValueError(f'a cell state has {STATE_SIZE} + 2 (N + 3) continuous values, '
+                             f'not {len(self.x)}')
 
     def is_finite(self) -> bool:
         """Return True if every continuous state is finite and every pressure positive."""
