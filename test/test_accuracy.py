@@ -37,6 +37,7 @@ from airmotor_sim.offline.batch import Case
 from airmotor_sim.offline.simulate import SolverConfig
 from airmotor_sim.physics.integrators import FixedStepIntegrator
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
+from airmotor_sim.physics.params import MotorParams
 
 REFERENCE = Path(__file__).resolve().parent / 'data' / 'accuracy_reference.npz'
 SEED = 20151
@@ -68,11 +69,15 @@ def case_values(case: Case) -> dict[str, object]:
 def case_differences(recorded: dict[str, object], today: dict[str, object]) -> list[str]:
     """Return what differs between a recorded and today's case beyond :data:`CASE_RTOL`.
 
-    Strings, integers and booleans must be equal; floats within :data:`CASE_RTOL`.
+    Strings, integers and booleans must be equal; floats within :data:`CASE_RTOL`. A
+    parameter added after the record, at its default today, is no difference.
     """
+    defaults = MotorParams().as_dict()
     differences = [f'{name}: recorded {recorded.get(name)!r}, today {value!r}'
                    for name, value in today.items()
-                   if not (isinstance(value, float) and isinstance(recorded.get(name), float)
+                   if not (name not in recorded and name in defaults
+                           and value == defaults[name])
+                   and not (isinstance(value, float) and isinstance(recorded.get(name), float)
                            and math.isclose(value, recorded[name], rel_tol=CASE_RTOL,
                                             abs_tol=1e-300))
                    and recorded.get(name) != value]

@@ -49,7 +49,8 @@ def test_default_plan_resolves_relative_names_and_knows_their_types() -> None:
     plan = plan_topics(None, resolve_in_m1)
     assert [t.name for t in plan] == [
         '/m1/joint_states', '/m1/chamber_a/pressure', '/m1/chamber_b/pressure',
-        '/m1/chamber_a/temperature', '/m1/chamber_b/temperature', '/m1/valve_a/command', '/m1/valve_b/command', '/m1/speed_setpoint',
+        '/m1/chamber_a/temperature', '/m1/chamber_b/temperature', '/m1/cell_pressures',
+        '/m1/valve_a/command', '/m1/valve_b/command', '/m1/speed_setpoint',
         '/m1/load_torque', '/diagnostics', '/m1/ground_truth/joint_states',
         '/m1/ground_truth/chamber_a/pressure', '/m1/ground_truth/chamber_b/pressure',
         '/m1/faults']
