@@ -60,6 +60,7 @@ for values in eval(sys.argv[1]):
                 runtime.tick(now)
                 now += 1_000_000
             runtime.diagnostics(now)
+            runtime.plant.cell_pressures()
             changed = params.replace(vane_transition=('conservative', 'paper')[step % 2],
                                      stiction_torque=0.1 * step, inertia=1e-3 + 1e-4 * step)
             runtime.request(changed, config.replace(max_step=5e-5))
@@ -67,8 +68,9 @@ for values in eval(sys.argv[1]):
     print('then compiled', late)
 '''
 #: Motors whose loops must not compile after their warm-up: the default, another N and
-#: pressure, the Fourier volumes.
-MOTORS = [{}, {'vanes': 16, 'supply_pressure': 4e5}, {'vanes': 5, 'volume_model': 'fourier'}]
+#: pressure, the Fourier volumes, the cells.
+MOTORS = [{}, {'vanes': 16, 'supply_pressure': 4e5}, {'vanes': 5, 'volume_model': 'fourier'},
+          {'vanes': 12, 'volume_model': 'cells', 'tip_leakage': 1e-10, 'port_a_end': -0.4}]
 
 
 def test_a_cold_start_compiles_first_then_publishes_without_a_gap_and_never_compiles_again(
@@ -89,8 +91,8 @@ def test_a_cold_start_compiles_first_then_publishes_without_a_gap_and_never_comp
     assert warm.largest_gap <= 3 * PUBLISH_PERIOD, warm
     # The cache now holds what the node's warm-up compiled (a kernel its loop compiled
     # live would have left a gap of seconds above). Whatever a node's loop then does,
-    # with other motors and values (the Fourier volumes too), compiles nothing more: the
-    # warm-up covers it.
+    # with other motors and values (the Fourier volumes and the cells too), compiles
+    # nothing more: the warm-up covers it.
     result = subprocess.run(
         [sys.executable, '-P', '-c', _WARM_UP_AND_RUN, repr(MOTORS)], capture_output=True,
         text=True, timeout=240, env={**os.environ, **cache})

@@ -7,7 +7,8 @@ the node's loop runs, on a throwaway :class:`~airmotor_sim.driver.runtime.MotorR
 so that the loop never compiles: both valves forward (breakaway from stiction, vane
 passages), then reversed (the rotor stops, sticks and turns back), a load torque, the
 diagnostics report, a parameter change, a reset, for each vane transition (which can
-be changed at run time) and on the simulated clock as well as the node clock.
+be changed at run time) and on the simulated clock as well as the node clock, and with
+``volume_model: cells`` the cell pressures of the ``cell_pressures`` topic.
 
 The kernels' types depend on the model's structure (``vanes``, ``volume_model``,
 ``fourier_harmonics``), not on its values, so the warm-up runs the default motor with
@@ -67,6 +68,7 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
         runtime.request(motor.replace(supply_pressure=0.9 * motor.supply_pressure), config)
         runtime.tick(now)
         runtime.diagnostics(now)
+        runtime.plant.cell_pressures()          # motor_node's cell_pressures topic (cells)
         runtime.reset()
         simulated = MotorRuntime(motor, config.replace(publish_clock=True))
         simulated.receive(Input.VALVE_A, OPENING, 0)
