@@ -321,3 +321,17 @@ def test_new_parameters_carry_the_state_over_mixing_the_new_groups() -> None:
     assert moved.phi == state.phi and moved.mode.sector == wider.segment_of(state.phi)
     assert wider.gas_mass(moved) == pytest.approx(model.gas_mass(state), rel=1e-13)
     assert wider.gas_energy(moved) == pytest.approx(model.gas_energy(state), rel=1e-12)
+
+
+def test_the_command_line_writes_cell_columns_and_refuses_bad_arcs(tmp_path, capsys) -> None:
+    from airmotor_sim.cli import main
+
+    path = tmp_path / 'run.csv'
+    assert main(['simulate', '--set', 'volume_model=cells', '--set', 'vanes=6',
+                 '--duration', '0.02', '--valve-a', '0.002', '--valve-b', '-0.002',
+                 '--output', str(path)]) == 0
+    assert path.read_text().splitlines()[0].endswith(
+        ','.join(f'p_cell_{k}' for k in range(6)))
+    assert main(['simulate', '--set', 'volume_model=cells', '--set', 'port_b_start=-0.1',
+                 '--duration', '0.02']) == 2
+    assert "parameter 'port_b_start' = -0.1" in capsys.readouterr().err
