@@ -116,7 +116,8 @@ bench: build
 	python -P bench/sim_time.py --output out/bench/sim_time.csv && \
 	python -P bench/flood.py --output out/bench/flood.csv && \
 	python -P bench/soak.py && \
-	python -P bench/realistic.py --output out/bench/realistic.csv
+	python -P bench/realistic.py --output out/bench/realistic.csv && \
+	python -P bench/cells.py --output out/bench/cells.csv --figures out/bench/cells
 
 clean:
 	rm -rf build install log out

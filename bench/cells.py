@@ -2,10 +2,11 @@
 and the figures and tables of docs/model.md ("Beyond the paper: every cell its own volume").
 
 - offline: for N = 4, 8, 16, 32, 1 s from rest with valve A at +2 mm and valve B at
-  -2 mm, sampled every 1 ms, the wall time per simulated second of ``simulate`` at its
-  defaults (BS3, rtol = atol = 1e-6) with the cells and with the lumped exact model
-  (conservative vane transition), measured in the same run (best of ``--repeat``), and
-  their ratio; the node's RK4 (max_step 1e-3 s) likewise;
+  -2 mm, sampled every 1 ms, the CPU time (of this process: steadier than wall time on
+  a shared machine) per simulated second of ``simulate`` at its defaults (BS3,
+  rtol = atol = 1e-6) with the cells and with the lumped exact model (conservative vane
+  transition), measured in the same run (best of ``--repeat``), and their ratio; the
+  node's RK4 (max_step 1e-3 s) likewise;
 - lumped against cells: mean speed, mean port pressures, torque ripple, air consumption
   at N = 4, 8, 16 (sealing angle 30 deg, conservative transition);
 - the blow-by map: for N = 3 ... 16 the share of rotor angles at which a cell is open to
@@ -22,14 +23,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from pathlib import Path
+from typing import Callable
 
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Wedge
 
-from airmotor_sim.harness.host import best_time, load_average, machine
+from airmotor_sim.harness.host import load_average, machine
 from airmotor_sim.offline.simulate import SolverConfig, simulate, summarize
 from airmotor_sim.offline.tables import print_table, write_table_csv
 from airmotor_sim.physics.cells import CellMotorModel
@@ -48,6 +51,16 @@ def cells_params(vanes: int, **changes) -> MotorParams:
                        **changes)
 
 
+def best_cpu_time(function: Callable[[], object], repeat: int) -> float:
+    """Return the least CPU time of this process over ``repeat`` calls, in s."""
+    best = math.inf
+    for _ in range(repeat):
+        start = time.process_time()
+        function()
+        best = min(best, time.process_time() - start)
+    return best
+
+
 def offline_rows(repeat: int) -> list[tuple]:
     rows = []
     for vanes in (4, 8, 16, 32):
@@ -55,8 +68,9 @@ def offline_rows(repeat: int) -> list[tuple]:
                                ('rk4 node', SolverConfig(method='rk4', max_step=1e-3))):
             cell = cells_params(vanes)
             lumped = cell.replace(volume_model='exact')
-            t_cells, _ = best_time(lambda: simulate(cell, COMMAND, DURATION, solver), repeat)
-            t_lumped, _ = best_time(lambda: simulate(lumped, COMMAND, DURATION, solver), repeat)
+            t_cells = best_cpu_time(lambda: simulate(cell, COMMAND, DURATION, solver), repeat)
+            t_lumped = best_cpu_time(lambda: simulate(lumped, COMMAND, DURATION, solver),
+                                     repeat)
             rows.append((vanes, method, t_lumped / DURATION, t_cells / DURATION,
                          t_cells / t_lumped))
     return rows
@@ -191,12 +205,12 @@ def main() -> None:
                 [(str(r[0]), r[1], f'{r[2]:.2f}', f'{r[3] / 1e3:.1f}', f'{r[4] / 1e3:.1f}',
                   f'{r[5]:.3f}', f'{r[6] * 1e3:.3f}') for r in compared])
     offline = offline_rows(args.repeat)
-    print_table(['N', 'solver', 'lumped s/s', 'cells s/s', 'cells / lumped'],
+    print_table(['N', 'solver', 'lumped CPU s/s', 'cells CPU s/s', 'cells / lumped'],
                 [(str(r[0]), r[1], f'{r[2]:.4f}', f'{r[3]:.4f}', f'{r[4]:.2f}')
                  for r in offline])
     print(f'{load_average()} at the end')
-    write_table_csv(args.output, ('vanes', 'solver', 'lumped_wall_s_per_s',
-                                  'cells_wall_s_per_s', 'ratio'), offline)
+    write_table_csv(args.output, ('vanes', 'solver', 'lumped_cpu_s_per_s',
+                                  'cells_cpu_s_per_s', 'ratio'), offline)
 
 
 if __name__ == '__main__':

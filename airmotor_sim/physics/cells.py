@@ -57,13 +57,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
-
 import numpy as np
 
 from airmotor_sim.physics import friction, geometry
 from airmotor_sim.physics.integrators import (
-    BS3,
     ERROR_ORDER,
     MAX_FACTOR,
     MAX_INSTANT_EVENTS,
@@ -947,14 +944,6 @@ class CellMotorModel:
                                       np.array(state.x), state.mode.sector,
                                       command.load_torque)
 
-    def derivatives(self, state: CellState, command: ValveCommand) -> np.ndarray:
-        """Return dx/dt of a state (the port slots' rates are 0)."""
-        x = np.array(state.x)
-        c, cc = self.constants, self.cell_constants
-        direction = direction_k(c, cc, x, state.mode.sector, command.load_torque)
-        return cell_derivatives_k(c, cc, x, state.mode.sector, state.mode.stuck, direction,
-                                  command.valve_a, command.valve_b, command.load_torque)
-
     def outputs(self, state: CellState, command: ValveCommand) -> MotorOutputs:
         """Return volumes (of the ports' gas), torque and mass flows of a state."""
         v_a, v_b, torque, spool_a, spool_b, mdot_a, mdot_b, t_a, t_b = cell_outputs_k(
@@ -1042,8 +1031,6 @@ class CellIntegrator:
     rtol: float = field(default=1e-6, kw_only=True)
     atol: float = field(default=1e-6, kw_only=True)
     event_tolerance: float = field(default=1e-10, kw_only=True)
-
-    METHODS: ClassVar[tuple[int, int]] = (RK4, BS3)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, '_atol', self.atol * cell_state_scale(self.model))
