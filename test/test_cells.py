@@ -335,3 +335,29 @@ def test_the_command_line_writes_cell_columns_and_refuses_bad_arcs(tmp_path, cap
     assert main(['simulate', '--set', 'volume_model=cells', '--set', 'port_b_start=-0.1',
                  '--duration', '0.02']) == 2
     assert "parameter 'port_b_start' = -0.1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('phi', [0.1, 0.9, 2.3, -1.7])
+def test_the_right_hand_side_conserves_mass_and_energy_exactly(phi: float) -> None:
+    """Closed valves, no friction, energy model with tip leakage: d/dt of the gas mass and
+    of sum P_i V_i / (k - 1) + J omega^2 / 2 vanish to round-off at any state."""
+    params = cell_params(vanes=7, stiction_torque=0.0, viscous_friction=0.0,
+                         thermal_model='energy', tip_leakage=3e-9, initial_angle=phi,
+                         initial_velocity=80.0)
+    model = CellMotorModel(params)
+    state = CellIntegrator(model, 1e-4).advance(model.initial_state(), FORWARD, 0.01)
+    state = CellIntegrator(model, 1e-4).advance(state, ValveCommand(), 0.003)
+    x = np.array(state.x)
+    c, cc = model.constants, model.cell_constants
+    dx = cells.cell_derivatives_k(c, cc, x, state.mode.sector, False, 1.0, 0.0, 0.0, 0.0)
+    count = 10
+    volume, rate = model.control_volumes_of(state)
+    p = x[CV_PRESSURES:CV_PRESSURES + count]
+    dp = dx[CV_PRESSURES:CV_PRESSURES + count]
+    k = params.heat_capacity_ratio
+    gas_power = float(dp @ volume + p @ rate * x[1]) / (k - 1.0)
+    mechanical_power = params.inertia * x[1] * dx[1]
+    scale = float(p @ volume) / (k - 1.0) * abs(x[1])
+    assert abs(gas_power + mechanical_power) < 1e-11 * scale
+    assert abs(dx[CV_PRESSURES + count:].sum()) < 1e-11 * x[CV_PRESSURES + count:].sum()
+    assert np.ptp(p) > 100.0                        # the cells differ: leakage flows
