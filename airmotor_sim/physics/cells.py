@@ -120,6 +120,7 @@ from airmotor_sim.physics.model import (
     MotorState,
     ValveCommand,
     Vector,
+    air_drawn_k,
     guard,
     pressure_stiffness_k,
     spool_positions_k,
@@ -295,6 +296,18 @@ def group_sums(x: np.ndarray, labels: np.ndarray, volume: np.ndarray,
 
 
 @kernel
+def groups(c: tuple, cc: tuple, x: np.ndarray, segment: int
+           ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                      np.ndarray, np.ndarray]:
+    """Return the segment's topology (turns, cell across the contact line, labels), the
+    control volumes and their rates, and each group's volume, sum of P V and mass."""
+    turns, across, labels = topology(cc, segment)
+    volume, rate = cv_volumes(c, cc, x[PHI], turns, across)
+    g_volume, g_energy, g_mass = group_sums(x, labels, volume, int(cc[CC_VANES]) + 3)
+    return turns, across, labels, volume, rate, g_volume, g_energy, g_mass
+
+
+@kernel
 def port_view(x: np.ndarray, p_a: float, p_b: float, m_a: float, m_b: float) -> Vector:
     """Return the lumped model's 12-slot state with the ports' pressures and masses, for
     the lumped kernels of the valves and spools."""
@@ -317,9 +330,8 @@ def cell_derivatives_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, stuck: 
     n = int(cc[CC_VANES])
     count = n + 3
     masses = CV_PRESSURES + count
-    turns, across, labels = topology(cc, segment)
-    volume, rate = cv_volumes(c, cc, x[PHI], turns, across)
-    g_volume, g_energy, g_mass = group_sums(x, labels, volume, count)
+    turns, across, labels, volume, rate, g_volume, g_energy, g_mass = groups(c, cc, x,
+                                                                             segment)
     group_b = labels[n + 2]
     p_a, p_b = g_energy[0] / g_volume[0], g_energy[group_b] / g_volume[group_b]
     ports = port_view(x, p_a, p_b, g_mass[0], g_mass[group_b])
@@ -401,15 +413,7 @@ def cell_derivatives_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, stuck: 
             density = g_mass[j] / g_volume[j]
             dx[masses + i] = density * rate[i] * dphi + volume[i] / g_volume[j] * (
                 inflow[j] - density * g_rate[j])
-    supplied = exhausted = 0.0
-    if spool_a > 0.0:
-        supplied += w_a
-    elif spool_a < 0.0:
-        exhausted -= w_a
-    if spool_b > 0.0:
-        supplied += w_b
-    elif spool_b < 0.0:
-        exhausted -= w_b
+    supplied, exhausted = air_drawn_k(spool_a, spool_b, w_a, w_b)
     dx[M_SUPPLIED] = supplied
     dx[M_EXHAUSTED] = exhausted + leak_a + leak_b
     dx[SPOOL_A], dx[SPOOL_A_RATE], dx[SPOOL_B], dx[SPOOL_B_RATE] = \
@@ -424,9 +428,7 @@ def mix_groups(c: tuple, cc: tuple, x: np.ndarray, segment: int) -> None:
     n = int(cc[CC_VANES])
     count = n + 3
     masses = CV_PRESSURES + count
-    turns, across, labels = topology(cc, segment)
-    volume, _ = cv_volumes(c, cc, x[PHI], turns, across)
-    g_volume, g_energy, g_mass = group_sums(x, labels, volume, count)
+    _, _, labels, volume, _, g_volume, g_energy, g_mass = groups(c, cc, x, segment)
     for i in range(count):
         j = labels[i]
         if g_volume[j] > 0.0:
@@ -700,9 +702,7 @@ def integrate_cells_k(c: tuple, cc: tuple, method: int, x: np.ndarray, segment: 
                                     load)
         h = min(h, max_step)
         if method == RK4:
-            turns, across, labels = topology(cc, segment)
-            volume, _ = cv_volumes(c, cc, x[PHI], turns, across)
-            g_volume, _, _ = group_sums(x, labels, volume, n + 3)
+            _, _, labels, _, _, g_volume, _, _ = groups(c, cc, x, segment)
             stiffness = pressure_stiffness_k(
                 c, port_view(x, x[P_A], x[P_B], x[M_A], x[M_B]), g_volume[0],
                 g_volume[labels[n + 2]], valve_a, valve_b)
@@ -787,9 +787,7 @@ def cell_outputs_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, valve_a: fl
     """Return the ports' group volumes, the torque, the spools, the valve flows and the
     ports' temperatures (:meth:`CellMotorModel.outputs`)."""
     n = int(cc[CC_VANES])
-    turns, across, labels = topology(cc, segment)
-    volume, _ = cv_volumes(c, cc, x[PHI], turns, across)
-    g_volume, g_energy, g_mass = group_sums(x, labels, volume, n + 3)
+    turns, across, labels, _, _, g_volume, g_energy, g_mass = groups(c, cc, x, segment)
     group_b = labels[n + 2]
     ports = port_view(x, x[P_A], x[P_B], g_mass[0], g_mass[group_b])
     spool_a, spool_b = spool_positions_k(c, ports, valve_a, valve_b)

@@ -365,6 +365,25 @@ def _enthalpy_flow(flow_in: float, own_temperature: float, other_temperature: fl
 
 
 @kernel
+def air_drawn_k(valve_a: float, valve_b: float, w_a: float,
+                w_b: float) -> tuple[float, float]:
+    """Return the mass flows (kg/s) from the supply and to the exhaust through the
+    valves, whose flows into the chambers are w_a, w_b at spool positions valve_a,
+    valve_b."""
+    supplied = 0.0
+    exhausted = 0.0
+    if valve_a > 0.0:
+        supplied += w_a
+    elif valve_a < 0.0:
+        exhausted -= w_a
+    if valve_b > 0.0:
+        supplied += w_b
+    elif valve_b < 0.0:
+        exhausted -= w_b
+    return supplied, exhausted
+
+
+@kernel
 def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: bool,
                   direction: float, valve_a: float, valve_b: float,
                   load_torque: float) -> Vector:
@@ -411,16 +430,7 @@ def derivatives_k(c: Constants, x: Vector, sector: int, a_drives: bool, stuck: b
     else:
         dp_a = (krt * into_a - k * p_a * dva_dt) / v_a   # (3.16)
         dp_b = (krt * into_b + k * p_b * dva_dt) / v_b   # (3.17), dV_b = -dV_a (3.8)
-    supplied = 0.0
-    exhausted = 0.0
-    if valve_a > 0.0:
-        supplied += w_a
-    elif valve_a < 0.0:
-        exhausted -= w_a
-    if valve_b > 0.0:
-        supplied += w_b
-    elif valve_b < 0.0:
-        exhausted -= w_b
+    supplied, exhausted = air_drawn_k(valve_a, valve_b, w_a, w_b)
     # External leakage ends in the exhaust too (negative if a chamber is below it).
     return (dphi, domega, dp_a, dp_b, into_a, into_b, supplied, exhausted + leak_a + leak_b,
             rate_a, accel_a, rate_b, accel_b)
