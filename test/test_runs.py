@@ -260,3 +260,41 @@ def test_a_bag_without_the_motors_topics_or_messages_is_refused_saying_so(
     empty = write_bag(tmp_path / 'empty', '/joint_states', 'sensor_msgs/msg/JointState', [])
     with pytest.raises(ValueError, match=r"'.*empty' holds no messages$"):
         load_run(empty)
+
+
+def test_a_cell_model_run_plots_every_cell_over_the_last_revolution(tmp_path: Path) -> None:
+    result = simulate(MotorParams(vanes=5, volume_model='cells'), ValveCommand(0.002, -0.002),
+                      0.4)
+    path = tmp_path / 'cells.csv'
+    write_csv(result, path)
+    run = load_run(path)
+    assert {f'p_cell_{k}' for k in range(5)} <= set(run.series)
+    fig = overview_figure(run)
+    cells = fig.axes[3]
+    assert cells.get_ylabel() == 'cell pressure [kPa, absolute]'
+    assert [line.get_label() for line in cells.get_lines()] == [f'cell {k}' for k in range(5)]
+    angles = np.concatenate([line.get_xdata() for line in cells.get_lines()])
+    assert angles.min() >= -180.0 and angles.max() <= 180.0 and np.ptp(angles) > 300.0
+    pressures = cells.get_lines()[0].get_ydata()
+    assert pressures.max() > 450.0 and pressures.min() < 300.0          # kPa: both ports
+
+
+def test_a_bag_of_the_cell_pressures_topic_loads_each_cell(tmp_path: Path) -> None:
+    array_type = 'std_msgs/msg/Float64MultiArray'
+    with BagWriter(tmp_path / 'bag') as bag:
+        bag.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        bag.add_topic('/cell_pressures', array_type)
+        for k in range(10):
+            stamp = T0 + k * 10_000_000
+            bag.write('/joint_states', stamp, _cdr(
+                'sensor_msgs/msg/JointState', header=_header(k / 100), name=['rotor_joint'],
+                position=np.array([0.3 * k]), velocity=np.array([30.0]),
+                effort=np.array([1.0])))
+            bag.write('/cell_pressures', stamp + 1000, _cdr(
+                array_type, layout=TS.types['std_msgs/msg/MultiArrayLayout'](
+                    dim=[], data_offset=0),
+                data=np.array([1e5 + k, 2e5, 3e5, 4e5])))
+    run = load_run(tmp_path / 'bag')
+    assert run.series['p_cell_0'].values == pytest.approx([1e5 + k for k in range(10)])
+    assert run.series['p_cell_3'].values == pytest.approx([4e5] * 10)
+    assert len(overview_figure(run).axes) == 4
