@@ -195,7 +195,7 @@ def test_a_trapped_cell_is_compressed_on_its_own() -> None:
     assert all(state.p_b + 1e3 < p[i] for i in trapped)
 
 
-@pytest.mark.parametrize('vanes', [3, 4, 6, 9, 12, 17, 24, 32])
+@pytest.mark.parametrize('vanes', range(3, 33))
 def test_any_number_of_vanes_from_3_to_32_runs(vanes: int) -> None:
     alpha = max(math.pi / 6, math.pi / vanes + 0.05)    # no cell wider than the seal
     params = cell_params(vanes=vanes, sealing_angle=alpha)
@@ -361,3 +361,15 @@ def test_the_right_hand_side_conserves_mass_and_energy_exactly(phi: float) -> No
     assert abs(gas_power + mechanical_power) < 1e-11 * scale
     assert abs(dx[CV_PRESSURES + count:].sum()) < 1e-11 * x[CV_PRESSURES + count:].sum()
     assert np.ptp(p) > 100.0                        # the cells differ: leakage flows
+
+
+def test_the_plant_faults_act_on_the_cells() -> None:
+    """motor_node's supply_loss and leak faults: disturbed constants of the same model."""
+    model = CellMotorModel(cell_params(vanes=8))
+    integrator = CellIntegrator(model, 1e-3)
+    start = integrator.advance(model.initial_state(), FORWARD, 0.3)
+    plain = integrator.advance(start, FORWARD, 0.3)
+    weak = integrator.advance(start, FORWARD, 0.3, model.disturbed_constants(3e5, 0.0))
+    leaking = integrator.advance(start, FORWARD, 0.3, model.disturbed_constants(6e5, 2e-9))
+    assert weak.omega < 0.8 * plain.omega
+    assert leaking.x[7] - start.x[7] > plain.x[7] - start.x[7]      # more air exhausted
