@@ -18,9 +18,11 @@ from airmotor_sim.physics.params import MotorParams
 from airmotor_sim.offline.simulate import simulate
 rows = []
 for params in (MotorParams(vanes=5, vane_transition='conservative'),
-               MotorParams(vanes=8, volume_model='fourier', fourier_harmonics=6)):
+               MotorParams(vanes=8, volume_model='fourier', fourier_harmonics=6),
+               MotorParams(vanes=5, volume_model='cells', tip_leakage=1e-10)):
     result = simulate(params, ValveCommand(0.003, -0.002, 0.2), 0.08)
     rows += [list(map(float, result[c])) for c in ('omega', 'p_a', 'p_b')]
+    rows += [list(map(float, result[c])) for c in result.columns if c.startswith('p_cell_')]
 print(json.dumps({'compiled': jit.COMPILED, 'rows': rows}))
 '''
 
@@ -39,3 +41,4 @@ def test_package_works_without_numba_and_matches_the_compiled_path() -> None:
     for plain_column, fast_column in zip(plain['rows'], fast['rows']):
         np.testing.assert_allclose(fast_column, plain_column, rtol=1e-10)
     assert max(plain['rows'][0]) > 10.0 and max(plain['rows'][3]) > 10.0   # both spun
+    assert max(plain['rows'][6]) > 10.0 and len(plain['rows']) == 3 + 3 + 3 + 5   # cells
