@@ -59,7 +59,7 @@ import math
 from dataclasses import dataclass, field
 import numpy as np
 
-from airmotor_sim.physics import friction, geometry
+from airmotor_sim.physics import friction, geometry, jit
 from airmotor_sim.physics.integrators import (
     ERROR_ORDER,
     MAX_FACTOR,
@@ -1032,6 +1032,14 @@ class CellIntegrator:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, '_atol', self.atol * cell_state_scale(self.model))
+        # The kernel compiled for these argument types, called without numba's dispatch
+        # (as the lumped integrators do): the node calls advance at every tick.
+        state, command = self.model.initial_state(), ValveCommand()
+        object.__setattr__(self, '_kernel', jit.specialised(
+            integrate_cells_k, self.model.constants, self.model.cell_constants, self.method,
+            np.array(state.x), state.mode.sector, state.mode.stuck, command.valve_a,
+            command.valve_b, command.load_torque, 0.0, 0.0, self.max_step, self.rtol,
+            self._atol, self.event_tolerance))
 
     def _result(self, start: CellState, duration: float, ok: bool, x: np.ndarray,
                 segment: int, stuck: bool, elapsed: float) -> CellState:
@@ -1053,7 +1061,7 @@ class CellIntegrator:
             As :meth:`FixedStepIntegrator.advance`.
         """
         mode = state.mode
-        ok, x, segment, stuck, elapsed, _ = integrate_cells_k(
+        ok, x, segment, stuck, elapsed, _ = self._kernel(
             self.model.constants if constants is None else constants,
             self.model.cell_constants, self.method, np.array(state.x), mode.sector,
             mode.stuck, command.valve_a, command.valve_b, command.load_torque, duration, 0.0,
