@@ -943,7 +943,11 @@ class CellMotorModel:
                                       command.load_torque)
 
     def outputs(self, state: CellState, command: ValveCommand) -> MotorOutputs:
-        """Return volumes (of the ports' gas), torque and mass flows of a state."""
+        """Return volumes (of the ports' gas), torque and mass flows of a state.
+
+        ``dva_dphi`` is NaN: no single vane bounds the ports' gas (the torque is summed
+        over the vanes).
+        """
         v_a, v_b, torque, spool_a, spool_b, mdot_a, mdot_b, t_a, t_b = cell_outputs_k(
             self.constants, self.cell_constants, np.array(state.x), state.mode.sector,
             command.valve_a, command.valve_b)
