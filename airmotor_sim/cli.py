@@ -22,7 +22,7 @@ from airmotor_sim.offline.simulate import (
     format_summary,
     simulate,
     summarize,
-    write_csv,
+    write_run,
 )
 from airmotor_sim.physics.integrators import NonFiniteStateError
 from airmotor_sim.physics.model import ValveCommand
@@ -163,7 +163,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     result = simulate(params, command, args.duration, _solver(args))
     if args.output:
         with _writing('--output', args.output):
-            write_csv(result, args.output)
+            write_run(result, args.output)
         print(f'wrote {args.output}')
     if args.plot:
         from airmotor_sim.offline.plotting import plot_run
@@ -215,22 +215,30 @@ def _parse_axis(item: str) -> tuple[str, list]:
 def _run_sweep(args: argparse.Namespace) -> int:
     import time
 
-    from airmotor_sim.offline.batch import SUMMARY_COLUMNS, grid, run_batch
+    from airmotor_sim.offline.batch import SUMMARY_COLUMNS, sweep_rows
     from airmotor_sim.offline.tables import write_table_csv
 
     base = load_params(args.params, args.overrides)
     axes = dict(_parse_axis(item) for item in args.vary)
-    points, cases = grid(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes)
     start = time.perf_counter()
-    summaries = run_batch(cases, args.duration, _solver(args), args.workers)
-    wall = time.perf_counter() - start
+    rows = sweep_rows(base, ValveCommand(args.valve_a, args.valve_b, args.load_torque), axes,
+                      args.duration, _solver(args), args.workers)
+    # Every case is checked before the first row comes: a bad value leaves no file.
+    first = next(rows)
+    motors = 1
+
+    def counted() -> Iterator[list]:
+        nonlocal motors
+        yield first
+        for row in rows:
+            motors += 1
+            yield row
+
     with _writing('--output', args.output):
-        path = write_table_csv(
-            args.output, [*axes, *SUMMARY_COLUMNS],
-            ([point[n] for n in axes] + [summary[c] for c in SUMMARY_COLUMNS]
-             for point, summary in zip(points, summaries)))
-    print(f'{len(cases)} motors x {args.duration:g} s simulated in {wall:.2f} s '
-          f'({len(cases) * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
+        path = write_table_csv(args.output, [*axes, *SUMMARY_COLUMNS], counted())
+    wall = time.perf_counter() - start
+    print(f'{motors} motors x {args.duration:g} s simulated in {wall:.2f} s '
+          f'({motors * args.duration / wall:.1f} motor-seconds per second); wrote {path}')
     return 0
 
 
@@ -386,13 +394,47 @@ def _run_benchmark_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_calibrate_recording(args: argparse.Namespace) -> int:
+    from airmotor_sim.characteristics.identify import identify, recording_from_run
+    from airmotor_sim.characteristics.recording_report import (
+        format_estimates,
+        plot_fit,
+        summary_lines,
+        write_params,
+        write_report,
+    )
+    from airmotor_sim.driver.node_config import NodeConfig, node_parameters
+    from airmotor_sim.recording.runs import load_run
+    if not Path(args.recording).is_dir():
+        raise ParameterError('--recording', args.recording, 'is not a bag directory')
+    base_files = args.base or [_default_file('motor.yaml', '--base')]
+    base = load_params(base_files, [])
+    node = NodeConfig.from_mapping(node_parameters(*base_files))
+    recording = recording_from_run(load_run(args.recording), base, node.command_timeout)
+    result = identify(recording, base, progress=lambda line: print(line, file=sys.stderr))
+    output = Path(args.output)
+    with _writing('--output', args.output):
+        path = write_params(result, output, (args.recording, ' + '.join(base_files)),
+                            node_parameters(*base_files))
+        figure = plot_fit(result, recording, output.with_suffix('.png'))
+        report = write_report(result, recording, output.with_suffix('.md'), path, figure)
+    print(f'calibrated from the recording {args.recording}:')
+    print('\n'.join(format_estimates(result) + summary_lines(result)))
+    print(f'wrote {path}, {report}, {figure}')
+    return 0
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
     import time
+
+    if args.recording:
+        return _run_calibrate_recording(args)
 
     from airmotor_sim.characteristics.calibrate import calibrate
     from airmotor_sim.characteristics.datasheet import read_datasheet
     from airmotor_sim.characteristics.report import (
         format_changes,
+        format_checks,
         format_residuals,
         write_params_file,
     )
@@ -402,17 +444,21 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     base = load_params(base_files, [])
     sheet = read_datasheet(args.datasheet, base)
     start = time.perf_counter()
-    result = calibrate(sheet, base, workers=args.workers)
+    result = calibrate(sheet, base, workers=args.workers,
+                       allow_implausible=args.allow_implausible,
+                       progress=lambda line: print(line, file=sys.stderr, flush=True))
     wall = time.perf_counter() - start
     with _writing('--output', args.output):
         path = write_params_file(result, sheet, args.output, (args.datasheet, base_file),
                                  node_parameters(*base_files))
     print(f'calibrated {args.datasheet} from {base_file} in {wall:.1f} s '
-          f'({result.evaluations} parameter sets measured); at '
-          f"{sheet.given['supply_pressure']}, valves at full opening:")
-    print('\n'.join(format_residuals(result, sheet)))
-    print('adjusted (base -> calibrated):')
+          f'({result.evaluations} parameter sets measured, {result.stopped}); valves at '
+          f'full opening:')
+    print('\n'.join(format_residuals(result)))
+    print('changed (base -> calibrated):')
     print('\n'.join('  ' + line for line in format_changes(result)))
+    print('plausibility:')
+    print('\n'.join('  ' + line for line in format_checks(result)))
     print(f'wrote {path}; run it with\n  ros2 run airmotor_sim motor_node --ros-args '
           f'--params-file {path}')
     return 0
@@ -428,7 +474,10 @@ def build_parser() -> argparse.ArgumentParser:
                               description='Simulate the motor from rest with constant valve '
                                           'and load inputs; print a summary.')
     add_model_arguments(sim)
-    sim.add_argument('--output', metavar='run.csv', help='write the samples as CSV')
+    sim.add_argument('--output', metavar='run.csv',
+                     help='write the samples: as NumPy arrays, one per column, every bit '
+                          'kept, to a name ending in .npz; else as CSV (15 significant '
+                          'digits)')
     sim.add_argument('--plot', metavar='run.png', help='write pressures, volumes and speed')
     sim.set_defaults(run=_run_simulate)
     plot = commands.add_parser('plot', help='plot a recorded or simulated run',
@@ -486,17 +535,31 @@ def build_parser() -> argparse.ArgumentParser:
     _add_workers_argument(chars)
     chars.set_defaults(run=_run_characteristics, output_is_directory=True)
     cal = commands.add_parser(
-        'calibrate', help="fit the model to a motor's datasheet",
-        description='Adjust the size, ports, friction and leakage of a base params file so '
-                    "that the model reproduces a datasheet's figures within 2 %, and write "
-                    'a complete motor_node params file (docs/characteristics.md).')
-    cal.add_argument('datasheet', metavar='DATASHEET.yaml',
-                     help='figures at the rated supply pressure, each with its unit')
+        'calibrate', help="fit the model to a motor's datasheet or to a recording",
+        description="Scale a motor of the base's design to a datasheet (size, valves, "
+                    'inertia, friction and leakage by their laws), fit it within physical '
+                    "bounds until the model reproduces the datasheet's figures within 2 % "
+                    'at every pressure it gives, check it against what catalogue motors '
+                    'obey, and write a complete motor_node params file '
+                    '(docs/characteristics.md). With --recording: fit friction, inertia, '
+                    'valves and leakage to a rosbag2 recording of the motor; write the '
+                    'params file, a report (.md) and a figure (.png) beside it.')
+    source = cal.add_mutually_exclusive_group(required=True)
+    source.add_argument('datasheet', metavar='DATASHEET.yaml', nargs='?',
+                        help='figures at the rated supply pressure, each with its unit')
+    source.add_argument('--recording', metavar='BAG_DIR',
+                        help='a rosbag2 bag of the motor: valve commands, joint_states, '
+                             'load torque and chamber pressures where recorded (base '
+                             'default: the shipped config/motor.yaml)')
     cal.add_argument('--output', required=True, metavar='motor.yaml',
                      help='params file to write')
     cal.add_argument('--base', action='append', default=[], metavar='FILE.yaml',
                      help='params file to start from (default: the shipped '
-                          'config/motor_realistic.yaml); repeatable, merged as --params')
+                          'config/motor_realistic.yaml, with --recording config/motor.yaml); '
+                          'repeatable, merged as --params')
+    cal.add_argument('--allow-implausible', action='store_true',
+                     help='fit within wide bounds and keep a motor that breaks the rules '
+                          'catalogue motors obey (reported) instead of refusing it')
     _add_workers_argument(cal)
     cal.set_defaults(run=_run_calibrate)
     bench = commands.add_parser(

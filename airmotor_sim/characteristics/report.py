@@ -3,7 +3,8 @@
 :func:`write_tables` writes characteristics.csv (every operating point) and summary.csv
 (the datasheet figures per supply pressure), :func:`format_summary_table` prints the
 latter, :func:`plot_characteristics` draws the catalogue figure; for a calibration,
-:func:`format_residuals` and :func:`format_changes` print what was met and changed, and
+:func:`format_residuals`, :func:`format_changes` and :func:`format_checks` print what
+was met, changed and checked, and
 :func:`write_params_file` writes a motor_node params file of the calibrated motor.
 
 Figures are built with matplotlib's object API (:class:`matplotlib.figure.Figure`), which
@@ -22,7 +23,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from airmotor_sim.characteristics.calibrate import CalibrationResult
-from airmotor_sim.characteristics.datasheet import FIGURES, Datasheet, describe
+from airmotor_sim.characteristics.datasheet import Datasheet
 from airmotor_sim.characteristics.measure import RUNNING, Characteristic, efficiency
 from airmotor_sim.characteristics.units import (
     RPM_PER_RAD_S,
@@ -32,7 +33,7 @@ from airmotor_sim.characteristics.units import (
 from airmotor_sim.driver.motor_parameters import MotorNodeParameters
 from airmotor_sim.driver.node_config import NODE_SPECS
 from airmotor_sim.offline.tables import write_table_csv
-from airmotor_sim.physics.params import PARAM_SPECS
+from airmotor_sim.physics.params import PARAM_SPECS, MotorParams
 
 #: Columns of characteristics.csv: one row per supply pressure and load point.
 POINT_COLUMNS = ('supply_pressure_pa', 'supply_pressure_bar_gauge', 'load_fraction',
@@ -221,11 +222,10 @@ def _yaml_value(value: Any) -> str:
     return str(value)
 
 
-def format_residuals(result: CalibrationResult, sheet: Datasheet) -> list[str]:
-    """Return the table of datasheet figures against the model's, one line each."""
-    rows = [(name, sheet.given[name],
-             describe(sheet, name, getattr(result.summary, FIGURES[name][1])),
-             f'{error:+.2%}') for name, error in result.residuals.items()]
+def format_residuals(result: CalibrationResult) -> list[str]:
+    """Return the table of the fit's targets against the model's figures, one line each:
+    the datasheet's figures at each of its pressures, then any catalogue factors."""
+    rows = [(r.label, r.given, r.model, f'{r.residual:+.2%}') for r in result.figures]
     rows.insert(0, ('figure', 'datasheet', 'model', 'residual'))
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     return [f'{a:<{widths[0]}s}  {b:>{widths[1]}s}  {c:>{widths[2]}s}  {d:>{widths[3]}s}'
@@ -233,11 +233,16 @@ def format_residuals(result: CalibrationResult, sheet: Datasheet) -> list[str]:
 
 
 def format_changes(result: CalibrationResult) -> list[str]:
-    """Return one line per adjusted parameter: base value and calibrated value."""
-    names = dict.fromkeys(name for item in result.adjusted for name in item.names)
+    """Return one line per parameter the calibration changed: base and calibrated value."""
     return [f'{name:<22s}{getattr(result.base, name):>12.4g} -> '
             f'{getattr(result.params, name):<12.4g} {PARAM_SPECS[name].unit}'
-            for name in names]
+            for name in PARAM_SPECS
+            if getattr(result.base, name) != getattr(result.params, name)]
+
+
+def format_checks(result: CalibrationResult) -> list[str]:
+    """Return one line per plausibility rule: the motor's value, its range, ok or not."""
+    return [f"{'ok ' if check.ok else 'NO '} {check}" for check in result.checks]
 
 
 def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | Path,
@@ -263,17 +268,44 @@ def write_params_file(result: CalibrationResult, sheet: Datasheet, path: str | P
         The file written.
     """
     title = f' ({sheet.name})' if sheet.name else ''
-    lines = [f'# A motor calibrated to the datasheet {sources[0]}{title} by',
-             f'# python -m airmotor_sim calibrate, from the base {sources[1]}.',
-             (f"# The model's figures at {sheet.given['supply_pressure']}, valves at full "
-              f'opening (docs/characteristics.md):'),
-             *(f'#   {line}' for line in format_residuals(result, sheet)),
-             '# Adjusted from the base:',
-             *(f'#   {line}' for line in format_changes(result)),
+    header = [f'# A motor calibrated to the datasheet {sources[0]}{title} by',
+              f'# python -m airmotor_sim calibrate, from the base {sources[1]}.',
+              (f"# The model's figures at {sheet.given['supply_pressure']}, valves at full "
+               f'opening (docs/characteristics.md):'),
+              *(f'#   {line}' for line in format_residuals(result)),
+              '# Changed from the base:',
+              *(f'#   {line}' for line in format_changes(result)),
+              '# What catalogue motors obey (docs/characteristics.md, "Plausible or refused"):',
+              *(f'#   {line}' for line in format_checks(result))]
+    return write_motor_params_file(result.params, header, path, node_values)
+
+
+def write_motor_params_file(params: MotorParams, header: Sequence[str], path: str | Path,
+                            node_values: Mapping[str, Any]) -> Path:
+    """Write a complete motor_node params file (the layout of config/motor.yaml).
+
+    Parameters
+    ----------
+    params : MotorParams
+        The motor.
+    header : sequence of str
+        Comment lines (each starting with ``#``) that say where the motor comes from.
+    path : str or Path
+        The file to write; its directory is created if needed.
+    node_values : mapping
+        motor_node's own parameters to keep (of the base file); the others take their
+        defaults.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    lines = [*header,
              '# Use: ros2 run airmotor_sim motor_node --ros-args --params-file THIS_FILE',
              '#      python -m airmotor_sim characteristics --params THIS_FILE --output DIR',
              '/**:', '  ros__parameters:']
-    values = {**MotorNodeParameters.DEFAULTS, **result.params.as_dict(),
+    values = {**MotorNodeParameters.DEFAULTS, **params.as_dict(),
               **{k: v for k, v in node_values.items() if k in NODE_SPECS}}
     for name, value in values.items():
         spec = MotorNodeParameters.SPECS[name]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from airmotor_sim.offline.tables import write_table_csv
+from airmotor_sim.offline.tables import write_array_csv
 from airmotor_sim.physics.cells import CellIntegrator, CellMotorModel, cell_columns, motor_model
 from airmotor_sim.physics.integrators import (
     BS3,
@@ -20,8 +20,9 @@ from airmotor_sim.physics.integrators import (
 from airmotor_sim.physics.model import AirMotorModel, ValveCommand
 from airmotor_sim.physics.params import MotorParams
 
-#: Columns of the CSV written by :func:`write_csv`, SI units, absolute pressures; with
-#: ``volume_model: cells`` followed by the cell pressures ``p_cell_0`` ... (Pa).
+#: Columns of the CSV (and NPZ) written by :func:`write_csv` (:func:`write_run`), SI
+#: units, absolute pressures; with ``volume_model: cells`` followed by the cell
+#: pressures ``p_cell_0`` ... (Pa, :func:`output_columns`).
 CSV_COLUMNS = SAMPLE_COLUMNS[:10] + ('x_a', 'x_b')
 
 
@@ -188,9 +189,18 @@ def format_summary(summary: dict[str, float]) -> str:
     return '\n'.join(f'{name:<20s}{value}' for name, value in lines)
 
 
+def output_columns(result: SimulationResult) -> tuple[str, ...]:
+    """Return the columns a run is written with: :data:`CSV_COLUMNS`, then the cell
+    pressures of a cell-model run."""
+    return CSV_COLUMNS + tuple(name for name in result.columns if name.startswith('p_cell_'))
+
+
 def write_csv(result: SimulationResult, path: str | Path) -> None:
     """Write the run as CSV with a header row and the columns of :data:`CSV_COLUMNS`
     (and the cell pressures of a cell-model run).
+
+    Each number to 15 significant digits
+    (:func:`~airmotor_sim.offline.tables.write_array_csv`).
 
     Parameters
     ----------
@@ -199,6 +209,28 @@ def write_csv(result: SimulationResult, path: str | Path) -> None:
     path : str or Path
         Output file; its directory is created if needed.
     """
-    names = CSV_COLUMNS + tuple(name for name in result.columns if name.startswith('p_cell_'))
-    data = np.column_stack([result[name] for name in names])
-    write_table_csv(path, names, data.tolist())
+    names = output_columns(result)
+    write_array_csv(path, names, np.column_stack([result[name] for name in names]))
+
+
+def write_npz(result: SimulationResult, path: str | Path) -> None:
+    """Write the run as an uncompressed NumPy ``.npz``: one array per column of
+    :func:`output_columns`, under its name, every bit of every number kept.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or Path
+        Output file, named ``*.npz``; its directory is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('wb') as stream:               # as named: savez would append .npz
+        np.savez(stream, **{name: result[name] for name in output_columns(result)})
+
+
+def write_run(result: SimulationResult, path: str | Path) -> None:
+    """Write the run as NPZ (:func:`write_npz`) if its file name ends in ``.npz``, else
+    as CSV (:func:`write_csv`), as ``simulate --output`` does."""
+    (write_npz if Path(path).suffix.lower() == '.npz' else write_csv)(result, path)

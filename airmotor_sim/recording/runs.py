@@ -43,7 +43,7 @@ _PRESSURE_TOPICS = {CHAMBER_A_PRESSURE: 'p_a', CHAMBER_B_PRESSURE: 'p_b',
 _JOINT_TOPICS = {JOINT_STATES: '', GROUND_TRUTH_JOINT_STATES: 'true_'}
 #: motor_node's /diagnostics key of the cumulative supply mass.
 _AIR_SUPPLIED_KEY = re.compile(r'^air supplied \[kg\]$', re.IGNORECASE)
-#: simulate's CSV column -> series name.
+#: simulate's CSV (or NPZ) column -> series name.
 _CSV_SERIES = {'omega': 'speed', 'phi': 'position', 'torque': 'effort', 'p_a': 'p_a',
                'p_b': 'p_b', 'mdot_a': 'mdot_a', 'mdot_b': 'mdot_b'}
 #: Prefix of the series (and of simulate's CSV columns) of the cell pressures, Pa
@@ -103,7 +103,9 @@ class Run:
     start, end : float
         Time span of the run in s (from the first to the last sample or message).
     series : dict[str, Series]
-        Series by the names of :data:`SERIES`; only those present in the source.
+        Series by name; only those present in the source. From a bag also the header
+        stamps of joint_states and of each pressure (``joint_stamp``, ``p_a_stamp``,
+        ...: values in s on the run's time axis), the time each sample describes.
     topic_times : dict[str, tuple[str, numpy.ndarray]]
         For a bag: every topic with its type and its message times in s.
     air_source : str
@@ -149,12 +151,12 @@ class Run:
 
 
 def load_run(path: str | Path) -> Run:
-    """Load a bag directory or a CSV written by ``python -m airmotor_sim simulate``.
+    """Load a bag directory or a CSV or NPZ written by ``python -m airmotor_sim simulate``.
 
     Parameters
     ----------
     path : str or Path
-        A rosbag2 bag directory (with ``metadata.yaml``) or a ``.csv`` file.
+        A rosbag2 bag directory (with ``metadata.yaml``), a ``.csv`` or a ``.npz`` file.
 
     Returns
     -------
@@ -171,7 +173,9 @@ def load_run(path: str | Path) -> Run:
         return _load_bag(path)
     if path.is_file() and path.suffix.lower() == '.csv':
         return _load_csv(path)
-    raise ValueError(f"'{path}' is neither a bag directory nor a .csv file")
+    if path.is_file() and path.suffix.lower() == '.npz':
+        return _load_npz(path)
+    raise ValueError(f"'{path}' is neither a bag directory nor a .csv or .npz file")
 
 
 def _pick_topic(topics: dict[str, str], relative: str, msgtype: str,
@@ -213,6 +217,20 @@ def _values(role: str, msg) -> list[tuple[str, float]]:
     if role == CELL_PRESSURES:
         return [(f'{CELL_PREFIX}{k}', float(value)) for k, value in enumerate(msg.data)]
     return []
+
+
+def _described(role: str, msg, start_ns: int) -> list[tuple[str, float]]:
+    """Return the (series name, s) of the header stamp of a joint_states or pressure
+    message on the run's axis: the time the state describes, beside its receive time
+    (``joint_stamp``, ``true_joint_stamp``, ``p_a_stamp``, ...)."""
+    if role in _JOINT_TOPICS:
+        name = _JOINT_TOPICS[role] + 'joint_stamp'
+    elif role in _PRESSURE_TOPICS:
+        name = _PRESSURE_TOPICS[role] + '_stamp'
+    else:
+        return []
+    stamp = msg.header.stamp
+    return [(name, (stamp.sec * 1_000_000_000 + stamp.nanosec - start_ns) * 1e-9)]
 
 
 def _air_supplied(msg, status_name: str) -> tuple[str, float] | None:
@@ -266,7 +284,7 @@ def _load_bag(path: Path) -> Run:
                 values = [] if found is None else [('air_supplied', found[1])]
                 air_status = air_status or (found[0] if found else '')
             else:
-                values = _values(role, msg)
+                values = _values(role, msg) + _described(role, msg, reader.start_time)
             for name, value in values:
                 ts, vs = samples.setdefault(name, ([], []))
                 ts.append(t)
@@ -302,8 +320,24 @@ def _load_csv(path: Path) -> Run:
         data = np.array(body, dtype=float).reshape(len(body), len(header))
     except (OSError, IndexError, ValueError) as exc:
         raise ValueError(f"'{path}' is not a CSV of numbers with a header row: {exc}") from None
-    columns = {name.strip(): data[:, i] for i, name in enumerate(header)}
-    if 't' not in columns or 'omega' not in columns or not len(body):
+    return _simulated_run(path, 'CSV', {name.strip(): data[:, i]
+                                        for i, name in enumerate(header)})
+
+
+def _load_npz(path: Path) -> Run:
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            columns = {name: np.asarray(archive[name], dtype=float) for name in archive.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"'{path}' is not an NPZ of numeric arrays: {exc}") from None
+    if len({len(c) for c in columns.values()}) > 1 or any(c.ndim != 1 for c in columns.values()):
+        raise ValueError(f"'{path}': its arrays are not columns of one length")
+    return _simulated_run(path, 'NPZ', columns)
+
+
+def _simulated_run(path: Path, kind: str, columns: dict[str, np.ndarray]) -> Run:
+    """The Run of a simulated run's columns, read from a CSV or NPZ file ``kind``."""
+    if 't' not in columns or 'omega' not in columns or not len(columns['t']):
         raise ValueError(f"'{path}' has no samples with 't' and 'omega' columns "
                          "(as written by 'python -m airmotor_sim simulate --output')")
     t = columns['t']
@@ -311,7 +345,7 @@ def _load_csv(path: Path) -> Run:
                                 if column.startswith(CELL_PREFIX)}}
     series = {name: Series(t, columns[column]) for column, name in names.items()
               if column in columns}
-    return Run(source=f'CSV {path}', start=float(t[0]), end=float(t[-1]), series=series,
+    return Run(source=f'{kind} {path}', start=float(t[0]), end=float(t[-1]), series=series,
                air_source=('inflow through the valves, positive parts of mdot_a and mdot_b'
                            if 'mdot_a' in series and 'mdot_b' in series else ''))
 
