@@ -8,7 +8,8 @@ everything the node's loop runs, on a throwaway
 both valves forward (breakaway from stiction, vane passages), then reversed (the rotor
 stops, sticks and turns back), a load torque, the diagnostics report, a parameter
 change, a reset, for each vane transition (which can be changed at run time) and on the
-simulated clock as well as the node clock.
+simulated clock as well as the node clock, and with ``volume_model: cells`` the cell
+pressures of the ``cell_pressures`` topic.
 
 A node of its own process (:func:`start_plain`) first runs :func:`warm_up_if_cached`:
 where numba's cache holds every kernel (every start but the first after an install or a
@@ -115,6 +116,7 @@ def warm_up(params: MotorParams, config: NodeConfig) -> None:
         runtime.request(motor.replace(supply_pressure=0.9 * motor.supply_pressure), config)
         runtime.tick(now)
         runtime.diagnostics(now)
+        runtime.plant.cell_pressures()          # motor_node's cell_pressures topic (cells)
         runtime.reset()
         simulated = MotorRuntime(motor, config.replace(publish_clock=True))
         simulated.receive(Input.VALVE_A, OPENING, 0)
