@@ -160,3 +160,15 @@ def test_a_warm_cache_is_loaded_before_going_live_a_cold_one_compiled_in_a_child
     # Warm: everything loaded before going live, nothing compiled in this process.
     warm = start()
     assert warm == {'plain': False, 'compiled_in_force': True, 'compiled_here': []}, warm
+
+
+def test_an_operation_by_state_runs_the_implementation_of_its_state_kind() -> None:
+    from airmotor_sim.physics.integrators import axpy, interpolate
+
+    ones = (1.0,) * 12
+    assert axpy(ones, 2.0, ones) == (3.0,) * 12                        # the lumped tuple
+    np.testing.assert_array_equal(axpy(np.ones(3), 2.0, np.ones(3)), np.full(3, 3.0))
+    # The cubic Hermite interpolant of a tuple and of an array agree slot by slot.
+    x0, x1, k0, k1 = (np.linspace(0.0, 1.0, 12) * s for s in (1.0, 2.0, -3.0, 0.5))
+    as_tuple = interpolate(tuple(x0), tuple(x1), tuple(k0), tuple(k1), 0.1, 0.3)
+    np.testing.assert_allclose(interpolate(x0, x1, k0, k1, 0.1, 0.3), as_tuple, rtol=1e-15)

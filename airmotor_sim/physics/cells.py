@@ -61,18 +61,21 @@ import numpy as np
 
 from airmotor_sim.physics import friction, geometry, jit
 from airmotor_sim.physics.integrators import (
-    ERROR_ORDER,
-    MAX_FACTOR,
-    MAX_INSTANT_EVENTS,
-    MIN_FACTOR,
-    MIN_STEP,
     RK4,
-    RK4_MIN_STEP_FRACTION,
-    RK4_STABLE_STEP,
-    SAFETY,
     SAMPLE_COLUMNS,
     FixedStepIntegrator,
     NonFiniteStateError,
+    integrate_hybrid_k,
+    model_accepted,
+    model_command,
+    model_direction,
+    model_event,
+    model_finite,
+    model_guard,
+    model_rhs,
+    model_stiffness,
+    model_write,
+    sample_intervals_k,
     state_scale,
 )
 from airmotor_sim.physics.jit import kernel
@@ -96,6 +99,8 @@ from airmotor_sim.physics.model import (
     OMEGA,
     P_A,
     P_B,
+    PASSAGE_DOWN,
+    PASSAGE_UP,
     PHI,
     SP_LIMIT,
     SPOOL_A,
@@ -103,7 +108,6 @@ from airmotor_sim.physics.model import (
     SPOOL_A_STOP,
     SPOOL_B,
     SPOOL_B_RATE,
-    SPOOL_B_STOP,
     STATE_SIZE,
     TH_ENERGY,
     TH_GAS_CONSTANT,
@@ -132,8 +136,10 @@ from airmotor_sim.physics.params import MotorParams
 #: Slots of the cells' constants tuple: the vane pitch 2pi/N, the port edges, the tip
 #: leakage conductance, N, the number of distinct crossing angles and the angles.
 CC_PITCH, CC_A_END, CC_B_START, CC_TIP, CC_VANES, CC_COUNT, CC_CROSSINGS = range(7)
-#: The segment's crossings: up (phi reaches the next segment), down (the previous one).
-SEGMENT_UP, SEGMENT_DOWN = 0, 1
+#: The segment's crossings: up (phi reaches the next segment), down (the previous one);
+#: the kinds of the lumped model's vane passages, which the shared step loop
+#: (integrators.integrate_hybrid_k) arms in the same modes.
+SEGMENT_UP, SEGMENT_DOWN = PASSAGE_UP, PASSAGE_DOWN
 #: First slot of the control volumes' pressures in the state.
 CV_PRESSURES = STATE_SIZE
 
@@ -515,10 +521,6 @@ def stuck_cells_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, load: float)
         c[C_FRICTION], applied_torque_cells_k(c, cc, x, segment, load))
 
 
-#: Event kinds of the cell model: the segment's two ends, then the lumped model's kinds.
-CELL_EVENTS = (SEGMENT_UP, SEGMENT_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP, SPOOL_B_STOP)
-
-
 @kernel
 def cell_guard(c: tuple, cc: tuple, kind: int, x: np.ndarray, segment: int,
                direction: float, load: float) -> float:
@@ -562,199 +564,6 @@ def cell_command_k(c: tuple, cc: tuple, x: np.ndarray, segment: int, valve_a: fl
     if c[C_SPOOLS][0] == 0.0:
         x[SPOOL_A], x[SPOOL_A_RATE], x[SPOOL_B], x[SPOOL_B_RATE] = valve_a, 0.0, valve_b, 0.0
     return x, stuck_cells_k(c, cc, x, segment, load)
-
-
-# Bogacki-Shampine 3(2), as in integrators.py.
-_S21, _S32 = 1.0 / 2.0, 3.0 / 4.0
-_S41, _S42, _S43 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
-_T1, _T2, _T3, _T4 = -5.0 / 72.0, 1.0 / 12.0, 1.0 / 9.0, -1.0 / 8.0
-
-
-@kernel
-def cell_step(c: tuple, cc: tuple, method: int, x: np.ndarray, k1: np.ndarray, segment: int,
-              stuck: bool, direction: float, valve_a: float, valve_b: float, load: float,
-              h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return (x_new, error estimate, f(x_new)) of one step; the integrators.py methods."""
-    if method == RK4:
-        k2 = cell_derivatives_k(c, cc, x + 0.5 * h * k1, segment, stuck, direction, valve_a,
-                                valve_b, load)
-        k3 = cell_derivatives_k(c, cc, x + 0.5 * h * k2, segment, stuck, direction, valve_a,
-                                valve_b, load)
-        k4 = cell_derivatives_k(c, cc, x + h * k3, segment, stuck, direction, valve_a,
-                                valve_b, load)
-        x_new = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        k5 = cell_derivatives_k(c, cc, x_new, segment, stuck, direction, valve_a, valve_b,
-                                load)
-        return x_new, (h / 6.0) * (k4 - k5), k5
-    k2 = cell_derivatives_k(c, cc, x + h * _S21 * k1, segment, stuck, direction, valve_a,
-                            valve_b, load)
-    k3 = cell_derivatives_k(c, cc, x + h * _S32 * k2, segment, stuck, direction, valve_a,
-                            valve_b, load)
-    x_new = x + h * (_S41 * k1 + _S42 * k2 + _S43 * k3)
-    k4 = cell_derivatives_k(c, cc, x_new, segment, stuck, direction, valve_a, valve_b, load)
-    return x_new, h * (_T1 * k1 + _T2 * k2 + _T3 * k3 + _T4 * k4), k4
-
-
-@kernel
-def _error_ratio(x0: np.ndarray, x1: np.ndarray, error: np.ndarray, rtol: float,
-                 atol: np.ndarray) -> float:
-    """Return max_i |error_i| / (atol_i + rtol max(|x0_i|, |x1_i|)); phi has atol only."""
-    ratio = abs(error[PHI]) / atol[PHI]
-    for i in range(1, x0.shape[0]):
-        ratio = max(ratio, abs(error[i]) / (atol[i] + rtol * max(abs(x0[i]), abs(x1[i]))))
-    return ratio
-
-
-@kernel
-def _finite(cc: tuple, x: np.ndarray) -> bool:
-    """Return True if every state is finite and every pressure positive."""
-    count = int(cc[CC_VANES]) + 3
-    if not np.all(np.isfinite(x)):
-        return False
-    for i in range(count):
-        if x[CV_PRESSURES + i] <= 0.0:
-            return False
-    return True
-
-
-@kernel
-def _root(c: tuple, cc: tuple, kind: int, method: int, x0: np.ndarray, k1: np.ndarray,
-          x1: np.ndarray, h: float, segment: int, stuck: bool, valve_a: float,
-          valve_b: float, load: float, direction: float,
-          tolerance: float) -> tuple[float, np.ndarray]:
-    """Illinois regula falsi on tau -> guard(step of size tau from x0), in (0, h]."""
-    lo, g_lo = 0.0, cell_guard(c, cc, kind, x0, segment, direction, load)
-    hi, g_hi, x_hi = h, cell_guard(c, cc, kind, x1, segment, direction, load), x1
-    if g_lo > 0.0:
-        return 0.0, x0
-    if g_lo == 0.0:
-        tau = h
-        found = False
-        for _ in range(40):
-            tau *= 0.5
-            g_tau = cell_guard(c, cc, kind, cell_step(c, cc, method, x0, k1, segment, stuck,
-                                                      direction, valve_a, valve_b, load,
-                                                      tau)[0], segment, direction, load)
-            if g_tau < 0.0:
-                lo, g_lo = tau, g_tau
-                found = True
-                break
-        if not found:
-            return 0.0, x0
-    side = 0
-    while hi - lo > tolerance:
-        tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
-        if not lo < tau < hi:
-            tau = 0.5 * (lo + hi)
-        x_tau = cell_step(c, cc, method, x0, k1, segment, stuck, direction, valve_a, valve_b,
-                          load, tau)[0]
-        g_tau = cell_guard(c, cc, kind, x_tau, segment, direction, load)
-        if g_tau > 0.0:
-            hi, g_hi, x_hi = tau, g_tau, x_tau
-            if side == 1:
-                g_lo *= 0.5
-            side = 1
-        else:
-            lo, g_lo = tau, g_tau
-            if side == -1:
-                g_hi *= 0.5
-            side = -1
-            if g_tau == 0.0:
-                return tau, x_tau
-    return hi, x_hi
-
-
-@kernel
-def integrate_cells_k(c: tuple, cc: tuple, method: int, x: np.ndarray, segment: int,
-                      stuck: bool, valve_a: float, valve_b: float, load: float,
-                      duration: float, h: float, max_step: float, rtol: float,
-                      atol: np.ndarray,
-                      tolerance: float) -> tuple[bool, np.ndarray, int, bool, float, float]:
-    """Integrate over ``duration`` with error control, split at events.
-
-    The same scheme as :func:`airmotor_sim.physics.integrators.integrate_k` on the cell
-    model's state: RK4 at ``max_step`` within its stability limit for the valve flow,
-    cut only where its embedded estimate exceeds the tolerance (the node), or
-    Bogacki-Shampine 3(2) under step-size control (offline); each event located by
-    regula falsi on steps of the method and applied where it occurs.
-
-    Returns
-    -------
-    tuple
-        (ok, x, segment, stuck, elapsed, h): ``h`` the step proposed for what follows.
-    """
-    exponent = -1.0 / ERROR_ORDER[method]
-    floor = max(MIN_STEP, RK4_MIN_STEP_FRACTION * max_step) if method == RK4 else MIN_STEP
-    x, stuck = cell_command_k(c, cc, x, segment, valve_a, valve_b, load)
-    if h <= 0.0:
-        h = max_step
-    done = 0.0
-    instant = 0
-    retried = False
-    k1 = x
-    direction = 0.0
-    n = int(cc[CC_VANES])
-    while done < duration:
-        moving = direction_k(c, cc, x, segment, load)
-        if moving != direction:
-            direction = moving
-            k1 = cell_derivatives_k(c, cc, x, segment, stuck, direction, valve_a, valve_b,
-                                    load)
-        h = min(h, max_step)
-        if method == RK4:
-            _, _, labels, _, _, g_volume, _, _ = groups(c, cc, x, segment)
-            stiffness = pressure_stiffness_k(
-                c, port_view(x, x[P_A], x[P_B], x[M_A], x[M_B]), g_volume[0],
-                g_volume[labels[n + 2]], valve_a, valve_b)
-            if stiffness * h > RK4_STABLE_STEP:
-                h = RK4_STABLE_STEP / stiffness
-        if h < floor:
-            return False, x, segment, stuck, done, h
-        step = min(h, duration - done)
-        x1, error, k_last = cell_step(c, cc, method, x, k1, segment, stuck, direction,
-                                      valve_a, valve_b, load, step)
-        ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(cc, x1) else math.inf
-        if not ratio <= 1.0:
-            h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
-                        else MIN_FACTOR)
-            retried = True
-            continue
-        if method == RK4 and not retried:
-            h = max_step
-        else:
-            grown = step * (min(MAX_FACTOR, SAFETY * ratio ** exponent) if ratio > 0.0
-                            else MAX_FACTOR)
-            h = max(grown, h) if step < h else grown
-        retried = False
-        first_kind, first_tau, first_x = -1, step, x1
-        for kind in CELL_EVENTS:
-            if kind == ZERO_SPEED and stuck:
-                continue
-            if kind == BREAKAWAY and not stuck:
-                continue
-            if (kind == SEGMENT_UP or kind == SEGMENT_DOWN) and stuck:
-                continue
-            if cell_guard(c, cc, kind, x1, segment, direction, load) > 0.0:
-                tau, x_tau = _root(c, cc, kind, method, x, k1, x1, step, segment, stuck,
-                                   valve_a, valve_b, load, direction, tolerance)
-                if first_kind < 0 or tau < first_tau:
-                    first_kind, first_tau, first_x = kind, tau, x_tau
-        if first_kind >= 0 and first_tau == 0.0:
-            instant += 1
-        else:
-            instant = 0
-        event = first_kind >= 0 and instant <= MAX_INSTANT_EVENTS
-        if event:
-            x, segment, stuck = cell_event_k(c, cc, first_kind, first_x, segment, load)
-            direction = 0.0
-            done += first_tau
-        else:
-            x = x1.copy()
-            refresh_ports(cc, x, segment)
-            k1 = k_last
-            instant = 0
-            done += step
-    return True, x, segment, stuck, duration, h
 
 
 #: Columns of the samples of :meth:`CellIntegrator.sample` after SAMPLE_COLUMNS: one
@@ -811,6 +620,108 @@ def _write_row(c: tuple, cc: tuple, row: np.ndarray, t: float, x: np.ndarray, se
     row[16:] = cell_pressures_k(c, cc, x, segment)
 
 
+# The cell model's operations of the integrators' shared step loop
+# (integrators.integrate_hybrid_k, model_*): its kernels on m = (c, cc), the array state
+# and mode = (segment, True, stuck).
+
+
+@model_command.register(True)
+@kernel
+def _cell_command(m: tuple, x: np.ndarray, mode: tuple, valve_a: float, valve_b: float,
+                  load: float) -> tuple:
+    x, stuck = cell_command_k(m[0], m[1], x, mode[0], valve_a, valve_b, load)
+    return x, (mode[0], True, stuck)
+
+
+@model_direction.register(True)
+@kernel
+def _cell_direction(m: tuple, x: np.ndarray, mode: tuple, load: float) -> float:
+    return direction_k(m[0], m[1], x, mode[0], load)
+
+
+@model_rhs.register(True)
+@kernel
+def _cell_rhs(m: tuple, x: np.ndarray, mode: tuple, direction: float, valve_a: float,
+              valve_b: float, load: float) -> np.ndarray:
+    return cell_derivatives_k(m[0], m[1], x, mode[0], mode[2], direction, valve_a, valve_b,
+                              load)
+
+
+@model_stiffness.register(True)
+@kernel
+def _cell_stiffness(m: tuple, x: np.ndarray, mode: tuple, valve_a: float,
+                    valve_b: float) -> float:
+    """Return the lumped model's pressure stiffness of the ports' groups."""
+    _, _, labels, _, _, g_volume, _, _ = groups(m[0], m[1], x, mode[0])
+    return pressure_stiffness_k(m[0], port_view(x, x[P_A], x[P_B], x[M_A], x[M_B]),
+                                g_volume[0], g_volume[labels[int(m[1][CC_VANES]) + 2]],
+                                valve_a, valve_b)
+
+
+@model_finite.register(True)
+@kernel
+def _cell_finite(m: tuple, x: np.ndarray) -> bool:
+    """Return True if every state is finite and every pressure positive."""
+    count = int(m[1][CC_VANES]) + 3
+    if not np.all(np.isfinite(x)):
+        return False
+    for i in range(count):
+        if x[CV_PRESSURES + i] <= 0.0:
+            return False
+    return True
+
+
+@model_guard.register(True)
+@kernel
+def _cell_guard(m: tuple, kind: int, x: np.ndarray, mode: tuple, direction: float,
+                load: float) -> float:
+    return cell_guard(m[0], m[1], kind, x, mode[0], direction, load)
+
+
+@model_event.register(True)
+@kernel
+def _cell_event(m: tuple, kind: int, x: np.ndarray, mode: tuple, load: float) -> tuple:
+    x, segment, stuck = cell_event_k(m[0], m[1], kind, x, mode[0], load)
+    return x, (segment, True, stuck)
+
+
+@model_accepted.register(True)
+@kernel
+def _cell_accepted(m: tuple, x: np.ndarray, mode: tuple) -> np.ndarray:
+    """Return x with its port slots refreshed (their rates are 0 inside a step)."""
+    x = x.copy()
+    refresh_ports(m[1], x, mode[0])
+    return x
+
+
+@model_write.register(True)
+@kernel
+def _cell_write(m: tuple, row: np.ndarray, t: float, x: np.ndarray, mode: tuple,
+                valve_a: float, valve_b: float) -> None:
+    """Write a row of a state, inside a step too (its port slots refreshed first)."""
+    _write_row(m[0], m[1], row, t, _cell_accepted(m, x, mode), mode[0], valve_a, valve_b)
+
+
+@kernel
+def integrate_cells_k(c: tuple, cc: tuple, method: int, x: np.ndarray, segment: int,
+                      stuck: bool, valve_a: float, valve_b: float, load: float,
+                      duration: float, h: float, max_step: float, rtol: float,
+                      atol: np.ndarray,
+                      tolerance: float) -> tuple[bool, np.ndarray, int, bool, float, float]:
+    """Integrate over ``duration``: :func:`~airmotor_sim.physics.integrators.integrate_hybrid_k`,
+    the lumped model's step loop, on the cell model's state.
+
+    Returns
+    -------
+    tuple
+        (ok, x, segment, stuck, elapsed, h): ``h`` the step proposed for what follows.
+    """
+    ok, x, mode, elapsed, h, _ = integrate_hybrid_k(
+        (c, cc), method, 0.0, x, (segment, True, stuck), valve_a, valve_b, load, duration,
+        h, max_step, rtol, atol, tolerance, np.empty((0, 0)), math.inf)
+    return ok, x, mode[0], mode[2], elapsed, h
+
+
 @kernel
 def sample_cells_k(c: tuple, cc: tuple, method: int, t: float, x: np.ndarray, segment: int,
                    stuck: bool, valve_a: float, valve_b: float, load: float,
@@ -818,18 +729,20 @@ def sample_cells_k(c: tuple, cc: tuple, method: int, t: float, x: np.ndarray, se
                    atol: np.ndarray,
                    tolerance: float) -> tuple[bool, np.ndarray, int, bool, int]:
     """Advance ``len(rows) - 1`` intervals, a row (SAMPLE_COLUMNS, then the cell
-    pressures) at each end; (ok, x, segment, stuck, rows written)."""
-    x, stuck = cell_command_k(c, cc, x, segment, valve_a, valve_b, load)
-    _write_row(c, cc, rows[0], t, x, segment, valve_a, valve_b)
-    h = 0.0
-    for i in range(1, rows.shape[0]):
-        ok, x, segment, stuck, _, h = integrate_cells_k(
-            c, cc, method, x, segment, stuck, valve_a, valve_b, load, interval, h,
+    pressures) at each end, as the lumped integrators sample: RK4 interval by interval
+    as the node's ticks, BS3 in one call with the rows interpolated; (ok, x, segment,
+    stuck, rows written)."""
+    mode = (segment, True, stuck)
+    if method == RK4:
+        ok, x, mode, written = sample_intervals_k(
+            (c, cc), t, x, mode, valve_a, valve_b, load, interval, rows,
             max_step, rtol, atol, tolerance)
-        if not ok:
-            return False, x, segment, stuck, i
-        _write_row(c, cc, rows[i], t + i * interval, x, segment, valve_a, valve_b)
-    return True, x, segment, stuck, rows.shape[0]
+    else:
+        ok, x, mode, _, _, written = integrate_hybrid_k(
+            (c, cc), method, t, x, mode, valve_a, valve_b, load,
+            (rows.shape[0] - 1) * interval, 0.0, max_step, rtol, atol, tolerance, rows,
+            interval)
+    return ok, x, mode[0], mode[2], written
 
 
 @dataclass(frozen=True)

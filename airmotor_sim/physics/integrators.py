@@ -11,7 +11,11 @@ the same transitions at them:
 - a second-order spool reaching its stroke moving outward: it is held at the end stop
   with its velocity zeroed (an inelastic stop).
 
-The two compiled ones share one kernel, :func:`integrate_k`. It splits a step at the
+The two compiled ones share one kernel, :func:`integrate_k`: the lumped model's call of
+the step loop :func:`integrate_hybrid_k`, which the cell model
+(:mod:`airmotor_sim.physics.cells`) runs too, on its array state with its own
+operations (``model_rhs`` ... ``model_write``, :func:`~airmotor_sim.physics.jit.by_state`:
+one loop, one step, one root finder for both, the lumped arithmetic unchanged). It splits a step at the
 first event inside it (located by regula falsi on the states inside the step: BS3's
 dense output, RK4's sub-steps) and carries on from there, so that the order of the
 method holds across vane passages, and controls each step's local error with an
@@ -60,7 +64,6 @@ from airmotor_sim.physics.model import (
     SPOOL_A_RATE,
     SPOOL_B,
     SPOOL_B_RATE,
-    STATE_SIZE,
     ZERO_SPEED,
     AirMotorModel,
     Constants,
@@ -110,9 +113,35 @@ _S21, _S32 = 1.0 / 2.0, 3.0 / 4.0
 _S41, _S42, _S43 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
 _T1, _T2, _T3, _T4 = -5.0 / 72.0, 1.0 / 12.0, 1.0 / 9.0, -1.0 / 8.0
 
-_ZERO = (0.0,) * STATE_SIZE
+# The shared kernels below combine states only through the operations of this section
+# (jit.by_state): the lumped model's state is a tuple of 12 floats (written out slot by
+# slot, so that its arithmetic is that of earlier releases), the cell model's a numpy
+# array; each operation has an implementation for both, chosen by the state's type, so
+# that one step, one root finder and one step loop serve both models.
 
 
+@jit.by_state('x')
+def axpy(x, h: float, k):
+    """Return x + h k."""
+
+
+@jit.by_state('x')
+def add(x, k):
+    """Return x + k."""
+
+
+@jit.by_state('k')
+def scale(h: float, k):
+    """Return h k."""
+
+
+@jit.by_state('x0')
+def interpolate(x0, x1, k1, k_last, h: float, theta: float):
+    """Return the state at t0 + theta h inside a step x0 -> x1 of size h whose ends have
+    the derivatives k1 and k_last: the cubic Hermite interpolant, third order as BS3."""
+
+
+@axpy.register(False)
 @kernel
 def _axpy(x: Vector, h: float, k: Vector) -> Vector:
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
@@ -120,70 +149,49 @@ def _axpy(x: Vector, h: float, k: Vector) -> Vector:
             x[8] + h * k[8], x[9] + h * k[9], x[10] + h * k[10], x[11] + h * k[11])
 
 
+@add.register(False)
 @kernel
-def rk4_stages(c: Constants, x: Vector, k1: Vector, sector: int, a_drives: bool, stuck: bool,
-               direction: float, valve_a: float, valve_b: float, load: float,
-               h: float) -> tuple[Vector, Vector]:
-    """Return the classical fourth-order Runge-Kutta step of size h from x, and its k4.
-
-    ``k1`` is f(x). The direction of motion (for the sign of Coulomb friction) is held
-    over the step.
-    """
-    k2 = derivatives_k(c, _axpy(x, 0.5 * h, k1), sector, a_drives, stuck, direction, valve_a,
-                       valve_b, load)
-    k3 = derivatives_k(c, _axpy(x, 0.5 * h, k2), sector, a_drives, stuck, direction, valve_a,
-                       valve_b, load)
-    k4 = derivatives_k(c, _axpy(x, h, k3), sector, a_drives, stuck, direction, valve_a,
-                       valve_b, load)
-    s = h / 6.0
-    return (x[0] + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-            x[1] + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-            x[2] + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
-            x[3] + s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
-            x[4] + s * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
-            x[5] + s * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
-            x[6] + s * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-            x[7] + s * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
-            x[8] + s * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
-            x[9] + s * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
-            x[10] + s * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
-            x[11] + s * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11])), k4
+def _add(x: Vector, k: Vector) -> Vector:
+    return (x[0] + k[0], x[1] + k[1], x[2] + k[2], x[3] + k[3], x[4] + k[4], x[5] + k[5],
+            x[6] + k[6], x[7] + k[7], x[8] + k[8], x[9] + k[9], x[10] + k[10], x[11] + k[11])
 
 
+@scale.register(False)
 @kernel
-def embedded_step(c: Constants, method: int, x: Vector, k1: Vector, sector: int,
-                  a_drives: bool, stuck: bool, direction: float, valve_a: float,
-                  valve_b: float, load: float, h: float) -> tuple[Vector, Vector, Vector]:
-    """Return (x_new, error estimate, f(x_new)) of a step of size h from x.
-
-    ``k1`` is f(x); the direction of motion is held over the step. RK4's estimate is
-    the difference to the third-order solution with the weights (1/6, 1/3, 1/3, 0, 1/6)
-    on k1..k4 and f(x_new): h (k4 - f(x_new)) / 6.
-    """
-    if method == RK4:
-        x_new, k4 = rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b,
-                               load, h)
-        k5 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b,
-                           load)
-        return x_new, _axpy(_axpy(_ZERO, h / 6.0, k4), -h / 6.0, k5), k5
-    k2 = derivatives_k(c, _axpy(x, h * _S21, k1), sector, a_drives, stuck, direction,
-                       valve_a, valve_b, load)
-    k3 = derivatives_k(c, _axpy(x, h * _S32, k2), sector, a_drives, stuck, direction,
-                       valve_a, valve_b, load)
-    x_new = _axpy(_axpy(_axpy(x, h * _S41, k1), h * _S42, k2), h * _S43, k3)
-    k4 = derivatives_k(c, x_new, sector, a_drives, stuck, direction, valve_a, valve_b, load)
-    error = _axpy(_axpy(_axpy(_axpy(_ZERO, h * _T1, k1), h * _T2, k2), h * _T3, k3),
-                  h * _T4, k4)
-    return x_new, error, k4
+def _scale(h: float, k: Vector) -> Vector:
+    return (h * k[0], h * k[1], h * k[2], h * k[3], h * k[4], h * k[5], h * k[6], h * k[7],
+            h * k[8], h * k[9], h * k[10], h * k[11])
 
 
+@axpy.register(True)
 @kernel
-def _hermite(y0: float, y1: float, f0: float, f1: float, h: float, theta: float) -> float:
+def _array_axpy(x: np.ndarray, h: float, k: np.ndarray) -> np.ndarray:
+    return x + h * k
+
+
+@add.register(True)
+@kernel
+def _array_add(x: np.ndarray, k: np.ndarray) -> np.ndarray:
+    return x + k
+
+
+@scale.register(True)
+@kernel
+def _array_scale(h: float, k: np.ndarray) -> np.ndarray:
+    return h * k
+
+
+@interpolate.register(True)
+@kernel
+def _hermite(y0, y1, f0, f1, h: float, theta: float):
+    """Return the cubic Hermite interpolant at theta of y0 -> y1 (slopes f0, f1) over a
+    step h: of floats, or of arrays element by element."""
     delta = y1 - y0
     return y0 + theta * (delta + (1.0 - theta) * (h * f0 - delta
                                                   + theta * (2.0 * delta - h * (f0 + f1))))
 
 
+@interpolate.register(False)
 @kernel
 def _interpolate(x0: Vector, x1: Vector, k1: Vector, k_last: Vector, h: float,
                  theta: float) -> Vector:
@@ -203,68 +211,138 @@ def _interpolate(x0: Vector, x1: Vector, k1: Vector, k_last: Vector, h: float,
             _hermite(x0[11], x1[11], k1[11], k_last[11], h, theta))
 
 
+# The model's operations of the shared kernels, each taking the model's constants m first
+# (the lumped model's c; the cell model's (c, cc)) and its discrete state mode, a tuple
+# (sector or segment, a_drives, stuck); the cell model registers its implementations in
+# airmotor_sim.physics.cells.
+
+
+@jit.by_state('x')
+def model_command(m, x, mode: tuple, valve_a: float, valve_b: float, load: float) -> tuple:
+    """Return (x, mode) brought in line with new inputs."""
+
+
+@jit.by_state('x')
+def model_direction(m, x, mode: tuple, load: float) -> float:
+    """Return +1 or -1, the direction the rotor moves (or, at rest, starts to move) in."""
+
+
+@jit.by_state('x')
+def model_rhs(m, x, mode: tuple, direction: float, valve_a: float, valve_b: float,
+              load: float):
+    """Return dx/dt, the direction of motion (the sign of Coulomb friction) held."""
+
+
+@jit.by_state('x')
+def model_stiffness(m, x, mode: tuple, valve_a: float, valve_b: float) -> float:
+    """Return the fastest rate of the gas and the valves in 1/s (RK4's step cap)."""
+
+
+@jit.by_state('x')
+def model_finite(m, x) -> bool:
+    """Return True if every state is finite and every pressure positive."""
+
+
+@jit.by_state('x')
+def model_guard(m, kind: int, x, mode: tuple, direction: float, load: float) -> float:
+    """Return the guard of an event: negative before it, crossing zero upwards at it."""
+
+
+@jit.by_state('x')
+def model_event(m, kind: int, x, mode: tuple, load: float) -> tuple:
+    """Return (x, mode) after the transition of an event at state x."""
+
+
+@jit.by_state('x')
+def model_accepted(m, x, mode: tuple):
+    """Return the state after a step without event (the cells refresh their port slots)."""
+
+
+@jit.by_state('x')
+def model_write(m, row: np.ndarray, t: float, x, mode: tuple, valve_a: float,
+                valve_b: float) -> None:
+    """Write the sample row of a state at time t."""
+
+
 @kernel
-def _error_ratio(x0: Vector, x1: Vector, error: Vector, rtol: float, atol: Vector) -> float:
+def rk4_stages(m: tuple, x, k1, mode: tuple,
+               direction: float, valve_a: float, valve_b: float, load: float,
+               h: float) -> tuple:
+    """Return the classical fourth-order Runge-Kutta step of size h from x, and its k4.
+
+    ``k1`` is f(x) (:func:`model_rhs`); the direction of motion (for the sign of Coulomb
+    friction) is held over the step.
+    """
+    k2 = model_rhs(m, axpy(x, 0.5 * h, k1), mode, direction, valve_a, valve_b, load)
+    k3 = model_rhs(m, axpy(x, 0.5 * h, k2), mode, direction, valve_a, valve_b, load)
+    k4 = model_rhs(m, axpy(x, h, k3), mode, direction, valve_a, valve_b, load)
+    return axpy(x, h / 6.0, add(axpy(k1, 2.0, add(k2, k3)), k4)), k4
+
+
+@kernel
+def embedded_step(m: tuple, method: int, x, k1,
+                  mode: tuple, direction: float, valve_a: float, valve_b: float,
+                  load: float, h: float) -> tuple:
+    """Return (x_new, error estimate, f(x_new)) of a step of size h from x.
+
+    As :func:`rk4_stages`. RK4's estimate is the difference to the third-order solution
+    with the weights (1/6, 1/3, 1/3, 0, 1/6) on k1..k4 and f(x_new): h (k4 - f(x_new)) / 6.
+    """
+    if method == RK4:
+        x_new, k4 = rk4_stages(m, x, k1, mode, direction, valve_a, valve_b,
+                               load, h)
+        k5 = model_rhs(m, x_new, mode, direction, valve_a, valve_b, load)
+        return x_new, axpy(scale(h / 6.0, k4), -h / 6.0, k5), k5
+    k2 = model_rhs(m, axpy(x, h * _S21, k1), mode, direction, valve_a, valve_b, load)
+    k3 = model_rhs(m, axpy(x, h * _S32, k2), mode, direction, valve_a, valve_b, load)
+    x_new = axpy(axpy(axpy(x, h * _S41, k1), h * _S42, k2), h * _S43, k3)
+    k4 = model_rhs(m, x_new, mode, direction, valve_a, valve_b, load)
+    error = axpy(axpy(axpy(scale(h * _T1, k1), h * _T2, k2), h * _T3, k3), h * _T4, k4)
+    return x_new, error, k4
+
+
+@kernel
+def _error_ratio(x0, x1, error, rtol: float, atol) -> float:
     """Return max_i |error_i| / (atol_i + rtol max(|x0_i|, |x1_i|)); phi has atol only.
 
     The rotor angle is unwrapped and grows without bound, so a relative tolerance on it
     would loosen the phase of the vane passages as the run goes on.
     """
     ratio = abs(error[PHI]) / atol[PHI]
-    for i in range(1, STATE_SIZE):
+    for i in range(1, len(x0)):
         ratio = max(ratio, abs(error[i]) / (atol[i] + rtol * max(abs(x0[i]), abs(x1[i]))))
     return ratio
 
 
 @kernel
-def _finite(x: Vector) -> bool:
-    return (math.isfinite(x[PHI] + x[OMEGA] + x[P_A] + x[P_B] + x[M_A] + x[M_B] + x[M_SUPPLIED]
-                          + x[M_EXHAUSTED] + x[SPOOL_A] + x[SPOOL_A_RATE] + x[SPOOL_B]
-                          + x[SPOOL_B_RATE])
-            and x[P_A] > 0.0 and x[P_B] > 0.0)
-
-
-@kernel
-def _solution(c: Constants, method: int, x: Vector, k1: Vector, sector: int, a_drives: bool,
-              stuck: bool, direction: float, valve_a: float, valve_b: float, load: float,
-              h: float) -> Vector:
-    """Return the state after a step of ``method`` of size h from x (k1 = f(x))."""
-    if method == RK4:
-        return rk4_stages(c, x, k1, sector, a_drives, stuck, direction, valve_a, valve_b, load,
-                          h)[0]
-    return embedded_step(c, method, x, k1, sector, a_drives, stuck, direction, valve_a,
-                         valve_b, load, h)[0]
-
-
-@kernel
-def _state_at(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector, k_last: Vector,
-              sector: int, a_drives: bool, stuck: bool, direction: float, valve_a: float,
-              valve_b: float, load: float, h: float, tau: float) -> Vector:
+def _state_at(m: tuple, method: int, x, k1, x1, k_last,
+              mode: tuple, direction: float, valve_a: float, valve_b: float, load: float,
+              h: float, tau: float):
     """Return the state at tau inside the accepted step x -> x1 of size h.
 
-    BS3: its dense output, the cubic Hermite interpolant (:func:`_interpolate`), as
-    accurate as the step and free. RK4: a step of size tau from x, as the node always
-    located its events (its results stay those of earlier releases, bit for bit).
+    BS3: its dense output, the cubic Hermite interpolant, as accurate as the step and
+    free. RK4: a step of size tau from x, as the node always located its events (its
+    results stay those of earlier releases, bit for bit).
     """
     if method == RK4:
-        return _solution(c, method, x, k1, sector, a_drives, stuck, direction, valve_a,
-                         valve_b, load, tau)
-    return _interpolate(x, x1, k1, k_last, h, tau / h)
+        return rk4_stages(m, x, k1, mode, direction, valve_a, valve_b, load,
+                          tau)[0]
+    return interpolate(x, x1, k1, k_last, h, tau / h)
 
 
 @kernel
-def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vector,
-          k_last: Vector, h: float, sector: int, a_drives: bool, stuck: bool,
-          valve_a: float, valve_b: float, load: float, direction: float,
-          tolerance: float) -> tuple[float, Vector]:
+def _root(m: tuple, kind: int,
+          method: int, x0, k1, x1, k_last, h: float, mode: tuple, valve_a: float,
+          valve_b: float, load: float, direction: float, tolerance: float) -> tuple:
     """Illinois regula falsi on tau -> guard(state at tau), in (0, h].
 
-    The states inside the step are :func:`_state_at`'s (k1 = f(x0), k_last = f(x1)):
-    BS3's dense output, RK4's sub-steps, so the state at the event is as accurate as the
-    step that crossed it.
+    ``model_guard(m, kind, x, mode, direction, load)`` is the model's guard. The states
+    inside the step are :func:`_state_at`'s (k1 = f(x0), k_last = f(x1)): BS3's dense
+    output, RK4's sub-steps, so the state at the event is as accurate as the step that
+    crossed it.
     """
-    lo, g_lo = 0.0, guard(c, kind, x0, sector, a_drives, direction, load)
-    hi, g_hi, x_hi = h, guard(c, kind, x1, sector, a_drives, direction, load), x1
+    lo, g_lo = 0.0, model_guard(m, kind, x0, mode, direction, load)
+    hi, g_hi, x_hi = h, model_guard(m, kind, x1, mode, direction, load), x1
     if g_lo > 0.0:
         return 0.0, x0
     if g_lo == 0.0:
@@ -272,25 +350,27 @@ def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vect
         # at breakaway). Find a point just after it on the negative side, so that the
         # crossing inside the step is bracketed rather than taken to be at 0 again.
         tau = h
+        found = False
         for _ in range(MAX_HALVINGS):
             tau *= 0.5
-            g_tau = guard(c, kind, _state_at(c, method, x0, k1, x1, k_last, sector,
-                                             a_drives, stuck, direction, valve_a, valve_b,
-                                             load, h, tau),
-                          sector, a_drives, direction, load)
+            g_tau = model_guard(m, kind, _state_at(m, method, x0, k1, x1, k_last,
+                                                mode, direction, valve_a, valve_b, load, h,
+                                                tau),
+                             mode, direction, load)
             if g_tau < 0.0:
                 lo, g_lo = tau, g_tau
+                found = True
                 break
-        else:
+        if not found:
             return 0.0, x0
     side = 0
     while hi - lo > tolerance:
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < tau < hi:
             tau = 0.5 * (lo + hi)
-        x_tau = _state_at(c, method, x0, k1, x1, k_last, sector, a_drives, stuck, direction,
+        x_tau = _state_at(m, method, x0, k1, x1, k_last, mode, direction,
                           valve_a, valve_b, load, h, tau)
-        g_tau = guard(c, kind, x_tau, sector, a_drives, direction, load)
+        g_tau = model_guard(m, kind, x_tau, mode, direction, load)
         if g_tau > 0.0:
             hi, g_hi, x_hi = tau, g_tau, x_tau
             if side == 1:
@@ -307,19 +387,24 @@ def _root(c: Constants, kind: int, method: int, x0: Vector, k1: Vector, x1: Vect
 
 
 @kernel
-def _first_event(c: Constants, method: int, x: Vector, k1: Vector, x1: Vector,
-                 k_last: Vector, h: float, sector: int, a_drives: bool, stuck: bool,
-                 valve_a: float, valve_b: float, load: float, direction: float,
-                 tolerance: float) -> tuple[int, float, Vector]:
+def _first_event(m: tuple, method: int,
+                 x, k1, x1, k_last, h: float, mode: tuple, valve_a: float, valve_b: float,
+                 load: float, direction: float, tolerance: float) -> tuple:
     """Return (kind, tau, state) of the first event in the step x -> x1, or kind -1
-    (k1 = f(x), k_last = f(x1))."""
+    (k1 = f(x), k_last = f(x1)).
+
+    The kinds are those of :mod:`airmotor_sim.physics.model`, PASSAGE_UP ... SPOOL_B_STOP
+    (the cell model's first two are its segment's ends); the rotor's are armed by
+    ``mode[2]``, stuck, the spools' stops in every mode.
+    """
     first_kind, first_tau, first_x = -1, h, x1
+    stuck = mode[2]
     for kind in (PASSAGE_UP, PASSAGE_DOWN, ZERO_SPEED, BREAKAWAY, SPOOL_A_STOP, SPOOL_B_STOP):
         if kind <= BREAKAWAY and (kind == BREAKAWAY) != stuck:
-            continue                         # the spools' stops are armed in every mode
-        if guard(c, kind, x1, sector, a_drives, direction, load) > 0.0:
-            tau, x_tau = _root(c, kind, method, x, k1, x1, k_last, h, sector, a_drives,
-                               stuck, valve_a, valve_b, load, direction, tolerance)
+            continue
+        if model_guard(m, kind, x1, mode, direction, load) > 0.0:
+            tau, x_tau = _root(m, kind, method, x, k1, x1, k_last, h,
+                               mode, valve_a, valve_b, load, direction, tolerance)
             if first_kind < 0 or tau < first_tau:
                 first_kind, first_tau, first_x = kind, tau, x_tau
     return first_kind, first_tau, first_x
@@ -330,9 +415,11 @@ SAMPLE_COLUMNS = ('t', 'phi', 'omega', 'p_a', 'p_b', 'v_a', 'v_b', 'torque', 'md
                   'mdot_b', 'm_a', 'm_b', 'm_supplied', 'm_exhausted', 'x_a', 'x_b')
 
 
+@model_write.register(False)
 @kernel
-def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, sector: int,
-                  a_drives: bool, valve_a: float, valve_b: float) -> None:
+def _write_sample(c: Constants, row: np.ndarray, t: float, x: Vector, mode: tuple,
+                  valve_a: float, valve_b: float) -> None:
+    sector, a_drives = mode[0], mode[1]
     v_a, v_b, slope, spool_a, spool_b, mdot_a, mdot_b, _, _ = outputs_k(
         c, x, sector, a_drives, valve_a, valve_b)
     row[0], row[1], row[2], row[3], row[4] = t, x[PHI], x[OMEGA], x[P_A], x[P_B]
@@ -357,50 +444,56 @@ RK4_MIN_STEP_FRACTION = 1e-4
 
 
 @kernel
-def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_drives: bool,
-                stuck: bool, valve_a: float, valve_b: float, load: float, duration: float,
-                h: float, max_step: float, rtol: float, atol: Vector, tolerance: float,
-                rows: np.ndarray,
-                interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
-    """Integrate over ``duration`` with error control, split at events, writing samples.
+def integrate_hybrid_k(m: tuple, method: int, t: float, x,
+                       mode: tuple, valve_a: float, valve_b: float, load: float,
+                       duration: float, h: float, max_step: float, rtol: float, atol,
+                       tolerance: float, rows: np.ndarray, interval: float) -> tuple:
+    """Integrate a hybrid model over ``duration`` with error control, split at events,
+    writing samples: the one step loop of the lumped and the cell model.
 
     Each step of ``method`` is accepted when every state's error estimate is within
     atol_i + rtol |x_i| (:func:`_error_ratio`), else retried shorter; a step that gives
     a non-finite state or a non-positive pressure is retried shorter too, and so is one
     beyond the method's stability limit for the model's fastest rate, whose estimate is
     large. BS3's next step is sized from its error, up to ``max_step``. RK4 is the node's
-    fixed step: ``max_step``, within ``RK4_STABLE_STEP / pressure_stiffness_k`` as it
+    fixed step: ``max_step``, within ``RK4_STABLE_STEP`` over the model's stiffness as it
     always was, the last step of the interval shorter; only where its estimate exceeds
     the tolerance is the step cut and grown back from the error, to ``max_step`` again
     after a step that needed no retry, so that where nothing is cut the steps, and the
     results, are those of plain RK4. Events are located inside an accepted step by regula
-    falsi on steps of the same method (:func:`_root`), the jump is applied there and the
-    integration goes on from it. Row i of ``rows`` (SAMPLE_COLUMNS) is the state at
-    t + i ``interval``, interpolated inside BS3's steps (:func:`_interpolate`); RK4
-    samples with :func:`sample_k`, at the ends of intervals as the node's ticks are.
+    falsi on states of the same method (:func:`_root`), the jump is applied there and the
+    integration goes on from it. Row i of ``rows`` is the state at t + i ``interval``,
+    interpolated inside the steps (BS3; RK4 samples at the ends of intervals, as the
+    node's ticks are: :func:`sample_intervals_k`).
 
     Parameters
     ----------
+    m : tuple
+        The model's constants, the first argument of its operations (``model_*``,
+        chosen by the type of x: a tuple the lumped model's, an array the cells').
+    x : tuple or numpy.ndarray
+        The continuous state.
+    mode : tuple
+        The discrete state (sector or segment, a_drives, stuck).
     h : float
         Proposed first step in s (<= 0: ``max_step``).
     rows : numpy.ndarray
-        Shape (n, len(SAMPLE_COLUMNS)); n = 0 records nothing.
+        Shape (n, columns); n = 0 records nothing.
 
     Returns
     -------
     tuple
-        (ok, x, sector, a_drives, stuck, elapsed, h, rows written): ``h`` is the step
-        proposed for what follows; ``ok`` is False if the step had to fall below
-        MIN_STEP, for RK4 below RK4_MIN_STEP_FRACTION * max_step (then x is the last
-        state reached, at ``elapsed``).
+        (ok, x, mode, elapsed, h, rows written): ``h`` is the step proposed for what
+        follows; ``ok`` is False if the step had to fall below MIN_STEP, for RK4 below
+        RK4_MIN_STEP_FRACTION * max_step (then x is the last state reached, at
+        ``elapsed``).
     """
     exponent = -1.0 / ERROR_ORDER[method]
     floor = max(MIN_STEP, RK4_MIN_STEP_FRACTION * max_step) if method == RK4 else MIN_STEP
-    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
-                                                 valve_b, load)
+    x, mode = model_command(m, x, mode, valve_a, valve_b, load)
     written = 0
     if rows.shape[0] > 0:
-        _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
+        model_write(m, rows[0], t, x, mode, valve_a, valve_b)
         written = 1
     if h <= 0.0:
         h = max_step
@@ -410,23 +503,21 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
     k1 = x
     direction = 0.0                  # k1 is f(x) in this direction; 0: not evaluated
     while done < duration:
-        moving = motion_direction_k(c, x, sector, a_drives, load)
+        moving = model_direction(m, x, mode, load)
         if moving != direction:
             direction = moving
-            k1 = derivatives_k(c, x, sector, a_drives, stuck, direction, valve_a, valve_b,
-                               load)
+            k1 = model_rhs(m, x, mode, direction, valve_a, valve_b, load)
         h = min(h, max_step)
         if method == RK4:
-            v_a, v_b, _ = chamber_volumes_k(c, x[PHI], sector, a_drives)
-            stiffness = pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
+            stiffness = model_stiffness(m, x, mode, valve_a, valve_b)
             if stiffness * h > RK4_STABLE_STEP:
                 h = RK4_STABLE_STEP / stiffness
         if h < floor:
-            return False, x, sector, a_drives, stuck, done, h, written
+            return False, x, mode, done, h, written
         step = min(h, duration - done)
-        x1, error, k_last = embedded_step(c, method, x, k1, sector, a_drives, stuck,
-                                          direction, valve_a, valve_b, load, step)
-        ratio = _error_ratio(x, x1, error, rtol, atol) if _finite(x1) else math.inf
+        x1, error, k_last = embedded_step(m, method, x, k1, mode, direction,
+                                          valve_a, valve_b, load, step)
+        ratio = _error_ratio(x, x1, error, rtol, atol) if model_finite(m, x1) else math.inf
         if not ratio <= 1.0:
             h = step * (max(MIN_FACTOR, SAFETY * ratio ** exponent) if math.isfinite(ratio)
                         else MIN_FACTOR)
@@ -440,8 +531,8 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
             # A step cut short by the end of the interval does not shrink the next one.
             h = max(grown, h) if step < h else grown
         retried = False
-        first_kind, first_tau, first_x = _first_event(c, method, x, k1, x1, k_last, step,
-                                                      sector, a_drives, stuck, valve_a,
+        first_kind, first_tau, first_x = _first_event(m, method, x,
+                                                      k1, x1, k_last, step, mode, valve_a,
                                                       valve_b, load, direction, tolerance)
         if first_kind >= 0 and first_tau == 0.0:
             instant += 1
@@ -454,27 +545,131 @@ def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_d
         # Samples inside the step, before its event if it has one.
         while written < rows.shape[0] and written * interval - done < taken:
             theta = (written * interval - done) / step
-            _write_sample(c, rows[written], t + written * interval,
-                          _interpolate(x, x1, k1, k_last, step, theta), sector,
-                          a_drives, valve_a, valve_b)
+            model_write(m, rows[written], t + written * interval,
+                  interpolate(x, x1, k1, k_last, step, theta), mode, valve_a, valve_b)
             written += 1
         if event:
-            x, sector, stuck = apply_event_k(c, first_kind, first_x, sector, a_drives, load)
+            x, mode = model_event(m, first_kind, first_x, mode, load)
             direction = 0.0
         else:
-            x = x1
+            x = model_accepted(m, x1, mode)
             k1 = k_last
             instant = 0
         done += taken
         if written < rows.shape[0] and written * interval - done <= 0.0:
-            _write_sample(c, rows[written], t + written * interval, x, sector, a_drives,
-                          valve_a, valve_b)
+            model_write(m, rows[written], t + written * interval, x, mode, valve_a, valve_b)
             written += 1
     while written < rows.shape[0]:           # the last sample time, rounded past the end
-        _write_sample(c, rows[written], t + written * interval, x, sector, a_drives, valve_a,
-                      valve_b)
+        model_write(m, rows[written], t + written * interval, x, mode, valve_a, valve_b)
         written += 1
-    return True, x, sector, a_drives, stuck, duration, h, written
+    return True, x, mode, duration, h, written
+
+
+@kernel
+def sample_intervals_k(m: tuple, t: float, x, mode: tuple,
+                       valve_a: float, valve_b: float, load: float, interval: float,
+                       rows: np.ndarray, max_step: float, rtol: float, atol,
+                       tolerance: float) -> tuple:
+    """Advance ``len(rows) - 1`` intervals with the node's RK4, a row at each end.
+
+    Each interval is integrated as one tick of the node is (:func:`integrate_hybrid_k`
+    over the interval, from ``max_step``). Returns (ok, x, mode, rows written); on
+    failure ``ok`` is False and x is the last state reached.
+    """
+    x, mode = model_command(m, x, mode, valve_a, valve_b, load)
+    model_write(m, rows[0], t, x, mode, valve_a, valve_b)
+    no_rows = np.empty((0, rows.shape[1]))
+    for i in range(1, rows.shape[0]):
+        ok, x, mode, _, _, _ = integrate_hybrid_k(
+            m, RK4, t, x, mode, valve_a, valve_b, load, interval, 0.0,
+            max_step, rtol, atol, tolerance, no_rows, math.inf)
+        if not ok:
+            return False, x, mode, i
+        model_write(m, rows[i], t + i * interval, x, mode, valve_a, valve_b)
+    return True, x, mode, rows.shape[0]
+
+
+# The lumped model's operations: its kernels of airmotor_sim.physics.model on m = c and
+# mode = (sector, a_drives, stuck).
+
+
+@model_command.register(False)
+@kernel
+def _lumped_command(c: Constants, x: Vector, mode: tuple, valve_a: float, valve_b: float,
+                    load: float) -> tuple:
+    x, sector, a_drives, stuck = apply_command_k(c, x, mode[0], mode[1], mode[2], valve_a,
+                                                 valve_b, load)
+    return x, (sector, a_drives, stuck)
+
+
+@model_direction.register(False)
+@kernel
+def _lumped_direction(c: Constants, x: Vector, mode: tuple, load: float) -> float:
+    return motion_direction_k(c, x, mode[0], mode[1], load)
+
+
+@model_rhs.register(False)
+@kernel
+def _lumped_rhs(c: Constants, x: Vector, mode: tuple, direction: float, valve_a: float,
+                valve_b: float, load: float) -> Vector:
+    return derivatives_k(c, x, mode[0], mode[1], mode[2], direction, valve_a, valve_b, load)
+
+
+@model_stiffness.register(False)
+@kernel
+def _lumped_stiffness(c: Constants, x: Vector, mode: tuple, valve_a: float,
+                      valve_b: float) -> float:
+    v_a, v_b, _ = chamber_volumes_k(c, x[PHI], mode[0], mode[1])
+    return pressure_stiffness_k(c, x, v_a, v_b, valve_a, valve_b)
+
+
+@model_finite.register(False)
+@kernel
+def _lumped_finite(c: Constants, x: Vector) -> bool:
+    return (math.isfinite(x[PHI] + x[OMEGA] + x[P_A] + x[P_B] + x[M_A] + x[M_B] + x[M_SUPPLIED]
+                          + x[M_EXHAUSTED] + x[SPOOL_A] + x[SPOOL_A_RATE] + x[SPOOL_B]
+                          + x[SPOOL_B_RATE])
+            and x[P_A] > 0.0 and x[P_B] > 0.0)
+
+
+@model_guard.register(False)
+@kernel
+def _lumped_guard(c: Constants, kind: int, x: Vector, mode: tuple, direction: float,
+                  load: float) -> float:
+    return guard(c, kind, x, mode[0], mode[1], direction, load)
+
+
+@model_event.register(False)
+@kernel
+def _lumped_event(c: Constants, kind: int, x: Vector, mode: tuple, load: float) -> tuple:
+    x, sector, stuck = apply_event_k(c, kind, x, mode[0], mode[1], load)
+    return x, (sector, mode[1], stuck)
+
+
+@model_accepted.register(False)
+@kernel
+def _lumped_accepted(c: Constants, x: Vector, mode: tuple) -> Vector:
+    return x
+
+
+@kernel
+def integrate_k(c: Constants, method: int, t: float, x: Vector, sector: int, a_drives: bool,
+                stuck: bool, valve_a: float, valve_b: float, load: float, duration: float,
+                h: float, max_step: float, rtol: float, atol: Vector, tolerance: float,
+                rows: np.ndarray,
+                interval: float) -> tuple[bool, Vector, int, bool, bool, float, float, int]:
+    """Integrate the lumped model over ``duration``: :func:`integrate_hybrid_k` on its
+    state (rows: SAMPLE_COLUMNS).
+
+    Returns
+    -------
+    tuple
+        (ok, x, sector, a_drives, stuck, elapsed, h, rows written).
+    """
+    ok, x, mode, elapsed, h, written = integrate_hybrid_k(
+        c, method, t, x, (sector, a_drives, stuck), valve_a, valve_b, load, duration, h,
+        max_step, rtol, atol, tolerance, rows, interval)
+    return ok, x, mode[0], mode[1], mode[2], elapsed, h, written
 
 
 @kernel
@@ -482,24 +677,13 @@ def sample_k(c: Constants, t: float, x: Vector, sector: int, a_drives: bool, stu
              valve_a: float, valve_b: float, load: float, interval: float, rows: np.ndarray,
              max_step: float, rtol: float, atol: Vector,
              tolerance: float) -> tuple[bool, Vector, int, bool, bool, int]:
-    """Advance ``len(rows) - 1`` intervals with the node's RK4, a row at each end.
-
-    Each interval is integrated as one tick of the node is (:func:`integrate_k` over the
-    interval, from ``max_step``). Returns (ok, x, sector, a_drives, stuck, rows written);
-    on failure ``ok`` is False and x is the last state reached.
-    """
-    x, sector, a_drives, stuck = apply_command_k(c, x, sector, a_drives, stuck, valve_a,
-                                                 valve_b, load)
-    _write_sample(c, rows[0], t, x, sector, a_drives, valve_a, valve_b)
-    no_rows = np.empty((0, rows.shape[1]))
-    for i in range(1, rows.shape[0]):
-        ok, x, sector, a_drives, stuck, _, _, _ = integrate_k(
-            c, RK4, t, x, sector, a_drives, stuck, valve_a, valve_b, load, interval, 0.0,
-            max_step, rtol, atol, tolerance, no_rows, math.inf)
-        if not ok:
-            return False, x, sector, a_drives, stuck, i
-        _write_sample(c, rows[i], t + i * interval, x, sector, a_drives, valve_a, valve_b)
-    return True, x, sector, a_drives, stuck, rows.shape[0]
+    """Advance ``len(rows) - 1`` intervals of the lumped model with the node's RK4, a row
+    at each end (:func:`sample_intervals_k`). Returns (ok, x, sector, a_drives, stuck,
+    rows written)."""
+    ok, x, mode, written = sample_intervals_k(
+        c, t, x, (sector, a_drives, stuck), valve_a, valve_b, load, interval, rows,
+        max_step, rtol, atol, tolerance)
+    return ok, x, mode[0], mode[1], mode[2], written
 
 
 #: The ``rows`` argument of :func:`integrate_k` that records nothing.

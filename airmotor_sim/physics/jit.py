@@ -27,16 +27,19 @@ the calls of other kernels are plain too, inside a compiled one they are compile
 from __future__ import annotations
 
 import functools
+import inspect
 import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Mapping, TypeVar
+
+import numpy as np
 
 F = TypeVar('F', bound=Callable)
 
 try:
     import numba
     from numba.core import event
-    from numba.extending import typeof_impl
+    from numba.extending import overload, typeof_impl
 except ImportError:  # pragma: no cover - exercised by a subprocess test
     numba = None
 
@@ -118,6 +121,50 @@ def kernel(function: F) -> F:
     wrapped = Kernel(function, dispatcher)
     _KERNELS[wrapped.name] = wrapped
     return wrapped
+
+
+def by_state(argument: str) -> Callable[[F], F]:
+    """Make a function one operation with an implementation per kind of model state.
+
+    The lumped model's state is a tuple of floats, the cell model's a numpy array; the
+    integrators' step loop is written once over operations of this kind. The decorated
+    function (a stub: its name, arguments and docstring; its body is not run) calls the
+    implementation registered with ``.register(array)`` for the kind of its argument
+    ``argument``: chosen at the call in plain code, at compile time in compiled code (a
+    numba overload, so that the callers stay cacheable and call it directly).
+
+    Parameters
+    ----------
+    argument : str
+        The name of the stub's argument whose kind selects the implementation.
+
+    Returns
+    -------
+    callable
+        The decorator.
+    """
+    def decorate(stub: F) -> F:
+        position = list(inspect.signature(stub).parameters).index(argument)
+        implementations: dict[bool, Callable] = {}
+
+        @functools.wraps(stub)
+        def operation(*args: Any) -> Any:
+            return implementations[isinstance(args[position], np.ndarray)](*args)
+
+        def register(array: bool) -> Callable[[F], F]:
+            def add(implementation: F) -> F:
+                implementations[array] = implementation
+                return implementation
+            return add
+
+        operation.register = register                  # type: ignore[attr-defined]
+        if numba is not None:
+            @overload(operation, strict=False)
+            def _typed(*types: Any) -> Callable:
+                chosen = implementations[isinstance(types[position], numba.types.Array)]
+                return getattr(chosen, 'py_func', chosen)
+        return operation                               # type: ignore[return-value]
+    return decorate
 
 
 if numba is not None:
