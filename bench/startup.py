@@ -3,8 +3,9 @@
 Starts the installed ``motor_node`` (config/motor.yaml) as a process, with a subscriber
 of ``joint_states`` and ``/diagnostics`` already running in this process, and measures
 the wall time from the start of the process to its log line ``air motor ready`` (live),
-to the first joint_states received (about 3.7 s after the start where Fast DDS's
-discovery of the new participant waits for its next announcement, in the baseline too),
+to the first joint_states received (up to 3 s later where the node's new participant
+learns of this process's only from its next periodic announcement, in the baseline too;
+docs/performance.md),
 to the first diagnostics that said ``kernels: compiled`` (on a cold cache the node goes
 live on the plain-Python kernels and switches once a background process has compiled
 them), the largest interval between joint_states stamps from the first until 2 s after

@@ -47,8 +47,9 @@ class StartTimes:
     live : float or None
         Wall time in s from the start of the process to the node's line ``air motor
         ready``, as it goes live (None: no such line in the log's default format). The
-        first joint_states can come later, about 3.7 s after the start, when Fast DDS's
-        discovery of the node's participant waits for its next announcement (3 s).
+        first joint_states can come up to 3 s later, when the node's new participant
+        learns of the subscriber's only from that one's next periodic announcement (Fast
+        DDS's default period 3 s; docs/performance.md).
     first_state : float
         Wall time in s from the start of the process to the first joint_states received.
     largest_gap : float
