@@ -88,10 +88,13 @@ def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time
     steps = np.diff(stamps)
     assert np.all(steps > 0) and np.all(steps % 10_000_000 == 0) and stamps[0] % 10_000_000 == 0
     assert np.count_nonzero(steps == 10_000_000) >= 0.95 * len(steps)
-    pressure_stamps = [_stamp_ns(m) for m in probe.pressure_a]   # matched a little later
-    same_time = stamps[stamps.tolist().index(pressure_stamps[0]):].tolist()
-    both = min(len(same_time), len(pressure_stamps))
-    assert both > 100 and pressure_stamps[:both] == same_time[:both]
+    # The pressures carry the stamps of the joint_states published with them: on the
+    # same grid, and (either subscription may miss one) nearly all in both.
+    pressure_stamps = np.array([_stamp_ns(m) for m in probe.pressure_a])
+    assert np.all(pressure_stamps % 10_000_000 == 0)
+    overlap = pressure_stamps[(pressure_stamps >= stamps[0]) & (pressure_stamps <= stamps[-1])]
+    common = np.intersect1d(overlap, stamps)
+    assert len(common) > 100 and len(common) >= 0.95 * len(overlap)
     diagnostics_stamp = _stamp_ns(probe.diagnostics[-1])
     assert 0 < diagnostics_stamp < 3600 * NS and diagnostics_stamp % 1_000_000 == 0
 
