@@ -16,13 +16,13 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from recording_helpers import read_bag, recorder_running, wait_until
+from recording_helpers import read_bag
 from rosgraph_msgs.msg import Clock
 
 from airmotor_sim.evaluation.metrics import step_figures
 from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
-from airmotor_sim.harness.dds_loop import run_lockstep
+from airmotor_sim.harness.dds_loop import recorder_matched, run_lockstep
 
 NS = 1_000_000_000
 SETPOINT = 40.0
@@ -178,22 +178,27 @@ def test_lockstep_without_an_answer_carries_on_then_resumes(ros_context, executo
 def test_recording_a_sim_time_run_stamps_messages_with_simulated_time(
         ros_context, executor, tmp_path) -> None:
     motor = _start_motor('-p', 'real_time_factor:=2.0')
+    bag = tmp_path / 'bag'
     try:
-        with recorder_running('-o', 'bag', '--use-sim-time', '--topics', '/joint_states',
-                              cwd=tmp_path) as stopped:
+        recorder = NodeProcess('record', args=['-o', str(bag), '--use-sim-time', '--topics',
+                                               '/joint_states'])
+        try:
             probe = Probe(ros_context, executor)
-            # The recorder starts as a process of its own: on a loaded machine it may
-            # subscribe well after the motor has begun, so the 3 s count from then.
-            spin_until(executor, lambda: probe.joint_states
-                       and probe.node.count_subscribers('/joint_states') >= 2, 30.0,
-                       "the recorder's subscription to /joint_states")
+            # The recorder is a process of its own: a new participant may learn of the
+            # motor's only from its next announcement, seconds later (docs/performance.md,
+            # discovery), so the 3 s count from the recorder's own word that its
+            # subscription is matched, not from its appearance in the graph.
+            spin_until(executor, lambda: probe.joint_states and recorder_matched(
+                recorder.output_so_far(), ['joint_states']), 30.0,
+                "the recorder's subscription to /joint_states matched")
             start = _stamp_ns(probe.joint_states[-1])
             spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) >= start + 3 * NS,
                        30.0, '3 s of simulated time')
-            wait_until(lambda: (tmp_path / 'bag').is_dir(), 10.0, 'the bag')
+        finally:
+            code, output = recorder.stop(signal.SIGINT, timeout=20.0)
     finally:
         _stop_cleanly(motor)
-    assert stopped.code == 0, stopped.err
+    assert code == 0, output
     entry = read_bag(tmp_path / 'bag')['/joint_states']
     received = np.array(entry['stamps'])
     stamped = np.array([_stamp_ns(m) for m in entry['messages']])
