@@ -26,7 +26,15 @@ def test_installed_node_uses_n_from_the_yaml_and_stops_cleanly_on_sigint(
         probe.wait_for_subscribers(timeout=20.0)
         probe.hold(0.002, -0.002)
         probe.wait_for_samples(0.3)
-        samples = probe.wait_for_samples(1.0)
+        # Six revolutions, however much wall time they take: a motor on a loaded machine
+        # (or on the plain kernels of a cold start) may drop time, and a window of a few
+        # revolutions is dominated by the run-up, not by the ripple.
+        first = len(probe.joint_states)
+        spin_until(executor, lambda: len(probe.joint_states) > first
+                   and probe.joint_states[-1].position[0]
+                   - probe.joint_states[first].position[0] >= 6 * 2 * np.pi,
+                   60.0, 'six revolutions')
+        samples = list(probe.joint_states[first:])
         # The pressures come on their own topic: wait until the window's last one is in.
         spin_until(executor, lambda: bool(probe.pressure_a) and stamp_seconds(
             probe.pressure_a[-1]) >= stamp_seconds(samples[-1]), 10.0, 'chamber_a/pressure')
