@@ -102,8 +102,11 @@ def test_sensor_models_and_faults_over_dds_and_in_the_bag(ros_context, executor,
             answer = _call(probe, fault['leak'], SetBool.Request(data=True))
             assert answer.success and answer.message.startswith('fault injected: leak (')
             spin_until(executor, lambda: faults[-1] == 'leak', 10.0, 'faults = leak')
-            status = probe.latest_diagnostics(lambda s: s.level == b'\x01', 10.0,
-                                              'a WARN naming the leak')
+            # A report of the loop falling behind (a cold start's plain kernels on a
+            # loaded machine) is a WARN too and names that instead: wait for the leak's.
+            status = probe.latest_diagnostics(
+                lambda s: s.level == b'\x01' and 'leak' in s.message, 15.0,
+                'a WARN naming the leak')
             assert status.message == 'faults injected: leak'
             assert _call(probe, fault['leak'], SetBool.Request(data=True)).message == (
                 'leak already injected')
