@@ -19,6 +19,7 @@ from rclpy.time import Time
 from recording_helpers import read_bag
 from rosgraph_msgs.msg import Clock
 
+from airmotor_sim.driver.warmup import KERNELS_COMPILED, KERNELS_PLAIN
 from airmotor_sim.evaluation.metrics import step_figures
 from airmotor_sim.evaluation.scenario import TARGETS
 from airmotor_sim.harness.processes import NodeProcess, shipped_config
@@ -58,6 +59,12 @@ def test_publish_clock_runs_faster_than_real_time_and_stamps_with_simulated_time
             Clock, '/clock', lambda m: clocks.append(Time.from_msg(m.clock).nanoseconds),
             CLOCK_READER_QOS)
         spin_until(executor, lambda: len(probe.joint_states) > 0, 30.0, 'joint_states')
+        # Five times real time is the compiled node's pace: on a cold kernel cache (a
+        # fresh clone) the node starts on the plain kernels, which a loaded machine
+        # cannot run that fast (test_startup covers that phase).
+        probe.latest_diagnostics(
+            lambda s: diagnostic_values(s).get('kernels') in (KERNELS_COMPILED, KERNELS_PLAIN),
+            300.0, 'the compiled kernels in force')
         wall_start, sim_start = time.monotonic(), _stamp_ns(probe.joint_states[-1])
         spin_until(executor, lambda: _stamp_ns(probe.joint_states[-1]) - sim_start >= 3 * NS,
                    20.0, '3 s of simulated time')
